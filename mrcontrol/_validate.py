@@ -1,0 +1,67 @@
+"""Small validation helpers shared by the parameter dataclasses (private)."""
+
+import math
+from numbers import Real
+
+from .errors import ParameterError
+
+__all__ = []
+
+
+def _fmt(value):
+    return repr(value)
+
+
+def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
+    """Return ``value`` as a float, or raise :class:`ParameterError` naming ``name``.
+
+    ``gt``/``ge``/``lt``/``le`` bound the value; the message states the allowed range.
+    """
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ParameterError(f"{name} = {_fmt(value)}: must be a real number")
+    value = float(value)
+    if math.isnan(value) or (math.isinf(value) and not allow_inf):
+        raise ParameterError(f"{name} = {_fmt(value)}: must be finite")
+    lo = f"> {gt:g}" if gt is not None else (f">= {ge:g}" if ge is not None else None)
+    hi = f"< {lt:g}" if lt is not None else (f"<= {le:g}" if le is not None else None)
+    allowed = " and ".join(s for s in (lo, hi) if s)
+    if ((gt is not None and not value > gt) or (ge is not None and not value >= ge)
+            or (lt is not None and not value < lt) or (le is not None and not value <= le)):
+        raise ParameterError(f"{name} = {_fmt(value)}: must be {allowed}")
+    return value
+
+
+def integer(name, value, *, ge=None):
+    """Return ``value`` as an int (no bools, no floats), or raise :class:`ParameterError`."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ParameterError(f"{name} = {_fmt(value)}: must be an integer")
+    if ge is not None and value < ge:
+        raise ParameterError(f"{name} = {_fmt(value)}: must be >= {ge}")
+    return int(value)
+
+
+def boolean(name, value):
+    """Return ``value`` if it is a bool, or raise :class:`ParameterError`."""
+    if not isinstance(value, bool):
+        raise ParameterError(f"{name} = {_fmt(value)}: must be true or false")
+    return value
+
+
+def choice(name, value, allowed):
+    """Return ``value`` if it is one of ``allowed``, or raise :class:`ParameterError`."""
+    if not isinstance(value, str) or value not in allowed:
+        opts = " | ".join(repr(a) for a in allowed)
+        raise ParameterError(f"{name} = {_fmt(value)}: must be one of {opts}")
+    return value
+
+
+def vector(name, value, *, length=None):
+    """Return ``value`` as a tuple of finite floats, or raise :class:`ParameterError`."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        raise ParameterError(f"{name} = {_fmt(value)}: must be a list of numbers")
+    out = tuple(real(f"{name}[{i}]", v) for i, v in enumerate(value))
+    if length is not None and len(out) != length:
+        raise ParameterError(f"{name} = {_fmt(list(value))}: must have {length} element(s), one per axis")
+    if not out:
+        raise ParameterError(f"{name} = []: must not be empty")
+    return out

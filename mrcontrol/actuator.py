@@ -1,0 +1,74 @@
+"""The gradient coil's limit: saturation math and block (eq. 2-31).
+
+Real gradient coils limit each channel, so the default limits each axis to ±u_max. The ``norm`` option
+scales the whole command vector down to length u_max instead, keeping its direction.
+"""
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from . import _validate as _v
+
+__all__ = ["Actuator", "saturate", "saturation_block"]
+
+LIMITS = ("per-axis", "norm")
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Actuator limit.
+
+    Parameters
+    ----------
+    u_max : float or None
+        Field-gradient limit, T/m (> 0). None (default) means no limit. The thesis's is 0.07.
+    limit : {"per-axis", "norm"}
+        Limit each axis (default) or the vector's Euclidean norm.
+    """
+
+    u_max: object = None
+    limit: str = "per-axis"
+
+    def __post_init__(self):
+        if self.u_max is not None:
+            object.__setattr__(self, "u_max", _v.real("actuator.u_max", self.u_max, gt=0))
+        _v.choice("actuator.limit", self.limit, LIMITS)
+
+
+def saturate(u, u_max, norm=False):
+    """Saturated command u* = sat_{u_max}(u) (eq. 2-31), T/m.
+
+    Parameters
+    ----------
+    u : array_like, shape (n_axes, *batch)
+        Command, T/m.
+    u_max : float or array_like, shape batch
+        Limit, T/m; ``inf`` for none.
+    norm : bool
+        Scale the vector to norm ``u_max`` instead of clipping each axis.
+    """
+    u = np.asarray(u, dtype=float)
+    if norm:
+        size = np.sqrt(np.sum(u * u, axis=0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            scale = np.where(size > u_max, u_max / size, 1.0)
+        return u * scale
+    return np.clip(u, -u_max, u_max)
+
+
+def saturation_block(actuator, n_axes, *, name="sat"):
+    """Saturation block: static (``dt=None``), inputs ``u[i]``, outputs ``u_sat[i]`` (T/m).
+
+    Equations: eq. 2-31.
+    """
+    u_max = np.inf if actuator.u_max is None else actuator.u_max
+    norm = actuator.limit == "norm"
+
+    def outfcn(t, x, u, params):
+        return saturate(u, u_max, norm)
+
+    return control.NonlinearIOSystem(
+        None, outfcn, inputs=[f"u[{i}]" for i in range(n_axes)],
+        outputs=[f"u_sat[{i}]" for i in range(n_axes)], dt=None, name=name)

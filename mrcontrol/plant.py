@@ -1,0 +1,193 @@
+"""The bead in the vessel (eq. 3-1): pure dynamics, the RK4 zero-order-hold step, and two IO blocks.
+
+``m p̈ = V M u - F_d(v - v_f) - W_a ẑ + d`` per axis, with the forces of :mod:`mrcontrol.physics`.
+
+python-control refuses to interconnect a continuous-time system (``dt=0``) with a discrete-time one
+(``dt > 0``). The closed loop therefore uses :func:`sampled_plant`, a discrete-time block at the
+controller period L that holds its inputs over each period and integrates with ``n_substeps`` classical
+RK4 steps. :func:`continuous_plant` is the same model with ``dt=0``, for analysis on its own.
+
+Arrays follow the package convention: axis first, batch dimensions after, ``(n_axes, *batch)``.
+"""
+
+from typing import NamedTuple
+
+import control
+import numpy as np
+
+from .physics import GRAVITY, apparent_weight, drag_force
+
+__all__ = [
+    "DEFAULT_SUBSTEPS",
+    "PlantConstants",
+    "plant_constants",
+    "plant_acceleration",
+    "rk4_hold_step",
+    "continuous_plant",
+    "sampled_plant",
+]
+
+#: RK4 sub-steps per 2 ms period. Chosen by the convergence test in ``tests/test_plant.py``: over the
+#: 5 s thesis run, 2 sub-steps differ from 64 by far less than 1e-9 m in position.
+DEFAULT_SUBSTEPS = 2
+
+
+class PlantConstants(NamedTuple):
+    """The plant's numbers in SI units, made once from the parameter dataclasses.
+
+    Each field is a float or an array that broadcasts against the batch dimensions;
+    ``weight`` has the axis first, like the state.
+    """
+
+    mass: object          #: m, kg
+    force_gain: object    #: V M, N/(T/m)
+    radius: object        #: r, m
+    fluid_density: object  #: ρ_f, kg/m³
+    viscosity: object     #: η, Pa·s
+    drag_scale: object    #: factor on the drag
+    weight: object        #: W_a ẑ, N, shape (n_axes, *batch)
+
+
+def plant_constants(bead, blood, up, g=GRAVITY):
+    """The :class:`PlantConstants` of a :class:`~mrcontrol.physics.Bead` and a
+    :class:`~mrcontrol.physics.Blood` with ``up`` the +z unit vector in the model's axes."""
+    up = np.asarray(up, dtype=float)
+    w = apparent_weight(bead.radius, bead.density, blood.density, g)
+    return PlantConstants(
+        mass=float(bead.mass),
+        force_gain=float(bead.volume * bead.magnetization),
+        radius=bead.radius,
+        fluid_density=blood.density,
+        viscosity=blood.viscosity,
+        drag_scale=blood.drag_scale,
+        weight=float(w) * up,
+    )
+
+
+def plant_acceleration(v, u, v_f, d, k):
+    """Acceleration p̈ (m/s²) of eq. 3-1.
+
+    Parameters
+    ----------
+    v, u, v_f, d : array_like, shape (n_axes, *batch)
+        Bead velocity (m/s), field gradient (T/m), flow velocity (m/s), disturbance force (N).
+    k : PlantConstants
+    """
+    drag = drag_force(v - v_f, k.radius, k.fluid_density, k.viscosity, k.drag_scale)
+    return (k.force_gain * u - drag - k.weight + d) / k.mass
+
+
+def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
+    """Integrate eq. 3-1 over one period ``dt`` with the inputs held (zero-order hold).
+
+    Parameters
+    ----------
+    p, v : array_like, shape (n_axes, *batch)
+        Position (m) and velocity (m/s) at the start of the period.
+    u, v_f, d : array_like, shape (n_axes, *batch)
+        Held inputs: field gradient (T/m), flow velocity (m/s), force (N).
+    k : PlantConstants
+    dt : float
+        Period, s.
+    n_substeps : int
+        Classical RK4 steps per period.
+
+    Returns
+    -------
+    p, v : ndarray
+        State at the end of the period.
+    """
+    h = dt / n_substeps
+    for _ in range(n_substeps):
+        a1 = plant_acceleration(v, u, v_f, d, k)
+        v2 = v + 0.5 * h * a1
+        a2 = plant_acceleration(v2, u, v_f, d, k)
+        v3 = v + 0.5 * h * a2
+        a3 = plant_acceleration(v3, u, v_f, d, k)
+        v4 = v + h * a3
+        a4 = plant_acceleration(v4, u, v_f, d, k)
+        p = p + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        v = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return p, v
+
+
+def _signals(n):
+    return dict(
+        inputs=[f"{s}[{i}]" for s in ("u", "v_f", "d") for i in range(n)],
+        outputs=[f"{s}[{i}]" for s in ("p", "v") for i in range(n)],
+        states=[f"{s}[{i}]" for s in ("p", "v") for i in range(n)],
+    )
+
+
+def _split(x, u, n):
+    x = np.asarray(x, dtype=float)
+    u = np.asarray(u, dtype=float)
+    return x[:n], x[n:], u[:n], u[n:2 * n], u[2 * n:]
+
+
+def continuous_plant(constants, n_axes, *, name="plant"):
+    """Continuous-time bead model (``dt=0``), for analysis.
+
+    Parameters
+    ----------
+    constants : PlantConstants
+        From :func:`plant_constants` (float fields; ``weight`` of shape (n_axes,)).
+    n_axes : int
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+
+    Notes
+    -----
+    States
+        ``p[i]`` (m), ``v[i]`` (m/s).
+    Inputs
+        ``u[i]`` field gradient (T/m), ``v_f[i]`` flow velocity (m/s), ``d[i]`` force (N).
+    Outputs
+        ``p[i]``, ``v[i]``.
+    Equations
+        eq. 3-1 with eqs. 3-2 to 3-6 (errata 3, 18).
+    """
+    n = n_axes
+
+    def updfcn(t, x, u, params):
+        p, v, uu, vf, d = _split(x, u, n)
+        return np.concatenate([v, plant_acceleration(v, uu, vf, d, constants)])
+
+    def outfcn(t, x, u, params):
+        return np.asarray(x, dtype=float)
+
+    return control.NonlinearIOSystem(updfcn, outfcn, dt=0, name=name, **_signals(n))
+
+
+def sampled_plant(constants, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name="plant"):
+    """Sampled bead model at the controller period ``dt``, inputs held over each period.
+
+    Parameters
+    ----------
+    constants : PlantConstants
+    n_axes : int
+    dt : float
+        Controller period L, s.
+    n_substeps : int
+        RK4 sub-steps per period (see :data:`DEFAULT_SUBSTEPS`).
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Discrete-time, with the signals of :func:`continuous_plant`. The state update is
+        :func:`rk4_hold_step`; the output is the state (no feedthrough).
+    """
+    n = n_axes
+
+    def updfcn(t, x, u, params):
+        p, v, uu, vf, d = _split(x, u, n)
+        return np.concatenate(rk4_hold_step(p, v, uu, vf, d, constants, dt, n_substeps))
+
+    def outfcn(t, x, u, params):
+        return np.asarray(x, dtype=float)
+
+    return control.NonlinearIOSystem(updfcn, outfcn, dt=dt, name=name, **_signals(n))

@@ -1,0 +1,305 @@
+"""The scenario: one frozen dataclass tree that mirrors the TOML sections one to one.
+
+``Scenario()`` is the thesis's default run (Table 3-1 read with the errata, Fig. 3-5b gains).
+:func:`load_scenario` reads a TOML file, :func:`scenario_from_dict` a mapping of the same shape, and
+:meth:`Scenario.updated` replaces values by dotted key (``{"controller.Gbar": 0.003}``). Unknown
+sections and keys are rejected, so a typo never passes silently.
+"""
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _validate as _v
+from .actuator import Actuator
+from .controller import Controller
+from .environment import Disturbance, FlowProfile
+from .errors import ParameterError, ScenarioFileError, UnknownKeyError
+from .physics import Bead, Blood
+from .plant import DEFAULT_SUBSTEPS
+from .sensor import Sensor
+from .trajectory import Segment, Trajectory, trajectory_preset
+
+__all__ = ["AXES", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
+
+#: Axis names in model order.
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Run settings.
+
+    Parameters
+    ----------
+    duration : float
+        Run length, s (> 0, a whole number of periods). Default 5.
+    sample_time : float
+        Controller period L, s (> 0). Default 0.002.
+    seed : int
+        Seed of the noise generator (>= 0). Default 0.
+    axes : tuple of str or None
+        Modelled axes, a subset of x, y, z in that order. None (default) picks ``("z",)`` for a 1-D
+        trajectory, ``("x", "z")`` for 2-D and ``("x", "y", "z")`` for 3-D.
+    substeps : int
+        RK4 sub-steps of the plant per period (>= 1).
+    """
+
+    duration: float = 5.0
+    sample_time: float = 0.002
+    seed: int = 0
+    axes: object = None
+    substeps: int = DEFAULT_SUBSTEPS
+
+    def __post_init__(self):
+        d = _v.real("simulation.duration", self.duration, gt=0)
+        L = _v.real("simulation.sample_time", self.sample_time, gt=0)
+        n = d / L
+        if abs(n - round(n)) > 1e-9 * max(1.0, n):
+            raise ParameterError(
+                f"simulation.duration = {d!r}: must be a whole number of sample times "
+                f"({L!r} s); {n:.6g} periods")
+        object.__setattr__(self, "duration", d)
+        object.__setattr__(self, "sample_time", L)
+        _v.integer("simulation.seed", self.seed, ge=0)
+        _v.integer("simulation.substeps", self.substeps, ge=1)
+        if self.axes is not None:
+            axes = self.axes
+            if isinstance(axes, str) or not isinstance(axes, (list, tuple)) or not axes:
+                raise ParameterError(f"simulation.axes = {axes!r}: must be a non-empty list of 'x', 'y', 'z'")
+            for a in axes:
+                _v.choice("simulation.axes", a, AXES)
+            if len(set(axes)) != len(axes) or list(axes) != sorted(axes, key=AXES.index):
+                raise ParameterError(
+                    f"simulation.axes = {list(axes)!r}: must list distinct axes in the order x, y, z")
+            object.__setattr__(self, "axes", tuple(axes))
+
+    @property
+    def n_steps(self):
+        """Number of controller periods in the run."""
+        return int(round(self.duration / self.sample_time))
+
+    @property
+    def times(self):
+        """Sample times 0, L, …, duration (s), shape (n_steps + 1,)."""
+        return np.arange(self.n_steps + 1) * self.sample_time
+
+
+_DEFAULT_AXES = {1: ("z",), 2: ("x", "z"), 3: ("x", "y", "z")}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One run of the Fig. 3-1 loop; every section defaults to the thesis.
+
+    Parameters
+    ----------
+    simulation : Simulation
+    bead : Bead
+    blood : Blood
+    flow : FlowProfile
+        The ``[blood] flow`` table.
+    trajectory : Trajectory
+    controller : Controller
+    actuator : Actuator
+    disturbance : Disturbance
+    sensor : Sensor
+    """
+
+    simulation: Simulation = field(default_factory=Simulation)
+    bead: Bead = field(default_factory=Bead)
+    blood: Blood = field(default_factory=Blood)
+    flow: FlowProfile = field(default_factory=FlowProfile)
+    trajectory: Trajectory = field(default_factory=Trajectory)
+    controller: Controller = field(default_factory=Controller)
+    actuator: Actuator = field(default_factory=Actuator)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    sensor: Sensor = field(default_factory=Sensor)
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, f.type):
+                raise ParameterError(f"Scenario.{f.name} = {value!r}: must be a {f.type.__name__}")
+        n = self.trajectory.n_axes
+        if n not in _DEFAULT_AXES:
+            raise ParameterError(f"trajectory.start = {list(self.trajectory.start)}: must have 1 to 3 values")
+        axes = self.simulation.axes
+        if axes is not None and len(axes) != n:
+            raise ParameterError(
+                f"simulation.axes = {list(axes)}: must have one axis per trajectory coordinate ({n})")
+        if self.bead.radius >= 1.0:
+            raise ParameterError(f"bead.radius = {self.bead.radius!r}: must be < 1 m")
+
+    @property
+    def axes(self):
+        """The modelled axes, e.g. ``("z",)``."""
+        return self.simulation.axes or _DEFAULT_AXES[self.trajectory.n_axes]
+
+    @property
+    def n_axes(self):
+        return len(self.axes)
+
+    @property
+    def up(self):
+        """The +z unit vector in the model's axes (zeros when z is not modelled), shape (n_axes,)."""
+        return np.array([1.0 if a == "z" else 0.0 for a in self.axes])
+
+    @property
+    def flow_direction(self):
+        """Unit vector the blood flows along: down (-z), or along -(first axis) when z is absent."""
+        up = self.up
+        if up.any():
+            return -up
+        d = np.zeros(self.n_axes)
+        d[0] = -1.0
+        return d
+
+    def updated(self, changes):
+        """A copy with values replaced by dotted key, e.g. ``{"controller.Gbar": 0.003}``.
+
+        The keys are those of the TOML file (``blood.flow.mean`` included); values are validated.
+        """
+        data = self.to_dict()
+        for key, value in changes.items():
+            parts = key.split(".")
+            if parts == ["trajectory", "preset"]:
+                data["trajectory"] = {"preset": value}
+                continue
+            node = data
+            for p in parts[:-1]:
+                if p not in node or not isinstance(node[p], dict):
+                    raise UnknownKeyError(f"unknown scenario key {key!r}")
+                node = node[p]
+            if parts[-1] not in node and not _known_optional(parts):
+                raise UnknownKeyError(f"unknown scenario key {key!r}")
+            node[parts[-1]] = value
+        return scenario_from_dict(data)
+
+    def to_dict(self):
+        """The scenario as a TOML-shaped dict of plain values (a custom flow function is left out)."""
+        def plain(obj):
+            out = {}
+            for f in dataclasses.fields(obj):
+                v = getattr(obj, f.name)
+                if f.name == "function":
+                    continue
+                if isinstance(v, tuple):
+                    v = [plain(s) if dataclasses.is_dataclass(s) else s for s in v]
+                out[f.name] = v
+            return out
+
+        data = {name: plain(getattr(self, name)) for name in _SECTIONS}
+        data["blood"]["flow"] = plain(self.flow)
+        data["simulation"]["axes"] = list(self.axes)
+        if data["actuator"]["u_max"] is None:
+            del data["actuator"]["u_max"]
+        return data
+
+
+_SECTIONS = {
+    "simulation": Simulation,
+    "bead": Bead,
+    "blood": Blood,
+    "trajectory": Trajectory,
+    "controller": Controller,
+    "actuator": Actuator,
+    "disturbance": Disturbance,
+    "sensor": Sensor,
+}
+
+
+def _known_optional(parts):
+    # Keys that may be absent from to_dict() but are valid to set.
+    return tuple(parts) == ("actuator", "u_max")
+
+
+def _fields(cls, exclude=()):
+    return [f.name for f in dataclasses.fields(cls) if f.name not in exclude]
+
+
+def _check_keys(section, table, allowed):
+    if not isinstance(table, dict):
+        raise ParameterError(f"[{section}] = {table!r}: must be a table")
+    for key in table:
+        if key not in allowed:
+            raise UnknownKeyError(
+                f"unknown key {section}.{key!s}: allowed keys are {', '.join(allowed)}")
+
+
+def _trajectory(table):
+    _check_keys("trajectory", table, ["preset", "start", "segments"])
+    if "preset" in table:
+        if set(table) - {"preset"}:
+            raise ParameterError("trajectory.preset: give either a preset or start and segments, not both")
+        return trajectory_preset(table["preset"])
+    start = table.get("start", [0.0])
+    segments = table.get("segments")
+    if segments is None:
+        return Trajectory(start) if "start" not in table else Trajectory(start, ())
+    if not isinstance(segments, list):
+        raise ParameterError(f"trajectory.segments = {segments!r}: must be an array of tables")
+    segs = []
+    for i, s in enumerate(segments):
+        _check_keys(f"trajectory.segments[{i}]", s, ["to", "duration"])
+        if "to" not in s or "duration" not in s:
+            raise ParameterError(f"trajectory.segments[{i}]: needs both 'to' and 'duration'")
+        segs.append(Segment(s["to"], s["duration"]))
+    return Trajectory(start, tuple(segs))
+
+
+def scenario_from_dict(data):
+    """Build a :class:`Scenario` from a TOML-shaped mapping; every section and key is optional.
+
+    Raises
+    ------
+    UnknownKeyError
+        For an unknown section or key.
+    ParameterError
+        For a value out of range.
+    """
+    if not isinstance(data, dict):
+        raise ParameterError(f"scenario = {data!r}: must be a table")
+    for section in data:
+        if section not in _SECTIONS:
+            raise UnknownKeyError(
+                f"unknown section [{section}]: allowed sections are {', '.join(_SECTIONS)}")
+    kwargs = {}
+    for section, cls in _SECTIONS.items():
+        table = data.get(section, {})
+        if section == "trajectory":
+            kwargs[section] = _trajectory(table)
+            continue
+        if section == "blood":
+            _check_keys(section, table, _fields(Blood) + ["flow"])
+            table = dict(table)
+            flow = table.pop("flow", {})
+            _check_keys("blood.flow", flow, _fields(FlowProfile, exclude=("function",)))
+            kwargs["flow"] = FlowProfile(**flow)
+        else:
+            _check_keys(section, table, _fields(cls))
+        kwargs[section] = cls(**table)
+    return Scenario(**kwargs)
+
+
+def load_scenario(path):
+    """Read a scenario TOML file (SI units) into a :class:`Scenario`.
+
+    Raises
+    ------
+    ScenarioFileError
+        If the file cannot be read or is not valid TOML.
+    UnknownKeyError, ParameterError
+        As :func:`scenario_from_dict`.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise ScenarioFileError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioFileError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+    return scenario_from_dict(data)
