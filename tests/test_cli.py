@@ -1,0 +1,94 @@
+"""The command line: outputs of `simulate`, one-line errors with a non-zero exit, atomic outputs."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mrcontrol.cli import main
+from mrcontrol.metrics import METRIC_KEYS
+
+SHORT = """
+[simulation]
+duration = 1.5
+[controller]
+Gbar = 0.003
+law = "tdc"
+[actuator]
+u_max = 0.07
+"""
+
+
+def test_simulate_writes_outputs(tmp_path, capsys):
+    f = tmp_path / "s.toml"
+    f.write_text(SHORT)
+    out = tmp_path / "out"
+    assert main(["simulate", str(f), "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(METRIC_KEYS) <= set(metrics)
+    assert metrics["max_abs_u"] == pytest.approx(0.07)
+    assert metrics["transient_peak_mm"] == pytest.approx(1.23, rel=0.1)   # Fig. 3-4b's transient
+    with open(out / "timeseries.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["t", "p_z", "v_z", "p_d_z", "e_z", "u_z", "u_sat_z", "y_z"]
+    data = np.array(rows[1:], dtype=float)
+    assert data.shape == (751, 8)
+    np.testing.assert_allclose(data[:, 0], np.arange(751) * 0.002, atol=1e-12)
+    np.testing.assert_allclose(data[:, 4], data[:, 3] - data[:, 1], atol=1e-12)   # e = p_d - p
+    assert np.max(np.abs(data[:, 6])) <= 0.07 + 1e-12
+    assert (out / "plot.png").stat().st_size > 10_000
+    assert "peak |e|" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[controller]\nGbr = 1\n", "unknown key controller.Gbr"),
+    ("[controler]\nGbar = 1\n", r"unknown section \[controler\]"),
+    ("[bead]\nradius = -1.0\n", r"bead.radius = -1.0: must be > 0"),
+    ("[bead]\ndensity = 0\n", r"bead.density = 0.0: must be > 0"),
+    ("[blood]\nviscosity = -5e-3\n", r"blood.viscosity = -0.005: must be > 0"),
+    ("[simulation]\nsample_time = 0\n", r"simulation.sample_time = 0.0: must be > 0"),
+    ("[controller]\ngamma = 1.0\n", r"controller.gamma = 1.0: must be > 0 and < 1"),
+    ("[simulation]\nduration = 5.001\n", r"simulation.duration = 5.001: must be a whole number"),
+    ("[controller\nGbar = 1\n", "is not valid TOML"),
+    ("[sensor]\nnoise = \"pink\"\n", r"sensor.noise = 'pink': must be one of"),
+])
+def test_bad_scenario_one_line(tmp_path, capsys, text, message):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    out = tmp_path / "out"
+    assert main(["simulate", str(f), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("mrcontrol: error: ")
+    assert "Traceback" not in err
+    import re
+    assert re.search(message, err), err
+    assert not out.exists()                 # nothing written
+
+
+def test_missing_file(tmp_path, capsys):
+    assert main(["simulate", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "cannot read scenario file" in capsys.readouterr().err
+
+
+def test_unknown_figure(capsys, tmp_path):
+    assert main(["reproduce", "--quiet", "--out", str(tmp_path), "3-99"]) == 2
+    assert "figure '3-99': unknown" in capsys.readouterr().err
+
+
+def test_reproduce_one_figure(tmp_path, capsys):
+    assert main(["reproduce", "--quiet", "--out", str(tmp_path), "3-8"]) == 0
+    assert (tmp_path / "fig_3-8.png").exists() and not (tmp_path / "fig_3-5b.png").exists()
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert list(data["figures"]) == ["3-8"]
+    assert "1/1 figures match" in capsys.readouterr().out
+
+
+def test_console_script_installed(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "mrcontrol.cli", "simulate", "missing.toml"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("mrcontrol: error: cannot read scenario file")
+    assert "Traceback" not in proc.stderr
