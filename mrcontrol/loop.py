@@ -20,7 +20,7 @@ import numpy as np
 from .actuator import saturation_block
 from .controller import controller_block, controller_initial_state
 from .environment import disturbance_source, flow_source
-from .errors import UnknownKeyError
+from .errors import ParameterError, UnknownKeyError
 from .metrics import compute_metrics
 from .plant import plant_constants, sampled_plant
 from .scenario import Scenario
@@ -122,8 +122,11 @@ def initial_state(scenario, loop):
     """
     p0 = np.asarray(scenario.trajectory.start, dtype=float)
     parts = {"ctrl": controller_initial_state(p0), "plant": np.concatenate([p0, np.zeros_like(p0)])}
-    x0 = [parts[sys.name] for sys in loop.syslist if sys.nstates]
-    return np.concatenate(x0)
+    unknown = [sys.name for sys in loop.syslist if sys.nstates and sys.name not in parts]
+    if unknown:
+        raise ParameterError(f"initial_state: no initial state known for subsystem(s) {', '.join(unknown)}; "
+                             "name the controller 'ctrl' and the plant 'plant'")
+    return np.concatenate([parts[sys.name] for sys in loop.syslist if sys.nstates])
 
 
 class SimulationResult(NamedTuple):
@@ -138,6 +141,9 @@ def signal(response, name):
     """The rows of a vector output ``name`` of a loop response, shape (n_axes, n_t)."""
     labels = list(response.output_labels)
     rows = [i for i, lab in enumerate(labels) if lab.startswith(name + "[")]
+    if not rows:
+        bases = sorted({lab.split("[")[0] for lab in labels})
+        raise UnknownKeyError(f"signal {name!r}: not an output of the response; outputs are {', '.join(bases)}")
     return np.asarray(response.outputs)[rows]
 
 
@@ -164,5 +170,6 @@ def simulate(scenario=None, **kwargs):
         resp = control.input_output_response(loop, t, 0, initial_state(scenario, loop))
         u_max = scenario.actuator.u_max
         metrics = compute_metrics(resp.time, signal(resp, "p_d"), signal(resp, "p"),
-                                  signal(resp, "u_sat"), scenario.trajectory.boundaries, u_max)
+                                  signal(resp, "u_sat"), scenario.trajectory.boundaries, u_max,
+                                  norm_limit=scenario.actuator.limit == "norm")
     return SimulationResult(resp, metrics, scenario)

@@ -43,7 +43,7 @@ def _window_extreme(fn, e, mask):
     return fn(e[..., mask], axis=-1)
 
 
-def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None):
+def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False):
     """The ``metrics.json`` values of one run, or of a batch of runs.
 
     Parameters
@@ -58,13 +58,15 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None):
         Trajectory segment boundaries (s): the transient is the first segment, the hold the second.
     u_max : float, array_like of shape batch, or None
         Actuator limit (T/m) for ``saturated_fraction``; None means no limit.
+    norm_limit : bool
+        The limit applies to the command vector's norm (``actuator.limit = "norm"``), not per axis.
 
     Returns
     -------
     dict
         Keys :data:`METRIC_KEYS`. Errors in mm; ``max_abs_u`` and ``rms_u`` in T/m;
         ``u_total_variation`` = Σ|Δu*| in T/m (the chattering measure, summed over axes);
-        ``saturated_fraction`` the fraction of samples with any axis at the limit. For a single run the
+        ``saturated_fraction`` the fraction of samples at the limit (any axis, or the norm). For a single run the
         values are Python floats and bools (NaN where a window is empty); for a batch, arrays.
     """
     t = np.asarray(t, dtype=float)
@@ -83,7 +85,10 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None):
             sat = np.zeros(umag.shape[1:], bool)
         else:
             lim = np.asarray(u_max, dtype=float)[..., None]
-            sat = np.any(umag >= lim * (1 - 1e-12), axis=0)
+            if norm_limit:
+                sat = np.sqrt(np.sum(u_sat * u_sat, axis=0)) >= lim * (1 - 1e-12)
+            else:
+                sat = np.any(umag >= lim * (1 - 1e-12), axis=0)
         peak = np.max(abs_e, axis=-1)
         out = {
             "error_min_mm": np.min(e, axis=-1),

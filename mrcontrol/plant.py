@@ -27,9 +27,11 @@ __all__ = [
     "sampled_plant",
 ]
 
-#: RK4 sub-steps per 2 ms period. Chosen by the convergence test in ``tests/test_plant.py``: over the
-#: 5 s thesis run, 2 sub-steps differ from 64 by far less than 1e-9 m in position.
-DEFAULT_SUBSTEPS = 2
+#: RK4 sub-steps per 2 ms period, chosen by the convergence test in ``tests/test_plant.py``: over the
+#: 5 s thesis run, the largest position difference from a 32-sub-step reference is 1.7e-8 m with 1
+#: sub-step, 9.8e-10 m with 2 (too close to the 1e-9 m requirement), 1.9e-10 m with 3 and 5.9e-11 m
+#: with 4. Three is the smallest count that meets 1e-9 m with a margin (5x).
+DEFAULT_SUBSTEPS = 3
 
 
 class PlantConstants(NamedTuple):

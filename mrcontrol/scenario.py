@@ -194,7 +194,8 @@ class Scenario:
 
         data = {name: plain(getattr(self, name)) for name in _SECTIONS}
         data["blood"]["flow"] = plain(self.flow)
-        data["simulation"]["axes"] = list(self.axes)
+        if self.simulation.axes is not None:
+            data["simulation"]["axes"] = list(self.simulation.axes)
         if data["actuator"]["u_max"] is None:
             del data["actuator"]["u_max"]
         return data
