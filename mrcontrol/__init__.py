@@ -7,7 +7,10 @@ with named signals; :func:`build_loop` wires them into Fig. 3-1 with ``control.i
 from importlib.metadata import PackageNotFoundError, version as _version
 
 # Errors
-from .errors import MrcontrolError, ParameterError, ScenarioFileError, UnknownKeyError
+from .errors import AlgebraicLoopError, MrcontrolError, ParameterError, ScenarioFileError, UnknownKeyError
+
+# Kernels: one copy of each block's math, wrapped as python-control blocks
+from .blocks import Kernel, io_block, vector_labels
 
 # Physics and parameters
 from .physics import (
@@ -18,32 +21,40 @@ from .physics import (
 # Sources: trajectory, blood flow, disturbance
 from .trajectory import (
     TRAJECTORY_PRESETS, Segment, Trajectory, evaluate_trajectory, quintic_coefficients,
-    trajectory_preset, trajectory_source,
+    trajectory_kernel, trajectory_preset, trajectory_source,
 )
 from .environment import (
-    Disturbance, FlowProfile, disturbance_force, disturbance_source, flow_source, flow_speed,
+    Disturbance, FlowProfile, disturbance_force, disturbance_kernel, disturbance_source, flow_kernel,
+    flow_source, flow_speed,
 )
 
 # Plant
 from .plant import (
     DEFAULT_SUBSTEPS, PlantConstants, continuous_plant, plant_acceleration, plant_constants,
-    rk4_hold_step, sampled_plant,
+    plant_kernel, rk4_hold_step, sampled_plant,
 )
 
 # Controller, actuator, sensor
 from .controller import (
-    CONTROLLER_STATES, ControlGains, Controller, control_gains, controller_block,
-    controller_initial_state, controller_law,
+    CONTROLLER_STATES, ESTIMATION_MODES, ControlGains, Controller, control_gains, controller_block,
+    controller_initial_state, controller_kernel, controller_law, filtered_derivative,
 )
-from .actuator import Actuator, saturate, saturation_block
-from .sensor import Sensor, noise_source, noise_table, sensor_block
+from .actuator import Actuator, saturate, saturation_block, saturation_kernel
+from .sensor import Sensor, noise_kernel, noise_source, noise_table, sensor_block, sensor_kernel
+
+# Filters and estimators
+from .filters import (
+    PLACEMENTS, Filter, kalman_block, kalman_design, kalman_initial_state, kalman_kernel, kalman_step,
+    lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
+)
 
 # Scenario, loop, metrics
 from .scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
 from .loop import (
-    LOOP_OUTPUTS, SimulationResult, build_blocks, build_loop, error_block, initial_state, signal,
-    simulate,
+    LOOP_OUTPUTS, SimulationResult, build_blocks, build_kernels, build_loop, error_block, initial_state,
+    signal, simulate,
 )
+from .batch import BatchResult, plan, run_kernels, simulate_batch
 from .metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, tracking_error
 
 try:
@@ -53,26 +64,35 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 
 __all__ = [
     # errors
-    "MrcontrolError", "ParameterError", "ScenarioFileError", "UnknownKeyError",
+    "AlgebraicLoopError", "MrcontrolError", "ParameterError", "ScenarioFileError", "UnknownKeyError",
+    # kernels
+    "Kernel", "io_block", "vector_labels",
     # physics
     "GRAVITY", "Bead", "Blood", "apparent_weight", "bead_mass", "bead_volume", "drag_force",
     "magnetic_force", "reynolds_number",
     # sources
     "TRAJECTORY_PRESETS", "Segment", "Trajectory", "evaluate_trajectory", "quintic_coefficients",
-    "trajectory_preset", "trajectory_source",
-    "Disturbance", "FlowProfile", "disturbance_force", "disturbance_source", "flow_source", "flow_speed",
+    "trajectory_kernel", "trajectory_preset", "trajectory_source",
+    "Disturbance", "FlowProfile", "disturbance_force", "disturbance_kernel", "disturbance_source",
+    "flow_kernel", "flow_source", "flow_speed",
     # plant
     "DEFAULT_SUBSTEPS", "PlantConstants", "continuous_plant", "plant_acceleration", "plant_constants",
-    "rk4_hold_step", "sampled_plant",
+    "plant_kernel", "rk4_hold_step", "sampled_plant",
     # controller, actuator, sensor
-    "CONTROLLER_STATES", "ControlGains", "Controller", "control_gains", "controller_block",
-    "controller_initial_state", "controller_law",
-    "Actuator", "saturate", "saturation_block",
-    "Sensor", "noise_source", "noise_table", "sensor_block",
+    "CONTROLLER_STATES", "ESTIMATION_MODES", "ControlGains", "Controller", "control_gains",
+    "controller_block", "controller_initial_state", "controller_kernel", "controller_law",
+    "filtered_derivative",
+    "Actuator", "saturate", "saturation_block", "saturation_kernel",
+    "Sensor", "noise_kernel", "noise_source", "noise_table", "sensor_block", "sensor_kernel",
+    # filters
+    "PLACEMENTS", "Filter", "kalman_block", "kalman_design", "kalman_initial_state", "kalman_kernel",
+    "kalman_step", "lowpass_alpha", "lowpass_block", "lowpass_kernel", "measurement_variance",
     # scenario, loop, metrics
     "AXES", "Scenario", "Simulation", "load_scenario", "scenario_from_dict",
-    "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_loop", "error_block", "initial_state",
-    "signal", "simulate",
+    "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_kernels", "build_loop", "error_block",
+    "initial_state", "signal", "simulate",
+    # batched runner
+    "BatchResult", "plan", "run_kernels", "simulate_batch",
     "DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "tracking_error",
     "__version__",
 ]

@@ -6,12 +6,12 @@ scales the whole command vector down to length u_max instead, keeping its direct
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 from . import _validate as _v
+from .blocks import Kernel, io_block, vector_labels
 
-__all__ = ["Actuator", "saturate", "saturation_block"]
+__all__ = ["Actuator", "saturate", "saturation_kernel", "saturation_block"]
 
 LIMITS = ("per-axis", "norm")
 
@@ -58,17 +58,19 @@ def saturate(u, u_max, norm=False):
     return np.clip(u, -u_max, u_max)
 
 
+def saturation_kernel(u_max, n_axes, norm=False):
+    """Kernel of :func:`saturation_block`; ``u_max`` a float or batch array (``inf`` for no limit)."""
+    def output(t, x, u):
+        return saturate(u, u_max, norm)
+
+    return Kernel(inputs=tuple(vector_labels("u", n_axes)), outputs=tuple(vector_labels("u_sat", n_axes)),
+                  output=output)
+
+
 def saturation_block(actuator, n_axes, *, name="sat"):
     """Saturation block: static (``dt=None``), inputs ``u[i]``, outputs ``u_sat[i]`` (T/m).
 
     Equations: eq. 2-31.
     """
     u_max = np.inf if actuator.u_max is None else actuator.u_max
-    norm = actuator.limit == "norm"
-
-    def outfcn(t, x, u, params):
-        return saturate(u, u_max, norm)
-
-    return control.NonlinearIOSystem(
-        None, outfcn, inputs=[f"u[{i}]" for i in range(n_axes)],
-        outputs=[f"u_sat[{i}]" for i in range(n_axes)], dt=None, name=name)
+    return io_block(saturation_kernel(u_max, n_axes, actuator.limit == "norm"), name=name, dt=None)

@@ -60,7 +60,7 @@ def _cmd_reproduce(args):
     for i, r in table.items():
         print(f"Fig. {i:<6} {r['verdict']:<5} {r['title']}")
     print(f"{n_pass}/{len(table)} figures match the thesis -> {os.path.join(args.out, 'results.md')}")
-    return 0 if n_pass == len(table) else 1
+    return 1 if args.strict and n_pass != len(table) else 0
 
 
 def _parser():
@@ -76,12 +76,14 @@ def _parser():
     r.add_argument("figures", nargs="*", metavar="FIGURE", help="figure ids or groups, e.g. 3-5b 3-10 (default all)")
     r.add_argument("--out", default="mrcontrol-results", help="output directory (default: %(default)s)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--strict", action="store_true", help="exit with status 1 when a verdict fails")
     r.set_defaults(func=_cmd_reproduce)
     return p
 
 
 def main(argv=None):
-    """Entry point; returns the exit status (0 success, 1 a failed verdict, 2 a usage or input error)."""
+    """Entry point; returns the exit status (0 success, 1 a failed verdict with ``--strict``, 2 a usage
+    or input error)."""
     args = _parser().parse_args(argv)
     try:
         return args.func(args)

@@ -13,15 +13,18 @@ At each sample k (period L) with measurement y_k:
   command u* with TDC anti-windup (errata 12) and the previous unsaturated one without.
 
 The ``tdc`` law is the same with the TSM term off (eq. 2-15).
+
+The rate and acceleration estimates can instead come from filtered differentiators (eq. 3-18) or from an
+external estimator (the Kalman block of :mod:`mrcontrol.filters`); see :data:`ESTIMATION_MODES`.
 """
 
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import control
 import numpy as np
 
 from . import _validate as _v
+from .blocks import Kernel, io_block, vector_labels
 
 __all__ = [
     "Controller",
@@ -30,14 +33,24 @@ __all__ = [
     "control_gains",
     "controller_law",
     "controller_initial_state",
+    "controller_kernel",
     "controller_block",
+    "ESTIMATION_MODES",
 ]
 
 LAWS = ("tdc", "tdc-tsm")
 ACCELERATION_ESTIMATES = ("delayed", "central")
 
-#: Names of the controller's per-axis states, in the order they are stored.
-CONTROLLER_STATES = ("y1", "y2", "y3", "u1", "us1", "integral")
+#: Names of the controller's per-axis states, in the order they are stored: delayed measurements,
+#: previous command and saturated command, the integral, the states of the velocity and acceleration
+#: differentiator filters, and the previous acceleration estimate.
+CONTROLLER_STATES = ("y1", "y2", "y3", "u1", "us1", "integral", "zv", "za", "a1")
+
+#: Where the rate and acceleration estimates come from:
+#: ``difference`` backward differences (eqs. 2-32, 2-33); ``velocity`` / ``acceleration`` a filtered
+#: differentiator (eq. 3-18) for that estimate; ``external`` the inputs ``v_hat``, ``a_hat`` (and the
+#: position estimate on ``y``) from an estimator block.
+ESTIMATION_MODES = ("difference", "velocity", "acceleration", "external")
 
 
 @dataclass(frozen=True)
@@ -113,58 +126,123 @@ def control_gains(c):
     )
 
 
-def controller_law(y, p_d, v_d, a_d, y1, y2, y3, u1, us1, integral, g, dt):
+def filtered_derivative(s, z, time_constant, dt):
+    """One step of the filtered differentiator of eq. 3-18, discretised by backward Euler.
+
+    ``z_k = α s_k + (1 - α) z_{k-1}`` with ``α = L / (T_c + L)`` is the low-pass state and
+    ``(s_k - z_k) / T_c`` the derivative estimate, i.e. ``s / (T_c s + 1)``; as T_c → 0 it becomes the
+    backward difference ``(s_k - s_{k-1}) / L``. Returns ``(derivative, z_k)``.
+    """
+    alpha = dt / (time_constant + dt)
+    z = alpha * s + (1.0 - alpha) * z
+    return (s - z) / time_constant, z
+
+
+def controller_law(y, p_d, v_d, a_d, y1, y2, y3, u1, us1, integral, zv, za, a1, g, dt,
+                   mode="difference", time_constant=None, v_hat=None, a_hat=None):
     """One sample of the control law.
 
     Parameters
     ----------
     y : array_like, shape (n_axes, *batch)
-        Measured position y_k, m.
+        Measured (or estimated) position y_k, m.
     p_d, v_d, a_d : array_like, shape (n_axes, *batch)
         Desired position (m), velocity (m/s) and acceleration (m/s²).
-    y1, y2, y3 : array_like, shape (n_axes, *batch)
+    y1, y2, y3 : array_like
         Measurements y_{k-1}, y_{k-2}, y_{k-3}, m.
-    u1, us1 : array_like, shape (n_axes, *batch)
-        Previous unsaturated command u_{k-1} and saturated command u*_{k-1}, T/m.
-    integral : array_like, shape (n_axes, *batch)
+    u1, us1 : array_like
+        Previous command u_{k-1} (the one sent on, filtered when a command filter is used) and
+        saturated command u*_{k-1}, T/m.
+    integral : array_like
         I_{k-1}, m·s.
+    zv, za, a1 : array_like
+        Velocity- and acceleration-differentiator filter states, and the previous acceleration estimate.
     g : ControlGains
     dt : float
         Period L, s.
+    mode : str
+        One of :data:`ESTIMATION_MODES`.
+    time_constant : float or array_like
+        T_c of the filtered differentiator (s), for the ``velocity`` and ``acceleration`` modes.
+    v_hat, a_hat : array_like
+        External velocity and acceleration estimates, for the ``external`` mode.
 
     Returns
     -------
     u : ndarray
         Command u_k, T/m (before saturation).
-    integral : ndarray
-        I_k.
+    integral, zv, za, a_now : ndarray
+        The updated integral, filter states and acceleration estimate, for the state update.
     """
     e = p_d - y
-    e_dot = v_d - (y - y1) / dt
-    if g.central:
-        acc = (y - 2.0 * y1 + y2) / dt**2
+    if mode == "external":
+        v_est, a_now = v_hat, a_hat
+    elif mode == "velocity":
+        v_est, zv = filtered_derivative(y, zv, time_constant, dt)
+    else:
+        v_est = (y - y1) / dt
+    if mode == "acceleration":
+        a_now, za = filtered_derivative((y - y1) / dt, za, time_constant, dt)
+    elif mode != "external":
+        a_now = (y - 2.0 * y1 + y2) / dt**2
+    if mode in ("acceleration", "external"):
+        acc = a_now if g.central else a1
+    elif g.central:
+        acc = a_now
     else:
         acc = (y1 - 2.0 * y2 + y3) / dt**2
+    e_dot = v_d - v_est
     integral = integral + dt * (e + g.Kaw * (us1 - u1))
     x = e_dot + g.Kd * e + g.Kp * integral
     tsm = g.Ktsm * np.abs(x) ** g.gamma * np.clip(g.lam * x, -1.0, 1.0)
     u_prev = g.tdc_antiwindup * us1 + (1.0 - g.tdc_antiwindup) * u1
     u = u_prev + g.Gbar * (a_d - acc + g.Kd * e_dot + g.Kp * e + tsm)
-    return u, integral
+    return u, integral, zv, za, a_now
 
 
 def controller_initial_state(p0):
     """Initial controller state for a loop that starts at rest at ``p0`` (shape (n_axes,)).
 
-    Delayed measurements equal ``p0``, previous commands and the integral are 0. Returns the flat
-    state vector, ordered as :data:`CONTROLLER_STATES` (each block of n_axes values).
+    Delayed measurements and the velocity-filter state equal ``p0``; previous commands, the integral,
+    the acceleration-filter state and the previous acceleration are 0. Returns the flat state vector,
+    ordered as :data:`CONTROLLER_STATES` (each block of n_axes values).
     """
     p0 = np.asarray(p0, dtype=float)
     z = np.zeros_like(p0)
-    return np.concatenate([p0, p0, p0, z, z, z])
+    return np.concatenate([p0, p0, p0, z, z, z, p0, z, z])
 
 
-def controller_block(controller, n_axes, dt, *, name="ctrl"):
+def controller_kernel(gains, n_axes, dt, mode="difference", time_constant=None):
+    """Kernel of :func:`controller_block`; ``gains`` fields may be batch arrays."""
+    n = n_axes
+    _v.choice("controller estimation mode", mode, ESTIMATION_MODES)
+    names = ["y", "p_d", "v_d", "a_d", "u_sat", "u_cmd"] + (["v_hat", "a_hat"] if mode == "external" else [])
+    n_in = len(names)
+    n_x = len(CONTROLLER_STATES)
+
+    def law(x, u):
+        xs = x.reshape(n_x, n, -1)
+        us = u.reshape(n_in, n, -1)
+        ext = dict(v_hat=us[6], a_hat=us[7]) if mode == "external" else {}
+        out = controller_law(us[0], us[1], us[2], us[3], *xs, gains, dt, mode, time_constant, **ext)
+        return xs, us, out
+
+    def output(t, x, u):
+        return law(x, u)[2][0]
+
+    def update(t, x, u):
+        xs, us, (cmd, integral, zv, za, a_now) = law(x, u)
+        return np.concatenate([us[0], xs[0], xs[1], us[5], us[4], integral, zv, za,
+                               np.broadcast_to(a_now, us[0].shape)])
+
+    return Kernel(inputs=tuple(lab for s in names for lab in vector_labels(s, n)),
+                  outputs=tuple(vector_labels("u", n)),
+                  states=tuple(lab for s in CONTROLLER_STATES for lab in vector_labels(s, n)),
+                  output=output, update=update,
+                  direct=("y", "p_d", "v_d", "a_d", "v_hat", "a_hat"))
+
+
+def controller_block(controller, n_axes, dt, *, name="ctrl", mode="difference", time_constant=None):
     """The controller as a discrete-time IO block.
 
     Parameters
@@ -174,6 +252,10 @@ def controller_block(controller, n_axes, dt, *, name="ctrl"):
     dt : float
         Period L, s.
     name : str
+    mode : str
+        Estimation mode, one of :data:`ESTIMATION_MODES`. Default ``"difference"``.
+    time_constant : float, optional
+        T_c (s) of the filtered differentiator of the ``velocity`` and ``acceleration`` modes.
 
     Returns
     -------
@@ -182,33 +264,19 @@ def controller_block(controller, n_axes, dt, *, name="ctrl"):
     Notes
     -----
     States
-        ``y1[i], y2[i], y3[i]`` delayed measurements (m); ``u1[i]``, ``us1[i]`` previous unsaturated and
-        saturated commands (T/m); ``integral[i]`` (m·s). See :func:`controller_initial_state`.
+        ``y1[i], y2[i], y3[i]`` delayed measurements (m); ``u1[i]``, ``us1[i]`` previous command and
+        saturated command (T/m); ``integral[i]`` (m·s); ``zv[i]``, ``za[i]`` differentiator filter states;
+        ``a1[i]`` previous acceleration estimate (m/s²). See :func:`controller_initial_state`.
     Inputs
         ``y[i]`` measured position (m); ``p_d[i]``, ``v_d[i]``, ``a_d[i]`` (m, m/s, m/s²);
-        ``u_sat[i]`` the saturated command fed back from the actuator (T/m).
+        ``u_sat[i]`` the saturated command fed back from the actuator (T/m); ``u_cmd[i]`` the command as
+        sent on before saturation (``ctrl.u`` itself, or the command filter's output); in the ``external``
+        mode also ``v_hat[i]``, ``a_hat[i]``.
     Outputs
-        ``u[i]`` command, T/m. It depends on ``y`` and the trajectory directly, not on ``u_sat``.
+        ``u[i]`` command, T/m. It depends directly on ``y``, the trajectory and the estimates, not on
+        ``u_sat`` or ``u_cmd``.
     Equations
-        2-15, 2-20, 2-28 to 2-33 (errata 4, 6, 7, 9, 11, 12).
+        2-15, 2-20, 2-28 to 2-33, 3-18 (errata 4, 6, 7, 9, 11, 12).
     """
-    n = n_axes
-    g = control_gains(controller)
-    inputs = [f"{s}[{i}]" for s in ("y", "p_d", "v_d", "a_d", "u_sat") for i in range(n)]
-    states = [f"{s}[{i}]" for s in CONTROLLER_STATES for i in range(n)]
-
-    def law(x, u):
-        x = np.asarray(x, dtype=float).reshape(len(CONTROLLER_STATES), n)
-        y, p_d, v_d, a_d, u_sat = np.asarray(u, dtype=float).reshape(5, n)
-        cmd, integral = controller_law(y, p_d, v_d, a_d, *x, g, dt)
-        return x, y, u_sat, cmd, integral
-
-    def updfcn(t, x, u, params):
-        xs, y, u_sat, cmd, integral = law(x, u)
-        return np.concatenate([y, xs[0], xs[1], cmd, u_sat, integral])
-
-    def outfcn(t, x, u, params):
-        return law(x, u)[3]
-
-    return control.NonlinearIOSystem(updfcn, outfcn, inputs=inputs, outputs=[f"u[{i}]" for i in range(n)],
-                                     states=states, dt=dt, name=name)
+    kernel = controller_kernel(control_gains(controller), n_axes, dt, mode, time_constant)
+    return io_block(kernel, name=name, dt=dt)

@@ -6,10 +6,10 @@ loop; the plant holds their value over each controller period.
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 from . import _validate as _v
+from .blocks import Kernel, io_block, vector_labels
 from .errors import ParameterError
 
 __all__ = [
@@ -17,6 +17,8 @@ __all__ = [
     "Disturbance",
     "flow_speed",
     "disturbance_force",
+    "flow_kernel",
+    "disturbance_kernel",
     "flow_source",
     "disturbance_source",
 ]
@@ -102,6 +104,26 @@ def _unit(direction, name):
     return d / norm
 
 
+def flow_kernel(speed, direction):
+    """Kernel of :func:`flow_source`; ``speed(t)`` returns a float or a batch array (m/s)."""
+    unit = _unit(direction, "flow direction")
+
+    def output(t, x, u):
+        return unit[:, None] * np.atleast_1d(speed(t))[None, :]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("v_f", unit.size)), output=output)
+
+
+def disturbance_kernel(force, start, up):
+    """Kernel of :func:`disturbance_source`; ``force`` and ``start`` are floats or batch arrays."""
+    up = np.asarray(up, dtype=float)
+
+    def output(t, x, u):
+        return up[:, None] * np.atleast_1d(disturbance_force(t, force, start))[None, :]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("d", up.size)), output=output)
+
+
 def flow_source(profile, direction, *, name="flow"):
     """Blood-flow source block: ``v_f = speed(t) · direction``.
 
@@ -117,13 +139,7 @@ def flow_source(profile, direction, *, name="flow"):
     control.NonlinearIOSystem
         Static (``dt=None``); outputs ``v_f[i]`` per axis, m/s.
     """
-    unit = _unit(direction, "flow direction")
-    outputs = [f"v_f[{i}]" for i in range(unit.size)]
-
-    def outfcn(t, x, u, params):
-        return profile(t) * unit
-
-    return control.NonlinearIOSystem(None, outfcn, inputs=0, outputs=outputs, dt=None, name=name)
+    return io_block(flow_kernel(profile, direction), name=name, dt=None)
 
 
 def disturbance_source(disturbance, up, *, name="dist"):
@@ -141,10 +157,4 @@ def disturbance_source(disturbance, up, *, name="dist"):
     control.NonlinearIOSystem
         Static (``dt=None``); outputs ``d[i]`` per axis, N.
     """
-    up = np.asarray(up, dtype=float)
-    outputs = [f"d[{i}]" for i in range(up.size)]
-
-    def outfcn(t, x, u, params):
-        return disturbance_force(t, disturbance.force, disturbance.start) * up
-
-    return control.NonlinearIOSystem(None, outfcn, inputs=0, outputs=outputs, dt=None, name=name)
+    return io_block(disturbance_kernel(disturbance.force, disturbance.start, up), name=name, dt=None)

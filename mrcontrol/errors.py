@@ -5,7 +5,7 @@ Every error a user can cause by a bad value, a bad key or a bad file is one of t
 and the command line turns them into one line on stderr.
 """
 
-__all__ = ["MrcontrolError", "ParameterError", "UnknownKeyError", "ScenarioFileError"]
+__all__ = ["MrcontrolError", "ParameterError", "UnknownKeyError", "ScenarioFileError", "AlgebraicLoopError"]
 
 
 class MrcontrolError(Exception):
@@ -25,3 +25,7 @@ class UnknownKeyError(ParameterError):
 
 class ScenarioFileError(MrcontrolError, ValueError):
     """A scenario file cannot be read or is not valid TOML."""
+
+
+class AlgebraicLoopError(MrcontrolError, ValueError):
+    """A diagram has a cycle of direct-feedthrough blocks, so its outputs cannot be computed in order."""

@@ -2,14 +2,19 @@
 
 ::
 
-    traj ─p_d,v_d,a_d─▶ ctrl ──u──▶ sat ──u_sat──▶ plant ──p──▶ sensor ──y──▶ ctrl
-                         ▲            │              ▲  ▲          ▲
-                         └── u_sat ───┘     flow.v_f ┘  └ dist.d   noise.n
+    traj ─p_d,v_d,a_d─▶ ctrl ──u──▶ [ufilt] ──▶ sat ──u_sat──▶ plant ──p──▶ sensor ──y──▶ [yfilt | kf] ──▶ ctrl
+                         ▲  ▲                     │             ▲  ▲          ▲
+                         │  └──── u_sat ──────────┘    flow.v_f ┘  └ dist.d   noise.n
+                         └─ u_cmd (the command as sent on: ctrl.u itself, or ufilt.u_f)
 
-The loop runs at the controller period L: ``ctrl`` and ``plant`` are discrete-time blocks with
-``dt = L`` (the plant integrates each period with its inputs held); every other block is static with
-``dt=None``. python-control refuses to connect a ``dt=0`` system to a ``dt>0`` one, which is why the
-plant in the loop is :func:`~mrcontrol.plant.sampled_plant`.
+The loop runs at the controller period L: ``ctrl``, ``plant`` and the filters are discrete-time blocks
+with ``dt = L`` (the plant integrates each period with its inputs held); every other block is static
+with ``dt=None``. python-control refuses to connect a ``dt=0`` system to a ``dt>0`` one, which is why
+the plant in the loop is :func:`~mrcontrol.plant.sampled_plant`.
+
+The blocks are built from their kernels (:mod:`mrcontrol.blocks`): :func:`build_kernels` makes them for
+one scenario or a batch of scenarios, :func:`build_blocks` wraps one scenario's kernels as python-control
+systems, and the batched runner of :mod:`mrcontrol.batch` steps the same kernels over many members.
 """
 
 from typing import NamedTuple
@@ -17,31 +22,129 @@ from typing import NamedTuple
 import control
 import numpy as np
 
-from .actuator import saturation_block
-from .controller import controller_block, controller_initial_state
-from .environment import disturbance_source, flow_source
+from .actuator import saturation_kernel
+from .blocks import Kernel, io_block, vector_labels
+from .controller import ControlGains, control_gains, controller_initial_state, controller_kernel
+from .environment import disturbance_kernel, flow_kernel, flow_speed
 from .errors import ParameterError, UnknownKeyError
+from .filters import kalman_design, kalman_initial_state, kalman_kernel, lowpass_kernel, measurement_variance
 from .metrics import compute_metrics
-from .plant import plant_constants, sampled_plant
+from .plant import PlantConstants, plant_constants, plant_kernel
 from .scenario import Scenario
-from .sensor import noise_source, noise_table, sensor_block
-from .trajectory import trajectory_source
+from .sensor import noise_kernel, noise_table, sensor_kernel
+from .trajectory import trajectory_kernel
 
-__all__ = ["LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_loop", "error_block", "initial_state", "signal", "simulate"]
+__all__ = ["LOOP_OUTPUTS", "SimulationResult", "build_kernels", "build_blocks", "build_loop", "error_block", "error_kernel", "scenario_metrics",
+           "initial_state", "signal", "simulate"]
 
 #: Output signals of the closed loop, each a vector over the axes (``p[0]``, …).
 LOOP_OUTPUTS = ("p", "v", "p_d", "e", "u", "u_sat", "y")
 
+_MODE = {"velocity": "velocity", "acceleration": "acceleration", "kalman": "external"}
+
+
+def error_kernel(n_axes):
+    """Kernel of :func:`error_block`."""
+    def output(t, x, u):
+        return u[:n_axes] - u[n_axes:]
+
+    return Kernel(inputs=tuple(vector_labels("p_d", n_axes) + vector_labels("p", n_axes)),
+                  outputs=tuple(vector_labels("e", n_axes)), output=output)
+
 
 def error_block(n_axes, *, name="err"):
     """Summing junction ``e = p_d - p``: static, inputs ``p_d[i]``, ``p[i]``; outputs ``e[i]`` (m)."""
-    def outfcn(t, x, u, params):
-        u = np.asarray(u, dtype=float)
-        return u[:n_axes] - u[n_axes:]
+    return io_block(error_kernel(n_axes), name=name, dt=None)
 
-    return control.NonlinearIOSystem(
-        None, outfcn, inputs=[f"{s}[{i}]" for s in ("p_d", "p") for i in range(n_axes)],
-        outputs=[f"e[{i}]" for i in range(n_axes)], dt=None, name=name)
+
+def _stack(values):
+    """A float when all members agree, else an array of shape (B,)."""
+    arr = np.asarray(values, dtype=float)
+    return float(arr[0]) if np.all(arr == arr[0]) else arr
+
+
+def _structure(sc):
+    return (sc.axes, sc.simulation.sample_time, sc.simulation.duration, sc.simulation.substeps,
+            sc.trajectory, sc.flow.function, sc.controller.acceleration_estimate, sc.actuator.limit,
+            sc.filter.placement)
+
+
+def _check_batch(scenarios):
+    if not scenarios:
+        raise ParameterError("scenarios = []: need at least one scenario")
+    first = _structure(scenarios[0])
+    for i, sc in enumerate(scenarios[1:], 1):
+        if _structure(sc) != first:
+            raise ParameterError(
+                f"scenarios[{i}]: differs from scenarios[0] in structure (axes, sample time, duration, "
+                "sub-steps, trajectory, flow function, acceleration estimate, actuator limit mode or "
+                "filter placement); batch only members that differ in parameter values")
+
+
+def build_kernels(scenarios):
+    """The kernels of Fig. 3-1 for one scenario or a batch of structurally equal scenarios.
+
+    Parameters
+    ----------
+    scenarios : Scenario or sequence of Scenario
+        Members may differ in any parameter value (gains, bead, blood, flow, u_max, disturbance,
+        noise seed, filter time constant and Kalman settings); not in structure (see the error).
+
+    Returns
+    -------
+    dict
+        Block name → :class:`~mrcontrol.blocks.Kernel`, parameters stacked as batch arrays.
+    """
+    scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+    _check_batch(scenarios)
+    sc0 = scenarios[0]
+    sim = sc0.simulation
+    n, L = sc0.n_axes, sim.sample_time
+    col = lambda f: _stack([f(s) for s in scenarios])          # noqa: E731
+
+    tables = [noise_table(s.sensor, sim.n_steps + 1, n, np.random.default_rng(s.simulation.seed))
+              for s in scenarios]
+    consts = [plant_constants(s.bead, s.blood, s.up) for s in scenarios]
+    k = PlantConstants(*(col(lambda s, i=i: plant_constants(s.bead, s.blood, s.up)[i])
+                         for i in range(6)), weight=np.stack([c.weight for c in consts], axis=-1))
+    gains = [control_gains(s.controller) for s in scenarios]
+    g = ControlGains(*(_stack([gg[i] for gg in gains]) for i in range(8)), central=gains[0].central)
+
+    if sc0.flow.function is not None:
+        speed = sc0.flow
+    else:
+        mean, amp, freq = col(lambda s: s.flow.mean), col(lambda s: s.flow.amplitude), col(lambda s: s.flow.frequency)
+        speed = lambda t: flow_speed(t, mean, amp, freq)        # noqa: E731
+
+    placement = sc0.filter.placement
+    kernels = {
+        "traj": trajectory_kernel(sc0.trajectory),
+        "flow": flow_kernel(speed, sc0.flow_direction),
+        "dist": disturbance_kernel(col(lambda s: s.disturbance.force), col(lambda s: s.disturbance.start), sc0.up),
+        "noise": noise_kernel(np.stack(tables, axis=1), L),
+        "sensor": sensor_kernel(n),
+        "ctrl": controller_kernel(g, n, L, _MODE.get(placement, "difference"),
+                                  col(lambda s: s.filter.time_constant)),
+        "sat": saturation_kernel(col(lambda s: np.inf if s.actuator.u_max is None else s.actuator.u_max), n,
+                                 sc0.actuator.limit == "norm"),
+        "plant": plant_kernel(k, n, L, sim.substeps),
+        "err": error_kernel(n),
+    }
+    if placement == "feedback":
+        kernels["yfilt"] = lowpass_kernel(col(lambda s: s.filter.time_constant), n, L, signal="y")
+    elif placement == "command":
+        kernels["ufilt"] = lowpass_kernel(col(lambda s: s.filter.time_constant), n, L, signal="u")
+    elif placement == "kalman":
+        designs = [_kalman(s) for s in scenarios]
+        Q = np.stack([d.Q for d in designs], axis=-1)
+        kernels["kf"] = kalman_kernel(designs[0].F, Q, col(lambda s: _kalman(s).R[0, 0]), n)
+    return kernels
+
+
+def _kalman(sc):
+    f = sc.filter
+    return kalman_design(sc.simulation.sample_time, measurement_variance(sc.sensor, f), f.process_noise,
+                         f.initial_covariance and np.array(f.initial_covariance))
 
 
 def build_blocks(scenario):
@@ -49,38 +152,30 @@ def build_blocks(scenario):
 
     The noise table is drawn here from ``numpy.random.default_rng(scenario.simulation.seed)``.
     """
-    sim = scenario.simulation
-    n, L = scenario.n_axes, sim.sample_time
-    rng = np.random.default_rng(sim.seed)
-    consts = plant_constants(scenario.bead, scenario.blood, scenario.up)
-    return {
-        "traj": trajectory_source(scenario.trajectory, name="traj"),
-        "flow": flow_source(scenario.flow, scenario.flow_direction, name="flow"),
-        "dist": disturbance_source(scenario.disturbance, scenario.up, name="dist"),
-        "noise": noise_source(noise_table(scenario.sensor, sim.n_steps + 1, n, rng), L, name="noise"),
-        "sensor": sensor_block(n, name="sensor"),
-        "ctrl": controller_block(scenario.controller, n, L, name="ctrl"),
-        "sat": saturation_block(scenario.actuator, n, name="sat"),
-        "plant": sampled_plant(consts, n, L, n_substeps=sim.substeps, name="plant"),
-        "err": error_block(n, name="err"),
-    }
+    L = scenario.simulation.sample_time
+    static = {"traj", "flow", "dist", "noise", "sensor", "sat", "err"}
+    return {name: io_block(k, name=name, dt=None if name in static else L)
+            for name, k in build_kernels(scenario).items()}
 
 
-_CONNECTIONS = [
-    ["sensor.p", "plant.p"],
-    ["sensor.n", "noise.n"],
-    ["ctrl.y", "sensor.y"],
-    ["ctrl.p_d", "traj.p_d"],
-    ["ctrl.v_d", "traj.v_d"],
-    ["ctrl.a_d", "traj.a_d"],
-    ["ctrl.u_sat", "sat.u_sat"],
-    ["sat.u", "ctrl.u"],
-    ["plant.u", "sat.u_sat"],
-    ["plant.v_f", "flow.v_f"],
-    ["plant.d", "dist.d"],
-    ["err.p_d", "traj.p_d"],
-    ["err.p", "plant.p"],
-]
+def _connections(placement):
+    feed = {"feedback": "yfilt.y_f", "kalman": "kf.p_hat"}.get(placement, "sensor.y")
+    cmd = "ufilt.u_f" if placement == "command" else "ctrl.u"
+    conns = [
+        ["sensor.p", "plant.p"], ["sensor.n", "noise.n"],
+        ["ctrl.y", feed], ["ctrl.p_d", "traj.p_d"], ["ctrl.v_d", "traj.v_d"], ["ctrl.a_d", "traj.a_d"],
+        ["ctrl.u_sat", "sat.u_sat"], ["ctrl.u_cmd", cmd], ["sat.u", cmd],
+        ["plant.u", "sat.u_sat"], ["plant.v_f", "flow.v_f"], ["plant.d", "dist.d"],
+        ["err.p_d", "traj.p_d"], ["err.p", "plant.p"],
+    ]
+    if placement == "feedback":
+        conns.append(["yfilt.y", "sensor.y"])
+    elif placement == "command":
+        conns.append(["ufilt.u", "ctrl.u"])
+    elif placement == "kalman":
+        conns += [["kf.y", "sensor.y"], ["ctrl.v_hat", "kf.v_hat"], ["ctrl.a_hat", "kf.a_hat"]]
+    return conns
+
 
 _OUTPUT_SOURCES = {"p": "plant.p", "v": "plant.v", "p_d": "traj.p_d", "e": "err.e",
                    "u": "ctrl.u", "u_sat": "sat.u_sat", "y": "sensor.y"}
@@ -101,7 +196,9 @@ def build_loop(scenario=None, **kwargs):
     control.InterconnectedSystem
         Discrete-time (``dt = L``), no inputs, named ``"loop"``. Outputs ``p[i]``, ``v[i]``, ``p_d[i]``,
         ``e[i]``, ``u[i]``, ``u_sat[i]``, ``y[i]`` for each axis i (SI units). Its subsystems are
-        ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``, ``sat``, ``plant`` and ``err``.
+        ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``, ``sat``, ``plant`` and ``err``,
+        plus ``yfilt`` (feedback filter), ``ufilt`` (command filter) or ``kf`` (Kalman estimator)
+        by ``scenario.filter.placement``.
     """
     if kwargs:
         raise UnknownKeyError(f"build_loop() got unknown keyword(s): {', '.join(sorted(kwargs))}")
@@ -110,22 +207,32 @@ def build_loop(scenario=None, **kwargs):
     blocks = build_blocks(scenario)
     outputs = [f"{s}[{i}]" for s in LOOP_OUTPUTS for i in range(n)]
     return control.interconnect(
-        list(blocks.values()), connections=_CONNECTIONS, inplist=[],
+        list(blocks.values()), connections=_connections(scenario.filter.placement), inplist=[],
         outlist=[_OUTPUT_SOURCES[s] for s in LOOP_OUTPUTS], outputs=outputs, name="loop")
+
+
+def _initial_parts(scenario):
+    p0 = np.asarray(scenario.trajectory.start, dtype=float)
+    parts = {"ctrl": controller_initial_state(p0), "plant": np.concatenate([p0, np.zeros_like(p0)]),
+             "yfilt": p0, "ufilt": np.zeros_like(p0)}
+    if scenario.filter.placement == "kalman":
+        parts["kf"] = kalman_initial_state(p0, _kalman(scenario).P)
+    return parts
 
 
 def initial_state(scenario, loop):
     """The loop's initial state: at rest at the trajectory's start (shape (loop.nstates,)).
 
     The plant is at ``trajectory.start`` with zero velocity; the controller's delayed measurements equal
-    the start and its previous commands and integral are 0 (so the bead first sinks under its weight).
+    the start and its previous commands and integral are 0 (so the bead first sinks under its weight);
+    a feedback filter starts at the start, a command filter at 0, the Kalman filter at the start at rest
+    with its initial covariance.
     """
-    p0 = np.asarray(scenario.trajectory.start, dtype=float)
-    parts = {"ctrl": controller_initial_state(p0), "plant": np.concatenate([p0, np.zeros_like(p0)])}
+    parts = _initial_parts(scenario)
     unknown = [sys.name for sys in loop.syslist if sys.nstates and sys.name not in parts]
     if unknown:
         raise ParameterError(f"initial_state: no initial state known for subsystem(s) {', '.join(unknown)}; "
-                             "name the controller 'ctrl' and the plant 'plant'")
+                             "name the blocks as build_loop() does")
     return np.concatenate([parts[sys.name] for sys in loop.syslist if sys.nstates])
 
 
@@ -145,6 +252,12 @@ def signal(response, name):
         bases = sorted({lab.split("[")[0] for lab in labels})
         raise UnknownKeyError(f"signal {name!r}: not an output of the response; outputs are {', '.join(bases)}")
     return np.asarray(response.outputs)[rows]
+
+
+def scenario_metrics(scenario, t, p_d, p, u_sat):
+    """:func:`~mrcontrol.metrics.compute_metrics` with the scenario's segment bounds and limit."""
+    return compute_metrics(t, p_d, p, u_sat, scenario.trajectory.boundaries, scenario.actuator.u_max,
+                           norm_limit=scenario.actuator.limit == "norm")
 
 
 def simulate(scenario=None, **kwargs):
@@ -168,8 +281,6 @@ def simulate(scenario=None, **kwargs):
     t = scenario.simulation.times
     with np.errstate(all="ignore"):
         resp = control.input_output_response(loop, t, 0, initial_state(scenario, loop))
-        u_max = scenario.actuator.u_max
-        metrics = compute_metrics(resp.time, signal(resp, "p_d"), signal(resp, "p"),
-                                  signal(resp, "u_sat"), scenario.trajectory.boundaries, u_max,
-                                  norm_limit=scenario.actuator.limit == "norm")
+        metrics = scenario_metrics(scenario, resp.time, signal(resp, "p_d"), signal(resp, "p"),
+                                   signal(resp, "u_sat"))
     return SimulationResult(resp, metrics, scenario)

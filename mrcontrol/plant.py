@@ -12,9 +12,9 @@ Arrays follow the package convention: axis first, batch dimensions after, ``(n_a
 
 from typing import NamedTuple
 
-import control
 import numpy as np
 
+from .blocks import Kernel, io_block, vector_labels
 from .physics import GRAVITY, apparent_weight, drag_force
 
 __all__ = [
@@ -23,6 +23,7 @@ __all__ = [
     "plant_constants",
     "plant_acceleration",
     "rk4_hold_step",
+    "plant_kernel",
     "continuous_plant",
     "sampled_plant",
 ]
@@ -113,18 +114,31 @@ def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
     return p, v
 
 
-def _signals(n):
-    return dict(
-        inputs=[f"{s}[{i}]" for s in ("u", "v_f", "d") for i in range(n)],
-        outputs=[f"{s}[{i}]" for s in ("p", "v") for i in range(n)],
-        states=[f"{s}[{i}]" for s in ("p", "v") for i in range(n)],
-    )
+def plant_kernel(constants, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
+    """Kernel of the plant blocks: ``dt=None`` gives the continuous right-hand side, a period the
+    sampled update (:func:`rk4_hold_step`). ``constants`` may hold batch arrays."""
+    n = n_axes
 
+    def split(x, u):
+        return x[:n], x[n:], u[:n], u[n:2 * n], u[2 * n:]
 
-def _split(x, u, n):
-    x = np.asarray(x, dtype=float)
-    u = np.asarray(u, dtype=float)
-    return x[:n], x[n:], u[:n], u[n:2 * n], u[2 * n:]
+    if dt is None:
+        def update(t, x, u):
+            p, v, uu, vf, d = split(x, u)
+            return np.concatenate([v, plant_acceleration(v, uu, vf, d, constants)])
+    else:
+        def update(t, x, u):
+            p, v, uu, vf, d = split(x, u)
+            return np.concatenate(rk4_hold_step(p, v, uu, vf, d, constants, dt, n_substeps))
+
+    def output(t, x, u):
+        return x
+
+    return Kernel(
+        inputs=tuple(vector_labels("u", n) + vector_labels("v_f", n) + vector_labels("d", n)),
+        outputs=tuple(vector_labels("p", n) + vector_labels("v", n)),
+        states=tuple(vector_labels("p", n) + vector_labels("v", n)),
+        output=output, update=update, direct=())
 
 
 def continuous_plant(constants, n_axes, *, name="plant"):
@@ -152,16 +166,7 @@ def continuous_plant(constants, n_axes, *, name="plant"):
     Equations
         eq. 3-1 with eqs. 3-2 to 3-6 (errata 3, 18).
     """
-    n = n_axes
-
-    def updfcn(t, x, u, params):
-        p, v, uu, vf, d = _split(x, u, n)
-        return np.concatenate([v, plant_acceleration(v, uu, vf, d, constants)])
-
-    def outfcn(t, x, u, params):
-        return np.asarray(x, dtype=float)
-
-    return control.NonlinearIOSystem(updfcn, outfcn, dt=0, name=name, **_signals(n))
+    return io_block(plant_kernel(_column(constants), n_axes), name=name, dt=0)
 
 
 def sampled_plant(constants, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name="plant"):
@@ -183,13 +188,10 @@ def sampled_plant(constants, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name="p
         Discrete-time, with the signals of :func:`continuous_plant`. The state update is
         :func:`rk4_hold_step`; the output is the state (no feedthrough).
     """
-    n = n_axes
+    return io_block(plant_kernel(_column(constants), n_axes, dt, n_substeps), name=name, dt=dt)
 
-    def updfcn(t, x, u, params):
-        p, v, uu, vf, d = _split(x, u, n)
-        return np.concatenate(rk4_hold_step(p, v, uu, vf, d, constants, dt, n_substeps))
 
-    def outfcn(t, x, u, params):
-        return np.asarray(x, dtype=float)
-
-    return control.NonlinearIOSystem(updfcn, outfcn, dt=dt, name=name, **_signals(n))
+def _column(constants):
+    # The weight vector of an unbatched plant as a column, so it broadcasts against (n_axes, 1).
+    w = np.asarray(constants.weight, dtype=float)
+    return constants._replace(weight=w.reshape(-1, 1)) if w.ndim == 1 else constants

@@ -18,6 +18,7 @@ from .actuator import Actuator
 from .controller import Controller
 from .environment import Disturbance, FlowProfile
 from .errors import ParameterError, ScenarioFileError, UnknownKeyError
+from .filters import Filter
 from .physics import Bead, Blood
 from .plant import DEFAULT_SUBSTEPS
 from .sensor import Sensor
@@ -107,6 +108,7 @@ class Scenario:
     actuator : Actuator
     disturbance : Disturbance
     sensor : Sensor
+    filter : Filter
     """
 
     simulation: Simulation = field(default_factory=Simulation)
@@ -118,6 +120,7 @@ class Scenario:
     actuator: Actuator = field(default_factory=Actuator)
     disturbance: Disturbance = field(default_factory=Disturbance)
     sensor: Sensor = field(default_factory=Sensor)
+    filter: Filter = field(default_factory=Filter)
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -196,8 +199,10 @@ class Scenario:
         data["blood"]["flow"] = plain(self.flow)
         if self.simulation.axes is not None:
             data["simulation"]["axes"] = list(self.simulation.axes)
-        if data["actuator"]["u_max"] is None:
-            del data["actuator"]["u_max"]
+        for section, key in (("actuator", "u_max"), ("filter", "measurement_variance"),
+                             ("filter", "initial_covariance")):
+            if data[section][key] is None:
+                del data[section][key]
         return data
 
 
@@ -210,12 +215,14 @@ _SECTIONS = {
     "actuator": Actuator,
     "disturbance": Disturbance,
     "sensor": Sensor,
+    "filter": Filter,
 }
 
 
 def _known_optional(parts):
     # Keys that may be absent from to_dict() but are valid to set.
-    return tuple(parts) == ("actuator", "u_max")
+    return tuple(parts) in {("actuator", "u_max"), ("filter", "measurement_variance"),
+                            ("filter", "initial_covariance")}
 
 
 def _fields(cls, exclude=()):

@@ -7,12 +7,12 @@ so the noise is a signal in the diagram.
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 from . import _validate as _v
+from .blocks import Kernel, io_block, vector_labels
 
-__all__ = ["Sensor", "noise_table", "noise_source", "sensor_block"]
+__all__ = ["Sensor", "noise_table", "noise_kernel", "sensor_kernel", "noise_source", "sensor_block"]
 
 NOISE_KINDS = ("none", "uniform", "gaussian")
 
@@ -55,6 +55,32 @@ def noise_table(sensor, n_samples, n_axes, rng):
     return np.zeros((n_axes, n_samples))
 
 
+def noise_kernel(table, dt):
+    """Kernel of :func:`noise_source`.
+
+    ``table`` has shape (n_axes, n_samples) or, batched, (n_axes, B, n_samples).
+    """
+    table = np.array(table, dtype=float)
+    table.setflags(write=False)
+    n_axes, n_samples = table.shape[0], table.shape[-1]
+    batched = table.ndim == 3
+
+    def output(t, x, u):
+        k = min(max(int(round(t / dt)), 0), n_samples - 1)
+        return table[..., k] if batched else table[:, k:k + 1]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("n", n_axes)), output=output)
+
+
+def sensor_kernel(n_axes):
+    """Kernel of :func:`sensor_block`."""
+    def output(t, x, u):
+        return u[:n_axes] + u[n_axes:]
+
+    return Kernel(inputs=tuple(vector_labels("p", n_axes) + vector_labels("n", n_axes)),
+                  outputs=tuple(vector_labels("y", n_axes)), output=output)
+
+
 def noise_source(table, dt, *, name="noise"):
     """Noise source block: plays ``table[:, k]`` at ``t = k·dt``.
 
@@ -71,25 +97,9 @@ def noise_source(table, dt, *, name="noise"):
     control.NonlinearIOSystem
         Static (``dt=None``), outputs ``n[i]`` (m).
     """
-    table = np.array(table, dtype=float)
-    table.setflags(write=False)
-    n_axes, n_samples = table.shape
-
-    def outfcn(t, x, u, params):
-        k = min(max(int(round(t / dt)), 0), n_samples - 1)
-        return table[:, k]
-
-    return control.NonlinearIOSystem(None, outfcn, inputs=0, outputs=[f"n[{i}]" for i in range(n_axes)],
-                                     dt=None, name=name)
+    return io_block(noise_kernel(table, dt), name=name, dt=None)
 
 
 def sensor_block(n_axes, *, name="sensor"):
     """Sensor block ``y = p + n``: static (``dt=None``); inputs ``p[i]``, ``n[i]``; outputs ``y[i]`` (m)."""
-
-    def outfcn(t, x, u, params):
-        u = np.asarray(u, dtype=float)
-        return u[:n_axes] + u[n_axes:]
-
-    return control.NonlinearIOSystem(
-        None, outfcn, inputs=[f"{s}[{i}]" for s in ("p", "n") for i in range(n_axes)],
-        outputs=[f"y[{i}]" for i in range(n_axes)], dt=None, name=name)
+    return io_block(sensor_kernel(n_axes), name=name, dt=None)

@@ -12,10 +12,10 @@ builds it from the boundary conditions instead, which gives ``p(t) = 0.01 - q(t 
 from dataclasses import dataclass, field
 from functools import cached_property
 
-import control
 import numpy as np
 
 from . import _validate as _v
+from .blocks import Kernel, io_block, vector_labels
 from .errors import ParameterError
 
 __all__ = [
@@ -25,6 +25,7 @@ __all__ = [
     "trajectory_preset",
     "quintic_coefficients",
     "evaluate_trajectory",
+    "trajectory_kernel",
     "trajectory_source",
 ]
 
@@ -186,6 +187,17 @@ def evaluate_trajectory(traj, t):
     return p, v, a
 
 
+def trajectory_kernel(traj):
+    """The :class:`~mrcontrol.blocks.Kernel` of :func:`trajectory_source` (outputs of shape (3 n_axes, 1))."""
+    n = traj.n_axes
+
+    def output(t, x, u):
+        return np.concatenate(evaluate_trajectory(traj, t))[:, None]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("p_d", n) + vector_labels("v_d", n)
+                                           + vector_labels("a_d", n)), output=output)
+
+
 def trajectory_source(traj, *, name="traj"):
     """Trajectory source block.
 
@@ -202,14 +214,8 @@ def trajectory_source(traj, *, name="traj"):
     control.NonlinearIOSystem
         Outputs ``p_d[i]``, ``v_d[i]``, ``a_d[i]`` for each axis i (m, m/s, m/s²).
 
-    Equations
-    ---------
-    eqs. 3-6 to 3-12 per segment; eq. 3-13 for the thesis-1d preset.
+    Notes
+    -----
+    Equations: eqs. 3-6 to 3-12 per segment; eq. 3-13 for the thesis-1d preset.
     """
-    n = traj.n_axes
-    outputs = [f"{s}[{i}]" for s in ("p_d", "v_d", "a_d") for i in range(n)]
-
-    def outfcn(t, x, u, params):
-        return np.concatenate(evaluate_trajectory(traj, t))
-
-    return control.NonlinearIOSystem(None, outfcn, inputs=0, outputs=outputs, dt=None, name=name)
+    return io_block(trajectory_kernel(traj), name=name, dt=None)
