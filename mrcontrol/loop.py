@@ -34,11 +34,13 @@ from .scenario import Scenario
 from .sensor import noise_kernel, noise_table, sensor_kernel
 from .trajectory import trajectory_kernel
 
-__all__ = ["LOOP_OUTPUTS", "SimulationResult", "build_kernels", "build_blocks", "build_loop", "error_block", "error_kernel", "scenario_metrics",
+__all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "SimulationResult", "build_kernels", "build_blocks", "build_loop", "error_block", "error_kernel", "scenario_metrics",
            "initial_state", "signal", "simulate"]
 
 #: Output signals of the closed loop, each a vector over the axes (``p[0]``, …).
 LOOP_OUTPUTS = ("p", "v", "p_d", "e", "u", "u_sat", "y")
+#: Extra outputs of a loop with the Kalman estimator: its position, velocity and acceleration estimates.
+KALMAN_OUTPUTS = ("p_hat", "v_hat", "a_hat")
 
 _MODE = {"velocity": "velocity", "acceleration": "acceleration", "kalman": "external"}
 
@@ -195,7 +197,8 @@ def build_loop(scenario=None, **kwargs):
     -------
     control.InterconnectedSystem
         Discrete-time (``dt = L``), no inputs, named ``"loop"``. Outputs ``p[i]``, ``v[i]``, ``p_d[i]``,
-        ``e[i]``, ``u[i]``, ``u_sat[i]``, ``y[i]`` for each axis i (SI units). Its subsystems are
+        ``e[i]``, ``u[i]``, ``u_sat[i]``, ``y[i]`` for each axis i (SI units), and with the Kalman
+        estimator also ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]``. Its subsystems are
         ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``, ``sat``, ``plant`` and ``err``,
         plus ``yfilt`` (feedback filter), ``ufilt`` (command filter) or ``kf`` (Kalman estimator)
         by ``scenario.filter.placement``.
@@ -205,10 +208,12 @@ def build_loop(scenario=None, **kwargs):
     scenario = Scenario() if scenario is None else scenario
     n = scenario.n_axes
     blocks = build_blocks(scenario)
-    outputs = [f"{s}[{i}]" for s in LOOP_OUTPUTS for i in range(n)]
+    names = list(LOOP_OUTPUTS) + (list(KALMAN_OUTPUTS) if scenario.filter.placement == "kalman" else [])
+    sources = {**_OUTPUT_SOURCES, **{s: f"kf.{s}" for s in KALMAN_OUTPUTS}}
     return control.interconnect(
         list(blocks.values()), connections=_connections(scenario.filter.placement), inplist=[],
-        outlist=[_OUTPUT_SOURCES[s] for s in LOOP_OUTPUTS], outputs=outputs, name="loop")
+        outlist=[sources[s] for s in names], outputs=[f"{s}[{i}]" for s in names for i in range(n)],
+        name="loop")
 
 
 def _initial_parts(scenario):
