@@ -1,83 +1,114 @@
 """Plots in the thesis's style: error in mm, field gradient in mT/m, the actuator limit drawn.
 
-All functions take a :class:`~mrcontrol.loop.SimulationResult` and return a matplotlib ``Figure``;
-nothing is shown. Use :func:`save_figure` to write a PNG whole or not at all.
+The functions take a :class:`~mrcontrol.loop.SimulationResult` or a :class:`~mrcontrol.batch.BatchResult`
+(one member is drawn, and for a batch the 5–95 % envelope of the error over the members is shaded) and
+return a matplotlib ``Figure``; nothing is shown. :func:`save_figure` writes a PNG whole or not at all.
 """
+
+from typing import NamedTuple
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from ._io import atomic_path
-from .loop import signal
 from .metrics import WALL_LIMIT, tracking_error
 
-__all__ = ["plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_run", "save_figure"]
+__all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_run",
+           "save_figure"]
 
 
-def _gradient_axis(ax, result):
-    t = result.response.time
-    u = signal(result.response, "u_sat") * 1e3
-    for i, name in enumerate(result.scenario.axes):
-        ax.plot(t, u[i], lw=0.9, label=f"∇B {name}" if len(result.scenario.axes) > 1 else None)
-    u_max = result.scenario.actuator.u_max
+class Trace(NamedTuple):
+    """The arrays one plot needs (SI units)."""
+
+    time: np.ndarray        #: (n_t,)
+    p: np.ndarray           #: (n_axes, n_t)
+    p_d: np.ndarray         #: (n_axes, n_t)
+    u_sat: np.ndarray       #: (n_axes, n_t)
+    scenario: object
+    band: object = None     #: (2, n_t) 5 and 95 % of the error over a batch, m; or None
+
+
+def trace(result, member=0):
+    """A :class:`Trace` of a simulation result, or of one member of a batch result."""
+    if hasattr(result, "response"):
+        from .loop import signal
+        r = result.response
+        return Trace(r.time, signal(r, "p"), signal(r, "p_d"), signal(r, "u_sat"), result.scenario)
+    s = result.signals
+    e = tracking_error(s["p_d"], s["p"])                 # (B, n_t)
+    band = np.nanpercentile(e, [5, 95], axis=0) if e.shape[0] > 1 else None
+    return Trace(result.time, s["p"][:, member], s["p_d"][:, member], s["u_sat"][:, member],
+                 result.scenarios[member], band)
+
+
+def _gradient_axis(ax, tr):
+    u = tr.u_sat * 1e3
+    for i, name in enumerate(tr.scenario.axes):
+        ax.plot(tr.time, u[i], lw=0.9, label=f"∇B {name}" if len(tr.scenario.axes) > 1 else None)
+    u_max = tr.scenario.actuator.u_max
     if u_max is not None:
         for s in (1, -1):
             ax.axhline(s * u_max * 1e3, color="k", ls="--", lw=1.0,
                        label=f"limit ±{u_max * 1e3:g} mT/m" if s == 1 else None)
+    if u_max is not None or len(tr.scenario.axes) > 1:
         ax.legend(loc="best", fontsize=8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("field gradient (mT/m)")
     ax.grid(True, alpha=0.3)
 
 
-def plot_error_and_gradient(result, title=None):
+def _title(fig, title):
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def plot_error_and_gradient(result, title=None, member=0):
     """Left: position error e = p_d - p in mm (wall target ±0.7 mm dotted). Right: ∇B in mT/m."""
+    tr = trace(result, member)
+    one_axis = tr.scenario.n_axes == 1
     fig, (ax_e, ax_u) = plt.subplots(1, 2, figsize=(11, 3.6), constrained_layout=True)
-    t = result.response.time
-    e = tracking_error(signal(result.response, "p_d"), signal(result.response, "p")) * 1e3
-    ax_e.plot(t, e, lw=0.9, color="C0")
+    e = tracking_error(tr.p_d, tr.p) * 1e3
+    if tr.band is not None:
+        ax_e.fill_between(tr.time, tr.band[0] * 1e3, tr.band[1] * 1e3, color="C0", alpha=0.25, lw=0,
+                          label="5–95 % over seeds")
+    ax_e.plot(tr.time, e, lw=0.9, color="C0", label=f"seed {tr.scenario.simulation.seed}" if tr.band is not None else None)
     lim = WALL_LIMIT * 1e3
     ax_e.axhline(lim, color="C3", ls=":", lw=0.9, label="wall target ±0.7 mm")
-    if result.scenario.n_axes == 1:
+    if one_axis:
         ax_e.axhline(-lim, color="C3", ls=":", lw=0.9)
     finite = e[np.isfinite(e)]
     if finite.size and np.max(np.abs(finite)) < 5 * lim:    # frame the wall target unless far off
         top = max(1.3 * lim, 1.08 * float(np.max(np.abs(finite))))
-        ax_e.set_ylim(-top if result.scenario.n_axes == 1 else 0, top)
+        ax_e.set_ylim(-top if one_axis else 0, top)
     ax_e.set_xlabel("time (s)")
-    ax_e.set_ylabel("position error (mm)" if result.scenario.n_axes == 1 else "|position error| (mm)")
+    ax_e.set_ylabel("position error (mm)" if one_axis else "|position error| (mm)")
     ax_e.legend(loc="best", fontsize=8)
     ax_e.grid(True, alpha=0.3)
-    _gradient_axis(ax_u, result)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return fig
+    _gradient_axis(ax_u, tr)
+    return _title(fig, title)
 
 
-def plot_trajectory_and_gradient(result, title=None):
+def plot_trajectory_and_gradient(result, title=None, member=0):
     """Left: desired (solid) and actual (dotted) position in mm. Right: ∇B in mT/m (Fig. 3-4 style)."""
+    tr = trace(result, member)
     fig, (ax_p, ax_u) = plt.subplots(1, 2, figsize=(11, 3.6), constrained_layout=True)
-    t = result.response.time
-    p_d = signal(result.response, "p_d") * 1e3
-    p = signal(result.response, "p") * 1e3
-    for i, name in enumerate(result.scenario.axes):
-        ax_p.plot(t, p_d[i], "k-", lw=1.0, label=f"desired {name}")
-        ax_p.plot(t, p[i], ":", lw=1.6, color=f"C{i}", label=f"actual {name}")
+    for i, name in enumerate(tr.scenario.axes):
+        ax_p.plot(tr.time, tr.p_d[i] * 1e3, "k-", lw=1.0, label=f"desired {name}")
+        ax_p.plot(tr.time, tr.p[i] * 1e3, ":", lw=1.6, color=f"C{i}", label=f"actual {name}")
     ax_p.set_xlabel("time (s)")
     ax_p.set_ylabel("position (mm)")
     ax_p.legend(loc="best", fontsize=8)
     ax_p.grid(True, alpha=0.3)
-    _gradient_axis(ax_u, result)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return fig
+    _gradient_axis(ax_u, tr)
+    return _title(fig, title)
 
 
-def plot_run(result, title=None, kind="error"):
+def plot_run(result, title=None, kind="error", member=0):
     """``kind="error"`` → :func:`plot_error_and_gradient`; ``"trajectory"`` → the Fig. 3-4 style."""
     if kind == "trajectory":
-        return plot_trajectory_and_gradient(result, title)
-    return plot_error_and_gradient(result, title)
+        return plot_trajectory_and_gradient(result, title, member)
+    return plot_error_and_gradient(result, title, member)
 
 
 def save_figure(fig, path, dpi=120):

@@ -1,15 +1,24 @@
 """Rebuild the thesis's figures and compare every metric with the value the thesis reports.
 
 The figures, their scenarios and the reported values are package data
-(``mrcontrol/data/thesis_results.json``), each row citing its figure. A check is one of:
+(``mrcontrol/data/thesis_results.json``), each row citing its figure. A noise-free figure is one run
+through :func:`mrcontrol.simulate` (python-control's ``input_output_response``). A noise figure
+(``"seeds": N`` in its row) is N runs, seeds 0 … N-1, through the batched runner
+(:func:`mrcontrol.simulate_batch`); its metrics are the median and the 5–95 % range over the seeds.
+
+A check is one of:
 
 * ``thesis`` with ``abs_tol`` or ``rel_tol``: ``|ours - thesis| <= tol`` (``rel_tol`` times |thesis|);
-* ``range: [lo, hi]`` or ``at_most``: a bound on our value;
+* ``thesis`` with ``in_seed_range``: the thesis's single value lies in our 5–95 % range over seeds;
+* ``range: [lo, hi]``, ``at_most`` or ``above``: a bound on our value (the median over seeds);
 * ``ref`` (another figure) with ``abs_tol``/``rel_tol`` (agreement with that figure's value),
   ``ratio_at_least`` (ours >= k · ref) or ``greater`` (ours > ref);
-* ``equals``: a boolean metric's value.
+* ``equals``: a metric's exact value.
 
-A figure's verdict passes when all its checks pass.
+The error is ``e = p_d - p`` from the true position. For the noise figures the checks are also
+evaluated on the error as measured, ``p_d - y`` (what the controller and a scope on the sensor see);
+the thesis does not say which it plotted. A figure's verdict is ``pass`` when all its checks pass on
+the true error, ``pass (measured error)`` when they pass only on the measured one, else ``FAIL``.
 """
 
 import json
@@ -22,11 +31,13 @@ from tqdm.auto import tqdm
 from . import _io
 from .errors import ParameterError
 from .loop import signal, simulate
-from .metrics import tracking_error
+from .metrics import compute_metrics, tracking_error
 from .scenario import Scenario
 
 __all__ = ["thesis_figures", "figure_ids", "figure_scenario", "extra_metrics", "evaluate_check",
            "run_figures", "reproduce", "results_markdown"]
+
+VERDICTS = ("pass", "pass (measured error)", "FAIL")
 
 
 def thesis_figures():
@@ -59,41 +70,48 @@ def _expand(requested):
     return out
 
 
-def figure_scenario(fig_id, base=None):
+def figure_scenario(fig_id, base=None, seed=None):
     """The :class:`~mrcontrol.scenario.Scenario` of a thesis figure (``base`` defaults to the thesis's)."""
     rows = _rows()
     if fig_id not in rows:
         raise ParameterError(f"figure {fig_id!r}: unknown; known figures are {', '.join(rows)}")
-    return (base or Scenario()).updated(rows[fig_id]["scenario"])
+    changes = dict(rows[fig_id]["scenario"])
+    if seed is not None:
+        changes["simulation.seed"] = seed
+    return (base or Scenario()).updated(changes)
 
 
-def extra_metrics(result):
-    """Figure-specific metrics beyond ``metrics.json``.
+def extra_metrics(t, p_d, p, u_sat, scenario):
+    """Figure-specific metrics beyond ``metrics.json``, for one run or a batch (arrays ``(n_axes, *B, n_t)``).
 
     * ``windup_excursion_mm``: −``error_min_mm``, how far the bead overshoots above the target;
     * ``disturbance_peak_mm``: max |e| over the 0.5 s after the disturbance step starts;
     * ``max_abs_u_after_disturbance``: max |u*| (T/m) from the step on.
     """
-    t = result.response.time
-    e = np.abs(tracking_error(signal(result.response, "p_d"), signal(result.response, "p"))) * 1e3
-    u = np.abs(signal(result.response, "u_sat"))
-    start = result.scenario.disturbance.start
+    e = tracking_error(p_d, p) * 1e3
+    u = np.abs(np.asarray(u_sat))
+    start = scenario.disturbance.start
     after = t >= start - 1e-9
     window = after & (t <= start + 0.5 + 1e-9)
+    nan = np.full(e.shape[:-1], np.nan)
     return {
-        "windup_excursion_mm": -result.metrics["error_min_mm"],
-        "disturbance_peak_mm": float(np.max(e[window])) if window.any() else float("nan"),
-        "max_abs_u_after_disturbance": float(np.max(u[:, after])) if after.any() else float("nan"),
+        "windup_excursion_mm": -np.min(e, axis=-1),
+        "disturbance_peak_mm": np.max(np.abs(e[..., window]), axis=-1) if window.any() else nan,
+        "max_abs_u_after_disturbance": np.max(u[..., after], axis=(0, -1)) if after.any() else nan,
     }
 
 
-def evaluate_check(check, values, ref_values=None):
-    """Evaluate one check; returns a dict with ``metric``, ``ours``, ``target``, ``criterion``, ``pass``."""
+def evaluate_check(check, values, ref_values=None, ranges=None):
+    """Evaluate one check; returns a dict with ``metric``, ``ours``, ``target``, ``criterion``, ``passed``.
+
+    ``values`` maps metric names to our value (the median over seeds for a noise figure), ``ranges`` to
+    the 5–95 % range over seeds, ``ref_values`` to the referenced figure's values.
+    """
     metric = check["metric"]
     ours = values[metric]
     out = {"metric": metric, "ours": ours}
     if "equals" in check:
-        out.update(target=check["equals"], criterion=f"== {check['equals']}", passed=ours == check["equals"])
+        out.update(target=check["equals"], criterion=f"== {check['equals']}", passed=bool(ours == check["equals"]))
         return out
     if "range" in check:
         lo, hi = check["range"]
@@ -101,6 +119,15 @@ def evaluate_check(check, values, ref_values=None):
         return out
     if "at_most" in check:
         out.update(target=check["at_most"], criterion=f"< {check['at_most']:g}", passed=bool(ours < check["at_most"]))
+        return out
+    if "above" in check:
+        out.update(target=check["above"], criterion=f"> {check['above']:g}", passed=bool(ours > check["above"]))
+        return out
+    if "in_seed_range" in check:
+        lo, hi = ranges[metric]
+        target = check["thesis"]
+        out.update(range=[lo, hi], target=target, criterion="thesis value in our 5-95 % range",
+                   passed=bool(lo <= target <= hi))
         return out
     if "ref" in check:
         target = ref_values[metric]
@@ -123,79 +150,175 @@ def evaluate_check(check, values, ref_values=None):
     return out
 
 
-def run_figures(ids, progress=True):
+def _needed(ids, rows):
+    needed = list(ids)
+    for i in needed:
+        for c in rows[i]["checks"]:
+            if "ref" in c and c["ref"] not in needed:
+                needed.append(c["ref"])
+    return needed
+
+
+def _summary(metrics):
+    """Median and 5–95 % range of each metric over seeds (booleans as fractions)."""
+    med, rng = {}, {}
+    for k, v in metrics.items():
+        v = np.asarray(v, dtype=float)
+        med[k] = float(np.nanmedian(v))
+        lo, hi = np.nanpercentile(v, [5, 95])
+        rng[k] = (float(lo), float(hi))
+    return med, rng
+
+
+def _seeded_values(result, scenario):
+    """(values, ranges, measured values, measured ranges) of a batch of seeds."""
+    s = result.signals
+    t = result.time
+    full = {**result.metrics, **extra_metrics(t, s["p_d"], s["p"], s["u_sat"], scenario)}
+    full["wall_free_fraction"] = ~np.asarray(result.metrics["wall_contact"])
+    full["diverged_fraction"] = np.asarray(result.metrics["diverged"])
+    values, ranges = _summary(full)
+    for key in ("wall_free_fraction", "diverged_fraction", "wall_contact", "diverged"):
+        values[key] = float(np.mean(full[key]))
+    meas = compute_metrics(t, s["p_d"], s["y"], s["u_sat"], scenario.trajectory.boundaries,
+                           scenario.actuator.u_max)
+    meas = {k: meas[k] for k in _ERROR_METRICS}
+    meas["wall_free_fraction"] = ~np.asarray(meas["wall_contact"])
+    mvalues, mranges = _summary(meas)
+    mvalues["wall_free_fraction"] = mvalues["wall_contact"] = float(np.mean(meas["wall_contact"]))
+    mvalues["wall_free_fraction"] = 1.0 - mvalues["wall_contact"]
+    # Metrics that do not depend on how the error is read (commands, divergence) are shared.
+    return values, ranges, {**values, **mvalues}, {**ranges, **mranges}
+
+
+_ERROR_METRICS = ("error_min_mm", "error_max_mm", "transient_peak_mm", "hold_min_mm", "hold_max_mm",
+                  "peak_abs_error_mm", "wall_contact")
+
+
+def run_figures(ids, progress=True, seeds=None):
     """Simulate the figures ``ids`` (and those their checks refer to).
+
+    Parameters
+    ----------
+    ids : list of str
+    progress : bool
+        Show a progress bar on stderr.
+    seeds : int, optional
+        Override the number of seeds of the noise figures (default: each row's, 50).
 
     Returns
     -------
     dict
-        Figure id → :class:`~mrcontrol.loop.SimulationResult`.
+        Figure id → ``{"result": SimulationResult or BatchResult, "values": …, "ranges": …,
+        "measured": …, "measured_ranges": …}``.
     """
+    from .batch import simulate_batch
+
     rows = _rows()
-    needed = list(ids)
-    for i in ids:
-        for c in rows[i]["checks"]:
-            if "ref" in c and c["ref"] not in needed:
-                needed.append(c["ref"])
-    results = {}
-    bar = tqdm(needed, desc="reproduce", unit="fig", disable=not progress, leave=False)
+    out = {}
+    bar = tqdm(_needed(ids, rows), desc="reproduce", unit="fig", disable=not progress, leave=False)
     for i in bar:
         bar.set_postfix_str(f"Fig. {i}")
-        results[i] = simulate(figure_scenario(i))
+        n_seeds = rows[i].get("seeds")
+        if n_seeds:
+            n_seeds = seeds or n_seeds
+            scs = [figure_scenario(i, seed=s) for s in range(n_seeds)]
+            res = simulate_batch(scs, record=("p", "p_d", "u_sat", "y"))
+            values, ranges, mv, mr = _seeded_values(res, scs[0])
+            out[i] = {"result": res, "values": values, "ranges": ranges, "measured": mv,
+                      "measured_ranges": mr, "seeds": n_seeds}
+        else:
+            res = simulate(figure_scenario(i))
+            r = res.response
+            extra = extra_metrics(r.time, signal(r, "p_d"), signal(r, "p"), signal(r, "u_sat"), res.scenario)
+            values = {**res.metrics, **{k: float(v) for k, v in extra.items()}}
+            out[i] = {"result": res, "values": values, "ranges": None, "measured": None,
+                      "measured_ranges": None, "seeds": None}
     bar.close()
-    return results
+    return out
 
 
-def _evaluate(ids, results):
+def _evaluate(ids, runs):
     rows = _rows()
-    values = {i: {**r.metrics, **extra_metrics(r)} for i, r in results.items()}
     table = {}
     for i in ids:
-        row = rows[i]
-        checks = [evaluate_check(c, values[i], values.get(c.get("ref"))) for c in row["checks"]]
+        row, run = rows[i], runs[i]
+
+        def checks_on(vkey, rkey):
+            return [evaluate_check(c, run[vkey] if run[vkey] is not None else run["values"],
+                                   runs[c["ref"]][vkey] or runs[c["ref"]]["values"] if "ref" in c else None,
+                                   run[rkey] if run[rkey] is not None else run["ranges"])
+                    for c in row["checks"]]
+
+        checks = checks_on("values", "ranges")
+        measured = checks_on("measured", "measured_ranges") if run["seeds"] else checks
+        if all(c["passed"] for c in checks):
+            verdict = "pass"
+        elif all(c["passed"] for c in measured):
+            verdict = "pass (measured error)"
+        else:
+            verdict = "FAIL"
+        for c, m in zip(checks, measured):
+            c["passed_measured"] = m["passed"]
+            c["ours_measured"] = m["ours"]
+            if "range" in m:
+                c["range_measured"] = m["range"]
         table[i] = {
-            "title": row["title"],
-            "scenario": row["scenario"],
-            "reported": row["reported"],
-            "metrics": values[i],
-            "checks": checks,
-            "verdict": "pass" if all(c["passed"] for c in checks) else "FAIL",
+            "title": row["title"], "scenario": row["scenario"], "reported": row["reported"],
+            "seeds": run["seeds"], "metrics": run["values"], "ranges": run["ranges"],
+            "measured": run["measured"], "measured_ranges": run["measured_ranges"],
+            "checks": checks, "verdict": verdict,
         }
     return table
 
 
+def _fmt(v):
+    if isinstance(v, bool) or v is None:
+        return str(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return f"{v:.4g}"
+
+
 def results_markdown(table, source):
     """The ``results.md`` text of an evaluated table."""
-    n_pass = sum(r["verdict"] == "pass" for r in table.values())
+    counts = {v: sum(r["verdict"] == v for r in table.values()) for v in VERDICTS}
     lines = [
         "# mrcontrol reproduce: the thesis's figures",
         "",
         f"Source: {source}.",
         "",
-        f"**{n_pass} of {len(table)} figures pass.** Errors in mm (e = p_d - p from the true position), "
-        "commands in T/m.",
+        f"**{counts['pass']} of {len(table)} figures pass**, {counts['pass (measured error)']} more pass "
+        f"only on the measured error, {counts['FAIL']} fail. Errors in mm (e = p_d - p from the true "
+        "position), commands in T/m. Noise figures: median [5 %, 95 %] over the seeds; 'measured' is the "
+        "same on p_d - y.",
         "",
-        "| Figure | Run | Thesis reports | Metric | Ours | Target | Criterion | Check |",
-        "|---|---|---|---|---|---|---|---|",
+        "| Figure | Run | Thesis reports | Metric | Ours | Measured | Target | Criterion | Check | Verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for i, r in table.items():
         for k, c in enumerate(r["checks"]):
-            head = (f"{i}", r["title"], r["reported"]) if k == 0 else ("", "", "")
-            ours = c["ours"] if isinstance(c["ours"], bool) else f"{c['ours']:.4g}"
-            target = c["target"] if isinstance(c["target"], (bool, list)) else f"{c['target']:.4g}"
-            lines.append(f"| {' | '.join(head)} | {c['metric']} | {ours} | {target} | {c['criterion']} | "
-                         f"{'pass' if c['passed'] else '**FAIL**'} |")
-    lines += ["", "## All metrics", "",
+            ours = _fmt(c["ours"]) + (f" {_fmt(c['range'])}" if "range" in c else "")
+            meas = (_fmt(c["ours_measured"]) + (f" {_fmt(c['range_measured'])}" if "range_measured" in c else "")
+                    if r["seeds"] else "")
+            check = "pass" if c["passed"] else ("pass (measured)" if c["passed_measured"] else "**FAIL**")
+            head = (f"{i}" + (f" ({r['seeds']} seeds)" if r["seeds"] else ""), r["title"], r["reported"])
+            if k:
+                head = ("", "", "")
+            verdict = (r["verdict"] if r["verdict"] != "FAIL" else "**FAIL**") if k == 0 else ""
+            lines.append(f"| {' | '.join(head)} | {c['metric']} | {ours} | {meas} | {_fmt(c['target'])} | "
+                         f"{c['criterion']} | {check} | {verdict} |")
+    lines += ["", "## All metrics (noise figures: medians over the seeds)", "",
               "| Figure | transient peak | hold min | hold max | error min | error max | max abs u (mT/m) "
-              "| rms u (mT/m) | TV(u) (T/m) | saturated | verdict |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| rms u (mT/m) | TV(u) (T/m) | saturated | wall contact | verdict |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for i, r in table.items():
         m = r["metrics"]
         lines.append(
             f"| {i} | {m['transient_peak_mm']:.3f} | {m['hold_min_mm']:.3f} | {m['hold_max_mm']:.3f} | "
             f"{m['error_min_mm']:.3f} | {m['error_max_mm']:.3f} | {m['max_abs_u'] * 1e3:.1f} | "
             f"{m['rms_u'] * 1e3:.1f} | {m['u_total_variation']:.3f} | {m['saturated_fraction']:.3f} | "
-            f"{r['verdict']} |")
+            f"{float(m['wall_contact']):.2f} | {r['verdict']} |")
     lines += ["", "Notes:",
               "- Fig. 3-9 is the run of Fig. 3-10c with the thesis's K_aw = 30, which diverges under the "
               "written anti-windup law (errata 11); Fig. 3-10c uses K_aw = 2.",
@@ -203,11 +326,16 @@ def results_markdown(table, source):
               "- 3-10c: with both anti-windups the bead no longer overshoots after the saturation; the "
               "remaining -error_min is the ordinary dip of the descent (about -0.08 mm, as in 3-5b). "
               "K_aw = 2 also reacts to the start-up saturation: the first transient is 0.59 mm instead of "
-              "0.31 mm (3-8).", ""]
+              "0.31 mm (3-8).",
+              "- Noise figures: the thesis reports one unknown random draw. Its hold bands are wider than "
+              "ours on the true error and match the error as measured (p_d - y) better, which suggests "
+              "its plots showed the measured error.",
+              "- 3-14 and 3-15 are 'worse than without the filter (Fig. 3-12)': compared with Fig. 3-12b.",
+              ""]
     return "\n".join(lines)
 
 
-def reproduce(figures=None, out=None, progress=True):
+def reproduce(figures=None, out=None, progress=True, seeds=None):
     """Rebuild thesis figures, compare with the reported values and optionally write the outputs.
 
     Parameters
@@ -218,23 +346,28 @@ def reproduce(figures=None, out=None, progress=True):
         Directory for ``results.json``, ``results.md`` and one ``fig_<id>.png`` per figure.
     progress : bool
         Show a progress bar on stderr.
+    seeds : int, optional
+        Seeds per noise figure (default each row's, 50).
 
     Returns
     -------
     dict
-        Figure id → evaluated row (``metrics``, ``checks``, ``verdict``, …).
+        Figure id → evaluated row (``metrics``, ``ranges``, ``checks``, ``verdict``, …).
     """
     from .plotting import plot_run, save_figure
 
+    if seeds is not None and (isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2):
+        raise ParameterError(f"seeds = {seeds!r}: must be an integer >= 2")
     ids = _expand(figures)
-    results = run_figures(ids, progress=progress)
-    table = _evaluate(ids, results)
+    runs = run_figures(ids, progress=progress, seeds=seeds)
+    table = _evaluate(ids, runs)
     if out is not None:
         os.makedirs(out, exist_ok=True)
         data = thesis_figures()
+        rows = _rows()
         for i in ids:
-            row = _rows()[i]
-            fig = plot_run(results[i], title=f"Fig. {i}: {row['title']}", kind=row["plot"])
+            suffix = f" ({runs[i]['seeds']} seeds, seed 0 drawn)" if runs[i]["seeds"] else ""
+            fig = plot_run(runs[i]["result"], title=f"Fig. {i}: {rows[i]['title']}{suffix}", kind=rows[i]["plot"])
             save_figure(fig, os.path.join(out, f"fig_{i}.png"))
         _io.write_json(os.path.join(out, "results.json"), {"source": data["source"], "figures": table})
         _io.write_text(os.path.join(out, "results.md"), results_markdown(table, data["source"]))

@@ -11,6 +11,15 @@ from mrcontrol.reproduce import (
 
 ISSUE_FIGURES = ["3-4a", "3-4b", "3-4c", "3-5a", "3-5b", "3-5c", "3-6a", "3-6b", "3-6c",
                  "3-7a", "3-7b", "3-7c", "3-8", "3-10a", "3-10b", "3-10c"]
+NOISE_FIGURES = ["3-11", "3-12a", "3-12b", "3-12c", "3-14a", "3-14b", "3-15a", "3-15b", "3-16a", "3-16b",
+                 "3-17a", "3-17b", "3-18a", "3-18b", "3-18c"]
+# Verdicts measured over seeds 0-49 (see README, "Noise figures"): where the thesis's single draw lies
+# outside our 5-95 % range. A change here is a change of the reproduction and must be documented.
+NOISE_VERDICTS = {
+    "3-11": "pass", "3-12a": "pass (measured error)", "3-12b": "pass (measured error)", "3-12c": "FAIL",
+    "3-14a": "pass", "3-14b": "pass", "3-15a": "pass", "3-15b": "pass", "3-16a": "pass", "3-16b": "pass",
+    "3-17a": "FAIL", "3-17b": "FAIL", "3-18a": "pass", "3-18b": "pass", "3-18c": "FAIL",
+}
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +30,7 @@ def reproduced(tmp_path_factory):
 
 
 def test_table_covers_the_figures():
-    assert figure_ids() == ISSUE_FIGURES
+    assert figure_ids() == ISSUE_FIGURES + NOISE_FIGURES
     for row in thesis_figures()["figures"]:
         assert row["checks"], row["id"]
 
@@ -75,6 +84,33 @@ def test_relative_criteria(reproduced):
     assert m["3-10c"]["saturated_fraction"] > 0
 
 
+@pytest.mark.parametrize("fig", NOISE_FIGURES)
+def test_noise_figure_verdicts(reproduced, fig):
+    row = reproduced[1][fig]
+    assert row["seeds"] == 50
+    assert row["verdict"] == NOISE_VERDICTS[fig], row["checks"]
+    for c in row["checks"]:
+        if "range" in c:                               # the verdict is the thesis value inside our range
+            lo, hi = c["range"]
+            assert c["passed"] == (lo <= c["target"] <= hi)
+            assert lo <= row["metrics"][c["metric"]] <= hi     # the median lies inside its own range
+
+
+def test_noise_statements(reproduced):
+    m = {k: v["metrics"] for k, v in reproduced[1].items()}
+    # Fig. 3-12b is the only gain set that meets the 0.7 mm target; report the fraction of seeds.
+    assert m["3-12b"]["wall_free_fraction"] > 0.5
+    assert m["3-12a"]["wall_free_fraction"] < 0.1 and m["3-12c"]["wall_free_fraction"] < 0.1
+    # 3-11: TDC alone under noise gives a very big error.
+    assert m["3-11"]["peak_abs_error_mm"] > 5.0
+    # 3-14/3-15: the external filters are worse than 3-12b.
+    for fig in ("3-14a", "3-14b", "3-15a", "3-15b"):
+        assert m[fig]["peak_abs_error_mm"] > m["3-12b"]["peak_abs_error_mm"], fig
+    # 3-18: the transient peak is about 0.65 mm for every time constant.
+    for fig in ("3-18a", "3-18b", "3-18c"):
+        assert 0.55 < m[fig]["transient_peak_mm"] < 0.75, fig
+
+
 def test_kaw_is_recorded(reproduced):
     assert reproduced[1]["3-10c"]["scenario"]["controller.Kaw"] == 2.0
     assert figure_scenario("3-10c").controller.Kaw == 2.0
@@ -83,10 +119,11 @@ def test_kaw_is_recorded(reproduced):
 def test_outputs_written(reproduced):
     out, table = reproduced
     data = json.loads((out / "results.json").read_text())
-    assert set(data["figures"]) == set(ISSUE_FIGURES)
+    assert set(data["figures"]) == set(ISSUE_FIGURES + NOISE_FIGURES)
     md = (out / "results.md").read_text()
-    assert "16 of 16 figures pass" in md
-    for fig in ISSUE_FIGURES:
+    n_pass = sum(v == "pass" for v in NOISE_VERDICTS.values()) + len(ISSUE_FIGURES)
+    assert f"{n_pass} of {len(ISSUE_FIGURES) + len(NOISE_FIGURES)} figures pass" in md
+    for fig in ISSUE_FIGURES + NOISE_FIGURES:
         png = out / f"fig_{fig}.png"
         assert png.stat().st_size > 10_000, fig
         assert f"| {fig} |" in md
@@ -118,6 +155,16 @@ def test_unknown_figure_rejected():
     ({"metric": "a", "ref": "x", "ratio_at_least": 10}, {"a": 9.9}, {"a": 1.0}, False),
     ({"metric": "a", "ref": "x", "greater": True}, {"a": 1.1}, {"a": 1.0}, True),
     ({"metric": "b", "equals": False}, {"b": True}, None, False),
+    ({"metric": "a", "above": 0.7}, {"a": 0.7}, None, False),
+    ({"metric": "a", "above": 0.7}, {"a": 0.71}, None, True),
 ])
 def test_evaluate_check(check, values, ref, passed):
     assert evaluate_check(check, values, ref)["passed"] is passed
+
+
+@pytest.mark.parametrize("target, lo, hi, passed", [(0.5, 0.4, 0.6, True), (0.61, 0.4, 0.6, False),
+                                                    (-0.3, -0.2, -0.1, False), (-0.2, -0.2, -0.1, True)])
+def test_seed_range_check(target, lo, hi, passed):
+    check = {"metric": "a", "thesis": target, "in_seed_range": True}
+    out = evaluate_check(check, {"a": (lo + hi) / 2}, None, {"a": (lo, hi)})
+    assert out["passed"] is passed and out["range"] == [lo, hi]
