@@ -48,6 +48,9 @@ from .filters import (
     lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
 )
 
+# Vessel geometry
+from .vessel import Vessel, centreline_distance, vessel_geometry, wall_clearance
+
 # Scenario, loop, metrics
 from .scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
 from .loop import (
@@ -87,6 +90,8 @@ __all__ = [
     # filters
     "PLACEMENTS", "Filter", "kalman_block", "kalman_design", "kalman_initial_state", "kalman_kernel",
     "kalman_step", "lowpass_alpha", "lowpass_block", "lowpass_kernel", "measurement_variance",
+    # vessel
+    "Vessel", "centreline_distance", "vessel_geometry", "wall_clearance",
     # scenario, loop, metrics
     "AXES", "Scenario", "Simulation", "load_scenario", "scenario_from_dict",
     "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_kernels", "build_loop", "error_block",

@@ -31,6 +31,15 @@ def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
     return value
 
 
+def real_or_vector(name, value, **bounds):
+    """A float, or (for per-axis values) a tuple of floats, each checked like :func:`real`."""
+    if isinstance(value, (list, tuple)):
+        if not value:
+            raise ParameterError(f"{name} = []: must be a number or a non-empty list, one per axis")
+        return tuple(real(f"{name}[{i}]", v, **bounds) for i, v in enumerate(value))
+    return real(name, value, **bounds)
+
+
 def integer(name, value, *, ge=None):
     """Return ``value`` as an int (no bools, no floats), or raise :class:`ParameterError`."""
     if isinstance(value, bool) or not isinstance(value, int):

@@ -194,9 +194,6 @@ def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):
     keep = list(dict.fromkeys(list(record) + ["p", "p_d", "u_sat"]))
     t = sc0.simulation.times
     sig = run_kernels(plan(loop, kernels), x0, t, keep)
-    u_max = np.array([np.inf if s.actuator.u_max is None else s.actuator.u_max for s in scenarios])
     with np.errstate(all="ignore"):
-        from .metrics import compute_metrics
-        metrics = compute_metrics(t, sig["p_d"], sig["p"], sig["u_sat"], sc0.trajectory.boundaries, u_max,
-                                  norm_limit=sc0.actuator.limit == "norm")
+        metrics = scenario_metrics(scenarios, t, sig["p_d"], sig["p"], sig["u_sat"])
     return BatchResult(t, sig, metrics, scenarios)

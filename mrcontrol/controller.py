@@ -77,7 +77,12 @@ class Controller:
         Use the previous saturated command in the TDC term (errata 12). Default False.
     acceleration_estimate : {"delayed", "central"}
         Finite-difference form of p̈_{t-L} (errata 6). Default "delayed".
+
+    Every gain may also be a list with one value per axis (one law per axis, per-axis gains).
     """
+
+    #: The fields that may be given per axis.
+    PER_AXIS = ("Gbar", "Kd", "Kp", "Ktsm", "gamma", "lam", "Kaw")
 
     law: str = "tdc-tsm"
     Gbar: float = 0.001
@@ -92,11 +97,12 @@ class Controller:
 
     def __post_init__(self):
         _v.choice("controller.law", self.law, LAWS)
-        object.__setattr__(self, "Gbar", _v.real("controller.Gbar", self.Gbar, gt=0))
+        rv = _v.real_or_vector
+        object.__setattr__(self, "Gbar", rv("controller.Gbar", self.Gbar, gt=0))
         for name in ("Kd", "Kp", "Ktsm", "Kaw"):
-            object.__setattr__(self, name, _v.real(f"controller.{name}", getattr(self, name), ge=0))
-        object.__setattr__(self, "gamma", _v.real("controller.gamma", self.gamma, gt=0, lt=1))
-        object.__setattr__(self, "lam", _v.real("controller.lam", self.lam, gt=0))
+            object.__setattr__(self, name, rv(f"controller.{name}", getattr(self, name), ge=0))
+        object.__setattr__(self, "gamma", rv("controller.gamma", self.gamma, gt=0, lt=1))
+        object.__setattr__(self, "lam", rv("controller.lam", self.lam, gt=0))
         _v.boolean("controller.tdc_antiwindup", self.tdc_antiwindup)
         _v.choice("controller.acceleration_estimate", self.acceleration_estimate, ACCELERATION_ESTIMATES)
 
@@ -115,12 +121,17 @@ class ControlGains(NamedTuple):
     central: bool           #: structural: the central acceleration estimate
 
 
+def _gain(v):
+    # A per-axis gain becomes a column (n_axes, 1) that broadcasts against (n_axes, B).
+    return np.asarray(v, dtype=float)[:, None] if isinstance(v, tuple) else v
+
+
 def control_gains(c):
     """The :class:`ControlGains` of a :class:`Controller` (the one place settings become numbers)."""
     return ControlGains(
-        Gbar=c.Gbar, Kd=c.Kd, Kp=c.Kp,
-        Ktsm=c.Ktsm if c.law == "tdc-tsm" else 0.0,
-        gamma=c.gamma, lam=c.lam, Kaw=c.Kaw,
+        Gbar=_gain(c.Gbar), Kd=_gain(c.Kd), Kp=_gain(c.Kp),
+        Ktsm=_gain(c.Ktsm) if c.law == "tdc-tsm" else 0.0,
+        gamma=_gain(c.gamma), lam=_gain(c.lam), Kaw=_gain(c.Kaw),
         tdc_antiwindup=1.0 if c.tdc_antiwindup else 0.0,
         central=c.acceleration_estimate == "central",
     )

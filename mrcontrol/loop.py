@@ -33,6 +33,7 @@ from .plant import PlantConstants, plant_constants, plant_kernel
 from .scenario import Scenario
 from .sensor import noise_kernel, noise_table, sensor_kernel
 from .trajectory import trajectory_kernel
+from .vessel import wall_clearance
 
 __all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "SimulationResult", "build_kernels", "build_blocks", "build_loop", "error_block", "error_kernel", "scenario_metrics",
            "initial_state", "signal", "simulate"]
@@ -60,15 +61,21 @@ def error_block(n_axes, *, name="err"):
 
 
 def _stack(values):
-    """A float when all members agree, else an array of shape (B,)."""
-    arr = np.asarray(values, dtype=float)
-    return float(arr[0]) if np.all(arr == arr[0]) else arr
+    """One member's value when all agree, else the batch: shape (B,), or (n_axes, B) for per-axis
+    values (columns of shape (n_axes, 1))."""
+    if all(np.array_equal(v, values[0]) for v in values[1:]):
+        v = values[0]
+        return v if isinstance(v, np.ndarray) else float(v)
+    if any(np.ndim(v) == 2 for v in values):
+        n = max(np.shape(v)[0] for v in values if np.ndim(v) == 2)
+        return np.concatenate([np.broadcast_to(np.asarray(v, dtype=float), (n, 1)) for v in values], axis=1)
+    return np.asarray(values, dtype=float)
 
 
 def _structure(sc):
     return (sc.axes, sc.simulation.sample_time, sc.simulation.duration, sc.simulation.substeps,
             sc.trajectory, sc.flow.function, sc.controller.acceleration_estimate, sc.actuator.limit,
-            sc.filter.placement)
+            sc.filter.placement, sc.geometry[0].tolist(), sc.geometry[1].tolist())
 
 
 def _check_batch(scenarios):
@@ -79,8 +86,8 @@ def _check_batch(scenarios):
         if _structure(sc) != first:
             raise ParameterError(
                 f"scenarios[{i}]: differs from scenarios[0] in structure (axes, sample time, duration, "
-                "sub-steps, trajectory, flow function, acceleration estimate, actuator limit mode or "
-                "filter placement); batch only members that differ in parameter values")
+                "sub-steps, trajectory, flow function, acceleration estimate, actuator limit mode, "
+                "filter placement or vessel axis); batch only members that differ in parameter values")
 
 
 def build_kernels(scenarios):
@@ -259,10 +266,25 @@ def signal(response, name):
     return np.asarray(response.outputs)[rows]
 
 
-def scenario_metrics(scenario, t, p_d, p, u_sat):
-    """:func:`~mrcontrol.metrics.compute_metrics` with the scenario's segment bounds and limit."""
-    return compute_metrics(t, p_d, p, u_sat, scenario.trajectory.boundaries, scenario.actuator.u_max,
-                           norm_limit=scenario.actuator.limit == "norm")
+def scenario_metrics(scenarios, t, p_d, p, u_sat):
+    """:func:`~mrcontrol.metrics.compute_metrics` with the scenario's segment bounds, limit and vessel.
+
+    ``scenarios`` is one scenario (arrays ``(n_axes, n_t)``) or the members of a batch (arrays
+    ``(n_axes, B, n_t)``).
+    """
+    batch = not isinstance(scenarios, Scenario)
+    scs = list(scenarios) if batch else [scenarios]
+    sc0 = scs[0]
+    col = (lambda v: np.asarray(v, dtype=float)[:, None]) if batch else (lambda v: v[0])   # noqa: E731
+    point, unit = sc0.geometry
+    clearance = wall_clearance(p, p_d, col([s.vessel.radius for s in scs]), col([s.bead.radius for s in scs]),
+                               point, unit)
+    if batch:
+        u_max = np.array([np.inf if s.actuator.u_max is None else s.actuator.u_max for s in scs])
+    else:
+        u_max = sc0.actuator.u_max
+    return compute_metrics(t, p_d, p, u_sat, sc0.trajectory.boundaries, u_max,
+                           norm_limit=sc0.actuator.limit == "norm", clearance=clearance)
 
 
 def simulate(scenario=None, **kwargs):

@@ -16,7 +16,7 @@ DIVERGENCE_LIMIT = 10e-3
 METRIC_KEYS = (
     "error_min_mm", "error_max_mm", "transient_peak_mm", "hold_min_mm", "hold_max_mm",
     "peak_abs_error_mm", "max_abs_u", "rms_u", "u_total_variation", "saturated_fraction",
-    "wall_contact", "diverged",
+    "min_wall_clearance_mm", "wall_contact", "diverged",
 )
 
 
@@ -43,7 +43,7 @@ def _window_extreme(fn, e, mask):
     return fn(e[..., mask], axis=-1)
 
 
-def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False):
+def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clearance=None):
     """The ``metrics.json`` values of one run, or of a batch of runs.
 
     Parameters
@@ -60,13 +60,17 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False):
         Actuator limit (T/m) for ``saturated_fraction``; None means no limit.
     norm_limit : bool
         The limit applies to the command vector's norm (``actuator.limit = "norm"``), not per axis.
+    clearance : array_like, shape (*batch, n_t), optional
+        Wall clearance (m) from :func:`mrcontrol.vessel.wall_clearance`. Default ``0.7 mm - |e|``, the
+        thesis's rule (§3.1.5).
 
     Returns
     -------
     dict
         Keys :data:`METRIC_KEYS`. Errors in mm; ``max_abs_u`` and ``rms_u`` in T/m;
         ``u_total_variation`` = Σ|Δu*| in T/m (the chattering measure, summed over axes);
-        ``saturated_fraction`` the fraction of samples at the limit (any axis, or the norm). For a single run the
+        ``saturated_fraction`` the fraction of samples at the limit (any axis, or the norm);
+        ``min_wall_clearance_mm`` and ``wall_contact`` (clearance at or below 0). For a single run the
         values are Python floats and bools (NaN where a window is empty); for a batch, arrays.
     """
     t = np.asarray(t, dtype=float)
@@ -90,6 +94,10 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False):
             else:
                 sat = np.any(umag >= lim * (1 - 1e-12), axis=0)
         peak = np.max(abs_e, axis=-1)
+        if clearance is None:
+            min_clear_mm = WALL_LIMIT * 1e3 - peak
+        else:
+            min_clear_mm = np.min(np.asarray(clearance, dtype=float), axis=-1) * 1e3
         out = {
             "error_min_mm": np.min(e, axis=-1),
             "error_max_mm": np.max(e, axis=-1),
@@ -101,7 +109,8 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False):
             "rms_u": np.sqrt(np.mean(np.sum(u_sat * u_sat, axis=0), axis=-1)),
             "u_total_variation": np.sum(np.abs(np.diff(u_sat, axis=-1)), axis=(0, -1)),
             "saturated_fraction": np.mean(sat, axis=-1),
-            "wall_contact": ~(peak < WALL_LIMIT * 1e3),
+            "min_wall_clearance_mm": min_clear_mm,
+            "wall_contact": ~(min_clear_mm > 0),
             "diverged": ~finite | ~(peak <= DIVERGENCE_LIMIT * 1e3),
         }
     if np.ndim(out["peak_abs_error_mm"]) == 0:

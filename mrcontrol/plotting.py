@@ -13,8 +13,8 @@ import numpy as np
 from ._io import atomic_path
 from .metrics import WALL_LIMIT, tracking_error
 
-__all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_run",
-           "save_figure"]
+__all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane",
+           "plot_run", "save_figure"]
 
 
 class Trace(NamedTuple):
@@ -104,10 +104,56 @@ def plot_trajectory_and_gradient(result, title=None, member=0):
     return _title(fig, title)
 
 
+def plot_plane(result, title=None, member=0):
+    """Fig. 3-19 style for a 2-axis run: the path in the plane with the vessel walls and the bead drawn
+    at its true radius where the error is largest; the error over time; both axes' field gradients."""
+    tr = trace(result, member)
+    sc = tr.scenario
+    if sc.n_axes != 2:
+        from .errors import ParameterError
+        raise ParameterError(f"plot_plane: needs a 2-axis run, got axes {list(sc.axes)}")
+    fig, (ax_p, ax_e, ax_u) = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True)
+    pd_mm, p_mm = tr.p_d * 1e3, tr.p * 1e3
+    ax_p.plot(pd_mm[0], pd_mm[1], "k-", lw=1.0, label="desired")
+    ax_p.plot(p_mm[0], p_mm[1], ":", lw=1.6, color="C0", label="actual")
+    point, unit = sc.geometry
+    normal = np.array([-unit[1], unit[0]])
+    ends = np.array([np.min(np.tensordot(unit, tr.p_d - point[:, None], 1)),
+                     np.max(np.tensordot(unit, tr.p_d - point[:, None], 1))])
+    ends = ends + np.array([-2e-3, 2e-3])
+    for side in (1, -1):
+        wall = (point[:, None] + unit[:, None] * ends[None, :] + side * sc.vessel.radius * normal[:, None]) * 1e3
+        ax_p.plot(wall[0], wall[1], "k--", lw=1.0, label="vessel wall" if side == 1 else None)
+    e = tracking_error(tr.p_d, tr.p)
+    k = int(np.nanargmax(e)) if np.isfinite(e).any() else 0
+    ax_p.add_patch(plt.Circle((p_mm[0, k], p_mm[1, k]), sc.bead.radius * 1e3, fill=False, color="C3",
+                              label=f"bead at largest error ({e[k] * 1e3:.2f} mm)"))
+    ax_p.set_aspect("equal", adjustable="datalim")
+    ax_p.set_xlabel(f"{sc.axes[0]} (mm)")
+    ax_p.set_ylabel(f"{sc.axes[1]} (mm)")
+    ax_p.legend(loc="best", fontsize=7)
+    ax_p.grid(True, alpha=0.3)
+    if tr.band is not None:
+        ax_e.fill_between(tr.time, tr.band[0] * 1e3, tr.band[1] * 1e3, color="C0", alpha=0.25, lw=0,
+                          label="5–95 % over seeds")
+    ax_e.plot(tr.time, e * 1e3, lw=0.9, color="C0")
+    room = (sc.vessel.radius - sc.bead.radius) * 1e3
+    ax_e.axhline(room, color="C3", ls=":", lw=0.9, label=f"R - r = {room:.2g} mm")
+    ax_e.set_xlabel("time (s)")
+    ax_e.set_ylabel("|position error| (mm)")
+    ax_e.legend(loc="best", fontsize=8)
+    ax_e.grid(True, alpha=0.3)
+    _gradient_axis(ax_u, tr)
+    return _title(fig, title)
+
+
 def plot_run(result, title=None, kind="error", member=0):
-    """``kind="error"`` → :func:`plot_error_and_gradient`; ``"trajectory"`` → the Fig. 3-4 style."""
+    """``kind="error"`` → :func:`plot_error_and_gradient`; ``"trajectory"`` → the Fig. 3-4 style;
+    ``"plane"`` → :func:`plot_plane`."""
     if kind == "trajectory":
         return plot_trajectory_and_gradient(result, title, member)
+    if kind == "plane":
+        return plot_plane(result, title, member)
     return plot_error_and_gradient(result, title, member)
 
 

@@ -23,6 +23,7 @@ the true error, ``pass (measured error)`` when they pass only on the measured on
 
 import json
 import os
+import re
 from importlib import resources
 
 import numpy as np
@@ -63,7 +64,7 @@ def _expand(requested):
     out = []
     for r in requested:
         r = r.removeprefix("fig").removeprefix("Fig.").strip().lstrip("_-. ")
-        match = [i for i in ids if i == r] or [i for i in ids if i.rstrip("abcdefghi") == r]
+        match = [i for i in ids if i == r] or [i for i in ids if re.fullmatch(re.escape(r) + r"[a-i](-[a-i])?", i)]
         if not match:
             raise ParameterError(f"figure {r!r}: unknown; known figures are {', '.join(ids)}")
         out += [m for m in match if m not in out]
@@ -164,6 +165,9 @@ def _summary(metrics):
     med, rng = {}, {}
     for k, v in metrics.items():
         v = np.asarray(v, dtype=float)
+        if np.isnan(v).all():                  # e.g. the hold band of a run with one segment
+            med[k], rng[k] = float("nan"), (float("nan"), float("nan"))
+            continue
         med[k] = float(np.nanmedian(v))
         lo, hi = np.nanpercentile(v, [5, 95])
         rng[k] = (float(lo), float(hi))

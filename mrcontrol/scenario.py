@@ -23,6 +23,7 @@ from .physics import Bead, Blood
 from .plant import DEFAULT_SUBSTEPS
 from .sensor import Sensor
 from .trajectory import Segment, Trajectory, trajectory_preset
+from .vessel import Vessel, vessel_geometry
 
 __all__ = ["AXES", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
 
@@ -109,6 +110,7 @@ class Scenario:
     disturbance : Disturbance
     sensor : Sensor
     filter : Filter
+    vessel : Vessel
     """
 
     simulation: Simulation = field(default_factory=Simulation)
@@ -121,6 +123,7 @@ class Scenario:
     disturbance: Disturbance = field(default_factory=Disturbance)
     sensor: Sensor = field(default_factory=Sensor)
     filter: Filter = field(default_factory=Filter)
+    vessel: Vessel = field(default_factory=Vessel)
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -134,8 +137,24 @@ class Scenario:
         if axes is not None and len(axes) != n:
             raise ParameterError(
                 f"simulation.axes = {list(axes)}: must have one axis per trajectory coordinate ({n})")
-        if self.bead.radius >= 1.0:
-            raise ParameterError(f"bead.radius = {self.bead.radius!r}: must be < 1 m")
+        n = len(self.axes)
+        for name in Controller.PER_AXIS:
+            v = getattr(self.controller, name)
+            if isinstance(v, tuple) and len(v) != n:
+                raise ParameterError(f"controller.{name} = {list(v)}: must be one number or {n}, one per "
+                                     f"axis {list(self.axes)}")
+        if self.bead.radius >= self.vessel.radius:
+            raise ParameterError(f"bead.radius = {self.bead.radius!r}: must be smaller than vessel.radius "
+                                 f"= {self.vessel.radius!r}")
+        point, unit = vessel_geometry(self.vessel, self.axes, self.trajectory.start)
+        if n > 1:
+            from .vessel import centreline_distance
+            d = float(centreline_distance(np.asarray(self.trajectory.start), point, unit))
+            room = self.vessel.radius - self.bead.radius
+            if d > room:
+                raise ParameterError(
+                    f"trajectory.start = {list(self.trajectory.start)}: outside the vessel (the bead's "
+                    f"centre is {d * 1e3:.3g} mm from the centre line; at most {room * 1e3:.3g} mm fits)")
 
     @property
     def axes(self):
@@ -152,14 +171,14 @@ class Scenario:
         return np.array([1.0 if a == "z" else 0.0 for a in self.axes])
 
     @property
+    def geometry(self):
+        """The vessel's centre-line point and unit direction (up the vessel) in the model's axes."""
+        return vessel_geometry(self.vessel, self.axes, self.trajectory.start)
+
+    @property
     def flow_direction(self):
-        """Unit vector the blood flows along: down (-z), or along -(first axis) when z is absent."""
-        up = self.up
-        if up.any():
-            return -up
-        d = np.zeros(self.n_axes)
-        d[0] = -1.0
-        return d
+        """Unit vector the blood flows along: down the vessel (-z for the default vertical vessel)."""
+        return -self.geometry[1]
 
     def updated(self, changes):
         """A copy with values replaced by dotted key, e.g. ``{"controller.Gbar": 0.003}``.
@@ -200,7 +219,7 @@ class Scenario:
         if self.simulation.axes is not None:
             data["simulation"]["axes"] = list(self.simulation.axes)
         for section, key in (("actuator", "u_max"), ("filter", "measurement_variance"),
-                             ("filter", "initial_covariance")):
+                             ("filter", "initial_covariance"), ("vessel", "direction"), ("vessel", "point")):
             if data[section][key] is None:
                 del data[section][key]
         return data
@@ -216,13 +235,14 @@ _SECTIONS = {
     "disturbance": Disturbance,
     "sensor": Sensor,
     "filter": Filter,
+    "vessel": Vessel,
 }
 
 
 def _known_optional(parts):
     # Keys that may be absent from to_dict() but are valid to set.
     return tuple(parts) in {("actuator", "u_max"), ("filter", "measurement_variance"),
-                            ("filter", "initial_covariance")}
+                            ("filter", "initial_covariance"), ("vessel", "direction"), ("vessel", "point")}
 
 
 def _fields(cls, exclude=()):

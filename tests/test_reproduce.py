@@ -13,6 +13,7 @@ ISSUE_FIGURES = ["3-4a", "3-4b", "3-4c", "3-5a", "3-5b", "3-5c", "3-6a", "3-6b",
                  "3-7a", "3-7b", "3-7c", "3-8", "3-10a", "3-10b", "3-10c"]
 NOISE_FIGURES = ["3-11", "3-12a", "3-12b", "3-12c", "3-14a", "3-14b", "3-15a", "3-15b", "3-16a", "3-16b",
                  "3-17a", "3-17b", "3-18a", "3-18b", "3-18c"]
+PLANE_FIGURES = ["3-19-nominal", "3-19a-c", "3-19d-f", "3-19g-i"]
 # Verdicts measured over seeds 0-49 (see README, "Noise figures"): where the thesis's single draw lies
 # outside our 5-95 % range. A change here is a change of the reproduction and must be documented.
 NOISE_VERDICTS = {
@@ -30,7 +31,7 @@ def reproduced(tmp_path_factory):
 
 
 def test_table_covers_the_figures():
-    assert figure_ids() == ISSUE_FIGURES + NOISE_FIGURES
+    assert figure_ids() == ISSUE_FIGURES + NOISE_FIGURES + PLANE_FIGURES
     for row in thesis_figures()["figures"]:
         assert row["checks"], row["id"]
 
@@ -111,6 +112,25 @@ def test_noise_statements(reproduced):
         assert 0.55 < m[fig]["transient_peak_mm"] < 0.75, fig
 
 
+@pytest.mark.parametrize("fig", PLANE_FIGURES)
+def test_plane_figures_pass(reproduced, fig):
+    assert reproduced[1][fig]["verdict"] == "pass", reproduced[1][fig]["checks"]
+
+
+def test_plane_statements(reproduced):
+    t = reproduced[1]
+    # 3-19a-c: no wall contact with drag +20 %, and tracking barely degrades.
+    assert t["3-19a-c"]["metrics"]["wall_contact"] is False
+    assert t["3-19a-c"]["metrics"]["min_wall_clearance_mm"] > 0.3
+    assert abs(t["3-19a-c"]["metrics"]["peak_abs_error_mm"] - t["3-19-nominal"]["metrics"]["peak_abs_error_mm"]) < 0.05
+    # 3-19d-i: with noise, the thesis's largest error 0.6 mm lies in our range over seeds; it saturates.
+    for fig in ("3-19d-f", "3-19g-i"):
+        lo, hi = t[fig]["ranges"]["peak_abs_error_mm"]
+        assert lo <= 0.6 <= hi, fig
+        assert t[fig]["metrics"]["saturated_fraction"] > 0
+        assert t[fig]["metrics"]["wall_contact"] == 0.0
+
+
 def test_kaw_is_recorded(reproduced):
     assert reproduced[1]["3-10c"]["scenario"]["controller.Kaw"] == 2.0
     assert figure_scenario("3-10c").controller.Kaw == 2.0
@@ -119,11 +139,12 @@ def test_kaw_is_recorded(reproduced):
 def test_outputs_written(reproduced):
     out, table = reproduced
     data = json.loads((out / "results.json").read_text())
-    assert set(data["figures"]) == set(ISSUE_FIGURES + NOISE_FIGURES)
+    every = ISSUE_FIGURES + NOISE_FIGURES + PLANE_FIGURES
+    assert set(data["figures"]) == set(every)
     md = (out / "results.md").read_text()
-    n_pass = sum(v == "pass" for v in NOISE_VERDICTS.values()) + len(ISSUE_FIGURES)
-    assert f"{n_pass} of {len(ISSUE_FIGURES) + len(NOISE_FIGURES)} figures pass" in md
-    for fig in ISSUE_FIGURES + NOISE_FIGURES:
+    n_pass = sum(v == "pass" for v in NOISE_VERDICTS.values()) + len(ISSUE_FIGURES) + len(PLANE_FIGURES)
+    assert f"{n_pass} of {len(every)} figures pass" in md
+    for fig in every:
         png = out / f"fig_{fig}.png"
         assert png.stat().st_size > 10_000, fig
         assert f"| {fig} |" in md
@@ -135,9 +156,15 @@ def test_outputs_written(reproduced):
     (["3-10"], ["3-10a", "3-10b", "3-10c"]),
     (["3-8", "3-4c"], ["3-8", "3-4c"]),
     (["fig3-8"], ["3-8"]),
+    (["3-19"], ["3-19a-c", "3-19d-f", "3-19g-i"]),
+    (["3-1"], None),
 ])
 def test_figure_selection(request_, expected):
-    assert _expand(request_) == expected
+    if expected is None:
+        with pytest.raises(ParameterError, match="unknown"):
+            _expand(request_)
+    else:
+        assert _expand(request_) == expected
 
 
 def test_unknown_figure_rejected():
