@@ -71,11 +71,7 @@ def plan(loop, kernels=None):
         if (len(k.inputs), len(k.outputs), len(k.states)) != (sys.ninputs, sys.noutputs, sys.nstates):
             raise ParameterError(f"kernel of {sys.name!r} does not match the subsystem's signal counts")
         inp = slice(i_in, i_in + sys.ninputs)
-        rows = cm[inp]
-        gather = None
-        if rows.size and np.all(np.count_nonzero(rows, axis=1) <= 1):
-            src = np.argmax(rows != 0, axis=1)
-            gather = (src, rows[np.arange(len(src)), src])
+        gather = _gather(cm[inp])
         recs.append(_Block(sys.name, k, inp, slice(i_out, i_out + sys.noutputs),
                            slice(i_x, i_x + sys.nstates), gather))
         i_in, i_out, i_x = i_in + sys.ninputs, i_out + sys.noutputs, i_x + sys.nstates
@@ -101,12 +97,30 @@ def plan(loop, kernels=None):
                 i_out, i_in, i_x, tuple(loop.output_labels))
 
 
+def _gather(rows):
+    """How to read signals through ``rows`` of a map: a slice, an index array (with gains), or None
+    (a general matrix product) when a row sums several sources."""
+    if not rows.size or not np.all(np.count_nonzero(rows, axis=1) == 1):
+        return None
+    src = np.argmax(rows != 0, axis=1)
+    gain = rows[np.arange(len(src)), src]
+    if np.all(gain == 1.0):
+        if np.array_equal(src, np.arange(src[0], src[0] + len(src))):
+            return slice(int(src[0]), int(src[0]) + len(src))
+        return src
+    return (src, gain[:, None])
+
+
+def _read(gather, matrix, Z):
+    if gather is None:
+        return matrix @ Z
+    if isinstance(gather, tuple):
+        return Z[gather[0]] * gather[1]
+    return Z[gather]
+
+
 def _inputs(rec, Y, plan_):
-    if rec.gather is None:
-        return plan_.connect_map[rec.inp] @ Y
-    src, gain = rec.gather
-    u = Y[src]
-    return u if np.all(gain == 1.0) else u * gain[:, None]
+    return _read(rec.gather, plan_.connect_map[rec.inp], Y)
 
 
 def run_kernels(plan_, x0, times, record=None):
@@ -138,21 +152,24 @@ def run_kernels(plan_, x0, times, record=None):
             raise ParameterError(f"record: {b!r} is not an output of the loop")
     sel = [i for b in keep for i in rows[b]]
     omap = plan_.output_map[sel]
+    from_y = _gather(omap[:, :plan_.n_outputs]) if not np.any(omap[:, plan_.n_outputs:]) else None
     out = np.empty((len(sel), B, len(times)))
     Y = np.zeros((plan_.n_outputs, B))
     U = np.zeros((plan_.n_inputs, B))
+    stateful = [rec for rec in plan_.blocks if rec.kernel.update is not None]
     with np.errstate(all="ignore"):
         for k, t in enumerate(times):
             for rec in plan_.blocks:
-                u = _inputs(rec, Y, plan_)
-                Y[rec.out] = rec.kernel.output(t, x[rec.state], u)
-            for rec in plan_.blocks:
-                U[rec.inp] = _inputs(rec, Y, plan_)
-            out[:, :, k] = omap @ np.concatenate([Y, U])
-            x_new = x.copy()
-            for rec in plan_.blocks:
-                if rec.kernel.update is not None:
-                    x_new[rec.state] = rec.kernel.update(t, x[rec.state], U[rec.inp])
+                Y[rec.out] = rec.kernel.output(t, x[rec.state], _inputs(rec, Y, plan_))
+            if from_y is not None:
+                out[:, :, k] = _read(from_y, None, Y)
+            else:
+                for rec in plan_.blocks:
+                    U[rec.inp] = _inputs(rec, Y, plan_)
+                out[:, :, k] = omap @ np.concatenate([Y, U])
+            x_new = np.empty_like(x)
+            for rec in stateful:
+                x_new[rec.state] = rec.kernel.update(t, x[rec.state], _inputs(rec, Y, plan_))
             x = x_new
     result, i = {}, 0
     for b in keep:

@@ -14,6 +14,7 @@ Equations (thesis numbering, read with ``ERRATA.md``):
 """
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,6 +29,9 @@ __all__ = [
     "apparent_weight",
     "reynolds_number",
     "drag_force",
+    "DragCoefficients",
+    "drag_coefficients",
+    "drag_from_coefficients",
     "magnetic_force",
 ]
 
@@ -117,6 +121,32 @@ def reynolds_number(speed, radius, fluid_density, viscosity):
     return 2.0 * fluid_density * np.abs(speed) * radius / viscosity
 
 
+class DragCoefficients(NamedTuple):
+    """The constant factors of the drag law, made once per bead and blood (floats or batch arrays).
+
+    ``F_d = Δv (stokes + quadratic |Δv| (6 / (1 + reynolds_root √|Δv|) + 0.4))``.
+    """
+
+    stokes: object          #: 6 π η r · scale, N/(m/s)
+    quadratic: object       #: ½ ρ_f π r² · scale, N/(m/s)²
+    reynolds_root: object   #: √(2 ρ_f r / η), so that √Re = reynolds_root √|Δv|
+
+
+def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
+    """The :class:`DragCoefficients` of a bead radius (m), blood density (kg/m³) and viscosity (Pa·s)."""
+    return DragCoefficients(
+        stokes=drag_scale * 6.0 * np.pi * viscosity * radius,
+        quadratic=drag_scale * 0.5 * fluid_density * np.pi * radius**2,
+        reynolds_root=np.sqrt(2.0 * fluid_density * radius / viscosity),
+    )
+
+
+def drag_from_coefficients(dv, c):
+    """Drag force (N) of a relative velocity ``dv`` (shape (n_axes, *batch)) with coefficients ``c``."""
+    speed = np.abs(dv[0]) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0))
+    return dv * (c.stokes + c.quadratic * speed * (6.0 / (1.0 + c.reynolds_root * np.sqrt(speed)) + 0.4))
+
+
 def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
     """Drag force on the bead, N, shape of ``dv`` (eqs. 3-3 to 3-5, errata 18).
 
@@ -138,16 +168,10 @@ def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
     -----
     ``C_d = 24/Re + 6/(1 + √Re) + 0.4`` is infinite at Re = 0, but ``½ ρ_f A C_d |Δv| Δv`` is not:
     with ``Re = 2 ρ_f |Δv| r / η`` the 24/Re term is exactly Stokes drag 6 π η r Δv. The force is odd,
-    finite and monotone in Δv.
+    finite and monotone in Δv. The speed is the norm of ``dv`` over the axes.
     """
     dv = np.asarray(dv, dtype=float)
-    speed = np.sqrt(np.sum(dv * dv, axis=0))
-    re = reynolds_number(speed, radius, fluid_density, viscosity)
-    area = np.pi * radius**2
-    coef = 6.0 * np.pi * viscosity * radius + 0.5 * fluid_density * area * speed * (
-        6.0 / (1.0 + np.sqrt(re)) + 0.4
-    )
-    return drag_scale * coef * dv
+    return drag_from_coefficients(dv, drag_coefficients(radius, fluid_density, viscosity, drag_scale))
 
 
 def magnetic_force(u, volume, magnetization):

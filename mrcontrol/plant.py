@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .blocks import Kernel, io_block, vector_labels
-from .physics import GRAVITY, apparent_weight, drag_force
+from .physics import GRAVITY, apparent_weight, drag_coefficients, drag_from_coefficients
 
 __all__ = [
     "DEFAULT_SUBSTEPS",
@@ -50,6 +50,11 @@ class PlantConstants(NamedTuple):
     drag_scale: object    #: factor on the drag
     weight: object        #: W_a ẑ, N, shape (n_axes, *batch)
 
+    @property
+    def drag(self):
+        """The :class:`~mrcontrol.physics.DragCoefficients` of these constants."""
+        return drag_coefficients(self.radius, self.fluid_density, self.viscosity, self.drag_scale)
+
 
 def plant_constants(bead, blood, up, g=GRAVITY):
     """The :class:`PlantConstants` of a :class:`~mrcontrol.physics.Bead` and a
@@ -76,8 +81,12 @@ def plant_acceleration(v, u, v_f, d, k):
         Bead velocity (m/s), field gradient (T/m), flow velocity (m/s), disturbance force (N).
     k : PlantConstants
     """
-    drag = drag_force(v - v_f, k.radius, k.fluid_density, k.viscosity, k.drag_scale)
-    return (k.force_gain * u - drag - k.weight + d) / k.mass
+    return _acceleration(v, k.force_gain * u - k.weight + d, v_f, k.drag, 1.0 / k.mass)
+
+
+def _acceleration(v, held_force, v_f, drag, inv_mass):
+    # eq. 3-1 with the forces that do not depend on v summed once per period
+    return (held_force - drag_from_coefficients(v - v_f, drag)) * inv_mass
 
 
 def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
@@ -100,15 +109,20 @@ def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
     p, v : ndarray
         State at the end of the period.
     """
+    return _rk4(p, v, u, v_f, d, k.force_gain, k.weight, k.drag, 1.0 / k.mass, dt, n_substeps)
+
+
+def _rk4(p, v, u, v_f, d, force_gain, weight, drag, inv_mass, dt, n_substeps):
     h = dt / n_substeps
+    held = force_gain * u - weight + d
     for _ in range(n_substeps):
-        a1 = plant_acceleration(v, u, v_f, d, k)
+        a1 = _acceleration(v, held, v_f, drag, inv_mass)
         v2 = v + 0.5 * h * a1
-        a2 = plant_acceleration(v2, u, v_f, d, k)
+        a2 = _acceleration(v2, held, v_f, drag, inv_mass)
         v3 = v + 0.5 * h * a2
-        a3 = plant_acceleration(v3, u, v_f, d, k)
+        a3 = _acceleration(v3, held, v_f, drag, inv_mass)
         v4 = v + h * a3
-        a4 = plant_acceleration(v4, u, v_f, d, k)
+        a4 = _acceleration(v4, held, v_f, drag, inv_mass)
         p = p + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
         v = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
     return p, v
@@ -122,14 +136,17 @@ def plant_kernel(constants, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
     def split(x, u):
         return x[:n], x[n:], u[:n], u[n:2 * n], u[2 * n:]
 
+    k = constants
+    drag, inv_mass = k.drag, 1.0 / k.mass          # made once per kernel, not per step
+
     if dt is None:
         def update(t, x, u):
             p, v, uu, vf, d = split(x, u)
-            return np.concatenate([v, plant_acceleration(v, uu, vf, d, constants)])
+            return np.concatenate([v, _acceleration(v, k.force_gain * uu - k.weight + d, vf, drag, inv_mass)])
     else:
         def update(t, x, u):
             p, v, uu, vf, d = split(x, u)
-            return np.concatenate(rk4_hold_step(p, v, uu, vf, d, constants, dt, n_substeps))
+            return np.concatenate(_rk4(p, v, uu, vf, d, k.force_gain, k.weight, drag, inv_mass, dt, n_substeps))
 
     def output(t, x, u):
         return x
