@@ -20,7 +20,7 @@ import numpy as np
 
 from .batch import plan, run_kernels
 from .errors import MrcontrolError
-from .loop import build_blocks, build_kernels, build_loop, initial_state, _connections, _OUTPUT_SOURCES
+from .loop import _connections, build_blocks, build_kernels, build_loop, initial_state
 from .physics import drag_force
 from .plant import plant_constants
 from .trajectory import Trajectory
@@ -28,7 +28,7 @@ from .trajectory import Trajectory
 __all__ = [
     "AnalysisError", "desired_dynamics", "sliding_manifold", "hover_scenario", "trim_command",
     "operating_point", "linearize_loop", "LinearLoop", "spectral_radius", "gbar_critical",
-    "gbar_critical_nonlinear", "open_loop", "loop_margins", "noise_path",
+    "gbar_critical_nonlinear", "open_loop", "loop_margins", "noise_input_loop", "noise_path",
 ]
 
 
@@ -214,6 +214,9 @@ def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
 def gbar_critical_nonlinear(scenario, gbars, duration=2.0, offset=5e-6):
     """The Ḡ limit of the nonlinear sampled loop, from one batched run over a grid of Ḡ.
 
+    Like the linear prediction it is the limit of the TDC law: the TSM term is off (it drops out of the
+    linear model; near the manifold its |x|^γ keeps a small chattering that never decays).
+
     Each member starts at its hover operating point with the bead displaced by ``offset`` (m) and runs
     ``duration`` s; a member is unstable when the displacement over the last quarter of the run is still
     as large as the initial offset (the oscillation did not decay) or the run diverges.
@@ -226,7 +229,7 @@ def gbar_critical_nonlinear(scenario, gbars, duration=2.0, offset=5e-6):
         Largest displacement over the last quarter divided by the offset, per Ḡ.
     """
     gbars = np.asarray(gbars, dtype=float)
-    sc = replace(scenario, simulation=replace(scenario.simulation, duration=duration))
+    sc = _tdc_only(replace(scenario, simulation=replace(scenario.simulation, duration=duration)))
     members = [replace(sc, controller=replace(sc.controller, Gbar=float(g))) for g in gbars]
     loop, xeq = operating_point(members[0])
     x0 = np.repeat(xeq[:, None], len(members), axis=1)
@@ -287,6 +290,30 @@ def loop_margins(scenario, axis=0):
             "S": S, "T": T, "n_axes": n}
 
 
+def noise_input_loop(scenario):
+    """The closed loop with the sensor noise as an input ``n[i]`` (the noise block left out), and its
+    hover operating point. Outputs ``u_sat[i]``, ``e[i]``, ``p[i]``. The TSM term is off, as in
+    :func:`linearize_loop`.
+
+    Returns
+    -------
+    sys : control.InterconnectedSystem
+    xeq : ndarray
+        The operating point with ``n = 0``.
+    """
+    sc = _tdc_only(replace(scenario, sensor=replace(scenario.sensor, noise="none")))
+    _, xeq = operating_point(sc)
+    blocks = build_blocks(sc)
+    conns = [c for c in _connections(sc.filter.placement) if c[0] != "sensor.n"]
+    n = sc.n_axes
+    sys = control.interconnect(
+        [b for name, b in blocks.items() if name != "noise"], connections=conns, inplist=["sensor.n"],
+        inputs=[f"n[{i}]" for i in range(n)], outlist=["sat.u_sat", "err.e", "plant.p"],
+        outputs=[f"{s}[{i}]" for s in ("u_sat", "e", "p") for i in range(n)], check_unused=False,
+        name="noise_path")
+    return sys, xeq
+
+
 def noise_path(scenario):
     """Linear transfers from sensor noise ``n`` to the command ``u_sat`` and to the error ``e = p_d - p``.
 
@@ -297,15 +324,8 @@ def noise_path(scenario):
         predicts for white noise of the scenario's variance (uniform ±a: a²/3), from the H2 norm
         ``Σ h_k²`` of the impulse response.
     """
-    sc = _tdc_only(replace(scenario, sensor=replace(scenario.sensor, noise="none")))
-    closed, xeq = operating_point(sc)
-    blocks = build_blocks(sc)
-    conns = [c for c in _connections(sc.filter.placement) if c[0] != "sensor.n"]
-    n = sc.n_axes
-    sys = control.interconnect(
-        list(blocks.values()), connections=conns, inplist=["sensor.n"], inputs=[f"n[{i}]" for i in range(n)],
-        outlist=["sat.u_sat", "err.e"], outputs=[f"u_sat[{i}]" for i in range(n)] + [f"e[{i}]" for i in range(n)],
-        check_unused=False, name="noise_path")
+    sys, xeq = noise_input_loop(scenario)
+    n = scenario.n_axes
     lin = control.linearize(sys, xeq, np.zeros(n))
     to_u, to_e = _reduced(lin, 0, 0), _reduced(lin, n, 0)
     s = scenario.sensor
