@@ -1,7 +1,8 @@
 """The ``mrcontrol`` command line.
 
 ``mrcontrol simulate FILE.toml --out DIR`` runs one scenario; ``mrcontrol reproduce [--out DIR]
-[FIGURE ...]`` rebuilds the thesis's figures. A bad scenario, key or value gives one line on stderr and
+[FIGURE ...]`` rebuilds the thesis's figures; ``analyze``, ``sweep`` and ``tune`` do the linear
+analysis, batched parameter sweeps and automatic gain tuning. A bad scenario, key or value gives one line on stderr and
 exit status 2, never a traceback. Every output file is written whole or not at all.
 """
 
@@ -63,6 +64,74 @@ def _cmd_reproduce(args):
     return 1 if args.strict and n_pass != len(table) else 0
 
 
+def _load(path):
+    from .scenario import Scenario, load_scenario
+    return Scenario() if path is None else load_scenario(path)
+
+
+def _cmd_analyze(args):
+    from .analyze import analyze
+
+    r = analyze(_load(args.scenario), out=args.out, progress=not args.quiet, seeds=args.seeds)
+    g = r["gbar_critical"]
+    print(f"desired poles {r['desired_poles']}, zeta {r['damping_ratio']:g}; spectral radius "
+          f"{r['closed_loop_spectral_radius']:.5f}; critical Gbar delayed {g['delayed']:.5g} (nonlinear "
+          f"{r['gbar_critical_nonlinear']['delayed']:.5g}), central {g['central']:.5g}; GM "
+          f"{r['gain_margin']:.3f}, PM {r['phase_margin']:.1f} deg -> {os.path.join(args.out, 'analysis.md')}")
+    return 0
+
+
+def _cmd_sweep(args):
+    from .errors import ParameterError
+    from .sweep import parse_grid_spec, sweep, write_sweep
+
+    sc = _load(args.scenario)
+    grid = dict(parse_grid_spec(g, sc) for g in args.grid)
+    if len(grid) != len(args.grid):
+        raise ParameterError("--grid: each key may be given once")
+    if args.seeds < 1:
+        raise ParameterError(f"--seeds = {args.seeds}: must be >= 1")
+    executor = None
+    if args.workers is not None:
+        if args.workers < 1:
+            raise ParameterError(f"--workers = {args.workers}: must be >= 1")
+        from concurrent.futures import ProcessPoolExecutor
+        executor = ProcessPoolExecutor(max_workers=args.workers) if args.workers > 1 else None
+    try:
+        table = sweep(sc, grid, seeds=args.seeds, executor=executor, progress=not args.quiet)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    keys = list(grid)
+    mark = None
+    if len(keys) == 2:
+        d = sc.to_dict()
+        vals = []
+        for k in keys:
+            node = d
+            for part in k.split("."):
+                node = node.get(part) if isinstance(node, dict) else None
+            vals.append(node if isinstance(node, (int, float)) else None)
+        mark = tuple(vals) if None not in vals else None
+    write_sweep(table, args.out, metric=args.metric, mark=mark)
+    n_div = int(sum(r["diverged"] for r in table))
+    print(f"{len(table)} runs ({n_div} diverged) -> {args.out}")
+    return 0
+
+
+def _cmd_tune(args):
+    from .tune import tune, write_tuning
+
+    sc = _load(args.scenario) if args.scenario else None
+    r = tune(sc, seeds=args.seeds, maxiter=args.maxiter, progress=not args.quiet)
+    write_tuning(r, args.out)
+    m, b = r["metrics"], r["references"]["Fig. 3-12b"]
+    print(f"tuned {r['gains']}: p95 peak {m['p95_peak_abs_error_mm']:.3f} mm (Fig. 3-12b "
+          f"{b['p95_peak_abs_error_mm']:.3f}), median TV {m['median_u_total_variation']:.2f} T/m (Fig. 3-12b "
+          f"{b['median_u_total_variation']:.2f}) -> {os.path.join(args.out, 'tuning.md')}")
+    return 0
+
+
 def _parser():
     p = argparse.ArgumentParser(prog="mrcontrol", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -78,6 +147,32 @@ def _parser():
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--strict", action="store_true", help="exit with status 1 when a verdict fails")
     r.set_defaults(func=_cmd_reproduce)
+
+    a = sub.add_parser("analyze", help="linear analysis: desired dynamics, stability limit, margins, noise paths")
+    a.add_argument("scenario", nargs="?", help="scenario TOML file (default: the thesis's)")
+    a.add_argument("--out", default="mrcontrol-analysis", help="output directory (default: %(default)s)")
+    a.add_argument("--seeds", type=int, default=20, help="Monte-Carlo seeds per placement (default: %(default)s)")
+    a.add_argument("--quiet", action="store_true", help="no progress bar")
+    a.set_defaults(func=_cmd_analyze)
+
+    w = sub.add_parser("sweep", help="run a grid of scenario values over seeds in batches")
+    w.add_argument("scenario", help="scenario TOML file")
+    w.add_argument("--grid", action="append", default=[], metavar="KEY=START:STOP:NUM",
+                   help="a dotted scenario key and its values (START:STOP:NUM or V1,V2,...); repeat for more keys")
+    w.add_argument("--seeds", type=int, default=1, help="noise seeds per grid point (default: %(default)s)")
+    w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core for large sweeps)")
+    w.add_argument("--metric", default="peak_abs_error_mm", help="metric of the heat map (default: %(default)s)")
+    w.add_argument("--out", default="mrcontrol-sweep", help="output directory (default: %(default)s)")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=_cmd_sweep)
+
+    t = sub.add_parser("tune", help="search the gains with scipy.optimize over batched runs")
+    t.add_argument("scenario", nargs="?", help="scenario TOML file (default: the thesis's noise case, 70 mT/m)")
+    t.add_argument("--seeds", type=int, default=20, help="noise seeds per candidate (default: %(default)s)")
+    t.add_argument("--maxiter", type=int, default=25, help="generations of the search (default: %(default)s)")
+    t.add_argument("--out", default="mrcontrol-tune", help="output directory (default: %(default)s)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_tune)
     return p
 
 
