@@ -37,7 +37,7 @@ from .plant import (
 # Controller, actuator, sensor
 from .controller import (
     CONTROLLER_STATES, ESTIMATION_MODES, ControlGains, Controller, control_gains, controller_block,
-    controller_initial_state, controller_kernel, controller_law, filtered_derivative,
+    controller_estimates, controller_initial_state, controller_kernel, controller_law, filtered_derivative,
 )
 from .actuator import Actuator, saturate, saturation_block, saturation_kernel
 from .sensor import Sensor, noise_kernel, noise_source, noise_table, sensor_block, sensor_kernel
@@ -83,7 +83,7 @@ __all__ = [
     "plant_kernel", "rk4_hold_step", "sampled_plant",
     # controller, actuator, sensor
     "CONTROLLER_STATES", "ESTIMATION_MODES", "ControlGains", "Controller", "control_gains",
-    "controller_block", "controller_initial_state", "controller_kernel", "controller_law",
+    "controller_block", "controller_estimates", "controller_initial_state", "controller_kernel", "controller_law",
     "filtered_derivative",
     "Actuator", "saturate", "saturation_block", "saturation_kernel",
     "Sensor", "noise_kernel", "noise_source", "noise_table", "sensor_block", "sensor_kernel",

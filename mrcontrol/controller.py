@@ -32,6 +32,7 @@ __all__ = [
     "CONTROLLER_STATES",
     "control_gains",
     "controller_law",
+    "controller_estimates",
     "controller_initial_state",
     "controller_kernel",
     "controller_block",
@@ -185,6 +186,23 @@ def controller_law(y, p_d, v_d, a_d, y1, y2, y3, u1, us1, integral, zv, za, a1, 
     integral, zv, za, a_now : ndarray
         The updated integral, filter states and acceleration estimate, for the state update.
     """
+    e, e_dot, acc, integral, zv, za, a_now = controller_estimates(
+        y, p_d, v_d, y1, y2, y3, u1, us1, integral, zv, za, a1, g, dt, mode, time_constant, v_hat, a_hat)
+    x = e_dot + g.Kd * e + g.Kp * integral
+    tsm = g.Ktsm * np.abs(x) ** g.gamma * np.clip(g.lam * x, -1.0, 1.0)
+    u_prev = g.tdc_antiwindup * us1 + (1.0 - g.tdc_antiwindup) * u1
+    u = u_prev + g.Gbar * (a_d - acc + g.Kd * e_dot + g.Kp * e + tsm)
+    return u, integral, zv, za, a_now
+
+
+def controller_estimates(y, p_d, v_d, y1, y2, y3, u1, us1, integral, zv, za, a1, g, dt,
+                         mode="difference", time_constant=None, v_hat=None, a_hat=None):
+    """The error, its rate, the acceleration estimate and the updated integral and filter states.
+
+    The part of :func:`controller_law` that the state update needs (arguments as there). Returns
+    ``(e, e_dot, acc, integral, zv, za, a_now)``: ``acc`` is the p̈_{t-L} the TDC term uses, ``a_now``
+    the current acceleration estimate that is stored as the next ``a1``.
+    """
     e = p_d - y
     if mode == "external":
         v_est, a_now = v_hat, a_hat
@@ -204,11 +222,7 @@ def controller_law(y, p_d, v_d, a_d, y1, y2, y3, u1, us1, integral, zv, za, a1, 
         acc = (y1 - 2.0 * y2 + y3) / dt**2
     e_dot = v_d - v_est
     integral = integral + dt * (e + g.Kaw * (us1 - u1))
-    x = e_dot + g.Kd * e + g.Kp * integral
-    tsm = g.Ktsm * np.abs(x) ** g.gamma * np.clip(g.lam * x, -1.0, 1.0)
-    u_prev = g.tdc_antiwindup * us1 + (1.0 - g.tdc_antiwindup) * u1
-    u = u_prev + g.Gbar * (a_d - acc + g.Kd * e_dot + g.Kp * e + tsm)
-    return u, integral, zv, za, a_now
+    return e, e_dot, acc, integral, zv, za, a_now
 
 
 def controller_initial_state(p0):
@@ -231,18 +245,22 @@ def controller_kernel(gains, n_axes, dt, mode="difference", time_constant=None):
     n_in = len(names)
     n_x = len(CONTROLLER_STATES)
 
-    def law(x, u):
+    def split(x, u):
         xs = x.reshape(n_x, n, -1)
         us = u.reshape(n_in, n, -1)
         ext = dict(v_hat=us[6], a_hat=us[7]) if mode == "external" else {}
-        out = controller_law(us[0], us[1], us[2], us[3], *xs, gains, dt, mode, time_constant, **ext)
-        return xs, us, out
+        return xs, us, ext
 
     def output(t, x, u):
-        return law(x, u)[2][0]
+        xs, us, ext = split(x, u)
+        return controller_law(us[0], us[1], us[2], us[3], *xs, gains, dt, mode, time_constant, **ext)[0]
 
     def update(t, x, u):
-        xs, us, (cmd, integral, zv, za, a_now) = law(x, u)
+        # The state update needs the estimates, not the command: the TSM term is not computed again.
+        xs, us, ext = split(x, u)
+        _, _, _, integral, zv, za, a_now = controller_estimates(
+            us[0], us[1], us[2], *xs[:3], xs[3], xs[4], xs[5], xs[6], xs[7], xs[8], gains, dt, mode,
+            time_constant, **ext)
         return np.concatenate([us[0], xs[0], xs[1], us[5], us[4], integral, zv, za,
                                np.broadcast_to(a_now, us[0].shape)])
 
