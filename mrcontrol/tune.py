@@ -1,6 +1,6 @@
 """Automatic gain tuning: ``scipy.optimize.differential_evolution`` over batched evaluations.
 
-The thesis tuned its gains by hand (§2.4.2). :func:`tune` searches Ḡ, K_tsm, γ and λ to minimise the
+The thesis tuned its gains by hand (§2.4.2). :func:`tune` searches Ḡ, K_tsm, γ, λ, K_d and K_p to minimise the
 95th-percentile ``peak_abs_error_mm`` over noise seeds, subject to no divergence, no wall contact in any
 seed, and a bound on the median ``u_total_variation`` (the chattering); the actuator limit is the
 scenario's saturation. Each generation of the search is one batched run: every candidate × every seed.
@@ -25,12 +25,14 @@ TUNED_KEYS = ("controller.Gbar", "controller.Ktsm", "controller.gamma", "control
               "controller.Kp", "filter.time_constant", "filter.process_noise")
 #: Search bounds of each tuned key.
 DEFAULT_BOUNDS = {"controller.Gbar": (5e-5, 3e-3), "controller.Ktsm": (0.0, 800.0),
-                  "controller.gamma": (0.2, 0.95), "controller.lam": (10.0, 200.0)}
+                  "controller.gamma": (0.2, 0.95), "controller.lam": (10.0, 200.0),
+                  "controller.Kd": (5.0, 80.0), "controller.Kp": (10.0, 1600.0)}
 #: The thesis's hand-tuned sets for noise (Fig. 3-12), reported beside the result.
+_THESIS = {"controller.gamma": 0.6, "controller.lam": 50.0, "controller.Kd": 20.0, "controller.Kp": 100.0}
 REFERENCE_SETS = {
-    "Fig. 3-12a": {"controller.Gbar": 0.0002, "controller.Ktsm": 250.0, "controller.gamma": 0.6, "controller.lam": 50.0},
-    "Fig. 3-12b": {"controller.Gbar": 0.0002, "controller.Ktsm": 370.0, "controller.gamma": 0.6, "controller.lam": 50.0},
-    "Fig. 3-12c": {"controller.Gbar": 0.0003, "controller.Ktsm": 150.0, "controller.gamma": 0.6, "controller.lam": 50.0},
+    "Fig. 3-12a": {"controller.Gbar": 0.0002, "controller.Ktsm": 250.0, **_THESIS},
+    "Fig. 3-12b": {"controller.Gbar": 0.0002, "controller.Ktsm": 370.0, **_THESIS},
+    "Fig. 3-12c": {"controller.Gbar": 0.0003, "controller.Ktsm": 150.0, **_THESIS},
 }
 PENALTY = 100.0
 
@@ -72,7 +74,7 @@ def _score(r, tv_bound):
     return s
 
 
-def tune(scenario=None, seeds=20, bounds=None, tv_bound=None, maxiter=25, popsize=12, seed=0, progress=True):
+def tune(scenario=None, seeds=20, bounds=None, tv_bound=None, maxiter=30, popsize=10, seed=0, progress=True):
     """Search the gains of ``scenario`` (default: the thesis's noise case under 70 mT/m).
 
     Parameters
@@ -146,15 +148,15 @@ def tuning_markdown(r):
         f"Minimise the 95th-percentile peak |e| over {len(r['seeds'])} seeds, subject to no divergence, no wall "
         f"contact in any seed and median u_total_variation <= {r['tv_bound']:.3f} T/m "
         f"({r['evaluations']} candidate gain sets, each on every seed).", "",
-        "| gains | Gbar | Ktsm | gamma | lam | p95 peak (mm) | median peak (mm) | median TV (T/m) | "
-        "median rms u (mT/m) | saturated | diverged | wall contact |", "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    rows = [("tuned", r["gains"], m)] + [(name, {**{"controller.Gbar": None}, **_ref_gains(name)}, v)
-                                         for name, v in r["references"].items()]
+    keys = list(r["gains"])
+    lines += ["| gains | " + " | ".join(k.split(".")[-1] for k in keys) + " | p95 peak (mm) | median peak (mm) | "
+              "median TV (T/m) | median rms u (mT/m) | saturated | diverged | wall contact |",
+              "|---" * (len(keys) + 8) + "|"]
+    rows = [("tuned", r["gains"], m)] + [(name, REFERENCE_SETS[name], v) for name, v in r["references"].items()]
     for name, g, v in rows:
         lines.append(
-            f"| {name} | {g.get('controller.Gbar', float('nan')):.5g} | {g.get('controller.Ktsm', float('nan')):.4g} | "
-            f"{g.get('controller.gamma', float('nan')):.3g} | {g.get('controller.lam', float('nan')):.4g} | "
+            f"| {name} | " + " | ".join(f"{g.get(k, float('nan')):.5g}" for k in keys) + " | "
             f"{v['p95_peak_abs_error_mm']:.3f} | {v['median_peak_abs_error_mm']:.3f} | "
             f"{v['median_u_total_variation']:.3f} | {v['median_rms_u'] * 1e3:.2f} | "
             f"{v['median_saturated_fraction']:.3f} | {v['diverged_any']} | {v['wall_contact_any']} |")
@@ -165,10 +167,6 @@ def tuning_markdown(r):
               f"{b['p95_peak_abs_error_mm']:.3f} mm ({better_peak:+.3f} mm better), chattering "
               f"{ratio_tv:.2f}x lower. **{'At least as good on both.' if verdict else 'Not better on both.'}**", ""]
     return "\n".join(lines)
-
-
-def _ref_gains(name):
-    return REFERENCE_SETS[name]
 
 
 def write_tuning(r, out):
