@@ -92,3 +92,32 @@ def test_console_script_installed(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.startswith("mrcontrol: error: cannot read scenario file")
     assert "Traceback" not in proc.stderr
+
+
+def test_analyze_writes_the_report(tmp_path, capsys):
+    out = tmp_path / "an"
+    assert main(["analyze", "--quiet", "--seeds", "2", "--out", str(out)]) == 0
+    data = json.loads((out / "analysis.json").read_text())
+    for key in ("desired_poles", "damping_ratio", "natural_frequency", "closed_loop_spectral_radius",
+                "gbar_critical", "gain_margin", "phase_margin"):
+        assert key in data, key
+    assert data["desired_poles"] == [[-10.0, 0.0], [-10.0, 0.0]] and data["damping_ratio"] == 1.0
+    assert set(data["gbar_critical"]) == {"delayed", "central"}
+    assert 0.003 < data["gbar_critical"]["delayed"] < 0.004
+    assert abs(data["gbar_critical_nonlinear"]["delayed"] / data["gbar_critical"]["delayed"] - 1) < 0.05
+    assert data["operating_point"]["trim_command_found"][0] == pytest.approx(
+        data["operating_point"]["trim_command_hand"][0], rel=1e-8)
+    for png in ("desired_dynamics", "stability", "bode", "noise_paths"):
+        assert (out / f"{png}.png").stat().st_size > 10_000
+    md = (out / "analysis.md").read_text()
+    assert "drops out of the linear model" in md and "Ranking by std u*" in md
+    assert "spectral radius" in capsys.readouterr().out
+
+
+def test_analyze_without_operating_point(tmp_path, capsys):
+    f = tmp_path / "heavy.toml"
+    f.write_text("[bead]\ndensity = 20000.0\n[actuator]\nu_max = 0.07\n")
+    assert main(["analyze", str(f), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mrcontrol: error: no operating point: holding the bead needs") and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
