@@ -43,6 +43,7 @@ def main(argv=None):
         ["sensor.p", "plant.p"], ["sensor.n", "noise.n"],                    # y = p + n
         ["ctrl.y", "sensor.y"], ["ctrl.p_d", "traj.p_d"], ["ctrl.v_d", "traj.v_d"], ["ctrl.a_d", "traj.a_d"],
         ["sat.u", "ctrl.u"], ["ctrl.u_sat", "sat.u_sat"],                    # u -> u*, fed back
+        ["ctrl.u_cmd", "ctrl.u"],                                            # the command sent on
         ["plant.u", "sat.u_sat"], ["plant.v_f", "flow.v_f"], ["plant.d", "dist.d"],
         ["err.p_d", "traj.p_d"], ["err.p", "plant.p"],                       # e = p_d - p
     ]

@@ -24,6 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import _validate as _v
+from .errors import ParameterError
 from .blocks import Kernel, io_block, vector_labels
 
 __all__ = [
@@ -241,6 +242,11 @@ def controller_kernel(gains, n_axes, dt, mode="difference", time_constant=None):
     """Kernel of :func:`controller_block`; ``gains`` fields may be batch arrays."""
     n = n_axes
     _v.choice("controller estimation mode", mode, ESTIMATION_MODES)
+    if mode in ("velocity", "acceleration"):
+        if time_constant is None:
+            raise ParameterError(f"controller estimation mode {mode!r}: needs the filter's time_constant (s)")
+        if np.any(np.asarray(time_constant, dtype=float) <= 0):
+            raise ParameterError(f"filter.time_constant = {time_constant!r}: must be > 0")
     names = ["y", "p_d", "v_d", "a_d", "u_sat", "u_cmd"] + (["v_hat", "a_hat"] if mode == "external" else [])
     n_in = len(names)
     n_x = len(CONTROLLER_STATES)

@@ -52,12 +52,18 @@ KALMAN_STATES = ("p_hat", "v_hat", "a_hat")
 
 
 def _covariance(name, value):
-    m = np.asarray(value, dtype=float)
-    if m.shape == (3,):
+    try:
+        m = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        m = None
+    if m is not None and m.shape == (3,):
         m = np.diag(m)
-    if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+    if m is None or m.shape != (3, 3) or not np.all(np.isfinite(m)):
         raise ParameterError(f"{name} = {value!r}: must be 3 variances or a 3x3 matrix")
-    if not np.allclose(m, m.T) or np.any(np.linalg.eigvalsh((m + m.T) / 2) <= 0):
+    scale = np.max(np.abs(m))
+    # Symmetry to rounding, relative to each entry (variances here span 1e-9 m² to 1e2 (m/s²)²).
+    asym = np.abs(m - m.T) > 1e-12 * np.maximum(np.abs(m), np.abs(m.T)) + 1e-300
+    if asym.any() or scale == 0 or np.any(np.linalg.eigvalsh((m + m.T) / 2) <= 0):
         raise ParameterError(f"{name} = {value!r}: must be symmetric positive definite")
     return tuple(map(tuple, m.tolist()))
 

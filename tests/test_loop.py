@@ -23,7 +23,7 @@ def test_loop_structure():
     assert [s.name for s in loop.syslist] == SUBSYSTEMS
     assert loop.dt == 0.002
     assert loop.ninputs == 0
-    assert loop.nstates == 8       # 6 controller states + p, v
+    assert loop.nstates == 11      # 9 controller states + p, v
     assert mc.LOOP_OUTPUTS == ("p", "v", "p_d", "e", "u", "u_sat", "y")
     assert set(mc.build_blocks(Scenario())) == set(SUBSYSTEMS)
 
@@ -33,7 +33,8 @@ def test_initial_state_is_at_rest_at_the_start():
     loop = mc.build_loop(sc)
     x0 = mc.initial_state(sc, loop)
     assert x0.shape == (loop.nstates,)
-    np.testing.assert_array_equal(x0, [0.002, 0.002, 0.002, 0.0, 0.0, 0.0, 0.002, 0.0])
+    # controller: y1, y2, y3 = start; u1, us1, integral = 0; zv = start; za, a1 = 0; plant: p, v
+    np.testing.assert_array_equal(x0, [0.002, 0.002, 0.002, 0.0, 0.0, 0.0, 0.002, 0.0, 0.0, 0.002, 0.0])
 
 
 def test_loop_sample_time_follows_the_scenario():
@@ -78,9 +79,14 @@ def test_response_signals_are_consistent(thesis_run):
     np.testing.assert_allclose(p_d, evaluate_trajectory(thesis_run.scenario.trajectory, r.time)[0],
                                rtol=0, atol=1e-15)
     # The metrics are those of the response.
-    again = mc.compute_metrics(r.time, p_d, p, mc.signal(r, "u_sat"),
-                               thesis_run.scenario.trajectory.boundaries, None)
+    from mrcontrol.loop import scenario_metrics
+    again = scenario_metrics(thesis_run.scenario, r.time, p_d, p, mc.signal(r, "u_sat"))
     assert again == thesis_run.metrics
+    # Without the vessel geometry compute_metrics uses the thesis's 0.7 mm rule: the same up to rounding.
+    plain = mc.compute_metrics(r.time, p_d, p, mc.signal(r, "u_sat"), thesis_run.scenario.trajectory.boundaries, None)
+    assert plain["min_wall_clearance_mm"] == pytest.approx(again["min_wall_clearance_mm"], rel=1e-12)
+    assert {k: v for k, v in plain.items() if k != "min_wall_clearance_mm"} == \
+        {k: v for k, v in again.items() if k != "min_wall_clearance_mm"}
 
 
 def test_signal_selects_exact_names():
@@ -128,12 +134,14 @@ def test_loop_equals_the_pure_functions_stepped_by_hand():
     p, v = np.zeros(1), np.zeros(1)
     y1 = y2 = y3 = np.zeros(1)
     u1 = us1 = integral = np.zeros(1)
+    zv, za, a1 = np.zeros(1), np.zeros(1), np.zeros(1)
     ps, us = [], []
     for i in range(N + 1):
         t = i * L
         y = p + noise[:, i]
         p_d, v_d, a_d = evaluate_trajectory(sc.trajectory, t)
-        u, integral = controller_law(y, p_d, v_d, a_d, y1, y2, y3, u1, us1, integral, g, L)
+        u, integral, zv, za, a1 = controller_law(y, p_d, v_d, a_d, y1, y2, y3, u1, us1, integral,
+                                                 zv, za, a1, g, L)
         u_sat = saturate(u, 0.03)
         ps.append(p[0])
         us.append(u_sat[0])
@@ -148,10 +156,12 @@ def test_loop_equals_the_pure_functions_stepped_by_hand():
 
 
 def test_2_axis_scenario_builds_and_runs():
-    sc = scenario_from_dict({"trajectory": {"preset": "thesis-2d"}, "simulation": {"duration": 1.5}})
+    # The thesis's 2-D move runs up a vessel inclined at 45 degrees (Fig. 3-19).
+    sc = scenario_from_dict({"trajectory": {"preset": "thesis-2d"}, "simulation": {"duration": 1.5},
+                             "vessel": {"direction": [1.0, 1.0]}})
     loop = mc.build_loop(sc)
     assert loop.output_labels == [f"{s}[{i}]" for s in mc.LOOP_OUTPUTS for i in range(2)]
-    assert loop.nstates == 16
+    assert loop.nstates == 22
     res = mc.simulate(sc)
     r = res.response
     assert r.time.shape == (751,)

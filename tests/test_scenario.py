@@ -142,7 +142,8 @@ BAD = [
      r"unknown key trajectory\.segments\[0\]\.time: allowed keys are to, duration"),
     ({"bead": {"radius": -3e-4}}, ParameterError, r"bead\.radius = -0\.0003: must be > 0"),
     ({"bead": {"radius": 0}}, ParameterError, r"bead\.radius = 0\.0: must be > 0"),
-    ({"bead": {"radius": 2.0}}, ParameterError, r"bead\.radius = 2\.0: must be < 1 m"),
+    ({"bead": {"radius": 2.0}}, ParameterError,
+     r"bead\.radius = 2\.0: must be smaller than vessel\.radius = 0\.001"),        # the 1 mm vessel
     ({"bead": {"density": 0.0}}, ParameterError, r"bead\.density = 0\.0: must be > 0"),
     ({"bead": {"density": -8000.0}}, ParameterError, r"bead\.density = -8000\.0: must be > 0"),
     ({"blood": {"density": 0.0}}, ParameterError, r"blood\.density = 0\.0: must be > 0"),
@@ -295,7 +296,7 @@ def test_to_dict_round_trip_of_a_non_default_scenario(tmp_path):
 def test_to_dict_has_the_toml_shape():
     d = Scenario().to_dict()
     assert set(d) == {"simulation", "bead", "blood", "trajectory", "controller", "actuator",
-                      "disturbance", "sensor"}
+                      "disturbance", "sensor", "filter", "vessel"}
     assert "u_max" not in d["actuator"]                # None is not representable in TOML
     assert d["controller"]["Ktsm"] == 120.0
 
@@ -335,3 +336,122 @@ def test_mismatched_axes_rejected(axes, traj):
 def test_scenario_section_types_checked():
     with pytest.raises(ParameterError, match=r"Scenario\.controller = 3: must be a Controller"):
         Scenario(controller=3)
+
+
+# --------------------------------------------------------------------------------------------------
+# The [filter] section
+# --------------------------------------------------------------------------------------------------
+
+FILTER_TOML = """
+[sensor]
+noise = "uniform"
+amplitude = 1e-4
+
+[filter]
+placement = "kalman"
+time_constant = 0.005
+measurement_variance = 4e-9
+process_noise = 2e4
+initial_covariance = [[4e-9, 0.0, 0.0], [0.0, 1e-3, 1e-4], [0.0, 1e-4, 50.0]]
+"""
+
+
+def test_filter_section_defaults():
+    f = Scenario().filter
+    assert f == mc.Filter()
+    assert (f.placement, f.time_constant, f.measurement_variance, f.process_noise, f.initial_covariance) == \
+        ("none", 0.01, None, 1e3, None)
+    assert scenario_from_dict({"filter": {}}) == Scenario()
+
+
+def test_load_toml_with_a_filter_section(tmp_path):
+    path = tmp_path / "kf.toml"
+    path.write_text(FILTER_TOML)
+    f = load_scenario(path).filter
+    assert (f.placement, f.time_constant, f.measurement_variance, f.process_noise) == \
+        ("kalman", 0.005, 4e-9, 2e4)
+    assert f.initial_covariance == ((4e-9, 0.0, 0.0), (0.0, 1e-3, 1e-4), (0.0, 1e-4, 50.0))
+    assert isinstance(f.process_noise, float)
+
+
+@pytest.mark.parametrize("table, field, value", [
+    ({"placement": "feedback"}, "placement", "feedback"),
+    ({"placement": "command", "time_constant": 0.1}, "time_constant", 0.1),
+    ({"time_constant": 1}, "time_constant", 1.0),                      # an integer becomes a float
+    ({"placement": "kalman", "initial_covariance": [1e-8, 1e-4, 1e2]}, "initial_covariance",
+     ((1e-8, 0.0, 0.0), (0.0, 1e-4, 0.0), (0.0, 0.0, 1e2))),        # 3 variances: the diagonal
+    ({"measurement_variance": 1e-9}, "measurement_variance", 1e-9),
+])
+def test_filter_section_values(table, field, value):
+    got = getattr(scenario_from_dict({"filter": table}).filter, field)
+    assert got == value and type(got) is type(value)
+
+
+def test_filter_round_trip_through_to_dict(tmp_path):
+    path = tmp_path / "kf.toml"
+    path.write_text(FILTER_TOML)
+    s = load_scenario(path)
+    d = s.to_dict()
+    assert d["filter"]["placement"] == "kalman"
+    assert np.array_equal(d["filter"]["initial_covariance"], [[4e-9, 0, 0], [0, 1e-3, 1e-4], [0, 1e-4, 50.0]])
+    assert scenario_from_dict(d) == s
+    # Unset optional values are left out (TOML has no null).
+    d0 = Scenario().to_dict()["filter"]
+    assert d0 == {"placement": "none", "time_constant": 0.01, "process_noise": 1e3}
+
+
+@pytest.mark.parametrize("changes, check", [
+    ({"filter.placement": "kalman"}, lambda f: f.placement == "kalman"),
+    ({"filter.time_constant": 0.05}, lambda f: f.time_constant == 0.05),
+    ({"filter.measurement_variance": 2e-9}, lambda f: f.measurement_variance == 2e-9),   # absent from to_dict
+    ({"filter.initial_covariance": [1.0, 2.0, 3.0]}, lambda f: f.initial_covariance[2] == (0.0, 0.0, 3.0)),
+    ({"filter.process_noise": 10.0}, lambda f: f.process_noise == 10.0),
+])
+def test_updated_filter_keys(changes, check):
+    assert check(Scenario().updated(changes).filter)
+
+
+BAD_FILTER = [
+    ({"filter": {"placement": "kalmann"}}, ParameterError,
+     r"filter\.placement = 'kalmann': must be one of 'none' \| 'feedback' \| 'command' \| 'velocity' \| "
+     r"'acceleration' \| 'kalman'"),
+    ({"filter": {"placement": "location2"}}, ParameterError, r"filter\.placement = 'location2': must be one of"),
+    ({"filter": {"time_constant": 0.0}}, ParameterError, r"filter\.time_constant = 0\.0: must be > 0"),
+    ({"filter": {"time_constant": -0.01}}, ParameterError, r"filter\.time_constant = -0\.01: must be > 0"),
+    ({"filter": {"measurement_variance": 0.0}}, ParameterError,
+     r"filter\.measurement_variance = 0\.0: must be > 0"),
+    ({"filter": {"process_noise": -1.0}}, ParameterError, r"filter\.process_noise = -1\.0: must be > 0"),
+    ({"filter": {"initial_covariance": [1, -1, 1]}}, ParameterError,
+     r"filter\.initial_covariance = \[1, -1, 1\]: must be symmetric positive definite"),
+    ({"filter": {"initial_covariance": [[1, 2, 0], [2, 1, 0], [0, 0, 1]]}}, ParameterError,
+     r"filter\.initial_covariance = .*: must be symmetric positive definite"),
+    ({"filter": {"initial_covariance": [1, 1, 1, 1]}}, ParameterError,
+     r"filter\.initial_covariance = \[1, 1, 1, 1\]: must be 3 variances or a 3x3 matrix"),
+    ({"filter": {"tau": 0.01}}, UnknownKeyError,
+     r"unknown key filter\.tau: allowed keys are placement, time_constant, measurement_variance, "
+     r"process_noise, initial_covariance$"),
+    ({"filter": 0.01}, ParameterError, r"\[filter\] = 0\.01: must be a table"),
+    ({"filters": {"placement": "kalman"}}, UnknownKeyError, r"unknown section \[filters\]"),
+]
+
+
+@pytest.mark.parametrize("data, exc, pattern", BAD_FILTER)
+def test_bad_filter_section_rejected(data, exc, pattern):
+    with pytest.raises(exc, match=pattern):
+        scenario_from_dict(data)
+
+
+def test_bad_filter_value_in_a_toml_file(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('[filter]\nplacement = "kalmann"\n')
+    with pytest.raises(ParameterError, match=r"filter\.placement = 'kalmann': must be one of"):
+        load_scenario(path)
+    path.write_text("[filter]\ninitial_covariance = [[1, 2, 0], [2, 1, 0], [0, 0, 1]]\n")
+    with pytest.raises(ParameterError, match=r"filter\.initial_covariance = .*: must be symmetric positive"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("key", ["filter.tau", "filter.placement.x", "filters.placement"])
+def test_updated_rejects_unknown_filter_keys(key):
+    with pytest.raises(UnknownKeyError, match=rf"unknown scenario key '{key}'"):
+        Scenario().updated({key: 1.0})

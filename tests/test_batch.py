@@ -1,0 +1,368 @@
+"""The batched runner: plan() over an interconnection, run_kernels, simulate_batch against simulate()."""
+
+import control
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import mrcontrol as mc
+from mrcontrol.batch import plan, run_kernels, simulate_batch
+from mrcontrol.blocks import Kernel, io_block
+from mrcontrol.errors import AlgebraicLoopError, ParameterError
+from mrcontrol.loop import KALMAN_OUTPUTS, LOOP_OUTPUTS
+from mrcontrol.scenario import Scenario, scenario_from_dict
+
+L = 0.002
+D = 1.6          # s: past the end of the first segment (1.5 s), so the hold metrics have samples
+
+# --------------------------------------------------------------------------------------------------
+# simulate_batch equals simulate, member by member
+# --------------------------------------------------------------------------------------------------
+
+NOISY = {"sensor.noise": "uniform", "simulation.seed": 7}
+AGREEMENT = [
+    # name, TOML-shaped changes; members of one structure are batched together (see the fixture)
+    ("default", {}),
+    ("fig-3-12b-noise", {**NOISY, "controller.Gbar": 0.0002, "controller.Ktsm": 370.0}),
+    ("placement-none-noise", {**NOISY, "filter.placement": "none"}),
+    ("placement-feedback", {**NOISY, "filter.placement": "feedback", "filter.time_constant": 0.01}),
+    ("placement-command", {**NOISY, "filter.placement": "command", "filter.time_constant": 0.01,
+                           "controller.Gbar": 0.0005, "controller.Ktsm": 100.0}),
+    ("placement-velocity", {**NOISY, "filter.placement": "velocity", "filter.time_constant": 0.005}),
+    ("placement-acceleration", {**NOISY, "filter.placement": "acceleration", "filter.time_constant": 0.005,
+                                "controller.Gbar": 0.0005, "controller.Ktsm": 150.0}),
+    ("placement-kalman", {**NOISY, "filter.placement": "kalman", "controller.Gbar": 0.0002,
+                          "controller.Ktsm": 370.0}),
+    ("saturating-antiwindup", {"actuator.u_max": 0.07, "disturbance.force": -2.5e-6,
+                               "controller.tdc_antiwindup": True, "controller.Kaw": 2.0}),
+    ("tdc-gbar-0.004", {"controller.law": "tdc", "controller.Gbar": 0.004}),
+    ("thesis-2d", {"trajectory.preset": "thesis-2d", "simulation.duration": 1.5}),
+]
+
+
+def _scenario(changes):
+    changes = dict(changes)
+    if "trajectory.preset" in changes:             # a preset replaces the trajectory (and the axes)
+        sc = Scenario().updated({"trajectory.preset": changes.pop("trajectory.preset")})
+        return sc.updated(changes)
+    return Scenario().updated({"simulation.duration": D, **changes})
+
+
+def _record(sc):
+    return LOOP_OUTPUTS + (KALMAN_OUTPUTS if sc.filter.placement == "kalman" else ())
+
+
+@pytest.fixture(scope="module")
+def agreement_runs():
+    """name -> (member index, BatchResult, SimulationResult); one batch per structure."""
+    scs = {name: _scenario(ch) for name, ch in AGREEMENT}
+    groups = {}
+    for name, sc in scs.items():
+        groups.setdefault((sc.filter.placement, sc.axes, sc.simulation.duration), []).append(name)
+    out = {}
+    for names in groups.values():
+        batch = simulate_batch([scs[n] for n in names], record=_record(scs[names[0]]))
+        for i, n in enumerate(names):
+            out[n] = (i, batch, mc.simulate(scs[n]))
+    return out
+
+
+def test_agreement_table_batches_several_members_together(agreement_runs):
+    # The five placement-"none" 1-D scenarios ran as one batch of five.
+    assert agreement_runs["default"][1] is agreement_runs["tdc-gbar-0.004"][1]
+    assert len(agreement_runs["default"][1].scenarios) == 5
+
+
+@pytest.mark.parametrize("name, changes", AGREEMENT, ids=[a[0] for a in AGREEMENT])
+def test_batch_member_equals_simulate(agreement_runs, name, changes):
+    i, batch, single = agreement_runs[name]
+    sc = single.scenario
+    assert batch.scenarios[i] == sc
+    r = single.response
+    np.testing.assert_allclose(batch.time, r.time, rtol=0, atol=1e-12)
+    n_t = sc.simulation.n_steps + 1
+    for sig in _record(sc):
+        b = batch.signals[sig][:, i]
+        assert b.shape == (sc.n_axes, n_t)
+        # Every output (m, m/s, T/m, m/s²) to 1e-9; measured: identical to the last bit.
+        np.testing.assert_allclose(b, mc.signal(r, sig), rtol=0, atol=1e-9, err_msg=sig)
+    # The criterion of the issue, stated as it is: p within 1e-9 m, u_sat within 1e-9 T/m.
+    assert np.max(np.abs(batch.signals["p"][:, i] - mc.signal(r, "p"))) < 1e-9
+    assert np.max(np.abs(batch.signals["u_sat"][:, i] - mc.signal(r, "u_sat"))) < 1e-9
+    assert set(batch.metrics) == set(single.metrics)
+    for key, value in single.metrics.items():
+        got = batch.metrics[key][i]
+        if isinstance(value, bool):
+            assert bool(got) is value, key
+        else:
+            np.testing.assert_allclose(got, value, rtol=1e-9, atol=0, equal_nan=True, err_msg=key)
+    assert single.metrics["diverged"] is False
+
+
+def test_agreement_cases_exercise_what_they_claim(agreement_runs):
+    # Guard the table: the saturating case does saturate, the noisy cases are noisy, 2-D has two axes.
+    i, b, s = agreement_runs["saturating-antiwindup"]
+    assert s.metrics["saturated_fraction"] > 0.0
+    i, b, s = agreement_runs["placement-kalman"]
+    y, p = mc.signal(s.response, "y"), mc.signal(s.response, "p")
+    assert 5e-5 < np.max(np.abs(y - p)) <= 1e-4
+    assert agreement_runs["thesis-2d"][1].signals["p"].shape == (2, 1, 751)
+
+
+# --------------------------------------------------------------------------------------------------
+# Per-member parameters
+# --------------------------------------------------------------------------------------------------
+
+MEMBERS = [
+    {},
+    {"controller.Gbar": 0.0005, "simulation.seed": 1, "actuator.u_max": 0.07},
+    {"blood.viscosity": 6e-3, "disturbance.force": -2.5e-6, "simulation.seed": 2},
+    {"controller.Gbar": 0.002, "actuator.u_max": 0.075, "blood.viscosity": 4e-3,
+     "disturbance.force": 1e-6, "simulation.seed": 3},
+]
+
+
+@pytest.fixture(scope="module")
+def member_runs():
+    scs = [Scenario().updated({"sensor.noise": "uniform", "simulation.duration": D, **m}) for m in MEMBERS]
+    rec = ("p", "u_sat", "u", "y", "e", "v")
+    return scs, simulate_batch(scs, record=rec), [simulate_batch([s], record=rec) for s in scs]
+
+
+@pytest.mark.parametrize("i", range(len(MEMBERS)))
+def test_each_member_equals_itself_alone(member_runs, i):
+    scs, batch, alone = member_runs
+    for sig, arr in alone[i].signals.items():
+        np.testing.assert_allclose(batch.signals[sig][:, i], arr[:, 0], rtol=1e-12, atol=1e-18, err_msg=sig)
+    for key, arr in alone[i].metrics.items():
+        np.testing.assert_allclose(batch.metrics[key][i], arr[0], rtol=1e-12, equal_nan=True, err_msg=key)
+
+
+def test_members_really_differ(member_runs):
+    scs, batch, _ = member_runs
+    assert scs[0].actuator.u_max is None and scs[1].actuator.u_max == 0.07
+    sat = batch.metrics["saturated_fraction"]
+    assert sat[0] == 0.0 and sat[1] > 0.0 and sat[3] > 0.0      # no limit → never saturated
+    assert np.max(np.abs(batch.signals["u_sat"][:, 1])) == pytest.approx(0.07, rel=1e-12)
+    assert np.max(np.abs(batch.signals["u_sat"][:, 3])) == pytest.approx(0.075, rel=1e-12)
+    p = batch.signals["p"][0]
+    for a in range(len(MEMBERS)):
+        for b in range(a + 1, len(MEMBERS)):
+            assert np.max(np.abs(p[a] - p[b])) > 1e-6
+    # Each member's noise is its own seed's.
+    n = batch.signals["y"] - batch.signals["p"]
+    for a in range(len(MEMBERS)):
+        table = mc.noise_table(scs[a].sensor, scs[a].simulation.n_steps + 1, 1,
+                               np.random.default_rng(scs[a].simulation.seed))
+        np.testing.assert_allclose(n[:, a], table, rtol=0, atol=1e-17)
+
+
+def test_one_member_equals_simulate(member_runs):
+    scs, batch, _ = member_runs
+    single = mc.simulate(scs[3])
+    np.testing.assert_allclose(batch.signals["p"][:, 3], mc.signal(single.response, "p"), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(batch.signals["u_sat"][:, 3], mc.signal(single.response, "u_sat"),
+                               rtol=0, atol=1e-9)
+
+
+@settings(max_examples=15)
+@given(params=st.lists(st.tuples(st.floats(0.0002, 0.003), st.integers(0, 50),
+                                 st.one_of(st.none(), st.floats(0.05, 0.2)), st.floats(3e-3, 7e-3),
+                                 st.floats(-5e-6, 5e-6), st.floats(0.002, 0.1)),
+                       min_size=1, max_size=4))
+def test_batch_of_random_members_equals_each_alone(params):
+    # Short runs (0.05 s) through the Kalman-free command filter, with every per-member value varied.
+    scs = [Scenario().updated({"simulation.duration": 0.05, "sensor.noise": "uniform",
+                               "filter.placement": "command", "disturbance.start": 0.02,
+                               "controller.Gbar": g, "simulation.seed": seed, "actuator.u_max": u_max,
+                               "blood.viscosity": eta, "disturbance.force": d, "filter.time_constant": tc})
+           for g, seed, u_max, eta, d, tc in params]
+    batch = simulate_batch(scs, record=("p", "u_sat"))
+    for i, sc in enumerate(scs):
+        alone = simulate_batch([sc], record=("p", "u_sat"))
+        for sig in ("p", "u_sat"):
+            np.testing.assert_allclose(batch.signals[sig][:, i], alone.signals[sig][:, 0], rtol=1e-12, atol=1e-18)
+
+
+# --------------------------------------------------------------------------------------------------
+# Structure
+# --------------------------------------------------------------------------------------------------
+
+def _dur(d):
+    return Scenario().updated({"simulation.duration": d})
+
+
+@pytest.mark.parametrize("scenarios, pattern", [
+    ([_dur(0.1), _dur(0.1).updated({"filter.placement": "feedback"})],
+     r"scenarios\[1\]: differs from scenarios\[0\] in structure"),
+    ([_dur(0.1), _dur(0.1).updated({"controller.Gbar": 0.002}),
+      _dur(0.1).updated({"filter.placement": "kalman"})],
+     r"scenarios\[2\]: differs from scenarios\[0\] in structure"),
+    ([_dur(1.5), scenario_from_dict({"trajectory": {"preset": "thesis-2d"}, "simulation": {"duration": 1.5}})],
+     r"scenarios\[1\]: differs from scenarios\[0\] in structure"),
+    ([_dur(0.1), _dur(0.1), _dur(0.1), _dur(0.2)], r"scenarios\[3\]: differs from scenarios\[0\] in structure"),
+    ([], r"scenarios = \[\]: need at least one scenario"),
+], ids=["placement", "placement-at-2", "axes", "duration", "empty"])
+def test_structure_mismatch_rejected(scenarios, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        simulate_batch(scenarios)
+
+
+def test_a_single_scenario_is_a_batch_of_one():
+    sc = _dur(0.1)
+    r = simulate_batch(sc)
+    assert r.signals["p"].shape == (1, 1, 51)
+    assert r.scenarios == [sc]
+    assert r.metrics["peak_abs_error_mm"].shape == (1,)
+
+
+# --------------------------------------------------------------------------------------------------
+# plan()
+# --------------------------------------------------------------------------------------------------
+
+ALWAYS = [("noise", "sensor"), ("plant", "sensor"), ("traj", "ctrl"), ("ctrl", "sat"), ("traj", "err"),
+          ("plant", "err")]
+
+
+@pytest.mark.parametrize("placement, before", [
+    ("none", [("sensor", "ctrl")]),
+    ("velocity", [("sensor", "ctrl")]),
+    ("acceleration", [("sensor", "ctrl")]),
+    ("feedback", [("sensor", "yfilt"), ("yfilt", "ctrl")]),
+    ("command", [("sensor", "ctrl"), ("ctrl", "ufilt"), ("ufilt", "sat")]),
+    ("kalman", [("sensor", "kf"), ("kf", "ctrl")]),
+])
+def test_plan_orders_blocks_by_feedthrough(placement, before):
+    loop = mc.build_loop(Scenario().updated({"filter.placement": placement}))
+    p = plan(loop)
+    order = [b.name for b in p.blocks]
+    assert sorted(order) == sorted(s.name for s in loop.syslist)
+    for a, b in ALWAYS + before:
+        assert order.index(a) < order.index(b), (a, b, order)
+    # The plant has no feedthrough: it is computed from its state before the sensor, although it is
+    # listed after it in the interconnection.
+    names = [s.name for s in loop.syslist]
+    assert names.index("plant") > names.index("sensor")
+    assert (p.n_states, p.n_inputs, p.n_outputs) == (loop.nstates, sum(s.ninputs for s in loop.syslist),
+                                                     sum(s.noutputs for s in loop.syslist))
+    assert list(p.output_labels) == list(loop.output_labels)
+
+
+def _gain_kernel(k):
+    return Kernel(inputs=("x[0]",), outputs=("y[0]",), output=lambda t, x, u: k * u)
+
+
+def _delay_kernel():
+    return Kernel(inputs=("x[0]",), outputs=("y[0]",), states=("s[0]",),
+                  output=lambda t, x, u: x, update=lambda t, x, u: u, direct=())
+
+
+def _ring(f, g, **kw):
+    return control.interconnect([f, g], connections=[["f.x", "g.y"], ["g.x", "f.y"]],
+                                outlist=["f.y", "g.y"], outputs=["fy[0]", "gy[0]"], **kw)
+
+
+def test_static_blocks_feeding_each_other_are_an_algebraic_loop():
+    f, g = io_block(_gain_kernel(2.0), name="f", dt=None), io_block(_gain_kernel(0.5), name="g", dt=None)
+    loop = _ring(f, g, inplist=[])
+    with pytest.raises(AlgebraicLoopError, match=r"algebraic loop through direct-feedthrough blocks: f, g"):
+        plan(loop)
+
+
+def test_a_block_feeding_itself_is_an_algebraic_loop():
+    h = io_block(_gain_kernel(0.5), name="h", dt=None)
+    loop = control.interconnect([h], connections=[["h.x", "h.y"]], inplist=[], outlist=["h.y"])
+    with pytest.raises(AlgebraicLoopError, match=r"direct-feedthrough blocks: h$"):
+        plan(loop)
+
+
+def test_a_delay_breaks_the_loop_and_the_runner_steps_it():
+    # f: y = 2 x (static); g: unit delay (no feedthrough). s_{k+1} = 2 s_k from s_0 = 1: g.y = 2^k.
+    f, g = io_block(_gain_kernel(2.0), name="f", dt=None), io_block(_delay_kernel(), name="g", dt=L)
+    loop = _ring(f, g, inplist=[])
+    p = plan(loop)
+    assert [b.name for b in p.blocks] == ["g", "f"]
+    t = np.arange(8) * L
+    out = run_kernels(p, np.array([[1.0, 3.0]]), t)           # two members: s_0 = 1 and 3
+    np.testing.assert_array_equal(out["gy"][0], [2.0 ** np.arange(8), 3 * 2.0 ** np.arange(8)])
+    np.testing.assert_array_equal(out["fy"][0], 2 * out["gy"][0])
+    resp = control.input_output_response(loop, t, 0, [1.0])
+    np.testing.assert_array_equal(resp.outputs[1], out["gy"][0, 0])
+
+
+def test_a_diagram_with_external_inputs_is_rejected():
+    f, g = io_block(_gain_kernel(2.0), name="f", dt=None), io_block(_delay_kernel(), name="g", dt=L)
+    loop = control.interconnect([f, g], connections=[["g.x", "f.y"]], inplist=["f.x"], outlist=["g.y"])
+    with pytest.raises(ParameterError, match=r"loop has 1 external input\(s\); the batched runner takes closed"):
+        plan(loop)
+
+
+def test_a_subsystem_without_kernel_is_rejected():
+    raw = control.NonlinearIOSystem(None, lambda t, x, u, params: u, inputs=["x[0]"], outputs=["y[0]"],
+                                    name="raw", dt=None)
+    g = io_block(_delay_kernel(), name="g", dt=L)
+    loop = control.interconnect([raw, g], connections=[["raw.x", "g.y"], ["g.x", "raw.y"]], inplist=[],
+                                outlist=["g.y"])
+    with pytest.raises(ParameterError, match=r"subsystem 'raw' has no kernel"):
+        plan(loop)
+
+
+def test_a_kernel_override_must_match_the_subsystem():
+    f, g = io_block(_gain_kernel(2.0), name="f", dt=None), io_block(_delay_kernel(), name="g", dt=L)
+    loop = _ring(f, g, inplist=[])
+    wrong = Kernel(inputs=("x[0]", "x[1]"), outputs=("y[0]",), output=lambda t, x, u: u[:1])
+    with pytest.raises(ParameterError, match=r"kernel of 'f' does not match the subsystem's signal counts"):
+        plan(loop, {"f": wrong})
+    # A matching override is used instead of the attached kernel: gain 3 gives 3^k.
+    out = run_kernels(plan(loop, {"f": _gain_kernel(3.0)}), np.array([[1.0]]), np.arange(4) * L)
+    np.testing.assert_array_equal(out["gy"][0, 0], [1.0, 3.0, 9.0, 27.0])
+
+
+@pytest.mark.parametrize("record, pattern", [
+    (["q"], r"record: 'q' is not an output of the loop"),
+    (["p", "p_hat"], r"record: 'p_hat' is not an output of the loop"),
+    (["p["], r"record: 'p\[' is not an output of the loop"),
+])
+def test_record_of_an_unknown_signal_raises(record, pattern):
+    sc = _dur(0.02)
+    loop = mc.build_loop(sc)
+    with pytest.raises(ParameterError, match=pattern):
+        run_kernels(plan(loop), mc.initial_state(sc, loop)[:, None], sc.simulation.times, record)
+    with pytest.raises(ParameterError, match=pattern):
+        simulate_batch([sc], record=tuple(record))
+
+
+def test_record_keeps_what_was_asked_and_the_metric_inputs():
+    r = simulate_batch([_dur(0.02)], record=("y",))
+    assert set(r.signals) == {"y", "p", "p_d", "u_sat"}
+
+
+# --------------------------------------------------------------------------------------------------
+# A diverging member
+# --------------------------------------------------------------------------------------------------
+
+def test_a_diverging_member_does_not_affect_its_neighbours():
+    base = {"simulation.duration": 0.5}
+    scs = [Scenario().updated(base),
+           Scenario().updated({**base, "controller.law": "tdc", "controller.Gbar": 0.02}),    # diverges
+           Scenario().updated({**base, "controller.Gbar": 0.0005}),
+           Scenario().updated({**base, "controller.law": "tdc", "controller.Gbar": 0.1}),     # to inf/NaN
+           Scenario().updated({**base, "controller.law": "tdc", "controller.Gbar": 0.002})]
+    batch = simulate_batch(scs, record=("p", "u_sat", "u"))
+    np.testing.assert_array_equal(batch.metrics["diverged"], [False, True, False, True, False])
+    # Member 4 (plain TDC, Ḡ = 0.002) touches the wall (peak 1.84 mm) without diverging.
+    np.testing.assert_array_equal(batch.metrics["wall_contact"], [False, True, False, True, True])
+    assert 0.7 < batch.metrics["peak_abs_error_mm"][4] < 10.0
+    assert batch.metrics["peak_abs_error_mm"][1] > 10.0
+    assert not np.all(np.isfinite(batch.signals["p"][:, 3]))          # member 3 overflows
+    for i in (0, 2, 4):
+        alone = simulate_batch([scs[i]], record=("p", "u_sat", "u"))
+        for sig in ("p", "u_sat", "u"):
+            assert np.all(np.isfinite(batch.signals[sig][:, i]))
+            np.testing.assert_allclose(batch.signals[sig][:, i], alone.signals[sig][:, 0], rtol=1e-12, atol=1e-18)
+        for key, arr in alone.metrics.items():
+            np.testing.assert_allclose(batch.metrics[key][i], arr[0], rtol=1e-12, equal_nan=True, err_msg=key)
+    # The diverging member itself is what simulate() gives.
+    single = mc.simulate(scs[1])
+    assert single.metrics["diverged"] is True
+    np.testing.assert_allclose(batch.signals["p"][:, 1], mc.signal(single.response, "p"), rtol=0, atol=1e-9)
