@@ -20,6 +20,7 @@ import numpy as np
 
 from .batch import plan, run_kernels
 from .errors import MrcontrolError
+from .filters import measurement_variance
 from .loop import _connections, build_blocks, build_kernels, build_loop, initial_state
 from .physics import drag_force
 from .plant import plant_constants
@@ -85,10 +86,17 @@ def hover_scenario(scenario, position=None, flow_speed=None, force=None):
         raise AnalysisError(f"flow speed = {speed!r}: an unbounded flow has no operating point")
     p = scenario.trajectory.start if position is None else tuple(np.atleast_1d(position).astype(float))
     f = scenario.disturbance.force if force is None else float(force)
-    return replace(scenario, trajectory=Trajectory(p, ()),
+    return replace(_noise_off(scenario), trajectory=Trajectory(p, ()),
                    flow=replace(scenario.flow, mean=speed, amplitude=0.0, function=None),
-                   disturbance=replace(scenario.disturbance, force=f, start=0.0),
-                   sensor=replace(scenario.sensor, noise="none"))
+                   disturbance=replace(scenario.disturbance, force=f, start=0.0))
+
+
+def _noise_off(scenario):
+    """The scenario without sensor noise, keeping the Kalman R that the noise spec implied."""
+    f = scenario.filter
+    if f.measurement_variance is None and scenario.sensor.noise != "none":
+        f = replace(f, measurement_variance=measurement_variance(scenario.sensor, f))
+    return replace(scenario, sensor=replace(scenario.sensor, noise="none"), filter=f)
 
 
 def trim_command(scenario):
@@ -123,6 +131,8 @@ def operating_point(scenario):
                 f"and the disturbance)")
     loop = build_loop(scenario)
     x0 = initial_state(scenario, loop)
+    if scenario.filter.placement == "kalman":
+        x0 = _steady_covariance(scenario, loop, x0)
     with np.errstate(all="ignore"):
         res = control.find_operating_point(loop, x0, [], return_result=True)
     xeq = np.asarray(res.states, dtype=float)
@@ -132,6 +142,29 @@ def operating_point(scenario):
         raise AnalysisError(f"no operating point found for this scenario (the search stopped with a "
                             f"state update of {residual:.3g}: {res.result.message.strip()})")
     return loop, xeq
+
+
+def _steady_covariance(scenario, loop, x0):
+    """Start the search with the Kalman covariance at its steady state.
+
+    The covariance entries span 1e-9 m² to 1e2 (m/s²)², far below the root finder's tolerance at the
+    small end, so the search alone would accept a covariance that has not converged; the Riccati
+    recursion does not depend on the measurements, so its fixed point is found here by iterating it.
+    """
+    from .filters import kalman_step
+    from .loop import _kalman
+    kf = _kalman(scenario)
+    P = kf.P.copy()
+    for _ in range(20000):
+        _, P_next = kalman_step(np.zeros(3), P, 0.0, kf.F, kf.Q, kf.R[0, 0])
+        if np.allclose(P_next, P, rtol=1e-13, atol=0):
+            break
+        P = P_next
+    x0 = x0.copy()
+    n = scenario.n_axes
+    start = next(i for i, lab in enumerate(loop.state_labels) if lab.startswith("kf_P00["))
+    x0[start:start + 9 * n] = np.repeat(P.reshape(9, 1), n, axis=1).reshape(-1)
+    return x0
 
 
 # --- closed-loop linearisation ---------------------------------------------------------------------
@@ -301,7 +334,7 @@ def noise_input_loop(scenario):
     xeq : ndarray
         The operating point with ``n = 0``.
     """
-    sc = _tdc_only(replace(scenario, sensor=replace(scenario.sensor, noise="none")))
+    sc = _tdc_only(_noise_off(scenario))
     _, xeq = operating_point(sc)
     blocks = build_blocks(sc)
     conns = [c for c in _connections(sc.filter.placement) if c[0] != "sensor.n"]

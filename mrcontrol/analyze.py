@@ -16,7 +16,7 @@ from tqdm.auto import tqdm
 
 from . import _io
 from .analysis import (
-    desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop, loop_margins,
+    _noise_off, desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop, loop_margins,
     noise_path, operating_point, sliding_manifold, trim_command,
 )
 from .batch import simulate_batch
@@ -54,7 +54,7 @@ def _with(sc, **changes):
 def _monte_carlo(hover, changes, seeds, duration=2.0):
     scs = [hover.updated({**changes, "sensor.noise": hover.sensor.noise or "uniform",
                           "simulation.duration": duration, "simulation.seed": s}) for s in range(seeds)]
-    _, xeq = operating_point(replace(scs[0], sensor=replace(scs[0].sensor, noise="none")))
+    _, xeq = operating_point(_noise_off(scs[0]))
     from .batch import plan, run_kernels
     from .loop import build_kernels, build_loop
     loop = build_loop(scs[0])
@@ -140,9 +140,11 @@ def analyze(scenario=None, out=None, progress=True, seeds=20):
                                 "sensor.amplitude": amp})
         npth = noise_path(h)
         mc_u, mc_e = _monte_carlo(h, {}, seeds)
+        lin_u, lin_e = _monte_carlo(h, {"controller.Ktsm": 0.0}, seeds)
         noise[placement] = {"settings": changes, "predicted_std_u": float(np.sqrt(npth["var_u"])),
                             "predicted_std_e": float(np.sqrt(npth["var_e"])), "monte_carlo_std_u": mc_u,
-                            "monte_carlo_std_e": mc_e, "_to_u": npth["to_u"], "_to_e": npth["to_e"]}
+                            "monte_carlo_std_e": mc_e, "monte_carlo_tdc_std_u": lin_u,
+                            "monte_carlo_tdc_std_e": lin_e, "_to_u": npth["to_u"], "_to_e": npth["to_e"]}
     bar.close()
     rank = lambda key: sorted(noise, key=lambda p: noise[p][key])        # noqa: E731
 
@@ -171,6 +173,7 @@ def analyze(scenario=None, out=None, progress=True, seeds=20):
         "noise_paths": {p: {k: v for k, v in d.items() if not k.startswith("_")} for p, d in noise.items()},
         "noise_ranking_predicted": rank("predicted_std_u"),
         "noise_ranking_monte_carlo": rank("monte_carlo_std_u"),
+        "noise_ranking_monte_carlo_tdc": rank("monte_carlo_tdc_std_u"),
         "tsm_note": TSM_NOTE,
     }
     result["_systems"] = {"desired": dd["tf"], "manifold": sm, "L": margins["L"], "S": margins["S"],
@@ -311,13 +314,18 @@ def analysis_markdown(r):
         "## Noise paths", "",
         "Linear transfer from sensor noise n to the command u* and to the error e, per filter placement "
         "(the TSM term drops out), and the standard deviation each predicts for white noise of the sensor's "
-        "variance, beside a Monte-Carlo estimate of the nonlinear loop at hover (TSM included).", "",
-        "| placement | predicted std u* (mT/m) | Monte-Carlo std u* (mT/m) | predicted std e (mm) | "
-        "Monte-Carlo std e (mm) |", "|---|---|---|---|---|",
+        "variance, beside Monte-Carlo estimates of the nonlinear loop at hover (the second half of 2 s runs): "
+        "with the TSM term off (what the linear model describes) and with it on (the placement's gains).", "",
+        "| placement | predicted std u* (mT/m) | MC, TSM off | MC, TSM on | predicted std e (mm) | MC, TSM off "
+        "| MC, TSM on |", "|---|---|---|---|---|---|---|",
     ]
     for p, d in r["noise_paths"].items():
-        lines.append(f"| {p} | {d['predicted_std_u'] * 1e3:.2f} | {d['monte_carlo_std_u'] * 1e3:.2f} | "
-                     f"{d['predicted_std_e'] * 1e3:.4f} | {d['monte_carlo_std_e'] * 1e3:.4f} |")
-    lines += ["", f"Ranking by std u*, linear: {', '.join(r['noise_ranking_predicted'])}; Monte-Carlo: "
-              f"{', '.join(r['noise_ranking_monte_carlo'])}.", ""]
+        lines.append(f"| {p} | {d['predicted_std_u'] * 1e3:.2f} | {d['monte_carlo_tdc_std_u'] * 1e3:.2f} | "
+                     f"{d['monte_carlo_std_u'] * 1e3:.2f} | {d['predicted_std_e'] * 1e3:.4f} | "
+                     f"{d['monte_carlo_tdc_std_e'] * 1e3:.4f} | {d['monte_carlo_std_e'] * 1e3:.4f} |")
+    lines += ["", f"Ranking by std u*, linear: {', '.join(r['noise_ranking_predicted'])}; Monte-Carlo with the "
+              f"TSM off: {', '.join(r['noise_ranking_monte_carlo_tdc'])}; with the TSM on: "
+              f"{', '.join(r['noise_ranking_monte_carlo'])}. Where the TSM is off the linear prediction holds; "
+              "the TSM term, whose gain |x|^(γ-1) grows without bound near the manifold, is what the linear "
+              "model cannot see.", ""]
     return "\n".join(lines)
