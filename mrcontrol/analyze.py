@@ -19,7 +19,7 @@ from .analysis import (
     _noise_off, desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop, loop_margins,
     noise_path, operating_point, sliding_manifold, trim_command,
 )
-from .batch import simulate_batch
+from .compare import PLACEMENT_SETTINGS
 from .scenario import Scenario
 
 __all__ = ["FLOW_SPEEDS", "NOISE_SETTINGS", "analyze", "analysis_markdown"]
@@ -27,16 +27,10 @@ __all__ = ["FLOW_SPEEDS", "NOISE_SETTINGS", "analyze", "analysis_markdown"]
 #: Flow speeds (m/s) of the Ḡ-limit sweep: still blood, the mean, the thesis's peak.
 FLOW_SPEEDS = (0.0, 0.02, 0.045, 0.07, 0.1)
 
-#: Gains per filter placement for the noise paths: the thesis's (Figs. 3-12b, 3-15a/b, 3-17, Kalman on
-#: the 3-17 gains), each a set of dotted scenario keys.
-NOISE_SETTINGS = {
-    "none": {"controller.Gbar": 0.0002, "controller.Ktsm": 370.0},
-    "feedback": {"controller.Gbar": 0.001, "controller.Ktsm": 400.0, "filter.time_constant": 0.01},
-    "command": {"controller.Gbar": 0.0005, "controller.Ktsm": 100.0, "filter.time_constant": 0.01},
-    "velocity": {"controller.Gbar": 0.0005, "controller.Ktsm": 150.0, "filter.time_constant": 0.01},
-    "acceleration": {"controller.Gbar": 0.0005, "controller.Ktsm": 150.0, "filter.time_constant": 0.01},
-    "kalman": {"controller.Gbar": 0.0005, "controller.Ktsm": 150.0},
-}
+#: Settings per filter placement for the noise paths: those of ``mrcontrol compare-filters``
+#: (:data:`mrcontrol.compare.PLACEMENT_SETTINGS`), so both rank the same loops.
+NOISE_SETTINGS = {p: {k: v for k, v in s.items() if k not in ("source", "filter.placement")}
+                  for p, s in PLACEMENT_SETTINGS.items()}
 
 TSM_NOTE = ("Linearisation and the TSM term: K_tsm |x|^gamma sat(lambda x) ~ K_tsm lambda |x|^gamma x near "
             "x = 0, whose derivative at x = 0 is 0 for gamma > 0. The TSM term drops out of the linear model, "

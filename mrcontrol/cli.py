@@ -132,6 +132,27 @@ def _cmd_tune(args):
     return 0
 
 
+def _cmd_compare_filters(args):
+    from .compare import THESIS_SETTINGS, TUNED_SETTINGS, compare_filters, write_comparison
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    settings = dict(THESIS_SETTINGS) if args.thesis_gains else {}
+    if args.kalman_low_chatter:
+        settings["kalman"] = TUNED_SETTINGS["kalman-low-chatter"]
+    result = compare_filters(scenario, seeds=args.seeds, settings=settings or None, progress=not args.quiet)
+    paths = write_comparison(result, args.out)
+    g = result["goal"]
+    for name, r in result["placements"].items():
+        verdict = "meets the goal" if r["goal"]["meets_goal"] else "goal not met"
+        print(f"{name:<13} p95 peak {r['peak_abs_error_mm']['p95']:.3f} mm, median TV "
+              f"{r['u_total_variation']['median']:.3g} T/m ({r['goal']['tv_ratio']:.2f}x below {g['baseline']}), "
+              f"wall contact {r['wall_contact_rate']:.0%}: {verdict}")
+    print(f"{len(result['seeds'])} seeds x {len(result['placements'])} placements in {result['runtime_s']:.1f} s "
+          f"-> {paths['md']}")
+    return 0
+
+
 def _parser():
     p = argparse.ArgumentParser(prog="mrcontrol", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -173,6 +194,18 @@ def _parser():
     t.add_argument("--out", default="mrcontrol-tune", help="output directory (default: %(default)s)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_tune)
+
+    c = sub.add_parser("compare-filters", help="run one noisy scenario under every filter placement over seeds")
+    c.add_argument("scenario", nargs="?", default=None,
+                   help="scenario TOML file (default: the thesis's noise case, +-0.1 mm, u_max = 70 mT/m)")
+    c.add_argument("--seeds", type=int, default=50, help="noise seeds 0..N-1 per placement (default: %(default)s)")
+    c.add_argument("--out", default="mrcontrol-compare", help="output directory (default: %(default)s)")
+    c.add_argument("--thesis-gains", action="store_true",
+                   help="use the thesis's gain set for each placement it gives one for, instead of the tuned ones")
+    c.add_argument("--kalman-low-chatter", action="store_true",
+                   help="run the Kalman estimator with the tuned set that cuts the chattering 3x (p95 peak ~0.77 mm)")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=_cmd_compare_filters)
     return p
 
 

@@ -549,7 +549,7 @@ def test_bad_filter_section_rejected(data, exc, pattern, tmp_path):
 def test_filter_defaults():
     f = Filter()
     assert (f.placement, f.time_constant, f.measurement_variance, f.process_noise, f.initial_covariance) == \
-        ("none", 0.01, None, 1e3, None)
+        ("none", 0.01, None, 3e5, None)
     assert PLACEMENTS == ("none", "feedback", "command", "velocity", "acceleration", "kalman")
     assert Filter(initial_covariance=[1e-8, 1e-4, 1e2]).initial_covariance == \
         ((1e-8, 0.0, 0.0), (0.0, 1e-4, 0.0), (0.0, 0.0, 1e2))

@@ -360,7 +360,7 @@ def test_filter_section_defaults():
     f = Scenario().filter
     assert f == mc.Filter()
     assert (f.placement, f.time_constant, f.measurement_variance, f.process_noise, f.initial_covariance) == \
-        ("none", 0.01, None, 1e3, None)
+        ("none", 0.01, None, 3e5, None)
     assert scenario_from_dict({"filter": {}}) == Scenario()
 
 
@@ -397,7 +397,7 @@ def test_filter_round_trip_through_to_dict(tmp_path):
     assert scenario_from_dict(d) == s
     # Unset optional values are left out (TOML has no null).
     d0 = Scenario().to_dict()["filter"]
-    assert d0 == {"placement": "none", "time_constant": 0.01, "process_noise": 1e3}
+    assert d0 == {"placement": "none", "time_constant": 0.01, "process_noise": 3e5}
 
 
 @pytest.mark.parametrize("changes, check", [
