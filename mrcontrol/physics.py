@@ -124,19 +124,23 @@ def reynolds_number(speed, radius, fluid_density, viscosity):
 class DragCoefficients(NamedTuple):
     """The constant factors of the drag law, made once per bead and blood (floats or batch arrays).
 
-    ``F_d = Δv (stokes + quadratic |Δv| (6 / (1 + reynolds_root √|Δv|) + 0.4))``.
+    ``F_d = Δv (stokes + |Δv| (form / (1 + reynolds_root √|Δv|) + newton))``, i.e. Stokes drag plus
+    ``½ ρ_f A |Δv| Δv (6 / (1 + √Re) + 0.4)``.
     """
 
     stokes: object          #: 6 π η r · scale, N/(m/s)
-    quadratic: object       #: ½ ρ_f π r² · scale, N/(m/s)²
+    form: object            #: 6 · ½ ρ_f π r² · scale, N/(m/s)²
+    newton: object          #: 0.4 · ½ ρ_f π r² · scale, N/(m/s)²
     reynolds_root: object   #: √(2 ρ_f r / η), so that √Re = reynolds_root √|Δv|
 
 
 def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
     """The :class:`DragCoefficients` of a bead radius (m), blood density (kg/m³) and viscosity (Pa·s)."""
+    quadratic = drag_scale * 0.5 * fluid_density * np.pi * radius**2
     return DragCoefficients(
         stokes=drag_scale * 6.0 * np.pi * viscosity * radius,
-        quadratic=drag_scale * 0.5 * fluid_density * np.pi * radius**2,
+        form=6.0 * quadratic,
+        newton=0.4 * quadratic,
         reynolds_root=np.sqrt(2.0 * fluid_density * radius / viscosity),
     )
 
@@ -144,7 +148,7 @@ def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
 def drag_from_coefficients(dv, c):
     """Drag force (N) of a relative velocity ``dv`` (shape (n_axes, *batch)) with coefficients ``c``."""
     speed = np.abs(dv[0]) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0))
-    return dv * (c.stokes + c.quadratic * speed * (6.0 / (1.0 + c.reynolds_root * np.sqrt(speed)) + 0.4))
+    return dv * (c.stokes + speed * (c.form / (1.0 + c.reynolds_root * np.sqrt(speed)) + c.newton))
 
 
 def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):

@@ -185,6 +185,9 @@ class Scenario:
 
         The keys are those of the TOML file (``blood.flow.mean`` included); values are validated.
         """
+        fast = self._replaced(changes)
+        if fast is not None:
+            return fast
         data = self.to_dict()
         for key, value in changes.items():
             parts = key.split(".")
@@ -200,6 +203,29 @@ class Scenario:
                 raise UnknownKeyError(f"unknown scenario key {key!r}")
             node[parts[-1]] = value
         return scenario_from_dict(data)
+
+    def _replaced(self, changes):
+        # The common case, ``section.field`` (and ``blood.flow.field``): replace the dataclasses directly,
+        # which validates the same way as a round trip through to_dict() and is much faster. None means
+        # "use the round trip" (trajectory keys).
+        by_section = {}
+        for key, value in changes.items():
+            parts = key.split(".")
+            if parts[:2] == ["blood", "flow"] and len(parts) == 3:
+                section, name = "flow", parts[2]
+            elif len(parts) == 2 and parts[0] in _SECTIONS and parts[0] != "trajectory":
+                section, name = parts
+            else:
+                return None
+            cls = type(getattr(self, section))
+            names = [f.name for f in dataclasses.fields(cls) if not (section == "flow" and f.name == "function")]
+            if name not in names:
+                raise UnknownKeyError(f"unknown scenario key {key!r}")
+            if isinstance(value, list):
+                value = [list(v) if isinstance(v, list) else v for v in value]
+            by_section.setdefault(section, {})[name] = value
+        return dataclasses.replace(self, **{sec: dataclasses.replace(getattr(self, sec), **kw)
+                                            for sec, kw in by_section.items()})
 
     def to_dict(self):
         """The scenario as a TOML-shaped dict of plain values (a custom flow function is left out)."""
