@@ -18,15 +18,18 @@ from .batch import simulate_batch
 from .errors import ParameterError
 from .scenario import Scenario
 
-__all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "REFERENCE_SETS", "evaluate_gains", "tune", "tuning_markdown", "write_tuning"]
+__all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "LOG_KEYS", "REFERENCE_SETS", "evaluate_gains", "tune", "tuning_markdown", "write_tuning"]
 
 #: The gains the search varies, as dotted scenario keys.
 TUNED_KEYS = ("controller.Gbar", "controller.Ktsm", "controller.gamma", "controller.lam", "controller.Kd",
               "controller.Kp", "filter.time_constant", "filter.process_noise")
 #: Search bounds of each tuned key.
 DEFAULT_BOUNDS = {"controller.Gbar": (5e-5, 3e-3), "controller.Ktsm": (0.0, 800.0),
-                  "controller.gamma": (0.2, 0.95), "controller.lam": (10.0, 200.0),
+                  "controller.gamma": (0.2, 0.95), "controller.lam": (1.0, 200.0),
                   "controller.Kd": (5.0, 80.0), "controller.Kp": (10.0, 1600.0)}
+#: Keys searched on a logarithmic scale (positive gains spanning decades).
+LOG_KEYS = ("controller.Gbar", "controller.lam", "controller.Kd", "controller.Kp", "filter.time_constant",
+            "filter.process_noise")
 #: The thesis's hand-tuned sets for noise (Fig. 3-12), reported beside the result.
 _THESIS = {"controller.gamma": 0.6, "controller.lam": 50.0, "controller.Kd": 20.0, "controller.Kp": 100.0}
 REFERENCE_SETS = {
@@ -70,7 +73,9 @@ def _score(r, tv_bound):
     if not np.isfinite(s):
         return 10 * PENALTY
     s += PENALTY * (r["diverged_any"] + r["wall_contact_any"])
-    s += PENALTY * max(0.0, r["median_u_total_variation"] / tv_bound - 1.0)
+    excess = r["median_u_total_variation"] / tv_bound - 1.0
+    if excess > 0:                       # any violation costs more than any feasible candidate
+        s += PENALTY * (0.1 + excess)
     return s
 
 
@@ -115,11 +120,16 @@ def tune(scenario=None, seeds=20, bounds=None, tv_bound=None, maxiter=30, popsiz
     bar = tqdm(total=maxiter + 1, desc="tune", unit="gen", disable=not progress, leave=False)
     count = {"evaluations": 0}
 
+    logs = [k in LOG_KEYS and bounds[k][0] > 0 for k in keys]
+
+    def to_gains(col):
+        return {k: float(10.0 ** v if lg else v) for k, v, lg in zip(keys, col, logs)}
+
     def objective(X):
         X = np.atleast_2d(X)
         if X.shape[0] != len(keys):
             X = X.T
-        sets = [dict(zip(keys, map(float, col))) for col in X.T]
+        sets = [to_gains(col) for col in X.T]
         res = evaluate_gains(scenario, sets, seeds)
         count["evaluations"] += len(sets)
         return np.array([_score(r, tv_bound) for r in res])
@@ -128,11 +138,13 @@ def tune(scenario=None, seeds=20, bounds=None, tv_bound=None, maxiter=30, popsiz
         bar.update(1)
 
     x0 = [np.clip(REFERENCE_SETS["Fig. 3-12b"].get(k, 0.5 * (lo + hi)), lo, hi) for k, (lo, hi) in bounds.items()]
-    result = differential_evolution(objective, [bounds[k] for k in keys], vectorized=True, updating="deferred",
+    x0 = [np.log10(v) if lg else v for v, lg in zip(x0, logs)]
+    search = [tuple(np.log10(bounds[k])) if lg else bounds[k] for k, lg in zip(keys, logs)]
+    result = differential_evolution(objective, search, vectorized=True, updating="deferred",
                                     maxiter=maxiter, popsize=popsize, seed=seed, polish=False, x0=x0,
                                     tol=1e-6, callback=callback)
     bar.close()
-    best = dict(zip(keys, map(float, result.x)))
+    best = to_gains(result.x)
     metrics = evaluate_gains(scenario, [best], seeds)[0]
     return {"gains": best, "metrics": metrics, "score": float(result.fun), "references": references,
             "tv_bound": tv_bound, "seeds": seeds, "evaluations": count["evaluations"],
