@@ -58,6 +58,7 @@ from .loop import (
     signal, simulate,
 )
 from .batch import BatchResult, plan, run_kernels, simulate_batch
+from .sweeps import SweepTable, sweep
 from .metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, tracking_error
 
 try:
@@ -97,7 +98,7 @@ __all__ = [
     "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_kernels", "build_loop", "error_block",
     "initial_state", "signal", "simulate",
     # batched runner
-    "BatchResult", "plan", "run_kernels", "simulate_batch",
+    "BatchResult", "plan", "run_kernels", "simulate_batch", "SweepTable", "sweep",
     "DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "tracking_error",
     "__version__",
 ]

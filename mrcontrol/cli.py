@@ -83,7 +83,7 @@ def _cmd_analyze(args):
 
 def _cmd_sweep(args):
     from .errors import ParameterError
-    from .sweep import parse_grid_spec, sweep, write_sweep
+    from .sweeps import parse_grid_spec, sweep, write_sweep
 
     sc = _load(args.scenario)
     grid = dict(parse_grid_spec(g, sc) for g in args.grid)

@@ -10,7 +10,7 @@ import mrcontrol as mr
 from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError, UnknownKeyError
 from mrcontrol.metrics import METRIC_KEYS
-from mrcontrol.sweep import parse_grid_spec, sweep, sweep_members
+from mrcontrol.sweeps import parse_grid_spec, sweep, sweep_members
 
 SHORT = mr.Scenario().updated({"simulation.duration": 0.6, "sensor.noise": "uniform"})
 GRID = {"controller.Gbar": [0.0005, 0.001], "controller.Ktsm": [0.0, 120.0, 240.0]}
