@@ -12,11 +12,11 @@ Run:  python examples/analysis_gbar_limit.py [--out analysis_gbar_limit.png]
 import argparse
 from dataclasses import replace
 
-import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
 import mrcontrol
+from mrcontrol.plotting import show_or_save
 from mrcontrol import analysis
 
 
@@ -57,10 +57,7 @@ def main(argv=None):
            title="Fig. 3-4c predicted: the TDC gain limit at hover, mean flow")
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
-    if matplotlib.get_backend().lower() != "agg":
-        plt.show()
+    show_or_save(fig, args.out)
 
 
 if __name__ == "__main__":

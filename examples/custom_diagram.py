@@ -12,11 +12,11 @@ Run:  python examples/custom_diagram.py [--out custom_diagram.png]
 import argparse
 
 import control
-import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
 import mrcontrol as mr
+from mrcontrol.plotting import show_or_save
 
 
 def main(argv=None):
@@ -72,10 +72,7 @@ def main(argv=None):
     for ax in (ax_e, ax_u):
         ax.grid(True, alpha=0.3)
     fig.suptitle("Fig. 3-1 composed by hand; Fig. 3-12b gains (Ḡ = 0.0002, K_tsm = 370), noise ±0.1 mm")
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
-    if matplotlib.get_backend().lower() != "agg":
-        plt.show()
+    show_or_save(fig, args.out)
 
 
 if __name__ == "__main__":

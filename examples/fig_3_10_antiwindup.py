@@ -15,10 +15,10 @@ Run:  python examples/fig_3_10_antiwindup.py [--out fig_3_10.png]
 
 import argparse
 
-import matplotlib
 import matplotlib.pyplot as plt
 
 import mrcontrol
+from mrcontrol.plotting import show_or_save
 
 BASE = {"actuator.u_max": 0.07, "disturbance.force": -2.5e-6, "disturbance.start": 1.0}
 CASES = [
@@ -56,10 +56,7 @@ def main(argv=None):
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle("Fig. 3-10: anti-windup, u_max = 70 mT/m, disturbance -2.5e-6 N from 1 s")
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
-    if matplotlib.get_backend().lower() != "agg":
-        plt.show()
+    show_or_save(fig, args.out)
 
 
 if __name__ == "__main__":

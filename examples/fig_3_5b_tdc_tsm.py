@@ -9,10 +9,10 @@ Run:  python examples/fig_3_5b_tdc_tsm.py [--out fig_3_5b.png]
 
 import argparse
 
-import matplotlib
 import matplotlib.pyplot as plt
 
 import mrcontrol
+from mrcontrol.plotting import show_or_save
 
 
 def plot_run(ax_e, ax_u, response, scenario, label=None):
@@ -52,10 +52,7 @@ def main(argv=None):
     ax_e.set_title("Fig. 3-5b: position error")
     ax_u.set_title("Fig. 3-5b: magnetic field gradient")
     fig.suptitle(f"TDC + TSM, Ḡ = {c.Gbar}, K_tsm = {c.Ktsm}, γ = {c.gamma}")
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
-    if matplotlib.get_backend().lower() != "agg":
-        plt.show()
+    show_or_save(fig, args.out)
 
 
 if __name__ == "__main__":

@@ -12,11 +12,11 @@ Run:  python examples/three_axis_loop.py [--out three_axis_loop.png]
 
 import argparse
 
-import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
 import mrcontrol
+from mrcontrol.plotting import show_or_save
 
 DIRECTION = np.array([1.0, 1.0, 2.0])
 
@@ -62,10 +62,7 @@ def main(argv=None):
     axes[2].legend(fontsize=8)
     axes[2].grid(True, alpha=0.3)
     fig.suptitle("Fig. 3-19 in three axes: a vessel along (1, 1, 2), Fig. 3-5b gains, u_max = 70 mT/m per axis")
-    fig.savefig(args.out, dpi=120)
-    print(f"wrote {args.out}")
-    if matplotlib.get_backend().lower() != "agg":
-        plt.show()
+    show_or_save(fig, args.out)
 
 
 if __name__ == "__main__":

@@ -138,7 +138,7 @@ def operating_point(scenario):
     xeq = np.asarray(res.states, dtype=float)
     step = loop._rhs(0.0, xeq, np.zeros(0)) - xeq
     residual = float(np.max(np.abs(step))) if np.all(np.isfinite(step)) else float("inf")
-    if not res.result.success or residual > 1e-8:
+    if residual > 1e-8:                   # judged by the state update itself, not the solver's flag
         raise AnalysisError(f"no operating point found for this scenario (the search stopped with a "
                             f"state update of {residual:.3g}: {res.result.message.strip()})")
     return loop, xeq
@@ -316,11 +316,39 @@ def loop_margins(scenario, axis=0):
     lin = control.linearize(ol, xeq, u_trim)
     n = sc.n_axes
     Lsys = -_reduced(lin, axis, axis)
-    gm, pm, wg, wp = control.margin(Lsys)
+    gm, pm, wg, wp = _refined_margins(Lsys)
     S = control.feedback(control.ss([], [], [], [[1.0]], dt=lin.dt), Lsys)
     T = control.feedback(Lsys, 1.0)
     return {"L": Lsys, "gain_margin": float(gm), "phase_margin": float(pm), "wg": float(wg), "wp": float(wp),
             "S": S, "T": T, "n_axes": n}
+
+
+def _refined_margins(Lsys):
+    """``control.margin``, with each crossover refined on the frequency response.
+
+    For this discrete loop python-control 0.10.2's ``stability_margins`` returns a phase margin about
+    0.4° off its own ``frequency_response`` at the crossover it reports, so the crossovers it finds are
+    refined with ``scipy.optimize.brentq`` and the margins read from ``control.frequency_response``.
+    """
+    from scipy.optimize import brentq
+    gm, pm, wg, wp = control.margin(Lsys)
+
+    def resp(w):
+        return complex(np.squeeze(control.frequency_response(Lsys, [w]).complex))
+
+    def refine(fn, w0):
+        if not np.isfinite(w0) or w0 <= 0:
+            return w0
+        lo, hi = 0.8 * w0, min(1.25 * w0, np.pi / Lsys.dt * (1 - 1e-9))
+        return brentq(fn, lo, hi, xtol=1e-10) if fn(lo) * fn(hi) < 0 else w0
+
+    wp = refine(lambda w: abs(resp(w)) - 1.0, wp)
+    if np.isfinite(wp) and wp > 0:
+        pm = 180.0 + np.degrees(np.angle(resp(wp)))
+    wg = refine(lambda w: resp(w).imag, wg)
+    if np.isfinite(wg) and wg > 0:
+        gm = 1.0 / abs(resp(wg))
+    return gm, pm, wg, wp
 
 
 def noise_input_loop(scenario):

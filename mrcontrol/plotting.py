@@ -14,7 +14,7 @@ from ._io import atomic_path
 from .metrics import WALL_LIMIT, tracking_error
 
 __all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane",
-           "plot_run", "save_figure"]
+           "plot_run", "save_figure", "show_or_save"]
 
 
 class Trace(NamedTuple):
@@ -164,4 +164,19 @@ def save_figure(fig, path, dpi=120):
             fig.savefig(tmp, dpi=dpi, format="png")
     finally:
         plt.close(fig)
+    return path
+
+
+def show_or_save(fig, path, dpi=120):
+    """Save ``fig`` as PNG at ``path`` (atomically), say so, and show it when the backend is interactive."""
+    import matplotlib
+    interactive = matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo", "template")
+    if interactive:
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+        print(f"wrote {path}")
+        plt.show()
+    else:
+        save_figure(fig, path, dpi)
+        print(f"wrote {path}")
     return path

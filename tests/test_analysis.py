@@ -161,3 +161,13 @@ def test_no_operating_point(changes, message):
 def test_unbounded_flow():
     with pytest.raises(AnalysisError, match="unbounded flow"):
         hover_scenario(mr.Scenario(), flow_speed=float("inf"))
+
+
+def test_margins_read_off_the_frequency_response():
+    m = loop_margins(tdc(0.001))
+    at_wp = control.frequency_response(m["L"], [m["wp"]])
+    assert float(at_wp.magnitude[0]) == pytest.approx(1.0, abs=1e-9)
+    assert m["phase_margin"] == pytest.approx(180.0 + np.degrees(float(at_wp.phase[0])), abs=1e-9)
+    at_wg = np.squeeze(control.frequency_response(m["L"], [m["wg"]]).complex)
+    assert abs(at_wg.imag) < 1e-9 * abs(at_wg) and at_wg.real < 0
+    assert m["gain_margin"] == pytest.approx(1.0 / abs(at_wg), rel=1e-9)
