@@ -81,8 +81,9 @@ class Filter:
     measurement_variance : float or None
         Kalman R, m² (> 0). None (default) takes it from the sensor's noise spec.
     process_noise : float
-        Kalman q, the spectral density of the white jerk, m²/s⁵ (> 0). Default 3e5: with the thesis's
-        gains under ±0.1 mm noise it keeps the 95th-percentile peak error at 0.59 mm (1e3 lags: 1.8 mm).
+        Kalman q, the spectral density of the white jerk, m²/s⁵ (> 0). Default 3e5: with the default
+        (Fig. 3-5b) gains under ±0.1 mm noise and 70 mT/m it keeps the 95th-percentile peak error over
+        seeds 0-49 at 0.56 mm (q = 1e3 lags: 1.72 mm).
     initial_covariance : 3 variances, a 3x3 matrix, or None
         Kalman P_0 for (p, v, a) in m², (m/s)², (m/s²)²; must be symmetric positive definite.
         None (default) is diag(R, 1e-4, 1e2).
