@@ -194,15 +194,13 @@ def _dead_states(A, C):
     return keep
 
 
-def linearize_loop(scenario, inputs=()):
+def linearize_loop(scenario):
     """``control.linearize`` of the sampled closed loop at its hover operating point.
 
     Parameters
     ----------
     scenario : Scenario
         A hover scenario (see :func:`hover_scenario`).
-    inputs : tuple
-        Passed to :func:`open_loop`-style builders; the closed loop here has none.
 
     Returns
     -------

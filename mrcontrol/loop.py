@@ -114,8 +114,8 @@ def build_kernels(scenarios):
     tables = [noise_table(s.sensor, sim.n_steps + 1, n, np.random.default_rng(s.simulation.seed))
               for s in scenarios]
     consts = [plant_constants(s.bead, s.blood, s.up) for s in scenarios]
-    k = PlantConstants(*(col(lambda s, i=i: plant_constants(s.bead, s.blood, s.up)[i])
-                         for i in range(6)), weight=np.stack([c.weight for c in consts], axis=-1))
+    k = PlantConstants(*(_stack([c[i] for c in consts]) for i in range(6)),
+                       weight=np.stack([c.weight for c in consts], axis=-1))
     gains = [control_gains(s.controller) for s in scenarios]
     g = ControlGains(*(_stack([gg[i] for gg in gains]) for i in range(8)), central=gains[0].central)
 
@@ -146,7 +146,7 @@ def build_kernels(scenarios):
     elif placement == "kalman":
         designs = [_kalman(s) for s in scenarios]
         Q = np.stack([d.Q for d in designs], axis=-1)
-        kernels["kf"] = kalman_kernel(designs[0].F, Q, col(lambda s: _kalman(s).R[0, 0]), n)
+        kernels["kf"] = kalman_kernel(designs[0].F, Q, _stack([d.R[0, 0] for d in designs]), n)
     return kernels
 
 
