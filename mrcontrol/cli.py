@@ -85,6 +85,9 @@ def _cmd_sweep(args):
     from .errors import ParameterError
     from .sweeps import parse_grid_spec, sweep, write_sweep
 
+    from .metrics import METRIC_KEYS
+    if args.metric not in METRIC_KEYS:
+        raise ParameterError(f"--metric {args.metric!r}: must be one of {', '.join(METRIC_KEYS)}")
     sc = _load(args.scenario)
     grid = dict(parse_grid_spec(g, sc) for g in args.grid)
     if len(grid) != len(args.grid):

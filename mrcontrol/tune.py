@@ -79,7 +79,7 @@ def _score(r, tv_bound):
     return s
 
 
-def tune(scenario=None, seeds=20, bounds=None, tv_bound=None, maxiter=30, popsize=10, seed=0, progress=True):
+def tune(scenario=None, seeds=20, bounds=None, tv_bound=None, maxiter=25, popsize=10, seed=0, progress=True):
     """Search the gains of ``scenario`` (default: the thesis's noise case under 70 mT/m).
 
     Parameters

@@ -127,6 +127,7 @@ def test_cli_sweep(tmp_path, capsys):
     (["--grid", "controller.Gbar=1:2:0"], "empty range"),
     (["--grid", "controller.Gbar=x"], "'x' is not a number"),
     (["--grid", "controller.Gbar=0.001", "--seeds", "0"], "--seeds = 0: must be >= 1"),
+    (["--grid", "controller.Gbar=0.001", "--metric", "peak"], "--metric 'peak': must be one of"),
 ])
 def test_cli_sweep_bad_input(tmp_path, capsys, args, message):
     f = tmp_path / "s.toml"
