@@ -28,7 +28,7 @@ from .trajectory import Trajectory
 
 __all__ = [
     "AnalysisError", "desired_dynamics", "sliding_manifold", "hover_scenario", "trim_command",
-    "operating_point", "linearize_loop", "LinearLoop", "spectral_radius", "gbar_critical",
+    "operating_point", "run_from_operating_point", "linearize_loop", "LinearLoop", "spectral_radius", "gbar_critical",
     "gbar_critical_nonlinear", "open_loop", "loop_margins", "noise_input_loop", "noise_path",
 ]
 
@@ -262,11 +262,7 @@ def gbar_critical_nonlinear(scenario, gbars, duration=2.0, offset=5e-6):
     gbars = np.asarray(gbars, dtype=float)
     sc = _tdc_only(replace(scenario, simulation=replace(scenario.simulation, duration=duration)))
     members = [replace(sc, controller=replace(sc.controller, Gbar=float(g))) for g in gbars]
-    loop, xeq = operating_point(members[0])
-    x0 = np.repeat(xeq[:, None], len(members), axis=1)
-    ip = [i for i, lab in enumerate(loop.state_labels) if lab.startswith("plant_p[")]
-    x0[ip] += offset
-    out = run_kernels(plan(loop, build_kernels(members)), x0, sc.simulation.times, record=("p",))
+    out = run_from_operating_point(members, ("p",), offset=offset)
     dev = np.max(np.abs(out["p"] - np.asarray(sc.trajectory.start)[:, None, None]), axis=0)   # (B, n_t)
     n = dev.shape[-1]
     q4 = np.nanmax(dev[:, 3 * n // 4:], axis=-1)
@@ -276,6 +272,19 @@ def gbar_critical_nonlinear(scenario, gbars, duration=2.0, offset=5e-6):
         return float("nan"), growth
     j = int(np.argmax(unstable))
     return (float(gbars[j]) if j == 0 else 0.5 * float(gbars[j - 1] + gbars[j])), growth
+
+
+def run_from_operating_point(members, record, offset=0.0):
+    """One batched run of structurally equal hover scenarios, every member starting at the operating
+    point of the first (found with the noise off) with the bead displaced by ``offset`` (m).
+
+    Returns the recorded loop outputs, as :func:`mrcontrol.batch.run_kernels`.
+    """
+    loop, xeq = operating_point(_noise_off(members[0]))
+    x0 = np.repeat(xeq[:, None], len(members), axis=1)
+    if offset:
+        x0[[i for i, lab in enumerate(loop.state_labels) if lab.startswith("plant_p[")]] += offset
+    return run_kernels(plan(loop, build_kernels(members)), x0, members[0].simulation.times, record=record)
 
 
 # --- loop margins and noise paths ------------------------------------------------------------------

@@ -16,8 +16,8 @@ from tqdm.auto import tqdm
 
 from . import _io
 from .analysis import (
-    _noise_off, desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop, loop_margins,
-    noise_path, operating_point, sliding_manifold, trim_command,
+    desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop, loop_margins,
+    noise_path, operating_point, run_from_operating_point, sliding_manifold, trim_command,
 )
 from .compare import PLACEMENT_SETTINGS
 from .scenario import Scenario
@@ -46,14 +46,9 @@ def _with(sc, **changes):
 
 
 def _monte_carlo(hover, changes, seeds, duration=2.0):
-    scs = [hover.updated({**changes, "sensor.noise": hover.sensor.noise or "uniform",
-                          "simulation.duration": duration, "simulation.seed": s}) for s in range(seeds)]
-    _, xeq = operating_point(_noise_off(scs[0]))
-    from .batch import plan, run_kernels
-    from .loop import build_kernels, build_loop
-    loop = build_loop(scs[0])
-    x0 = np.repeat(xeq[:, None], len(scs), axis=1)
-    out = run_kernels(plan(loop, build_kernels(scs)), x0, scs[0].simulation.times, record=("u_sat", "e"))
+    """Std of the command and the error over the second half of noisy runs started at hover."""
+    scs = [hover.updated({**changes, "simulation.duration": duration, "simulation.seed": s}) for s in range(seeds)]
+    out = run_from_operating_point(scs, ("u_sat", "e"))
     half = out["u_sat"].shape[-1] // 2
     return float(np.std(out["u_sat"][0, :, half:])), float(np.std(out["e"][0, :, half:]))
 

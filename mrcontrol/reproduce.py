@@ -189,7 +189,7 @@ def _seeded_values(result, scenario):
     meas = {k: meas[k] for k in _ERROR_METRICS}
     meas["wall_free_fraction"] = ~np.asarray(meas["wall_contact"])
     mvalues, mranges = _summary(meas)
-    mvalues["wall_free_fraction"] = mvalues["wall_contact"] = float(np.mean(meas["wall_contact"]))
+    mvalues["wall_contact"] = float(np.mean(meas["wall_contact"]))
     mvalues["wall_free_fraction"] = 1.0 - mvalues["wall_contact"]
     # Metrics that do not depend on how the error is read (commands, divergence) are shared.
     return values, ranges, {**values, **mvalues}, {**ranges, **mranges}

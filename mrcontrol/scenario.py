@@ -7,7 +7,6 @@ sections and keys are rejected, so a typo never passes silently.
 """
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 

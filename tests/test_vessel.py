@@ -5,7 +5,7 @@ import pytest
 
 import mrcontrol as mr
 from mrcontrol.errors import ParameterError
-from mrcontrol.vessel import Vessel, centreline_distance, vessel_geometry, wall_clearance
+from mrcontrol.vessel import Vessel, centreline_distance, wall_clearance
 
 SQ = 1 / np.sqrt(2)
 PLANE = {"trajectory.preset": "thesis-2d", "simulation.duration": 0.3, "vessel.direction": [1.0, 1.0]}
