@@ -1,7 +1,7 @@
 """Small validation helpers shared by the parameter dataclasses (private)."""
 
 import math
-from numbers import Real
+from numbers import Integral, Real
 
 from .errors import ParameterError
 
@@ -40,12 +40,16 @@ def real_or_vector(name, value, **bounds):
     return real(name, value, **bounds)
 
 
-def integer(name, value, *, ge=None):
-    """Return ``value`` as an int (no bools, no floats), or raise :class:`ParameterError`."""
-    if isinstance(value, bool) or not isinstance(value, int):
+def integer(name, value, *, ge=None, le=None):
+    """Return ``value`` as an int (no bools, no floats), or raise :class:`ParameterError`.
+
+    ``ge``/``le`` bound the value; the message states the allowed range.
+    """
+    if isinstance(value, bool) or not isinstance(value, Integral):
         raise ParameterError(f"{name} = {_fmt(value)}: must be an integer")
-    if ge is not None and value < ge:
-        raise ParameterError(f"{name} = {_fmt(value)}: must be >= {ge}")
+    if (ge is not None and value < ge) or (le is not None and value > le):
+        allowed = " and ".join(s for s in (ge is not None and f">= {ge}", le is not None and f"<= {le}") if s)
+        raise ParameterError(f"{name} = {_fmt(value)}: must be {allowed}")
     return int(value)
 
 

@@ -53,8 +53,10 @@ def saturate(u, u_max, norm=False):
     if norm:
         size = np.sqrt(np.sum(u * u, axis=0))
         with np.errstate(divide="ignore", invalid="ignore"):
-            scale = np.where(size > u_max, u_max / size, 1.0)
-        return u * scale
+            # A NaN size (one axis NaN) fails ``size <= u_max`` and scales every axis by NaN: the
+            # vector has no length, so no axis may pass unlimited.
+            scale = np.where(size <= u_max, 1.0, u_max / size)
+            return u * scale
     return np.clip(u, -u_max, u_max)
 
 

@@ -54,6 +54,8 @@ KALMAN_STATES = ("p_hat", "v_hat", "a_hat")
 def _covariance(name, value):
     try:
         m = np.asarray(value, dtype=float)
+        if np.asarray(value).dtype.kind not in "iuf":     # booleans and strings are not variances
+            m = None
     except (TypeError, ValueError):
         m = None
     if m is not None and m.shape == (3,):

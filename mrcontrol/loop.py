@@ -36,7 +36,7 @@ from .trajectory import trajectory_kernel
 from .vessel import wall_clearance
 
 __all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "SimulationResult", "build_kernels", "build_blocks", "build_loop", "error_block", "error_kernel", "scenario_metrics",
-           "initial_state", "signal", "simulate"]
+           "initial_state", "loop_outputs", "signal", "simulate"]
 
 #: Output signals of the closed loop, each a vector over the axes (``p[0]``, …).
 LOOP_OUTPUTS = ("p", "v", "p_d", "e", "u", "u_sat", "y")
@@ -215,12 +215,17 @@ def build_loop(scenario=None, **kwargs):
     scenario = Scenario() if scenario is None else scenario
     n = scenario.n_axes
     blocks = build_blocks(scenario)
-    names = list(LOOP_OUTPUTS) + (list(KALMAN_OUTPUTS) if scenario.filter.placement == "kalman" else [])
+    names = loop_outputs(scenario)
     sources = {**_OUTPUT_SOURCES, **{s: f"kf.{s}" for s in KALMAN_OUTPUTS}}
     return control.interconnect(
         list(blocks.values()), connections=_connections(scenario.filter.placement), inplist=[],
         outlist=[sources[s] for s in names], outputs=[f"{s}[{i}]" for s in names for i in range(n)],
         name="loop")
+
+
+def loop_outputs(scenario):
+    """Base names of the loop's outputs, in order: :data:`LOOP_OUTPUTS`, and the Kalman estimates."""
+    return list(LOOP_OUTPUTS) + (list(KALMAN_OUTPUTS) if scenario.filter.placement == "kalman" else [])
 
 
 def _initial_parts(scenario):
@@ -290,7 +295,9 @@ def scenario_metrics(scenarios, t, p_d, p, u_sat):
 def simulate(scenario=None, **kwargs):
     """Run the closed loop with :func:`control.input_output_response` and compute its metrics.
 
-    A diverging run is reported through ``metrics["diverged"]``, never raised.
+    A diverging run is reported through ``metrics["diverged"]``, never raised. A run whose signals
+    turn non-finite (NaN or inf) cannot go on through python-control: its response holds the finite
+    part, the samples before the blow-up, and its metrics are taken over that part.
 
     Parameters
     ----------
@@ -300,14 +307,47 @@ def simulate(scenario=None, **kwargs):
     Returns
     -------
     SimulationResult
+
+    Raises
+    ------
+    ParameterError
+        If ``scenario`` is not a :class:`~mrcontrol.scenario.Scenario` (a file path, say), or an
+        unknown keyword is given.
     """
     if kwargs:
         raise UnknownKeyError(f"simulate() got unknown keyword(s): {', '.join(sorted(kwargs))}")
     scenario = Scenario() if scenario is None else scenario
+    if not isinstance(scenario, Scenario):
+        raise ParameterError(f"simulate(scenario={scenario!r}): must be a Scenario (read a TOML file with "
+                             "mrcontrol.load_scenario first)")
     loop = build_loop(scenario)
     t = scenario.simulation.times
+    x0 = initial_state(scenario, loop)
     with np.errstate(all="ignore"):
-        resp = control.input_output_response(loop, t, 0, initial_state(scenario, loop))
+        resp, finite = _response(scenario, loop, t, x0)
         metrics = scenario_metrics(scenario, resp.time, signal(resp, "p_d"), signal(resp, "p"),
                                    signal(resp, "u_sat"))
+    if not finite:
+        metrics["diverged"] = metrics["wall_contact"] = True
     return SimulationResult(resp, metrics, scenario)
+
+
+def _response(scenario, loop, t, x0):
+    # python-control's response, and whether it covers the whole run. A NaN or inf signal makes
+    # python-control's feedthrough iteration fail ("algebraic loop detected": NaN never equals
+    # itself), so a run that blows up is found with the batched runner and re-run up to that sample.
+    try:
+        return control.input_output_response(loop, t, 0, x0), True
+    except RuntimeError:
+        pass
+    from .batch import simulate_batch
+    signals = simulate_batch([scenario], record=loop_outputs(scenario)).signals
+    rows = np.concatenate([signals[s][:, 0] for s in loop_outputs(scenario)])
+    n = int(np.argmin(np.all(np.isfinite(rows), axis=0))) if not np.isfinite(rows).all() else len(t) - 1
+    while n > 1:               # python-control needs two samples at least
+        try:
+            return control.input_output_response(loop, t[:n], 0, x0), False
+        except RuntimeError:   # a block output that is not a loop output went first
+            n -= 1
+    return control.TimeResponseData(t[:1], rows[:, :1], issiso=False, output_labels=loop.output_labels,
+                                    sysname=loop.name), False

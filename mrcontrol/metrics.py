@@ -4,9 +4,11 @@ The error is ``e = p_d - p`` from the **true** position ``plant.p`` (never the m
 1-D, the Euclidean norm in 2-D and 3-D (eq. 3-19 with its sign fixed, errata 14).
 """
 
+import warnings
+
 import numpy as np
 
-__all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "tracking_error", "compute_metrics"]
+__all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "tracking_error", "finite_prefix", "compute_metrics"]
 
 #: |e| at or above this (m) touches the wall: 1 mm vessel radius - 0.3 mm bead radius (§3.1.5).
 WALL_LIMIT = 0.7e-3
@@ -43,6 +45,34 @@ def _window_extreme(fn, e, mask):
     return fn(e[..., mask], axis=-1)
 
 
+def finite_prefix(p, u_sat):
+    """Mask of the samples before the first non-finite position or command, shape ``p.shape[1:]``.
+
+    A run that blows up is scored on this finite part; past it nothing is counted.
+    """
+    ok = np.all(np.isfinite(p), axis=0) & np.all(np.isfinite(np.asarray(u_sat, dtype=float)), axis=0)
+    return np.cumprod(ok, axis=-1, dtype=bool)
+
+
+def _windows(t, bounds):
+    # The transient (first segment) and hold (second segment) masks over the sample times.
+    bounds = np.asarray(bounds, dtype=float)
+    tol = 1e-9
+    first = (t <= bounds[1] + tol) if bounds.size > 1 else np.ones_like(t, bool)
+    hold = ((t >= bounds[1] - tol) & (t <= bounds[2] + tol)) if bounds.size > 2 else np.zeros_like(t, bool)
+    return first, hold
+
+
+def _saturated(u_sat, u_max, norm_limit):
+    # Samples at the limit (any axis, or the norm), shape u_sat.shape[1:].
+    if u_max is None:
+        return np.zeros(u_sat.shape[1:], bool)
+    lim = np.asarray(u_max, dtype=float)[..., None]
+    if norm_limit:
+        return np.sqrt(np.sum(u_sat * u_sat, axis=0)) >= lim * (1 - 1e-12)
+    return np.any(np.abs(u_sat) >= lim * (1 - 1e-12), axis=0)
+
+
 def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clearance=None):
     """The ``metrics.json`` values of one run, or of a batch of runs.
 
@@ -71,47 +101,39 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clea
         ``u_total_variation`` = Σ|Δu*| in T/m (the chattering measure, summed over axes);
         ``saturated_fraction`` the fraction of samples at the limit (any axis, or the norm);
         ``min_wall_clearance_mm`` and ``wall_contact`` (clearance at or below 0). For a single run the
-        values are Python floats and bools (NaN where a window is empty); for a batch, arrays.
+        values are Python floats and bools (NaN where a window is empty); for a batch, arrays. A run
+        whose position or command turns non-finite is scored over the samples before that
+        (:func:`finite_prefix`) and marked ``diverged``.
     """
     t = np.asarray(t, dtype=float)
     p = np.asarray(p, dtype=float)
-    u_sat = np.asarray(u_sat, dtype=float)
-    e = tracking_error(p_d, p) * 1e3                       # mm, (*batch, n_t)
-    finite = np.all(np.isfinite(p), axis=(0, -1)) & np.all(np.isfinite(u_sat), axis=(0, -1))
-    with np.errstate(invalid="ignore"):
+    valid = finite_prefix(p, u_sat)                        # (*batch, n_t)
+    u_sat = np.where(valid, np.asarray(u_sat, dtype=float), np.nan)
+    e = np.where(valid, tracking_error(p_d, p) * 1e3, np.nan)       # mm, (*batch, n_t)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window is NaN, as documented
         abs_e = np.abs(e)
-        bounds = np.asarray(bounds, dtype=float)
-        tol = 1e-9
-        first = (t <= bounds[1] + tol) if bounds.size > 1 else np.ones_like(t, bool)
-        hold = ((t >= bounds[1] - tol) & (t <= bounds[2] + tol)) if bounds.size > 2 else np.zeros_like(t, bool)
-        umag = np.abs(u_sat)
-        if u_max is None:
-            sat = np.zeros(umag.shape[1:], bool)
-        else:
-            lim = np.asarray(u_max, dtype=float)[..., None]
-            if norm_limit:
-                sat = np.sqrt(np.sum(u_sat * u_sat, axis=0)) >= lim * (1 - 1e-12)
-            else:
-                sat = np.any(umag >= lim * (1 - 1e-12), axis=0)
-        peak = np.max(abs_e, axis=-1)
+        first, hold = _windows(t, bounds)
+        peak = np.nanmax(abs_e, axis=-1)
         if clearance is None:
             min_clear_mm = WALL_LIMIT * 1e3 - peak
         else:
-            min_clear_mm = np.min(np.asarray(clearance, dtype=float), axis=-1) * 1e3
+            min_clear_mm = np.nanmin(np.where(valid, np.asarray(clearance, dtype=float), np.nan), axis=-1) * 1e3
+        sat = _saturated(u_sat, u_max, norm_limit) & valid
         out = {
-            "error_min_mm": np.min(e, axis=-1),
-            "error_max_mm": np.max(e, axis=-1),
-            "transient_peak_mm": _window_extreme(np.max, abs_e, first),
-            "hold_min_mm": _window_extreme(np.min, e, hold),
-            "hold_max_mm": _window_extreme(np.max, e, hold),
+            "error_min_mm": np.nanmin(e, axis=-1),
+            "error_max_mm": np.nanmax(e, axis=-1),
+            "transient_peak_mm": _window_extreme(np.nanmax, abs_e, first),
+            "hold_min_mm": _window_extreme(np.nanmin, e, hold),
+            "hold_max_mm": _window_extreme(np.nanmax, e, hold),
             "peak_abs_error_mm": peak,
-            "max_abs_u": np.max(umag, axis=(0, -1)),
-            "rms_u": np.sqrt(np.mean(np.sum(u_sat * u_sat, axis=0), axis=-1)),
-            "u_total_variation": np.sum(np.abs(np.diff(u_sat, axis=-1)), axis=(0, -1)),
-            "saturated_fraction": np.mean(sat, axis=-1),
+            "max_abs_u": np.nanmax(np.abs(u_sat), axis=(0, -1)),
+            "rms_u": np.sqrt(np.nanmean(np.sum(u_sat * u_sat, axis=0), axis=-1)),
+            "u_total_variation": np.nansum(np.abs(np.diff(u_sat, axis=-1)), axis=(0, -1)),
+            "saturated_fraction": np.sum(sat, axis=-1) / np.maximum(np.sum(valid, axis=-1), 1),
             "min_wall_clearance_mm": min_clear_mm,
-            "wall_contact": ~(min_clear_mm > 0),
-            "diverged": ~finite | ~(peak <= DIVERGENCE_LIMIT * 1e3),
+            "wall_contact": ~(min_clear_mm > 0) | ~valid[..., -1],   # a blow-up cannot claim to stay clear
+            "diverged": ~valid[..., -1] | ~(peak <= DIVERGENCE_LIMIT * 1e3),
         }
     if np.ndim(out["peak_abs_error_mm"]) == 0:
         return {k: (bool(v) if v.dtype == bool else float(v)) for k, v in

@@ -8,6 +8,7 @@ sections and keys are rejected, so a typo never passes silently.
 
 import dataclasses
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,12 +23,21 @@ from .physics import Bead, Blood
 from .plant import DEFAULT_SUBSTEPS
 from .sensor import Sensor
 from .trajectory import Segment, Trajectory, trajectory_preset
-from .vessel import Vessel, vessel_geometry
+from .vessel import Vessel, centreline_distance, vessel_geometry
 
-__all__ = ["AXES", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
+__all__ = ["AXES", "MAX_STEPS", "MAX_SUBSTEPS", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
 
 #: Axis names in model order.
 AXES = ("x", "y", "z")
+#: Bounds of ``simulation.sample_time`` (s): a microsecond to a second.
+MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-6, 1.0
+#: Most controller periods in one run (``duration / sample_time``): 2000 s at the thesis's 2 ms.
+MAX_STEPS = 10**6
+#: The shortest filter time constant, in sample times: below it the low-pass passes the input through
+#: and the filtered differentiator's (s - z)/T_c is lost to rounding.
+MIN_TIME_CONSTANT_PERIODS = 1e-6
+#: Most RK4 sub-steps per period; 3 already meet 1e-9 m over the thesis run (``tests/test_plant.py``).
+MAX_SUBSTEPS = 100
 
 
 @dataclass(frozen=True)
@@ -37,16 +47,16 @@ class Simulation:
     Parameters
     ----------
     duration : float
-        Run length, s (> 0, a whole number of periods). Default 5.
+        Run length, s: a whole number of periods, 1 to :data:`MAX_STEPS`. Default 5.
     sample_time : float
-        Controller period L, s (> 0). Default 0.002.
+        Controller period L, s (1e-6 to 1). Default 0.002.
     seed : int
-        Seed of the noise generator (>= 0). Default 0.
+        Seed of the noise generator (0 to 2**63 - 1). Default 0.
     axes : tuple of str or None
         Modelled axes, a subset of x, y, z in that order. None (default) picks ``("z",)`` for a 1-D
         trajectory, ``("x", "z")`` for 2-D and ``("x", "y", "z")`` for 3-D.
     substeps : int
-        RK4 sub-steps of the plant per period (>= 1).
+        RK4 sub-steps of the plant per period (1 to :data:`MAX_SUBSTEPS`). Default 3.
     """
 
     duration: float = 5.0
@@ -56,17 +66,17 @@ class Simulation:
     substeps: int = DEFAULT_SUBSTEPS
 
     def __post_init__(self):
-        d = _v.real("simulation.duration", self.duration, gt=0)
-        L = _v.real("simulation.sample_time", self.sample_time, gt=0)
+        L = _v.real("simulation.sample_time", self.sample_time, ge=MIN_SAMPLE_TIME, le=MAX_SAMPLE_TIME)
+        d = _v.real("simulation.duration", self.duration, gt=0, le=MAX_STEPS * L)
         n = d / L
-        if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        if n < 1 - 1e-9 or abs(n - round(n)) > 1e-9 * max(1.0, n):
             raise ParameterError(
-                f"simulation.duration = {d!r}: must be a whole number of sample times "
-                f"({L!r} s); {n:.6g} periods")
+                f"simulation.duration = {d!r}: must be a whole number of sample times ({L!r} s); {n:.6g} "
+                f"periods" + (", and at least one" if n < 1 else ""))
         object.__setattr__(self, "duration", d)
         object.__setattr__(self, "sample_time", L)
-        _v.integer("simulation.seed", self.seed, ge=0)
-        _v.integer("simulation.substeps", self.substeps, ge=1)
+        _v.integer("simulation.seed", self.seed, ge=0, le=2**63 - 1)
+        _v.integer("simulation.substeps", self.substeps, ge=1, le=MAX_SUBSTEPS)
         if self.axes is not None:
             axes = self.axes
             if isinstance(axes, str) or not isinstance(axes, (list, tuple)) or not axes:
@@ -129,31 +139,64 @@ class Scenario:
             value = getattr(self, f.name)
             if not isinstance(value, f.type):
                 raise ParameterError(f"Scenario.{f.name} = {value!r}: must be a {f.type.__name__}")
-        n = self.trajectory.n_axes
-        if n not in _DEFAULT_AXES:
-            raise ParameterError(f"trajectory.start = {list(self.trajectory.start)}: must have 1 to 3 values")
-        axes = self.simulation.axes
-        if axes is not None and len(axes) != n:
-            raise ParameterError(
-                f"simulation.axes = {list(axes)}: must have one axis per trajectory coordinate ({n})")
+        self._check_axes()
         n = len(self.axes)
         for name in Controller.PER_AXIS:
             v = getattr(self.controller, name)
             if isinstance(v, tuple) and len(v) != n:
                 raise ParameterError(f"controller.{name} = {list(v)}: must be one number or {n}, one per "
                                      f"axis {list(self.axes)}")
+        low = self.simulation.sample_time * MIN_TIME_CONSTANT_PERIODS
+        if self.filter.time_constant < low:
+            raise ParameterError(f"filter.time_constant = {self.filter.time_constant!r}: must be >= {low:.4g} s "
+                                 f"(simulation.sample_time x {MIN_TIME_CONSTANT_PERIODS:g}); a shorter one is no "
+                                 "filter and loses the estimate to rounding")
+        self._check_vessel()
+
+    def _check_axes(self):
+        n = self.trajectory.n_axes
+        if n not in _DEFAULT_AXES:
+            raise ParameterError(f"trajectory.start = {list(self.trajectory.start)}: must have 1 to 3 values")
+        axes = self.simulation.axes
+        if axes is not None and len(axes) != n:
+            hint = " or trajectory.preset = 'thesis-2d'" if len(axes) == 2 else ""
+            raise ParameterError(
+                f"simulation.axes = {list(axes)}: must have one axis per trajectory coordinate ({n}); for "
+                f"{len(axes)} axes give trajectory.start and segments with {len(axes)} values{hint}")
+        if n == 1 and self.axes != ("z",):
+            raise ParameterError(
+                f"simulation.axes = {list(self.axes)}: a 1-D model runs along a vertical vessel, on z, where "
+                "gravity acts; for a horizontal or inclined vessel model two axes, e.g. ['x', 'z'], with "
+                "[vessel] direction")
+
+    def _check_vessel(self):
         if self.bead.radius >= self.vessel.radius:
             raise ParameterError(f"bead.radius = {self.bead.radius!r}: must be smaller than vessel.radius "
                                  f"= {self.vessel.radius!r}")
-        point, unit = vessel_geometry(self.vessel, self.axes, self.trajectory.start)
-        if n > 1:
-            from .vessel import centreline_distance
-            d = float(centreline_distance(np.asarray(self.trajectory.start), point, unit))
-            room = self.vessel.radius - self.bead.radius
-            if d > room:
-                raise ParameterError(
-                    f"trajectory.start = {list(self.trajectory.start)}: outside the vessel (the bead's "
-                    f"centre is {d * 1e3:.3g} mm from the centre line; at most {room * 1e3:.3g} mm fits)")
+        if self.n_axes == 1:
+            if self.vessel.point is not None:
+                raise ParameterError(f"vessel.point = {list(self.vessel.point)}: only for two or three axes; a "
+                                     "1-D model runs along the centre line (leave vessel.point out)")
+            return
+        point, unit = self.geometry
+        path = self.path_points
+        d = centreline_distance(path.T, point, unit)
+        room = self.vessel.radius - self.bead.radius
+        if not d.max() <= room:
+            i = int(np.argmax(d))
+            what = "trajectory.start" if i == 0 else f"trajectory.segments[{i - 1}].to"
+            raise ParameterError(
+                f"{what} = {path[i].tolist()}: outside the vessel (the bead's centre would be "
+                f"{d[i] * 1e3:.4g} mm from the centre line; at most {room * 1e3:.4g} mm fits); move the path "
+                "or set [vessel] direction and point along it")
+
+    @property
+    def path_points(self):
+        """The trajectory's start and segment end points, m, shape (n_points, n_axes).
+
+        The quintic segments are rest-to-rest, so the desired path is the straight lines between them.
+        """
+        return np.array([self.trajectory.start] + [s.to for s in self.trajectory.segments], dtype=float)
 
     @property
     def axes(self):
@@ -172,7 +215,7 @@ class Scenario:
     @property
     def geometry(self):
         """The vessel's centre-line point and unit direction (up the vessel) in the model's axes."""
-        return vessel_geometry(self.vessel, self.axes, self.trajectory.start)
+        return vessel_geometry(self.vessel, self.axes, self.path_points)
 
     @property
     def flow_direction(self):
@@ -182,12 +225,27 @@ class Scenario:
     def updated(self, changes):
         """A copy with values replaced by dotted key, e.g. ``{"controller.Gbar": 0.003}``.
 
-        The keys are those of the TOML file (``blood.flow.mean`` included); values are validated.
+        The keys are those of the TOML file (``blood.flow.mean`` included); values are validated. A
+        table value changes only the keys it names: ``{"controller": {"Gbar": 0.003}}`` is
+        ``{"controller.Gbar": 0.003}``. The trajectory is either a ``trajectory.preset`` or
+        ``trajectory.start`` and ``trajectory.segments``, not both.
+
+        Raises
+        ------
+        UnknownKeyError
+            For a key that is not in the scenario.
+        ParameterError
+            For a value out of range, or ``changes`` that is not a mapping of string keys.
         """
+        changes = _flatten(changes)
         fast = self._replaced(changes)
         if fast is not None:
             return fast
         data = self.to_dict()
+        traj = {k: v for k, v in changes.items() if k.startswith("trajectory.")}
+        if "trajectory.preset" in traj and len(traj) > 1:
+            raise ParameterError(f"{', '.join(sorted(traj))}: give either trajectory.preset or trajectory.start "
+                                 "and trajectory.segments, not both")
         for key, value in changes.items():
             parts = key.split(".")
             if parts == ["trajectory", "preset"]:
@@ -264,6 +322,22 @@ _SECTIONS = {
 }
 
 
+def _flatten(changes, prefix=""):
+    # {"controller": {"Gbar": 1}} -> {"controller.Gbar": 1}; a list (of segments, say) stays a value.
+    if not isinstance(changes, Mapping):
+        raise ParameterError(f"changes = {changes!r}: must be a dict of dotted scenario keys, e.g. "
+                             "{'controller.Gbar': 0.003}")
+    out = {}
+    for key, value in changes.items():
+        if not isinstance(key, str) or not key:
+            raise ParameterError(f"scenario key {key!r}: must be a non-empty string such as 'controller.Gbar'")
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
+
+
 def _known_optional(parts):
     # Keys that may be absent from to_dict() but are valid to set.
     return tuple(parts) in {("actuator", "u_max"), ("filter", "measurement_variance"),
@@ -295,6 +369,9 @@ def _trajectory(table):
         return Trajectory(start) if "start" not in table else Trajectory(start, ())
     if not isinstance(segments, list):
         raise ParameterError(f"trajectory.segments = {segments!r}: must be an array of tables")
+    if not segments:
+        raise ParameterError("trajectory.segments = []: must have at least one segment (leave the key out to "
+                             "hold trajectory.start)")
     segs = []
     for i, s in enumerate(segments):
         _check_keys(f"trajectory.segments[{i}]", s, ["to", "duration"])

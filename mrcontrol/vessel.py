@@ -18,7 +18,7 @@ import numpy as np
 from . import _validate as _v
 from .errors import ParameterError
 
-__all__ = ["Vessel", "vessel_geometry", "centreline_distance", "wall_clearance"]
+__all__ = ["Vessel", "path_direction", "vessel_geometry", "centreline_distance", "wall_clearance"]
 
 
 @dataclass(frozen=True)
@@ -31,9 +31,12 @@ class Vessel:
         Inner radius R, m (> 0). Default 1e-3 (a 2 mm vessel).
     direction : tuple of float or None
         Direction of the centre line in the model's axes, pointing up the vessel (the flow runs the
-        other way). None (default): vertical, along +z (along the first axis when z is not modelled).
+        other way). None (default): along the desired path when the model has two or three axes and
+        the path is a straight line (the vessel the path was drawn in, :func:`path_direction`);
+        otherwise vertical, along +z. In 1-D the model runs along the vessel.
     point : tuple of float or None
-        A point of the centre line in the model's axes, m. None (default): the trajectory's start.
+        A point of the centre line in the model's axes, m, for two or three axes (in 1-D there is no
+        sideways offset to place). None (default): the trajectory's start.
     """
 
     radius: float = 1e-3
@@ -51,7 +54,37 @@ class Vessel:
             object.__setattr__(self, "point", _v.vector("vessel.point", self.point))
 
 
-def vessel_geometry(vessel, axes, start):
+def path_direction(points, axes):
+    """Unit direction of a straight path, pointing up (+z) where it climbs; None if it is not straight.
+
+    Parameters
+    ----------
+    points : array_like, shape (n_points, n_axes)
+        The trajectory's start and segment end points, m. Rest-to-rest quintic segments run along the
+        straight line between their end points, so these points describe the whole path.
+    axes : tuple of str
+        The modelled axes.
+
+    Returns
+    -------
+    tuple of float or None
+        None for a path that stays at one point or bends.
+    """
+    rel = np.asarray(points, dtype=float) - np.asarray(points, dtype=float)[0]
+    size = np.sqrt(np.sum(rel * rel, axis=1))
+    if rel.shape[1] < 2 or not size.max() > 0:
+        return None
+    unit = rel[np.argmax(size)] / size.max()
+    off = rel - np.outer(rel @ unit, unit)
+    if np.sqrt(np.sum(off * off, axis=1)).max() > 1e-9 * size.max():
+        return None
+    z = axes.index("z") if "z" in axes else None
+    if z is not None and unit[z] < 0:
+        unit = -unit
+    return tuple(unit.tolist())
+
+
+def vessel_geometry(vessel, axes, points):
     """Centre-line point and unit direction (up the vessel) in the model's axes.
 
     Parameters
@@ -59,16 +92,19 @@ def vessel_geometry(vessel, axes, start):
     vessel : Vessel
     axes : tuple of str
         The modelled axes.
-    start : array_like, shape (n_axes,)
-        The trajectory's start (the default point).
+    points : array_like, shape (n_axes,) or (n_points, n_axes)
+        The trajectory's start, or its start and segment end points. The start is the default point;
+        with two or more axes, a straight path is the default direction (:func:`path_direction`).
 
     Returns
     -------
     point, unit : ndarray, shape (n_axes,)
     """
     n = len(axes)
+    points = np.atleast_2d(np.asarray(points, dtype=float))
     if vessel.direction is None:
-        d = np.array([1.0 if a == "z" else 0.0 for a in axes])
+        along = path_direction(points, axes) if n > 1 else None
+        d = np.array(along if along is not None else [1.0 if a == "z" else 0.0 for a in axes])
         if not d.any():
             d[0] = 1.0
     else:
@@ -76,7 +112,7 @@ def vessel_geometry(vessel, axes, start):
         if d.size != n:
             raise ParameterError(f"vessel.direction = {d.tolist()}: must have {n} value(s), one per axis "
                                  f"{list(axes)}")
-    point = np.asarray(start if vessel.point is None else vessel.point, dtype=float)
+    point = points[0] if vessel.point is None else np.asarray(vessel.point, dtype=float)
     if point.size != n:
         raise ParameterError(f"vessel.point = {point.tolist()}: must have {n} value(s), one per axis {list(axes)}")
     return point, d / np.linalg.norm(d)

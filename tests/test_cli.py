@@ -49,7 +49,7 @@ def test_simulate_writes_outputs(tmp_path, capsys):
     ("[bead]\nradius = -1.0\n", r"bead.radius = -1.0: must be > 0"),
     ("[bead]\ndensity = 0\n", r"bead.density = 0.0: must be > 0"),
     ("[blood]\nviscosity = -5e-3\n", r"blood.viscosity = -0.005: must be > 0"),
-    ("[simulation]\nsample_time = 0\n", r"simulation.sample_time = 0.0: must be > 0"),
+    ("[simulation]\nsample_time = 0\n", r"simulation.sample_time = 0.0: must be >= 1e-06 and <= 1"),
     ("[controller]\ngamma = 1.0\n", r"controller.gamma = 1.0: must be > 0 and < 1"),
     ("[simulation]\nduration = 5.001\n", r"simulation.duration = 5.001: must be a whole number"),
     ("[controller\nGbar = 1\n", "is not valid TOML"),

@@ -1,5 +1,6 @@
-"""compare-filters: every placement and key, summaries against numpy, the Fig. 3-12b baseline, the goal
-verdict, atomic outputs and one-line CLI errors. Short runs (0.5 s) and 4 seeds keep it fast."""
+"""compare-filters: every placement and key, summaries against numpy, the scenario's own settings by
+default and the presets only when asked for, the baseline, the goal verdict, atomic outputs and one-line
+CLI errors. Short runs (0.3-0.5 s) and 2-4 seeds keep it fast."""
 
 import json
 import os
@@ -11,12 +12,15 @@ import mrcontrol as mc
 from mrcontrol import compare
 from mrcontrol.cli import main
 from mrcontrol.compare import (
-    BASELINE_SETTINGS, GOAL_PEAK_MM, GOAL_TV_RATIO, NOISE_SCENARIO, PLACEMENT_SETTINGS, SUMMARY_METRICS,
-    THESIS_SETTINGS, compare_filters, comparison_markdown, write_comparison,
+    BASELINE_SETTINGS, GOAL_PEAK_MM, GOAL_TV_RATIO, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, PLACEMENT_SETTINGS,
+    SETTINGS_PRESETS, SUMMARY_METRICS, THESIS_SETTINGS, TUNED_SETTINGS, compare_filters, comparison_markdown,
+    write_comparison,
 )
 
 N_SEEDS = 4
 SHORT = NOISE_SCENARIO.updated({"simulation.duration": 0.5})
+FIG_3_12B = {"controller.Gbar": 0.0002, "controller.Ktsm": 370.0, "controller.gamma": 0.6,
+             "controller.Kd": 20.0, "controller.Kp": 100.0, "controller.lam": 50.0}
 
 SHORT_TOML = """
 [simulation]
@@ -29,27 +33,48 @@ u_max = 0.07
 """
 
 
+def _own_toml(ktsm, time_constant=0.02, process_noise=1e5):
+    """A short noisy scenario file with its own controller and filter settings (not the thesis's)."""
+    return SHORT_TOML + (f"[controller]\nGbar = 0.0004\nKtsm = {ktsm}\ngamma = 0.7\n"
+                         f"[filter]\ntime_constant = {time_constant}\nprocess_noise = {process_noise}\n")
+
+
 @pytest.fixture(scope="module")
 def result():
-    return compare_filters(SHORT, seeds=N_SEEDS, progress=False)
+    return compare_filters(SHORT, seeds=N_SEEDS, progress=False, label="short")
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    return compare_filters(SHORT, seeds=N_SEEDS, settings="tuned", progress=False, label="short")
 
 
 def _raw_batch(scenario, changes, seeds):
     return mc.simulate_batch([scenario.updated({**changes, "simulation.seed": s}) for s in seeds]).metrics
 
 
-def test_default_scenario_is_the_thesis_noise_case():
+def _tv(r, p):
+    return np.asarray(r["placements"][p]["raw"]["u_total_variation"])
+
+
+def test_default_scenario_is_the_thesis_noise_case_with_fig_3_12b_gains():
     assert NOISE_SCENARIO.sensor.noise == "uniform"
     assert NOISE_SCENARIO.sensor.amplitude == pytest.approx(1e-4)
     assert NOISE_SCENARIO.actuator.u_max == pytest.approx(0.07)
     assert NOISE_SCENARIO.simulation.duration == pytest.approx(5.0)
+    c = NOISE_SCENARIO.controller
+    assert (c.Gbar, c.Ktsm, c.gamma, c.lam, c.Kd, c.Kp) == (0.0002, 370.0, 0.6, 50.0, 20.0, 100.0)
+    assert NOISE_SCENARIO.filter.placement == "none"
+    assert NOISE_SCENARIO == NOISE_SCENARIO.updated({k: v for k, v in BASELINE_SETTINGS.items() if k != "source"})
 
 
 def test_every_placement_and_key(result):
     assert list(result["placements"]) == list(mc.PLACEMENTS)
     assert result["seeds"] == list(range(N_SEEDS))
+    assert result["scenario_label"] == "short"
     for p, r in result["placements"].items():
-        assert isinstance(r["source"], str) and r["source"]
+        assert r["source"] == "scenario short"
+        assert r["overrides"] == {"filter.placement": p}
         assert r["settings"]["filter.placement"] == p
         for k in SUMMARY_METRICS:
             assert set(r[k]) == {"median", "p5", "p95"}
@@ -62,7 +87,14 @@ def test_every_placement_and_key(result):
     g = result["goal"]
     assert g["tv_ratio_at_least"] == GOAL_TV_RATIO == 3.0
     assert g["p95_peak_below_mm"] == pytest.approx(0.7) and GOAL_PEAK_MM == pytest.approx(0.7)
-    assert g["baseline"] == "thesis Fig. 3-12b"
+    assert g["baseline"] == "placement none, scenario short"
+
+
+def test_default_label_names_the_noise_scenario():
+    r = compare_filters(SHORT, seeds=1, placements=["command"], progress=False)
+    assert r["placements"]["command"]["source"] == "scenario (unnamed)"
+    assert r["goal"]["baseline"] == "placement none, scenario (unnamed)"
+    assert NOISE_SCENARIO_LABEL == "thesis noise case (Fig. 3-12b gains)"
 
 
 def test_summaries_match_numpy(result):
@@ -79,39 +111,105 @@ def test_summaries_match_numpy(result):
         assert r["diverged_rate"] == pytest.approx(np.mean(raw["diverged"]))
 
 
-def test_raw_metrics_are_the_placement_settings_on_seeds_0_to_n(result):
-    """Each placement's raw metrics are its own settings run on seeds 0..N-1 (the same seeds for all)."""
+def test_default_runs_the_scenario_own_settings_only_the_placement_switches(result):
+    """Each row is the scenario itself with only filter.placement (and the seed) changed."""
+    own = compare._effective(SHORT)
     for p, r in result["placements"].items():
-        changes = {k: v for k, v in PLACEMENT_SETTINGS[p].items() if k != "source"}
-        m = _raw_batch(SHORT, changes, range(N_SEEDS))
+        assert r["settings"] == {**own, "filter.placement": p}
+        m = _raw_batch(SHORT, {"filter.placement": p}, range(N_SEEDS))
         for k in ("peak_abs_error_mm", "u_total_variation", "rms_u", "saturated_fraction"):
             np.testing.assert_allclose(r["raw"][k], m[k], rtol=1e-12, err_msg=f"{p} {k}")
         assert len(set(np.round(r["raw"]["u_total_variation"], 12))) > 1, "seeds must differ"
 
 
-def test_baseline_is_fig_3_12b(result):
-    """The baseline is no filter with Gbar 0.0002, Ktsm 370, gamma 0.6 (Fig. 3-12b), on the same seeds."""
-    fig = {"filter.placement": "none", "controller.Gbar": 0.0002, "controller.Ktsm": 370.0,
-           "controller.gamma": 0.6, "controller.Kd": 20.0, "controller.Kp": 100.0, "controller.lam": 50.0}
-    m = _raw_batch(SHORT, fig, range(N_SEEDS))
+def test_preset_rows_are_their_settings_on_seeds_0_to_n(tuned):
+    """Under 'tuned' each row is the preset's keys on top of the scenario, on seeds 0..N-1."""
+    for p, r in tuned["placements"].items():
+        preset = PLACEMENT_SETTINGS[p]
+        changes = {k: v for k, v in preset.items() if k != "source"}
+        assert r["source"] == preset["source"]
+        assert r["overrides"] == {**changes, "filter.placement": p}
+        m = _raw_batch(SHORT, changes, range(N_SEEDS))
+        for k in ("peak_abs_error_mm", "u_total_variation", "rms_u", "saturated_fraction"):
+            np.testing.assert_allclose(r["raw"][k], m[k], rtol=1e-12, err_msg=f"{p} {k}")
+        for k, v in changes.items():                               # the preset's keys ran …
+            got = r["settings"][k]
+            if k == "filter.initial_covariance":                          # stored as the matrix diag(P_0)
+                np.testing.assert_array_equal(np.asarray(got), np.diag(v))
+            else:
+                assert got == v, (p, k)
+        assert r["settings"]["filter.process_noise"] == (                   # … the rest is the scenario's
+            preset.get("filter.process_noise", SHORT.filter.process_noise))
+
+
+def test_presets_change_the_runs_and_the_sources(result, tuned):
+    """scenario, thesis and tuned run different gains, so their numbers differ where their settings do."""
+    thesis = compare_filters(SHORT, seeds=N_SEEDS, settings="thesis", progress=False, label="short")
+    for p in ("feedback", "command", "velocity", "acceleration"):
+        assert thesis["placements"][p]["source"] == THESIS_SETTINGS[p]["source"]
+        assert thesis["placements"][p]["settings"]["controller.Ktsm"] == THESIS_SETTINGS[p]["controller.Ktsm"]
+        assert not np.allclose(_tv(thesis, p), _tv(result, p)), p
+        np.testing.assert_allclose(_tv(thesis, p), _tv(tuned, p), rtol=1e-12)
+    # the thesis has no Kalman filter: 'thesis' keeps the scenario's own, 'tuned' uses the tuned set
+    assert thesis["placements"]["kalman"]["source"] == "scenario short"
+    np.testing.assert_allclose(_tv(thesis, "kalman"), _tv(result, "kalman"), rtol=1e-12)
+    assert tuned["placements"]["kalman"]["source"].startswith("tuned (seeds 1000-1249)")
+    assert not np.allclose(_tv(tuned, "kalman"), _tv(thesis, "kalman"))
+    # SHORT's own controller is Fig. 3-12b's, so the none row (and the baseline) is the same run
+    assert thesis["placements"]["none"]["source"] == "thesis Fig. 3-12b"
+    assert thesis["goal"]["baseline"] == "placement none, thesis Fig. 3-12b"
+    np.testing.assert_allclose(_tv(thesis, "none"), _tv(result, "none"), rtol=1e-12)
+
+
+@pytest.mark.parametrize("settings", [{}, {"kalman": {}}, "scenario"])
+def test_no_overrides_means_the_scenario_own_settings(result, settings):
+    """{} and an empty entry are honoured as 'no overrides', the same as the 'scenario' preset."""
+    r = compare_filters(SHORT, seeds=N_SEEDS, placements=["kalman"], settings=settings, progress=False,
+                        label="short")
+    assert r["placements"]["kalman"]["source"] == "scenario short"
+    assert r["placements"]["kalman"]["overrides"] == {"filter.placement": "kalman"}
+    np.testing.assert_allclose(_tv(r, "kalman"), _tv(result, "kalman"), rtol=1e-12)
+
+
+def test_own_gains_of_the_scenario_are_honoured():
+    """A scenario with Ktsm = 50 runs Ktsm = 50 under every placement, and differs from Ktsm = 370."""
+    seeds = 2
+    a = compare_filters(SHORT.updated({"controller.Ktsm": 50.0, "filter.time_constant": 0.02}), seeds=seeds,
+                        progress=False)
+    b = compare_filters(SHORT.updated({"controller.Ktsm": 370.0, "filter.time_constant": 0.02}), seeds=seeds,
+                        progress=False)
+    for p in mc.PLACEMENTS:
+        assert a["placements"][p]["settings"]["controller.Ktsm"] == 50.0
+        assert b["placements"][p]["settings"]["controller.Ktsm"] == 370.0
+        assert a["placements"][p]["settings"]["filter.time_constant"] == 0.02
+        assert not np.allclose(_tv(a, p), _tv(b, p)), p
+    assert a["goal"]["baseline_settings"]["controller.Ktsm"] == 50.0
+    assert a["goal"]["baseline_tv_median"] != pytest.approx(b["goal"]["baseline_tv_median"], rel=1e-6)
+
+
+def test_baseline_is_the_none_row(result):
+    """The baseline is the none placement with the none row's settings, on the same seeds."""
+    m = _raw_batch(SHORT, {"filter.placement": "none"}, range(N_SEEDS))
     g = result["goal"]
     assert g["baseline_tv_median"] == pytest.approx(np.median(m["u_total_variation"]), rel=1e-12)
     assert g["baseline_p95_peak_mm"] == pytest.approx(np.percentile(m["peak_abs_error_mm"], 95), rel=1e-12)
     np.testing.assert_allclose(g["baseline_raw_tv"], m["u_total_variation"], rtol=1e-12)
-    b = {k: v for k, v in BASELINE_SETTINGS.items() if k != "source"}
-    assert SHORT.updated(b) == SHORT.updated(fig)
-    # the thesis's "none" set is the baseline itself
-    assert SHORT.updated({k: v for k, v in THESIS_SETTINGS["none"].items() if k != "source"}) == SHORT.updated(fig)
+    assert g["baseline_settings"] == result["placements"]["none"]["settings"]
+    # SHORT's own controller is Fig. 3-12b's, so here the default baseline is Fig. 3-12b
+    assert SHORT.updated(FIG_3_12B) == SHORT
+    assert SHORT.updated({k: v for k, v in THESIS_SETTINGS["none"].items() if k != "source"}) == SHORT
 
 
-def test_baseline_does_not_depend_on_the_none_settings(result):
-    """Overriding the 'none' placement, or leaving it out, still compares against Fig. 3-12b."""
-    other = compare_filters(SHORT, seeds=N_SEEDS, placements=["none", "command"], progress=False,
+def test_baseline_follows_the_none_settings(result):
+    """Overriding the none placement moves the baseline with it; leaving none out still runs it."""
+    other = compare_filters(SHORT, seeds=N_SEEDS, placements=["none", "command"], progress=False, label="short",
                             settings={"none": {"controller.Gbar": 0.0003, "controller.Ktsm": 150.0}})
-    assert other["placements"]["none"]["source"] == "user settings"
-    assert other["goal"]["baseline_tv_median"] == pytest.approx(result["goal"]["baseline_tv_median"], rel=1e-12)
-    assert other["placements"]["none"]["u_total_variation"]["median"] != pytest.approx(
-        result["goal"]["baseline_tv_median"], rel=1e-6)
+    r = other["placements"]["none"]
+    assert r["source"] == "user settings on scenario short"
+    assert other["goal"]["baseline"] == "placement none, user settings on scenario short"
+    assert other["goal"]["baseline_tv_median"] == pytest.approx(r["u_total_variation"]["median"], rel=1e-12)
+    assert other["goal"]["baseline_tv_median"] != pytest.approx(result["goal"]["baseline_tv_median"], rel=1e-6)
+    assert r["goal"]["tv_ratio"] == pytest.approx(1.0)
     only = compare_filters(SHORT, seeds=N_SEEDS, placements=["command"], progress=False)
     assert list(only["placements"]) == ["command"]
     assert only["goal"]["baseline_tv_median"] == pytest.approx(result["goal"]["baseline_tv_median"], rel=1e-12)
@@ -150,33 +248,49 @@ def test_goal_rule(tv, peaks, diverged, meets):
     s = compare._summarise(metrics, 10.0)
     assert s["goal"]["tv_ratio"] == pytest.approx(10.0 / tv)
     assert s["goal"]["meets_goal"] is meets
-    res = {"scenario": SHORT.to_dict(), "seeds": list(range(n)), "runtime_s": 0.0,
-           "goal": {"tv_ratio_at_least": 3.0, "p95_peak_below_mm": 0.7, "baseline": "thesis Fig. 3-12b",
+    res = {"scenario": SHORT.to_dict(), "scenario_label": "synthetic", "seeds": list(range(n)), "runtime_s": 0.0,
+           "goal": {"tv_ratio_at_least": 3.0, "p95_peak_below_mm": 0.7, "baseline": "placement none, test",
                     "baseline_tv_median": 10.0, "baseline_p95_peak_mm": 0.8, "met_by": ["kalman"] if meets else []},
-           "placements": {"kalman": {"source": "tuned: test", "settings": {"filter.placement": "kalman"}, **s}}}
+           "placements": {"kalman": {"source": "user test", "overrides": {"filter.placement": "kalman"},
+                                     "settings": {"filter.placement": "kalman"}, **s}}}
     md = comparison_markdown(res)
     row = next(line for line in md.splitlines() if line.startswith("| kalman |"))
-    assert f"{10.0 / tv:.2f}×" in row
+    assert f"| {compare._num(10.0 / tv)}× |" in row
     assert ("**met**" in row) is meets and ("not met" in row) is (not meets)
 
 
-def test_markdown_shows_the_verdict_for_every_placement(result):
+@pytest.mark.parametrize("x, text", [(1.0, "1.000"), (22.2069, "22.21"), (0.64678, "0.6468"), (7.29, "7.290"),
+                                     (1234.4, "1234"), (float("nan"), "nan")])
+def test_four_significant_digits(x, text):
+    assert compare._num(x) == text
+
+
+def test_markdown_shows_the_verdict_and_source_of_every_row(result, tuned):
     md = comparison_markdown(result)
     g = result["goal"]
-    assert f"{g['baseline_tv_median']:.3g} T/m" in md
+    tv = compare._num(g["baseline_tv_median"])
+    assert f"baseline (placement none, scenario short, on the same seeds: median {tv} T/m" in md
+    assert "Fig. 3-12b" not in md                 # the default run claims no thesis settings …
+    assert "Tuned settings were found" not in md  # … and no tuned ones
     for p, r in result["placements"].items():
-        row = next(line for line in md.splitlines() if line.startswith(f"| {p} |"))
-        assert f"{r['goal']['tv_ratio']:.2f}×" in row
-        assert f"{r['peak_abs_error_mm']['p95']:.3f}" in row
+        row = next(line for line in md.splitlines() if line.startswith(f"| {p} | scenario short |"))
+        assert f"| {compare._num(r['goal']['tv_ratio'])}× |" in row
+        assert f"| {compare._num(r['peak_abs_error_mm']['p95'])} |" in row
         assert ("**met**" in row) is r["goal"]["meets_goal"]
-        assert r["source"] in row
-    assert "Verdict" in md and "seeds 1000–1249, not on the report seeds 0–3" in md
+        assert f"- **{p}** (scenario short): the scenario's own settings" in md
+    assert "Verdict" in md and "`controller.Ktsm` = 370.0" in md
+    md = comparison_markdown(tuned)
+    assert "baseline (placement none, thesis Fig. 3-12b," in md
+    for p, r in tuned["placements"].items():
+        assert next(line for line in md.splitlines() if line.startswith(f"| {p} | {r['source']} |"))
+    assert "- **command** (thesis Fig. 3-15b): `controller.Gbar` = 0.0005, `controller.Ktsm` = 100.0" in md
+    assert "seeds 1000–1249, not on the report seeds 0–3" in md
 
 
 def test_settings_table():
     assert set(PLACEMENT_SETTINGS) == set(mc.PLACEMENTS)
     for p, s in PLACEMENT_SETTINGS.items():
-        assert s["source"].startswith(("thesis Fig. ", "tuned: ")), (p, s["source"])
+        assert s["source"].startswith(("thesis Fig. ", "tuned (seeds 1000-1249): ")), (p, s["source"])
         sc = NOISE_SCENARIO.updated({k: v for k, v in s.items() if k != "source"})
         assert sc.filter.placement == p
     t = THESIS_SETTINGS
@@ -188,8 +302,9 @@ def test_settings_table():
     assert t["velocity"]["filter.time_constant"] == 0.01 and t["acceleration"]["filter.time_constant"] == 0.005
     assert "kalman" not in t                                   # the thesis has no Kalman filter
     assert PLACEMENT_SETTINGS["kalman"] is compare.TUNED_SETTINGS["kalman"]
+    assert SETTINGS_PRESETS == {"scenario": {}, "thesis": THESIS_SETTINGS, "tuned": PLACEMENT_SETTINGS}
     for name, s in compare.TUNED_SETTINGS.items():
-        assert s["source"].startswith("tuned: ") and s["filter.placement"] == "kalman", name
+        assert s["source"].startswith("tuned (seeds 1000-1249): ") and s["filter.placement"] == "kalman", name
         NOISE_SCENARIO.updated({k: v for k, v in s.items() if k != "source"})
 
 
@@ -214,10 +329,21 @@ def test_progress_goes_to_stderr(capsys):
     ({"settings": {"none": {"filter.placement": "kalman"}}}, mc.ParameterError, "does not match"),
     ({"settings": {"none": {"controller.Gbar": -1.0}}}, mc.ParameterError, "controller.Gbar = -1.0"),
     ({"scenario": "thesis.toml"}, mc.ParameterError, "must be a Scenario"),
+    ({"settings": None}, mc.ParameterError, "settings = None: must be a preset name ('scenario', 'thesis', 'tuned')"),
+    ({"settings": "thesis-gains"}, mc.ParameterError, "settings = 'thesis-gains': must be one of 'scenario'"),
+    ({"settings": [("kalman", {})]}, mc.ParameterError, "must be a preset name"),
+    ({"settings": {"kalman": {"controller.Ktsm": 50.0}}, "placements": ["command"]}, mc.ParameterError,
+     "settings['kalman'] is given but placement 'kalman' is not run"),
+    ({"settings": {"kalman": {"source": ""}}}, mc.ParameterError, "must be a non-empty string"),
+    ({"settings": {"kalman": "tuned"}}, mc.ParameterError, "settings['kalman'] = 'tuned': must be a table"),
+    ({"label": ""}, mc.ParameterError, "label = '': must be a non-empty string"),
+    ({"label": 3}, mc.ParameterError, "label = 3: must be a non-empty string"),
 ])
 def test_bad_arguments(kwargs, error, message):
+    import re
+
     kwargs = {"scenario": SHORT, "progress": False, **kwargs}
-    with pytest.raises(error, match=message.replace("(", r"\(").replace(".", r"\.")):
+    with pytest.raises(error, match=re.escape(message)):
         compare_filters(**kwargs)
 
 
@@ -272,21 +398,85 @@ def test_cli_writes_all_three_files_atomically(tmp_path, capsys, monkeypatch):
         assert p in text.out
 
 
-def test_cli_thesis_gains(tmp_path):
+def _cli(tmp_path, capsys, name, text, *flags):
+    f = tmp_path / name
+    f.write_text(text)
+    out = tmp_path / ("out-" + name + "".join(flags))
+    assert main(["compare-filters", str(f), "--seeds", "2", "--out", str(out), "--quiet", *flags]) == 0
+    return json.loads((out / "comparison.json").read_text()), capsys.readouterr().out
+
+
+def test_cli_default_honours_the_file_gains(tmp_path, capsys):
+    """Without flags every row runs the file's own controller and filter settings and says so."""
+    runs = {k: _cli(tmp_path, capsys, f"own{k}.toml", _own_toml(k)) for k in (50, 370)}
+    for k, (data, out) in runs.items():
+        assert data["goal"]["baseline"] == f"placement none, scenario own{k}.toml"
+        assert f"baseline: placement none, scenario own{k}.toml" in out
+        assert "Fig. 3-12b" not in out
+        for p, r in data["placements"].items():
+            st = r["settings"]
+            assert (st["controller.Ktsm"], st["controller.Gbar"], st["controller.gamma"]) == (k, 0.0004, 0.7)
+            assert (st["filter.time_constant"], st["filter.process_noise"], st["filter.placement"]) == (0.02, 1e5, p)
+            assert r["source"] == f"scenario own{k}.toml"
+            line = next(x for x in out.splitlines() if x.startswith(p + " "))
+            assert line.endswith(f"settings: scenario own{k}.toml")
+            assert f"p95 peak {r['peak_abs_error_mm']['p95']:#.4g} mm" in line
+    for p in mc.PLACEMENTS:
+        assert not np.allclose(_tv(runs[50][0], p), _tv(runs[370][0], p)), p
+
+
+def test_cli_each_flag_changes_what_runs(tmp_path, capsys):
+    text = _own_toml(50)
+    default, _ = _cli(tmp_path, capsys, "s.toml", text)
+    thesis, out = _cli(tmp_path, capsys, "s.toml", text, "--settings", "thesis")
+    tuned, _ = _cli(tmp_path, capsys, "s.toml", text, "--settings", "tuned")
+    low, _ = _cli(tmp_path, capsys, "s.toml", text, "--kalman-low-chatter")
+    assert thesis["goal"]["baseline"] == "placement none, thesis Fig. 3-12b"
+    assert "baseline: placement none, thesis Fig. 3-12b" in out
+    for p, s in THESIS_SETTINGS.items():                      # --settings thesis: the thesis's gains …
+        r = thesis["placements"][p]
+        assert r["source"] == s["source"] and s["source"] in out
+        assert (r["settings"]["controller.Gbar"], r["settings"]["controller.Ktsm"]) == (
+            s["controller.Gbar"], s["controller.Ktsm"])
+        assert r["settings"]["filter.process_noise"] == 1e5   # … and the file's keys they do not name
+        assert not np.allclose(_tv(thesis, p), _tv(default, p)), p
+        np.testing.assert_allclose(_tv(tuned, p), _tv(thesis, p), rtol=1e-12)
+    assert thesis["placements"]["kalman"]["source"] == "scenario s.toml"
+    np.testing.assert_allclose(_tv(thesis, "kalman"), _tv(default, "kalman"), rtol=1e-12)
+    # --settings tuned: the tuned Kalman set
+    assert tuned["placements"]["kalman"]["source"] == TUNED_SETTINGS["kalman"]["source"]
+    assert tuned["placements"]["kalman"]["settings"]["filter.process_noise"] == 5.3e4
+    assert not np.allclose(_tv(tuned, "kalman"), _tv(thesis, "kalman"))
+    # --kalman-low-chatter: only the Kalman row changes
+    lc = TUNED_SETTINGS["kalman-low-chatter"]
+    assert low["placements"]["kalman"]["source"] == lc["source"]
+    assert low["placements"]["kalman"]["settings"]["filter.process_noise"] == lc["filter.process_noise"]
+    assert not np.allclose(_tv(low, "kalman"), _tv(default, "kalman"))
+    assert not np.allclose(_tv(low, "kalman"), _tv(tuned, "kalman"))
+    for p in ("none", "feedback", "command", "velocity", "acceleration"):
+        np.testing.assert_allclose(_tv(low, p), _tv(default, p), rtol=1e-12)
+        assert low["placements"][p]["source"] == "scenario s.toml"
+
+
+def test_cli_help_names_the_settings(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["compare-filters", "--help"])
+    assert exc.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--settings {scenario,thesis,tuned}" in text and "(default: scenario)" in text
+    assert "own controller is Fig. 3-12b's: Gbar 0.0002, Ktsm 370" in text
+    assert "--kalman-low-chatter" in text
+
+
+def test_cli_refuses_the_removed_flag(tmp_path, capsys):
+    """--thesis-gains changed nothing; it is gone and refused, not silently accepted."""
     f = tmp_path / "s.toml"
     f.write_text(SHORT_TOML)
-    assert main(["compare-filters", str(f), "--seeds", "1", "--out", str(tmp_path / "o"), "--quiet",
-                 "--thesis-gains"]) == 0
-    data = json.loads((tmp_path / "o" / "comparison.json").read_text())
-    for p, s in THESIS_SETTINGS.items():
-        assert data["placements"][p]["source"] == s["source"]
-        assert data["placements"][p]["settings"]["controller.Gbar"] == s["controller.Gbar"]
-    assert main(["compare-filters", str(f), "--seeds", "1", "--out", str(tmp_path / "k"), "--quiet",
-                 "--kalman-low-chatter"]) == 0
-    data = json.loads((tmp_path / "k" / "comparison.json").read_text())
-    low = compare.TUNED_SETTINGS["kalman-low-chatter"]
-    assert data["placements"]["kalman"]["source"] == low["source"]
-    assert data["placements"]["kalman"]["settings"]["filter.process_noise"] == low["filter.process_noise"]
+    with pytest.raises(SystemExit) as exc:
+        main(["compare-filters", str(f), "--seeds", "1", "--out", str(tmp_path / "o"), "--quiet", "--thesis-gains"])
+    assert exc.value.code == 2
+    assert "unrecognized arguments: --thesis-gains" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("args, text, message", [
@@ -296,7 +486,7 @@ def test_cli_thesis_gains(tmp_path):
     ([], "[controler]\nGbar = 1\n", r"unknown section \[controler\]"),
     ([], "[sensor]\nnoise = \"pink\"\n", "sensor.noise = 'pink'"),
     ([], "[controller\nGbar = 1\n", "is not valid TOML"),
-    ([], "[simulation]\nduration = 0.301\n", "whole number of sample times"),
+    ([], "[simulation]\nduration = 0.301\n", r"simulation.duration = 0.301: must be a whole number"),
     ([], None, "cannot read scenario file"),                   # None: the file does not exist
 ])
 def test_cli_bad_input_one_line(tmp_path, capsys, args, text, message):

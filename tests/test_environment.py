@@ -48,12 +48,13 @@ def test_flow_source_2d_normalises_the_direction():
     assert blk.output_labels == ["v_f[0]", "v_f[1]"]
 
 
-def test_flow_direction_of_the_2d_scenario_is_minus_z():
+def test_flow_of_the_2d_scenario_runs_down_its_45_degree_vessel():
     sc = scenario_from_dict({"trajectory": {"preset": "thesis-2d"}, "simulation": {"duration": 1.5}})
     assert sc.axes == ("x", "z")
-    np.testing.assert_array_equal(sc.flow_direction, [0.0, -1.0])
-    np.testing.assert_allclose(flow_source(sc.flow, sc.flow_direction).output(0.25, [], []), [0.0, -0.1],
-                               atol=1e-15)
+    sq = np.sqrt(0.5)
+    np.testing.assert_allclose(sc.flow_direction, [-sq, -sq], rtol=1e-15)
+    np.testing.assert_allclose(flow_source(sc.flow, sc.flow_direction).output(0.25, [], []),
+                               [-0.1 * sq, -0.1 * sq], rtol=1e-14)
 
 
 @pytest.mark.parametrize("direction", [[0.0], [0.0, 0.0], [[1.0]], [np.nan]])

@@ -8,6 +8,8 @@ from mrcontrol.errors import ParameterError, ScenarioFileError, UnknownKeyError
 from mrcontrol.scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
 from mrcontrol.trajectory import Segment, Trajectory, trajectory_preset
 
+SQ = np.sqrt(0.5)
+
 
 def test_defaults_are_table_3_1_with_errata():
     s = Scenario()
@@ -149,9 +151,9 @@ BAD = [
     ({"blood": {"density": 0.0}}, ParameterError, r"blood\.density = 0\.0: must be > 0"),
     ({"blood": {"viscosity": -5e-3}}, ParameterError, r"blood\.viscosity = -0\.005: must be > 0"),
     ({"blood": {"viscosity": 0.0}}, ParameterError, r"blood\.viscosity = 0\.0: must be > 0"),
-    ({"simulation": {"sample_time": 0.0}}, ParameterError, r"simulation\.sample_time = 0\.0: must be > 0"),
+    ({"simulation": {"sample_time": 0.0}}, ParameterError, r"simulation\.sample_time = 0\.0: must be >= 1e-06 and <= 1"),
     ({"simulation": {"sample_time": -0.002}}, ParameterError,
-     r"simulation\.sample_time = -0\.002: must be > 0"),
+     r"simulation\.sample_time = -0\.002: must be >= 1e-06"),
     ({"controller": {"gamma": 1.0}}, ParameterError, r"controller\.gamma = 1\.0: must be > 0 and < 1"),
     ({"controller": {"gamma": 0.0}}, ParameterError, r"controller\.gamma = 0\.0: must be > 0 and < 1"),
     ({"simulation": {"duration": 1.0005}}, ParameterError,
@@ -178,7 +180,7 @@ BAD = [
      r"trajectory\.preset: give either a preset or start and segments, not both"),
     ({"trajectory": {"segments": [{"to": [0.01]}]}}, ParameterError,
      r"trajectory\.segments\[0\]: needs both 'to' and 'duration'"),
-    ({"trajectory": {"start": [0, 0, 0, 0], "segments": []}}, ParameterError,
+    ({"trajectory": {"start": [0, 0, 0, 0], "segments": [{"to": [0, 0, 0, 0], "duration": 1.0}]}}, ParameterError,
      r"trajectory\.start = \[0\.0, 0\.0, 0\.0, 0\.0\]: must have 1 to 3 values"),
     ({"actuator": {"u_max": 0.0}}, ParameterError, r"actuator\.u_max = 0\.0: must be > 0"),
     ({"actuator": {"u_max": -0.07}}, ParameterError, r"actuator\.u_max = -0\.07: must be > 0"),
@@ -310,16 +312,19 @@ def test_axes_default_from_the_trajectory_dimension(preset, axes):
 
 
 def test_3d_axes_default():
+    # A straight 3-D path brings its vessel: the default direction is along it, pointing up.
     s = Scenario(trajectory=Trajectory((0.0, 0.0, 0.0), (Segment((0.01, 0.0, 0.01), 1.0),)))
     assert s.axes == AXES
     np.testing.assert_array_equal(s.up, [0.0, 0.0, 1.0])
-    np.testing.assert_array_equal(s.flow_direction, [0.0, 0.0, -1.0])
+    np.testing.assert_allclose(s.flow_direction, [-SQ, 0.0, -SQ], rtol=1e-15)
 
 
-def test_explicit_axes_without_z():
-    s = Scenario(simulation=Simulation(axes=("x",)))
-    np.testing.assert_array_equal(s.up, [0.0])
-    np.testing.assert_array_equal(s.flow_direction, [-1.0])   # along -(first axis) when z is absent
+@pytest.mark.parametrize("axes", [("x",), ("y",)])
+def test_a_1d_model_off_z_is_refused(axes):
+    # Gravity acts along z: a 1-D model along x would drop it without a word.
+    with pytest.raises(ParameterError, match=r"simulation\.axes = \['[xy]'\]: a 1-D model runs along a vertical "
+                                             r"vessel, on z, where gravity acts; .* \['x', 'z'\]"):
+        Scenario(simulation=Simulation(axes=axes))
 
 
 @pytest.mark.parametrize("axes, traj", [

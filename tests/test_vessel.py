@@ -5,7 +5,7 @@ import pytest
 
 import mrcontrol as mr
 from mrcontrol.errors import ParameterError
-from mrcontrol.vessel import Vessel, centreline_distance, wall_clearance
+from mrcontrol.vessel import Vessel, centreline_distance, path_direction, wall_clearance
 
 SQ = 1 / np.sqrt(2)
 PLANE = {"trajectory.preset": "thesis-2d", "simulation.duration": 0.3, "vessel.direction": [1.0, 1.0]}
@@ -36,14 +36,55 @@ def test_one_axis_clearance_is_the_thesis_rule():
     np.testing.assert_allclose(c, [0.7e-3, 0.4e-3, 0.0, 0.01e-3], atol=1e-15)
 
 
-def test_default_vessel_is_vertical_through_the_start():
+def test_default_vessel_runs_through_the_start_along_the_path():
     sc = mr.Scenario()
     point, unit = sc.geometry
     assert point.tolist() == [0.0] and unit.tolist() == [1.0]
     assert sc.flow_direction.tolist() == [-1.0]
+    # The thesis-2d preset brings its vessel: the 45° path of Fig. 3-19, not a vertical one it leaves.
     sc2 = mr.Scenario().updated({"trajectory.preset": "thesis-2d"})
     point, unit = sc2.geometry
-    assert sc2.axes == ("x", "z") and unit.tolist() == [0.0, 1.0]
+    assert sc2.axes == ("x", "z") and point.tolist() == [0.0, 0.0]
+    np.testing.assert_allclose(unit, [SQ, SQ], rtol=1e-15)
+    np.testing.assert_allclose(sc2.geometry[1], mr.Scenario().updated(PLANE).geometry[1], rtol=1e-15)
+
+
+@pytest.mark.parametrize("points, axes, expected", [
+    ([[0, 0], [0.01, 0.01]], ("x", "z"), (SQ, SQ)),
+    ([[0, 0], [-0.01, -0.01]], ("x", "z"), (SQ, SQ)),             # descending: still points up
+    ([[0, 0], [0.02, 0.0], [0.01, 0.0]], ("x", "z"), (1.0, 0.0)),  # horizontal, back and forth
+    ([[0, 0, 0], [0.0, 0.03, 0.04]], ("x", "y", "z"), (0.0, 0.6, 0.8)),
+    ([[0, 0], [0.01, 0.0], [0.01, 0.01]], ("x", "z"), None),       # a bend
+    ([[0.001, 0.0], [0.001, 0.0]], ("x", "z"), None),              # no motion
+])
+def test_path_direction(points, axes, expected):
+    d = path_direction(points, axes)
+    if expected is None:
+        assert d is None
+    else:
+        np.testing.assert_allclose(d, expected, rtol=1e-14, atol=1e-16)
+
+
+@pytest.mark.parametrize("changes, message", [
+    # The desired path leaves a vertical vessel: refused with the fix named (every segment end is
+    # checked; the segments are straight between them).
+    ({"trajectory.preset": "thesis-2d", "vessel.direction": [0.0, 1.0]},
+     r"trajectory.segments\[0\].to = \[0.01, 0.01\]: outside the vessel .*10 mm from the centre line; "
+     r"at most 0.7 mm fits\); move the path or set \[vessel\] direction"),
+    ({"trajectory.start": [0.0, 0.0], "trajectory.segments": [{"to": [0.0, 0.01], "duration": 1.0},
+                                                              {"to": [0.0008, 0.02], "duration": 1.0},
+                                                              {"to": [0.0, 0.03], "duration": 1.0}],
+      "simulation.axes": ["x", "z"]},
+     r"trajectory.segments\[1\].to = \[0.0008, 0.02\]: outside the vessel \(the bead's centre would be 0.8 mm"),
+])
+def test_a_path_that_leaves_the_vessel_is_refused(changes, message):
+    with pytest.raises(ParameterError, match=message):
+        mr.Scenario().updated(changes)
+
+
+def test_vessel_point_in_1d_is_refused():
+    with pytest.raises(ParameterError, match=r"vessel.point = \[0.001\]: only for two or three axes"):
+        mr.Scenario().updated({"vessel.point": [0.001]})
 
 
 def test_flow_runs_down_an_inclined_vessel():
@@ -58,7 +99,7 @@ def test_flow_runs_down_an_inclined_vessel():
     ({"vessel.direction": [0.0, 0.0]}, r"vessel.direction = \[0.0, 0.0\]: must be a non-zero vector"),
     ({"vessel.direction": [1.0]}, r"vessel.direction = \[1.0\]: must have 2 value"),
     ({"vessel.radius": 2e-4}, r"bead.radius = 0.0003: must be smaller than vessel.radius"),
-    ({"vessel.point": [0.0, 1e-3]}, r"trajectory.start = \[0.0, 0.0\]: outside the vessel"),
+    ({"vessel.point": [0.0, 1e-3]}, r"trajectory.(start|segments\[0\].to) = \[0.0.*: outside the vessel"),
     ({"vessel.radius": -1e-3}, r"vessel.radius = -0.001: must be > 0"),
     ({"simulation.axes": ["x", "w"]}, r"simulation.axes = 'w': must be one of"),
     ({"controller.Gbar": [0.001, 0.001, 0.001]}, r"controller.Gbar = \[0.001, 0.001, 0.001\]: must be one number or 2"),
