@@ -49,7 +49,7 @@ from .filters import (
 )
 
 # Vessel geometry
-from .vessel import Vessel, centreline_distance, vessel_geometry, wall_clearance
+from .vessel import Vessel, centreline_distance, path_direction, vessel_geometry, wall_clearance
 
 # Scenario, loop, metrics
 from .scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
@@ -59,7 +59,7 @@ from .loop import (
 )
 from .batch import BatchResult, plan, run_kernels, simulate_batch
 from .sweeps import SweepTable, sweep
-from .metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, tracking_error
+from .metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, finite_prefix, tracking_error
 
 try:
     __version__ = _version("mrcontrol")
@@ -92,13 +92,13 @@ __all__ = [
     "PLACEMENTS", "Filter", "kalman_block", "kalman_design", "kalman_initial_state", "kalman_kernel",
     "kalman_step", "lowpass_alpha", "lowpass_block", "lowpass_kernel", "measurement_variance",
     # vessel
-    "Vessel", "centreline_distance", "vessel_geometry", "wall_clearance",
+    "Vessel", "centreline_distance", "path_direction", "vessel_geometry", "wall_clearance",
     # scenario, loop, metrics
     "AXES", "Scenario", "Simulation", "load_scenario", "scenario_from_dict",
     "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_kernels", "build_loop", "error_block",
     "initial_state", "signal", "simulate",
     # batched runner
     "BatchResult", "plan", "run_kernels", "simulate_batch", "SweepTable", "sweep",
-    "DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "tracking_error",
+    "DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "finite_prefix", "tracking_error",
     "__version__",
 ]

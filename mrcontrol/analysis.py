@@ -10,6 +10,13 @@ derivative the TSM term has at the operating point. The TSM's nonlinear effect m
 simulation. The manifold's integral then feeds nothing back, and states that no other state or output
 depends on (that integral, unused differentiator-filter states) are left out of the eigenvalues: their
 eigenvalue 1 is not a property of the loop.
+
+**Margins with more than one axis.** The loop is broken at one command direction at a time, the
+others closed (:func:`loop_margins`, :func:`multiaxis_margins`, :data:`MARGIN_DEFINITION`): at each
+axis, and along and across the vessel, where the linear loop decouples into its modes. The crossovers
+are found on the frequency response (:func:`frequency_margins`), not by ``control.margin``. The
+nonlinear check of the Ḡ limit displaces the bead along and across the vessel
+(:func:`perturbation_directions`), so that it excites every mode.
 """
 
 from dataclasses import replace
@@ -29,7 +36,8 @@ from .trajectory import Trajectory
 __all__ = [
     "AnalysisError", "desired_dynamics", "sliding_manifold", "hover_scenario", "trim_command",
     "operating_point", "run_from_operating_point", "linearize_loop", "LinearLoop", "spectral_radius", "gbar_critical",
-    "gbar_critical_nonlinear", "open_loop", "loop_margins", "noise_input_loop", "noise_path",
+    "gbar_critical_nonlinear", "perturbation_directions", "open_loop", "MARGIN_DEFINITION", "margin_directions",
+    "loop_margins", "multiaxis_margins", "frequency_margins", "noise_input_loop", "noise_path",
 ]
 
 
@@ -86,7 +94,11 @@ def hover_scenario(scenario, position=None, flow_speed=None, force=None):
         raise AnalysisError(f"flow speed = {speed!r}: an unbounded flow has no operating point")
     p = scenario.trajectory.start if position is None else tuple(np.atleast_1d(position).astype(float))
     f = scenario.disturbance.force if force is None else float(force)
-    return replace(_noise_off(scenario), trajectory=Trajectory(p, ()),
+    vessel = scenario.vessel
+    if scenario.n_axes > 1:     # the vessel may default to the path's direction: keep it, not the hold's
+        point, unit = scenario.geometry
+        vessel = replace(vessel, direction=tuple(unit.tolist()), point=tuple(point.tolist()))
+    return replace(_noise_off(scenario), trajectory=Trajectory(p, ()), vessel=vessel,
                    flow=replace(scenario.flow, mean=speed, amplitude=0.0, function=None),
                    disturbance=replace(scenario.disturbance, force=f, start=0.0))
 
@@ -113,10 +125,11 @@ def _tdc_only(scenario):
     return replace(scenario, controller=replace(scenario.controller, Ktsm=0.0))
 
 
-def operating_point(scenario):
+def operating_point(scenario, start=None):
     """``control.find_operating_point`` of the sampled closed loop of a hover scenario.
 
-    The search starts from the loop's rest state (command 0), not from the answer. Returns
+    The search starts from the loop's rest state (command 0), not from the answer, or from ``start``
+    (a state of the same loop, e.g. the operating point found with other gains). Returns
     ``(loop, xeq)`` and raises :class:`AnalysisError` when there is no operating point: a trim beyond
     the actuator limit, or a search that does not converge.
     """
@@ -133,15 +146,30 @@ def operating_point(scenario):
     x0 = initial_state(scenario, loop)
     if scenario.filter.placement == "kalman":
         x0 = _steady_covariance(scenario, loop, x0)
-    with np.errstate(all="ignore"):
-        res = control.find_operating_point(loop, x0, [], return_result=True)
-    xeq = np.asarray(res.states, dtype=float)
-    step = loop._rhs(0.0, xeq, np.zeros(0)) - xeq
-    residual = float(np.max(np.abs(step))) if np.all(np.isfinite(step)) else float("inf")
+    if start is not None:
+        x0 = np.asarray(start, dtype=float)
+    residual, xeq, message = _search(loop, x0)
+    for _ in range(2):                    # a search that stalls near the answer is restarted from there
+        if residual <= 1e-8 or residual == float("inf"):
+            break
+        residual, xeq, message = min((residual, xeq, message), _search(loop, xeq), key=lambda r: r[0])
     if residual > 1e-8:                   # judged by the state update itself, not the solver's flag
         raise AnalysisError(f"no operating point found for this scenario (the search stopped with a "
-                            f"state update of {residual:.3g}: {res.result.message.strip()})")
+                            f"state update of {residual:.3g}: {message})")
     return loop, xeq
+
+
+def _search(loop, x0):
+    """One ``find_operating_point`` from ``x0``: (largest state update there, the state, the message)."""
+    with np.errstate(all="ignore"):
+        try:
+            res = control.find_operating_point(loop, x0, [], return_result=True)
+            xeq = np.asarray(res.states, dtype=float)
+            step = loop._rhs(0.0, xeq, np.zeros(0)) - xeq
+        except RuntimeError:               # python-control cannot step a NaN state ("algebraic loop")
+            return float("inf"), x0, "the search reached a non-finite state"
+    residual = float(np.max(np.abs(step))) if np.all(np.isfinite(step)) else float("inf")
+    return residual, xeq, res.result.message.strip()
 
 
 def _steady_covariance(scenario, loop, x0):
@@ -194,20 +222,22 @@ def _dead_states(A, C):
     return keep
 
 
-def linearize_loop(scenario):
+def linearize_loop(scenario, start=None):
     """``control.linearize`` of the sampled closed loop at its hover operating point.
 
     Parameters
     ----------
     scenario : Scenario
         A hover scenario (see :func:`hover_scenario`).
+    start : array_like, optional
+        Where the operating-point search starts (see :func:`operating_point`).
 
     Returns
     -------
     LinearLoop
     """
     sc = _tdc_only(scenario)
-    loop, xeq = operating_point(sc)
+    loop, xeq = operating_point(sc, start)
     lin = control.linearize(loop, xeq, [])
     A, C = np.asarray(lin.A), np.asarray(lin.C)
     keep = _dead_states(A, C)
@@ -229,8 +259,13 @@ def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
     ``scenario`` is a hover scenario; its ``controller.Gbar`` is replaced. Returns NaN when the loop
     is stable over the whole bracket.
     """
+    # The hover state does not depend on Ḡ (the error is zero there), so every search starts from the
+    # one found with the scenario's own gains: far from it, at a large Ḡ, a search from rest may stall.
+    start = linearize_loop(scenario).xeq
+
     def rho(g):
-        return spectral_radius(replace(scenario, controller=replace(scenario.controller, Gbar=g)))
+        sc = replace(scenario, controller=replace(scenario.controller, Gbar=g))
+        return linearize_loop(sc, start).spectral_radius
 
     if rho(lo) >= 1.0:
         raise AnalysisError(f"the loop is unstable already at Gbar = {lo:g}")
@@ -242,31 +277,66 @@ def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
     return 0.5 * (lo + hi)
 
 
-def gbar_critical_nonlinear(scenario, gbars, duration=2.0, offset=5e-6):
+def perturbation_directions(scenario):
+    """Unit displacements that excite every mode of the loop: along and across the vessel.
+
+    With one axis, that axis. With more, the vessel frame of :func:`margin_directions` (along the
+    centre line, then across it): the linear loop decouples there, so each displacement excites one
+    mode. Displacing all axes equally does not: in a 45° vessel it moves the bead along the vessel only
+    and misses the cross-vessel mode, which sees only the drag secant and is the less damped one.
+
+    Returns
+    -------
+    ndarray, shape (n_directions, n_axes)
+    """
+    axes, frame = margin_directions(scenario)
+    return np.array(list((frame or axes).values()))
+
+
+def gbar_critical_nonlinear(scenario, gbars, duration=2.0, offset=5e-6, directions=None):
     """The Ḡ limit of the nonlinear sampled loop, from one batched run over a grid of Ḡ.
 
     Like the linear prediction it is the limit of the TDC law: the TSM term is off (it drops out of the
     linear model; near the manifold its |x|^γ keeps a small chattering that never decays).
 
-    Each member starts at its hover operating point with the bead displaced by ``offset`` (m) and runs
-    ``duration`` s; a member is unstable when the displacement over the last quarter of the run is still
-    as large as the initial offset (the oscillation did not decay) or the run diverges.
+    Each member starts at its hover operating point with the bead displaced by ``offset`` (m) along one
+    of ``directions`` and runs ``duration`` s; it is unstable when the distance from the hover point over
+    the last quarter of the run is still as large as the initial offset (the oscillation did not decay)
+    or the run diverges. A Ḡ is unstable when the run along any direction is.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario.
+    gbars : array_like
+        The Ḡ grid, increasing.
+    duration, offset : float
+        Run length (s) and displacement (m).
+    directions : array_like, optional
+        Displacement directions, shape (k, n_axes); default :func:`perturbation_directions`.
 
     Returns
     -------
     gbar_limit : float
         The first unstable Ḡ of the grid, interpolated halfway to the last stable one (NaN if none).
     growth : ndarray
-        Largest displacement over the last quarter divided by the offset, per Ḡ.
+        Largest distance over the last quarter divided by the offset, per Ḡ (the largest over the
+        directions).
     """
     gbars = np.asarray(gbars, dtype=float)
     sc = _tdc_only(replace(scenario, simulation=replace(scenario.simulation, duration=duration)))
-    members = [replace(sc, controller=replace(sc.controller, Gbar=float(g))) for g in gbars]
-    out = run_from_operating_point(members, ("p",), offset=offset)
-    dev = np.max(np.abs(out["p"] - np.asarray(sc.trajectory.start)[:, None, None]), axis=0)   # (B, n_t)
-    n = dev.shape[-1]
-    q4 = np.nanmax(dev[:, 3 * n // 4:], axis=-1)
+    dirs = perturbation_directions(sc) if directions is None else np.array(
+        [_unit(d, sc.n_axes) for d in np.atleast_2d(np.asarray(directions, dtype=float))])
+    members = [replace(sc, controller=replace(sc.controller, Gbar=float(g))) for _ in dirs for g in gbars]
+    offsets = offset * np.repeat(dirs.T, gbars.size, axis=1)                      # (n_axes, B)
+    out = run_from_operating_point(members, ("p",), offset=offsets)
+    rel = out["p"] - np.asarray(sc.trajectory.start)[:, None, None]
+    with np.errstate(all="ignore"):                   # a diverged member's inf - inf is a NaN, judged below
+        dev = np.sqrt(np.sum(rel * rel, axis=0))                                  # (B, n_t)
+    # not np.nanmax: it warns on a member that is NaN throughout, which is marked unstable here anyway
+    q4 = np.max(np.where(np.isnan(dev), -np.inf, dev)[:, 3 * dev.shape[-1] // 4:], axis=-1)
     growth = np.where(np.all(np.isfinite(dev), axis=-1), q4 / offset, np.inf)
+    growth = np.max(growth.reshape(len(dirs), gbars.size), axis=0)
     unstable = ~(growth < 1.0)
     if not unstable.any():
         return float("nan"), growth
@@ -278,16 +348,44 @@ def run_from_operating_point(members, record, offset=0.0):
     """One batched run of structurally equal hover scenarios, every member starting at the operating
     point of the first (found with the noise off) with the bead displaced by ``offset`` (m).
 
+    Parameters
+    ----------
+    members : sequence of Scenario
+    record : tuple of str
+        Loop outputs to record.
+    offset : float or array_like
+        A float displaces every axis by it; an array of shape (n_axes,) or (n_axes, len(members)) is
+        the displacement vector (per member).
+
     Returns the recorded loop outputs, as :func:`mrcontrol.batch.run_kernels`.
     """
     loop, xeq = operating_point(_noise_off(members[0]))
     x0 = np.repeat(xeq[:, None], len(members), axis=1)
-    if offset:
-        x0[[i for i, lab in enumerate(loop.state_labels) if lab.startswith("plant_p[")]] += offset
+    rows = [i for i, lab in enumerate(loop.state_labels) if lab.startswith("plant_p[")]
+    off = np.asarray(offset, dtype=float)
+    if off.shape not in ((), (len(rows),), (len(rows), len(members))):
+        raise AnalysisError(f"offset of shape {off.shape}: must be a float, ({len(rows)},) or "
+                            f"({len(rows)}, {len(members)})")
+    x0[rows] += off[:, None] if off.ndim == 1 else off
     return run_kernels(plan(loop, build_kernels(members)), x0, members[0].simulation.times, record=record)
 
 
 # --- loop margins and noise paths ------------------------------------------------------------------
+
+#: How the margins of a loop with more than one axis are defined (written into analysis.md).
+MARGIN_DEFINITION = (
+    "Each margin is that of the loop broken at one command direction, with the commands along every "
+    "other direction of an orthonormal frame closed: L(z) = -du_sat/du_in for an input u_in along that "
+    "direction only. 'axes' breaks the command of one axis with the other axes closed; 'vessel_frame' "
+    "breaks it along the vessel and across it, where the linear loop decouples (identical gains on every "
+    "axis: the drag's Jacobian has its eigenvectors along and across the flow, the weight is constant), "
+    "so those are the margins of the loop's own modes. The gain margin is the smallest factor k > 1 for "
+    "which k L(e^{jωL}) = -1 at some 0 < ω ≤ π/L; since Ḡ scales every command, Ḡ times the smallest "
+    "gain margin of the vessel frame is the critical Ḡ. The phase margin is 180° + arg L at the gain "
+    "crossover |L| = 1, in (-180°, 180°] (the smallest in magnitude if |L| crosses 1 more than once); "
+    "where |L| never crosses 1 there is no gain crossover and no phase margin (null in the JSON). "
+    "'smallest' is the smallest over all the breaks listed.")
+
 
 def open_loop(scenario):
     """The diagram broken at the actuator input: input ``u_in[i]`` drives the plant, output ``u_sat[i]``
@@ -303,59 +401,172 @@ def open_loop(scenario):
         outputs=[f"u_sat[{i}]" for i in range(n)] + [f"p[{i}]" for i in range(n)], name="open_loop")
 
 
-def loop_margins(scenario, axis=0):
-    """Gain and phase margins of the loop broken at the actuator input of one axis.
+def _open_loop_linear(scenario):
+    """``control.linearize`` of :func:`open_loop` at the hover operating point (MIMO ``u_in → u_sat, p``)."""
+    sc = _tdc_only(scenario)
+    _, xeq = operating_point(sc)
+    # The open loop's states are the closed loop's, in the same subsystem order.
+    return control.linearize(open_loop(sc), xeq, trim_command(sc))
+
+
+def margin_directions(scenario):
+    """The command directions the loop is broken at: each axis, and (two or more axes) the vessel frame.
+
+    Returns
+    -------
+    axes, vessel_frame : dict
+        Name → unit vector, shape (n_axes,): ``{"x": e_x, …}`` and ``{"along": up the vessel,
+        "across": …}`` (``"across 1"``, ``"across 2"`` with three axes; empty with one axis).
+    """
+    n = scenario.n_axes
+    axes = {a: np.eye(n)[i] for i, a in enumerate(scenario.axes)}
+    if n == 1:
+        return axes, {}
+    unit = scenario.geometry[1]
+    q, _ = np.linalg.qr(np.column_stack([unit, np.eye(n)]))
+    q = q[:, :n] * np.sign(q[:, 0] @ unit)                 # the first column is +unit
+    names = ["across"] if n == 2 else [f"across {k}" for k in range(1, n)]
+    return axes, {"along": unit, **dict(zip(names, q[:, 1:].T))}
+
+
+def _broken_at(lin, direction):
+    """SISO ``L(z) = -du_sat/du_in`` along ``direction``, the orthogonal command directions closed."""
+    n = lin.ninputs
+    q, _ = np.linalg.qr(np.column_stack([direction, np.eye(n)]))
+    T = np.column_stack([direction, q[:, 1:n]])            # orthonormal, first column the direction
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (lin.A, lin.B, lin.C, lin.D))
+    G = control.ss(A, B @ T, T.T @ C[:n], T.T @ D[:n] @ T, lin.dt)
+    closed = control.feedback(G, np.diag([0.0] + [1.0] * (n - 1)), sign=1)   # u_in = u_sat off channel 0
+    return -_reduced(closed, 0, 0)
+
+
+def loop_margins(scenario, axis=0, direction=None):
+    """Gain and phase margins of the loop broken at one command, the other axes closed.
 
     The loop transfer is ``L(z) = -∂u_sat/∂u_in`` (the loop closes with ``u_in = u_sat``, so with
-    python-control's negative-feedback convention ``L`` is minus the open-loop transfer).
+    python-control's negative-feedback convention ``L`` is minus the open-loop transfer). See
+    :data:`MARGIN_DEFINITION`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario.
+    axis : int
+        The axis whose command is broken (ignored when ``direction`` is given).
+    direction : array_like, optional
+        A unit command direction, shape (n_axes,), to break at instead (e.g. across the vessel).
 
     Returns
     -------
     dict
-        ``L`` (discrete SISO StateSpace), ``gain_margin`` (ratio), ``phase_margin`` (deg), ``wg``, ``wp``
-        (rad/s), ``S`` = 1/(1+L), ``T`` = L/(1+L).
+        ``L`` (discrete SISO StateSpace), ``gain_margin`` (ratio), ``phase_margin`` (deg), ``wg`` (phase
+        crossover), ``wp`` (gain crossover, rad/s) — None where there is no crossover —,
+        ``gain_reduction_margin``, ``S`` = 1/(1+L), ``T`` = L/(1+L), ``n_axes``.
     """
-    sc = _tdc_only(scenario)
-    closed, xeq = operating_point(sc)
-    ol = open_loop(sc)
-    # The open loop's states are the closed loop's, in the same subsystem order.
-    u_trim = trim_command(sc)
-    lin = control.linearize(ol, xeq, u_trim)
-    n = sc.n_axes
-    Lsys = -_reduced(lin, axis, axis)
-    gm, pm, wg, wp = _refined_margins(Lsys)
-    S = control.feedback(control.ss([], [], [], [[1.0]], dt=lin.dt), Lsys)
+    lin = _open_loop_linear(scenario)
+    n = scenario.n_axes
+    d = np.eye(n)[axis] if direction is None else _unit(direction, n)
+    return _margin_record(_broken_at(lin, d), n)
+
+
+def _unit(direction, n):
+    d = np.asarray(direction, dtype=float).reshape(-1)
+    if d.size != n or not np.all(np.isfinite(d)) or not np.any(d):
+        raise AnalysisError(f"direction = {d.tolist()}: must be a finite non-zero vector of {n} value(s)")
+    return d / np.linalg.norm(d)
+
+
+def _margin_record(Lsys, n):
+    m = frequency_margins(Lsys)
+    S = control.feedback(control.ss([], [], [], [[1.0]], dt=Lsys.dt), Lsys)
     T = control.feedback(Lsys, 1.0)
-    return {"L": Lsys, "gain_margin": float(gm), "phase_margin": float(pm), "wg": float(wg), "wp": float(wp),
-            "S": S, "T": T, "n_axes": n}
+    return {"L": Lsys, "gain_margin": m["gain_margin"], "phase_margin": m["phase_margin_deg"],
+            "wg": m["phase_crossover_rad_s"], "wp": m["gain_crossover_rad_s"],
+            "gain_reduction_margin": m["gain_reduction_margin"], "S": S, "T": T, "n_axes": n}
 
 
-def _refined_margins(Lsys):
-    """``control.margin``, with each crossover refined on the frequency response.
+def multiaxis_margins(scenario):
+    """The margins of every break point of :func:`margin_directions`, and the smallest.
 
-    For this discrete loop python-control 0.10.2's ``stability_margins`` returns a phase margin about
-    0.4° off its own ``frequency_response`` at the crossover it reports, so the crossovers it finds are
-    refined with ``scipy.optimize.brentq`` and the margins read from ``control.frequency_response``.
+    Returns
+    -------
+    dict
+        ``definition`` (:data:`MARGIN_DEFINITION`), ``axes`` and ``vessel_frame`` (name → the dict of
+        :func:`frequency_margins`, the vessel frame's with its ``direction``), ``smallest``
+        (``gain_margin`` with its ``gain_margin_at`` and ``phase_crossover_rad_s``, ``phase_margin_deg``
+        with its ``phase_margin_at`` and ``gain_crossover_rad_s``) and ``_systems`` (name → L).
     """
+    lin = _open_loop_linear(scenario)
+    axes, frame = margin_directions(scenario)
+    out = {"definition": MARGIN_DEFINITION, "axes": {}, "vessel_frame": {}, "_systems": {}}
+    for group, dirs in (("axes", axes), ("vessel_frame", frame)):
+        for name, d in dirs.items():
+            Lsys = _broken_at(lin, d)
+            out[group][name] = frequency_margins(Lsys)
+            if group == "vessel_frame":
+                out[group][name]["direction"] = [float(v) for v in d]
+            out["_systems"][f"{group}:{name}"] = Lsys
+    out["smallest"] = _smallest({**{f"axis {k}": v for k, v in out["axes"].items()}, **out["vessel_frame"]})
+    return out
+
+
+def _smallest(records):
+    """The smallest gain and phase margins over named records (None when none has one)."""
+    def pick(key):
+        have = {k: v for k, v in records.items() if v[key] is not None}
+        return min(have, key=lambda k: have[k][key]) if have else None
+    g, p = pick("gain_margin"), pick("phase_margin_deg")
+    return {"gain_margin": records[g]["gain_margin"] if g else None, "gain_margin_at": g,
+            "phase_crossover_rad_s": records[g]["phase_crossover_rad_s"] if g else None,
+            "phase_margin_deg": records[p]["phase_margin_deg"] if p else None, "phase_margin_at": p,
+            "gain_crossover_rad_s": records[p]["gain_crossover_rad_s"] if p else None}
+
+
+def _roots(f, w):
+    """The sign changes of ``f`` on the grid ``w``, refined with ``scipy.optimize.brentq``."""
     from scipy.optimize import brentq
-    gm, pm, wg, wp = control.margin(Lsys)
+    v = f(w)
+    idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
+    return np.array([brentq(lambda x: float(f(np.array([x]))[0]), w[i], w[i + 1], xtol=1e-13 * w[i],
+                            rtol=1e-14) for i in idx])
+
+
+def frequency_margins(Lsys, n_grid=4000):
+    """Gain and phase margins of a discrete SISO loop transfer from its frequency response.
+
+    Every crossover is located on a logarithmic grid from 1e-3 rad/s to the Nyquist frequency π/L and
+    refined with ``brentq`` on ``control.frequency_response``; ``π/L`` itself (where ``L(-1)`` is real) is a
+    phase crossover when ``L(-1) < 0``. ``control.margin`` is not used: for these loops (a double
+    integrator at z = 1, a dozen states) its polynomial method warns and falls back to a coarse grid
+    that finds crossovers which are not there.
+
+    Returns
+    -------
+    dict
+        ``gain_margin`` (smallest k > 1 with k L = -1), ``phase_crossover_rad_s`` (where),
+        ``gain_reduction_margin`` (largest k < 1 with k L = -1: the loop is conditionally stable),
+        ``phase_margin_deg`` (180° + arg L at the gain crossover, in (-180°, 180°], the smallest in
+        magnitude) and ``gain_crossover_rad_s``. Each is None when there is no such crossover.
+    """
+    w_n = np.pi / Lsys.dt
 
     def resp(w):
-        return complex(np.squeeze(control.frequency_response(Lsys, [w]).complex))
+        return np.atleast_1d(np.squeeze(control.frequency_response(Lsys, w).complex))
 
-    def refine(fn, w0):
-        if not np.isfinite(w0) or w0 <= 0:
-            return w0
-        lo, hi = 0.8 * w0, min(1.25 * w0, np.pi / Lsys.dt * (1 - 1e-9))
-        return brentq(fn, lo, hi, xtol=1e-10) if fn(lo) * fn(hi) < 0 else w0
-
-    wp = refine(lambda w: abs(resp(w)) - 1.0, wp)
-    if np.isfinite(wp) and wp > 0:
-        pm = 180.0 + np.degrees(np.angle(resp(wp)))
-    wg = refine(lambda w: resp(w).imag, wg)
-    if np.isfinite(wg) and wg > 0:
-        gm = 1.0 / abs(resp(wg))
-    return gm, pm, wg, wp
+    w = np.logspace(-3, np.log10(w_n), n_grid)[:-1]
+    w180 = [x for x in _roots(lambda x: resp(x).imag, w) if resp(np.array([x]))[0].real < 0]
+    if resp(np.array([w_n]))[0].real < 0:
+        w180.append(w_n)
+    gms = [(float(1.0 / abs(resp(np.array([x]))[0])), float(x)) for x in w180]
+    up = min((g for g in gms if g[0] > 1.0), default=(None, None))
+    down = max((g for g in gms if g[0] < 1.0), default=(None, None))
+    pms = []
+    for x in _roots(lambda x: np.abs(resp(x)) - 1.0, w):
+        pm = 180.0 + float(np.degrees(np.angle(resp(np.array([x]))[0])))
+        pms.append((pm - 360.0 if pm > 180.0 else pm, float(x)))
+    pm = min(pms, key=lambda p: abs(p[0]), default=(None, None))
+    return {"gain_margin": up[0], "phase_crossover_rad_s": up[1], "gain_reduction_margin": down[0],
+            "phase_margin_deg": pm[0], "gain_crossover_rad_s": pm[1]}
 
 
 def noise_input_loop(scenario):

@@ -188,6 +188,31 @@ class BatchResult(NamedTuple):
     scenarios: list
 
 
+def _members(scenarios):
+    # One Scenario, or a non-empty sequence of them; anything else is refused by name.
+    if isinstance(scenarios, Scenario):
+        return [scenarios]
+    if isinstance(scenarios, (str, bytes)) or not hasattr(scenarios, "__iter__"):
+        raise ParameterError(f"scenarios = {scenarios!r}: must be a Scenario or a list of them")
+    members = list(scenarios)             # an empty list is refused with the structure checks
+    for i, s in enumerate(members):
+        if not isinstance(s, Scenario):
+            raise ParameterError(f"scenarios[{i}] = {s!r}: must be a Scenario (read a TOML file with "
+                                 "mrcontrol.load_scenario first)")
+    return members
+
+
+def _record(record):
+    # Signal base names; a single string would be split into its characters.
+    if isinstance(record, str) or not hasattr(record, "__iter__"):
+        raise ParameterError(f"record = {record!r}: must be a list of signal names, e.g. [{record!r}]")
+    record = list(record)
+    for r in record:
+        if not isinstance(r, str):
+            raise ParameterError(f"record = {record!r}: must be a list of signal names (strings)")
+    return record
+
+
 def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):
     """Simulate structurally equal scenarios at once; each member equals :func:`mrcontrol.simulate`.
 
@@ -202,8 +227,14 @@ def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):
     Returns
     -------
     BatchResult
+
+    Raises
+    ------
+    ParameterError
+        If ``scenarios`` holds anything but Scenarios, or ``record`` is not a list of output names.
     """
-    scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+    scenarios = _members(scenarios)
+    record = _record(record)
     kernels = build_kernels(scenarios)
     sc0 = scenarios[0]
     loop = build_loop(sc0)

@@ -9,19 +9,25 @@ exit status 2, never a traceback. Every output file is written whole or not at a
 import argparse
 import io
 import os
+import signal as _signal
 import sys
+import threading
 
 import numpy as np
 
 from . import _io
-from .errors import MrcontrolError
+from ._format import num, percent
+from .errors import MrcontrolError, ParameterError
 from .loop import LOOP_OUTPUTS, signal
 
 __all__ = ["main", "timeseries_csv"]
 
 
 def timeseries_csv(result):
-    """CSV text of a run: a header ``t,p_z,v_z,…`` (each signal per axis), one row per sample."""
+    """CSV text of a run: a header ``t,p_z,v_z,…`` (each signal per axis), one row per sample.
+
+    Values keep full precision (17 significant digits, so each reads back as the same float).
+    """
     resp = result.response
     cols, names = [resp.time], ["t"]
     for s in LOOP_OUTPUTS:
@@ -30,7 +36,7 @@ def timeseries_csv(result):
             cols.append(rows[i])
             names.append(f"{s}_{axis}")
     buf = io.StringIO()
-    np.savetxt(buf, np.column_stack(cols), delimiter=",", header=",".join(names), comments="", fmt="%.12g")
+    np.savetxt(buf, np.column_stack(cols), delimiter=",", header=",".join(names), comments="", fmt="%.17g")
     return buf.getvalue()
 
 
@@ -41,16 +47,25 @@ def _cmd_simulate(args):
 
     scenario = load_scenario(args.scenario)
     result = simulate(scenario)
-    os.makedirs(args.out, exist_ok=True)
     csv = timeseries_csv(result)
-    fig = plot_run(result, title=os.path.basename(args.scenario))
+    fig = plot_run(result, title=_printable(os.path.basename(args.scenario)))
     save_figure(fig, os.path.join(args.out, "plot.png"))
     _io.write_text(os.path.join(args.out, "timeseries.csv"), csv)
     _io.write_json(os.path.join(args.out, "metrics.json"), result.metrics)
     m = result.metrics
-    print(f"peak |e| {m['peak_abs_error_mm']:.3f} mm, max |u| {m['max_abs_u'] * 1e3:.1f} mT/m, "
-          f"wall contact {m['wall_contact']}, diverged {m['diverged']} -> {args.out}")
+    print(f"peak |e| {m['peak_abs_error_mm']:.4g} mm, max |u| {m['max_abs_u'] * 1e3:.4g} mT/m, "
+          f"wall contact {m['wall_contact']}, diverged {m['diverged']} -> {args.destination}")
     return 0
+
+
+def _shown(args, path):
+    """Where an output file will be once the staged outputs are moved in (``path`` may be relative)."""
+    return os.path.join(args.destination, os.path.relpath(os.path.join(args.out, path), args.out))
+
+
+def _printable(name):
+    """A file name as text: bytes that are not UTF-8 (kept by Python as surrogates) shown as U+FFFD."""
+    return os.fsencode(name).decode("utf-8", errors="replace")
 
 
 def _cmd_reproduce(args):
@@ -60,7 +75,7 @@ def _cmd_reproduce(args):
     n_pass = sum(r["verdict"] == "pass" for r in table.values())
     for i, r in table.items():
         print(f"Fig. {i:<6} {r['verdict']:<5} {r['title']}")
-    print(f"{n_pass}/{len(table)} figures match the thesis -> {os.path.join(args.out, 'results.md')}")
+    print(f"{n_pass}/{len(table)} figures match the thesis -> {_shown(args, 'results.md')}")
     return 1 if args.strict and n_pass != len(table) else 0
 
 
@@ -72,12 +87,20 @@ def _load(path):
 def _cmd_analyze(args):
     from .analyze import analyze
 
+    if args.seeds < 1:
+        raise ParameterError(f"--seeds = {args.seeds}: must be >= 1")
     r = analyze(_load(args.scenario), out=args.out, progress=not args.quiet, seeds=args.seeds)
-    g = r["gbar_critical"]
-    print(f"desired poles {r['desired_poles']}, zeta {r['damping_ratio']:g}; spectral radius "
-          f"{r['closed_loop_spectral_radius']:.5f}; critical Gbar delayed {g['delayed']:.5g} (nonlinear "
-          f"{r['gbar_critical_nonlinear']['delayed']:.5g}), central {g['central']:.5g}; GM "
-          f"{r['gain_margin']:.3f}, PM {r['phase_margin']:.1f} deg -> {os.path.join(args.out, 'analysis.md')}")
+    g, s = r["gbar_critical"], r["margins"]["smallest"]
+    rho = r["closed_loop_spectral_radius"]
+    gm = ("GM none (no phase crossover)" if s["gain_margin"] is None else
+          f"GM {num(s['gain_margin'])} ({s['gain_margin_at']}, {num(s['phase_crossover_rad_s'])} rad/s)")
+    pm = ("PM none (no gain crossover)" if s["phase_margin_deg"] is None else
+          f"PM {num(s['phase_margin_deg'])} deg ({s['phase_margin_at']}, {num(s['gain_crossover_rad_s'])} rad/s)")
+    print(f"desired poles {', '.join(num(complex(*p).real) for p in r['desired_poles'])}, zeta "
+          f"{num(r['damping_ratio'])}; spectral radius {num(rho)} ({'stable' if rho < 1 else 'unstable'}); "
+          f"critical Gbar delayed {num(g['delayed'])} (nonlinear {num(r['gbar_critical_nonlinear']['delayed'])}), "
+          f"central {num(g['central'])}; smallest margins {gm}, {pm} -> "
+          f"{_shown(args, 'analysis.md')}")
     return 0
 
 
@@ -92,14 +115,17 @@ def _cmd_sweep(args):
     grid = dict(parse_grid_spec(g, sc) for g in args.grid)
     if len(grid) != len(args.grid):
         raise ParameterError("--grid: each key may be given once")
-    if args.seeds < 1:
+    if args.seeds is not None and args.seeds < 1:
         raise ParameterError(f"--seeds = {args.seeds}: must be >= 1")
+    if args.seeds is not None and "simulation.seed" in grid:
+        raise ParameterError("--seeds and --grid simulation.seed both set the seeds; give only one")
     executor = None
     if args.workers is not None:
         if args.workers < 1:
             raise ParameterError(f"--workers = {args.workers}: must be >= 1")
-        from concurrent.futures import ProcessPoolExecutor
-        executor = ProcessPoolExecutor(max_workers=args.workers) if args.workers > 1 else None
+        from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+        # one worker: in this process (a thread), never the default pool of one worker per core
+        executor = ProcessPoolExecutor(args.workers) if args.workers > 1 else ThreadPoolExecutor(1)
     try:
         table = sweep(sc, grid, seeds=args.seeds, executor=executor, progress=not args.quiet)
     finally:
@@ -118,47 +144,65 @@ def _cmd_sweep(args):
         mark = tuple(vals) if None not in vals else None
     write_sweep(table, args.out, metric=args.metric, mark=mark)
     n_div = int(sum(r["diverged"] for r in table))
-    print(f"{len(table)} runs ({n_div} diverged) -> {args.out}")
+    print(f"{len(table)} runs ({n_div} diverged) -> {args.destination}")
     return 0
 
 
 def _cmd_tune(args):
-    from .tune import tune, write_tuning
+    from .errors import ParameterError
+    from .tune import seed_sets, tune, write_tuning
 
+    seeds, held = seed_sets(args.seeds, args.validation_seeds, names=("--seeds", "--validation-seeds"))
+    if args.tv_bound is not None and not 0 < args.tv_bound < float("inf"):
+        raise ParameterError(f"--tv-bound = {args.tv_bound}: must be a finite number > 0 (T/m)")
+    if not 0 <= args.wall_margin < float("inf"):
+        raise ParameterError(f"--wall-margin = {args.wall_margin}: must be a finite number >= 0 (mm)")
     sc = _load(args.scenario) if args.scenario else None
-    r = tune(sc, seeds=args.seeds, maxiter=args.maxiter, progress=not args.quiet)
+    r = tune(sc, seeds=seeds, validation_seeds=held, tv_bound=args.tv_bound, wall_margin_mm=args.wall_margin,
+             maxiter=args.maxiter, progress=not args.quiet)
     write_tuning(r, args.out)
-    m, b = r["metrics"], r["references"]["Fig. 3-12b"]
-    print(f"tuned {r['gains']}: p95 peak {m['p95_peak_abs_error_mm']:.3f} mm (Fig. 3-12b "
-          f"{b['p95_peak_abs_error_mm']:.3f}), median TV {m['median_u_total_variation']:.2f} T/m (Fig. 3-12b "
-          f"{b['median_u_total_variation']:.2f}) -> {os.path.join(args.out, 'tuning.md')}")
+    v, d = r["validation"], r["dynamics"]
+    b = v["references"]["Fig. 3-12b"]
+    gains = " ".join(f"{k.split('.')[-1]}={num(x)}" for k, x in r["gains"].items())
+    print(f"tuned {gains} (zeta {num(d['damping_ratio'])}, omega_n {num(d['natural_frequency_rad_s'])} rad/s); "
+          f"on {len(held)} held-out seeds: p95 peak {num(v['p95_peak_abs_error_mm'])} mm (Fig. 3-12b "
+          f"{num(b['p95_peak_abs_error_mm'])}), wall contact {percent(v['wall_contact_fraction'])} (Fig. 3-12b "
+          f"{percent(b['wall_contact_fraction'])}), median TV {num(v['median_u_total_variation'])} T/m (Fig. 3-12b "
+          f"{num(b['median_u_total_variation'])}) -> {_shown(args, 'tuning.md')}, "
+          f"{_shown(args, 'tuned.toml')}")
+    if not v["meets_wall_goal"]:
+        print(f"WALL GOAL NOT MET: {percent(v['wall_contact_fraction'])} of the held-out seeds touch the wall"
+              f"{' or diverge' if v['diverged_any'] else ''} (goal: at most {percent(r['wall_goal'])}); a larger "
+              f"--tv-bound trades chattering for distance from the wall")
     return 0
 
 
 def _cmd_compare_filters(args):
-    from .compare import THESIS_SETTINGS, TUNED_SETTINGS, compare_filters, write_comparison
+    from .compare import TUNED_SETTINGS, SETTINGS_PRESETS, compare_filters, write_comparison
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario) if args.scenario else None
-    settings = dict(THESIS_SETTINGS) if args.thesis_gains else {}
+    label = os.path.basename(args.scenario) if args.scenario else None
+    settings = dict(SETTINGS_PRESETS[args.settings])
     if args.kalman_low_chatter:
         settings["kalman"] = TUNED_SETTINGS["kalman-low-chatter"]
-    result = compare_filters(scenario, seeds=args.seeds, settings=settings or None, progress=not args.quiet)
+    result = compare_filters(scenario, seeds=args.seeds, settings=settings, progress=not args.quiet, label=label)
     paths = write_comparison(result, args.out)
     g = result["goal"]
+    print(f"baseline: {g['baseline']}")
     for name, r in result["placements"].items():
         verdict = "meets the goal" if r["goal"]["meets_goal"] else "goal not met"
-        print(f"{name:<13} p95 peak {r['peak_abs_error_mm']['p95']:.3f} mm, median TV "
-              f"{r['u_total_variation']['median']:.3g} T/m ({r['goal']['tv_ratio']:.2f}x below {g['baseline']}), "
-              f"wall contact {r['wall_contact_rate']:.0%}: {verdict}")
-    print(f"{len(result['seeds'])} seeds x {len(result['placements'])} placements in {result['runtime_s']:.1f} s "
-          f"-> {paths['md']}")
+        print(f"{name:<13} p95 peak {r['peak_abs_error_mm']['p95']:#.4g} mm, median TV "
+              f"{r['u_total_variation']['median']:#.4g} T/m ({r['goal']['tv_ratio']:#.4g}x below the baseline), "
+              f"wall contact {r['wall_contact_rate']:.0%}: {verdict}; settings: {r['source']}")
+    print(f"{len(result['seeds'])} seeds x {len(result['placements'])} placements in {result['runtime_s']:#.4g} s "
+          f"-> {_shown(args, paths['md'])}")
     return 0
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="mrcontrol", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="mrcontrol", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("simulate", help="run one scenario TOML file")
     s.add_argument("scenario", help="scenario TOML file (SI units)")
@@ -183,50 +227,102 @@ def _parser():
     w.add_argument("scenario", help="scenario TOML file")
     w.add_argument("--grid", action="append", default=[], metavar="KEY=START:STOP:NUM",
                    help="a dotted scenario key and its values (START:STOP:NUM or V1,V2,...); repeat for more keys")
-    w.add_argument("--seeds", type=int, default=1, help="noise seeds per grid point (default: %(default)s)")
+    w.add_argument("--seeds", type=int, default=None,
+                   help="noise seeds 0..N-1 per grid point (default: the scenario's simulation.seed)")
     w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core for large sweeps)")
     w.add_argument("--metric", default="peak_abs_error_mm", help="metric of the heat map (default: %(default)s)")
     w.add_argument("--out", default="mrcontrol-sweep", help="output directory (default: %(default)s)")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=_cmd_sweep)
 
-    t = sub.add_parser("tune", help="search the gains with scipy.optimize over batched runs")
+    t = sub.add_parser("tune", help="search the gains with scipy.optimize over batched runs, judged on "
+                                    "held-out seeds")
     t.add_argument("scenario", nargs="?", help="scenario TOML file (default: the thesis's noise case, 70 mT/m)")
-    t.add_argument("--seeds", type=int, default=20, help="noise seeds per candidate (default: %(default)s)")
+    t.add_argument("--seeds", type=int, default=20, help="tuning seeds 0..N-1 per candidate (default: %(default)s)")
+    t.add_argument("--validation-seeds", type=int, default=1000,
+                   help="held-out seeds 1000..999+N the result and the thesis's sets are judged on "
+                        "(default: %(default)s)")
+    t.add_argument("--wall-margin", type=float, default=0.02,
+                   help="margin (mm) the tuning seeds' normal 1st percentile of the wall clearance must keep "
+                        "(default: %(default)s)")
+    t.add_argument("--tv-bound", type=float, default=None,
+                   help="largest median u_total_variation (T/m) allowed (default: Fig. 3-12b's on the tuning seeds)")
     t.add_argument("--maxiter", type=int, default=25, help="generations of the search (default: %(default)s)")
     t.add_argument("--out", default="mrcontrol-tune", help="output directory (default: %(default)s)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_tune)
 
-    c = sub.add_parser("compare-filters", help="run one noisy scenario under every filter placement over seeds")
+    c = sub.add_parser("compare-filters", help="run one noisy scenario under every filter placement over seeds",
+                       description="Run one noisy scenario under every filter placement over the seeds 0..N-1. "
+                       "By default every placement runs the scenario's own controller and filter settings; "
+                       "only the placement changes. The baseline of the goal is placement none.")
     c.add_argument("scenario", nargs="?", default=None,
-                   help="scenario TOML file (default: the thesis's noise case, +-0.1 mm, u_max = 70 mT/m)")
+                   help="scenario TOML file (default: the thesis's noise case, +-0.1 mm, u_max = 70 mT/m, whose "
+                   "own controller is Fig. 3-12b's: Gbar 0.0002, Ktsm 370, gamma 0.6, lam 50, Kd 20, Kp 100)")
     c.add_argument("--seeds", type=int, default=50, help="noise seeds 0..N-1 per placement (default: %(default)s)")
     c.add_argument("--out", default="mrcontrol-compare", help="output directory (default: %(default)s)")
-    c.add_argument("--thesis-gains", action="store_true",
-                   help="use the thesis's gain set for each placement it gives one for, instead of the tuned ones")
+    c.add_argument("--settings", choices=("scenario", "thesis", "tuned"), default="scenario",
+                   help="per-placement settings: 'scenario' = the scenario's own for every placement; 'thesis' = "
+                   "the thesis's gain set for each placement it gives one for (Figs. 3-12b, 3-15a, 3-15b, 3-17a, "
+                   "3-18c; kalman keeps the scenario's own); 'tuned' = 'thesis' plus the tuned Kalman set "
+                   "(seeds 1000-1249). A set replaces only the keys it names (default: %(default)s)")
     c.add_argument("--kalman-low-chatter", action="store_true",
-                   help="run the Kalman estimator with the tuned set that cuts the chattering 3x (p95 peak ~0.77 mm)")
+                   help="run the Kalman estimator with the tuned set that cuts the chattering 3x below Fig. 3-12b "
+                   "(p95 peak ~0.77 mm), with any --settings")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_compare_filters)
     return p
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error in one line (exit status 2), like every other error."""
+
+    def error(self, message):
+        self.exit(2, f"mrcontrol: error: {message} (see {self.prog} --help)\n")
+
+
+def _on_sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _run(args):
+    # The command, with its outputs staged: they appear in --out whole, or not at all.
+    if getattr(args, "out", None) is None:
+        return args.func(args)
+    args.destination = args.out
+    with _io.output_dir(args.out) as stage:
+        args.out = stage
+        status = args.func(args)
+    return status
+
+
 def main(argv=None):
     """Entry point; returns the exit status (0 success, 1 a failed verdict with ``--strict``, 2 a usage
-    or input error)."""
-    args = _parser().parse_args(argv)
+    or input error, 130 interrupted)."""
     try:
-        return args.func(args)
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:             # --help (0) or a usage error, already reported in one line (2)
+        return exc.code
+    old = _signal.signal(_signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    try:
+        return _run(args)
     except MrcontrolError as exc:
-        print(f"mrcontrol: error: {exc}", file=sys.stderr)
+        print(f"mrcontrol: error: {_oneline(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"mrcontrol: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        where = _printable(os.fsdecode(exc.filename)) if exc.filename else ""
+        print(f"mrcontrol: error: {_oneline(exc.strerror or exc)}: {where}".rstrip(": "), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("mrcontrol: interrupted", file=sys.stderr)
+        print("mrcontrol: interrupted; no output written", file=sys.stderr)
         return 130
+    finally:
+        if old is not None:
+            _signal.signal(_signal.SIGTERM, old)
+
+
+def _oneline(text):
+    return " ".join(str(text).split())
 
 
 if __name__ == "__main__":  # pragma: no cover

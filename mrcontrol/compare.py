@@ -65,6 +65,7 @@ from tqdm.auto import tqdm
 
 from . import _io
 from . import _validate as _v
+from ._format import num
 from .errors import ParameterError, UnknownKeyError
 from .filters import PLACEMENTS
 from .metrics import WALL_LIMIT
@@ -356,7 +357,7 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
 
 def _num(x):
     """``x`` to 4 significant digits, trailing zeros kept (``1.000``, ``22.20``, ``0.6470``)."""
-    return format(x, "#.4g").rstrip(".") if math.isfinite(x) else format(x)
+    return num(x, keep_zeros=True)
 
 
 def _fmt_range(s, scale=1.0):

@@ -22,6 +22,7 @@ from . import _validate as _v
 
 __all__ = [
     "GRAVITY",
+    "MIN_BEAD_RADIUS",
     "Bead",
     "Blood",
     "bead_volume",
@@ -37,6 +38,8 @@ __all__ = [
 
 #: Standard gravity, m/s².
 GRAVITY = 9.81
+#: The smallest bead radius, m (0.1 µm): far below it, V = 4/3 π r³ underflows to zero.
+MIN_BEAD_RADIUS = 1e-7
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,7 @@ class Bead:
     Parameters
     ----------
     radius : float
-        Sphere radius r, m (> 0). Default 300e-6.
+        Sphere radius r, m (>= :data:`MIN_BEAD_RADIUS`, 0.1 µm: smaller, its volume underflows). Default 300e-6.
     density : float
         Bead density ρ_r, kg/m³ (> 0). Default 8000.
     magnetization : float
@@ -58,7 +61,8 @@ class Bead:
     magnetization: float = 1.95e6
 
     def __post_init__(self):
-        for name in ("radius", "density", "magnetization"):
+        object.__setattr__(self, "radius", _v.real("bead.radius", self.radius, ge=MIN_BEAD_RADIUS))
+        for name in ("density", "magnetization"):
             object.__setattr__(self, name, _v.real(f"bead.{name}", getattr(self, name), gt=0))
 
     @property

@@ -30,6 +30,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import _io
+from ._format import num
 from .errors import ParameterError
 from .loop import signal, simulate
 from .metrics import compute_metrics, tracking_error
@@ -277,11 +278,7 @@ def _evaluate(ids, runs):
 
 
 def _fmt(v):
-    if isinstance(v, bool) or v is None:
-        return str(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return f"{v:.4g}"
+    return str(v) if v is None else num(v)
 
 
 def results_markdown(table, source):

@@ -432,4 +432,6 @@ def load_scenario(path):
         raise ScenarioFileError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioFileError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioFileError(f"scenario file {str(path)!r}: values nested too deeply to read") from None
     return scenario_from_dict(data)

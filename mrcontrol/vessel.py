@@ -115,6 +115,7 @@ def vessel_geometry(vessel, axes, points):
     point = points[0] if vessel.point is None else np.asarray(vessel.point, dtype=float)
     if point.size != n:
         raise ParameterError(f"vessel.point = {point.tolist()}: must have {n} value(s), one per axis {list(axes)}")
+    d = d / np.max(np.abs(d))               # scaled first: the square of a tiny component underflows
     return point, d / np.linalg.norm(d)
 
 

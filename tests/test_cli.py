@@ -46,7 +46,7 @@ def test_simulate_writes_outputs(tmp_path, capsys):
 @pytest.mark.parametrize("text, message", [
     ("[controller]\nGbr = 1\n", "unknown key controller.Gbr"),
     ("[controler]\nGbar = 1\n", r"unknown section \[controler\]"),
-    ("[bead]\nradius = -1.0\n", r"bead.radius = -1.0: must be > 0"),
+    ("[bead]\nradius = -1.0\n", r"bead.radius = -1.0: must be >= 1e-07"),
     ("[bead]\ndensity = 0\n", r"bead.density = 0.0: must be > 0"),
     ("[blood]\nviscosity = -5e-3\n", r"blood.viscosity = -0.005: must be > 0"),
     ("[simulation]\nsample_time = 0\n", r"simulation.sample_time = 0.0: must be >= 1e-06 and <= 1"),

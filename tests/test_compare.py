@@ -260,7 +260,7 @@ def test_goal_rule(tv, peaks, diverged, meets):
 
 
 @pytest.mark.parametrize("x, text", [(1.0, "1.000"), (22.2069, "22.21"), (0.64678, "0.6468"), (7.29, "7.290"),
-                                     (1234.4, "1234"), (float("nan"), "nan")])
+                                     (1234.4, "1234"), (float("nan"), "none"), (float("inf"), "inf")])
 def test_four_significant_digits(x, text):
     assert compare._num(x) == text
 
@@ -388,7 +388,10 @@ def test_cli_writes_all_three_files_atomically(tmp_path, capsys, monkeypatch):
     targets = {os.path.basename(d): s for s, d in replaced}
     for name in names:
         src = targets[name]                                     # each file arrived by a rename …
-        assert os.path.dirname(src) == str(out) and os.path.basename(src).startswith(".tmp-")  # … of a temp beside it
+        # … of a temp beside it, in the folder staged beside out (moved in whole, see test_hostile.py)
+        assert os.path.basename(src).startswith(".tmp-")
+        assert os.path.basename(os.path.dirname(src)).startswith(".tmp-out-")
+        assert os.path.dirname(os.path.dirname(src)) == str(tmp_path)
     data = json.loads((out / "comparison.json").read_text())
     assert data["seeds"] == [0, 1] and list(data["placements"]) == list(mc.PLACEMENTS)
     assert data["scenario"]["simulation"]["duration"] == pytest.approx(0.3)
@@ -459,9 +462,7 @@ def test_cli_each_flag_changes_what_runs(tmp_path, capsys):
 
 
 def test_cli_help_names_the_settings(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(["compare-filters", "--help"])
-    assert exc.value.code == 0
+    assert main(["compare-filters", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "--settings {scenario,thesis,tuned}" in text and "(default: scenario)" in text
     assert "own controller is Fig. 3-12b's: Gbar 0.0002, Ktsm 370" in text
@@ -472,10 +473,10 @@ def test_cli_refuses_the_removed_flag(tmp_path, capsys):
     """--thesis-gains changed nothing; it is gone and refused, not silently accepted."""
     f = tmp_path / "s.toml"
     f.write_text(SHORT_TOML)
-    with pytest.raises(SystemExit) as exc:
-        main(["compare-filters", str(f), "--seeds", "1", "--out", str(tmp_path / "o"), "--quiet", "--thesis-gains"])
-    assert exc.value.code == 2
-    assert "unrecognized arguments: --thesis-gains" in capsys.readouterr().err
+    assert main(["compare-filters", str(f), "--seeds", "1", "--out", str(tmp_path / "o"), "--quiet",
+                 "--thesis-gains"]) == 2
+    err = capsys.readouterr().err
+    assert "unrecognized arguments: --thesis-gains" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "o").exists()
 
 

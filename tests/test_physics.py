@@ -140,8 +140,8 @@ def test_defaults_are_table_3_1():
 
 
 @pytest.mark.parametrize("cls, field, value, pattern", [
-    (Bead, "radius", 0.0, r"bead\.radius = 0\.0: must be > 0"),
-    (Bead, "radius", -1e-4, r"bead\.radius = -0\.0001: must be > 0"),
+    (Bead, "radius", 0.0, r"bead\.radius = 0\.0: must be >= 1e-07"),
+    (Bead, "radius", -1e-4, r"bead\.radius = -0\.0001: must be >= 1e-07"),
     (Bead, "density", -5.0, r"bead\.density = -5\.0: must be > 0"),
     (Bead, "magnetization", 0, r"bead\.magnetization = 0\.0: must be > 0"),
     (Blood, "viscosity", 0.0, r"blood\.viscosity = 0\.0: must be > 0"),

@@ -142,8 +142,8 @@ BAD = [
     ({"blood": {"flow": {"function": "sin"}}}, UnknownKeyError, r"unknown key blood\.flow\.function"),
     ({"trajectory": {"segments": [{"to": [0.01], "time": 1.0}]}}, UnknownKeyError,
      r"unknown key trajectory\.segments\[0\]\.time: allowed keys are to, duration"),
-    ({"bead": {"radius": -3e-4}}, ParameterError, r"bead\.radius = -0\.0003: must be > 0"),
-    ({"bead": {"radius": 0}}, ParameterError, r"bead\.radius = 0\.0: must be > 0"),
+    ({"bead": {"radius": -3e-4}}, ParameterError, r"bead\.radius = -0\.0003: must be >= 1e-07"),
+    ({"bead": {"radius": 0}}, ParameterError, r"bead\.radius = 0\.0: must be >= 1e-07"),
     ({"bead": {"radius": 2.0}}, ParameterError,
      r"bead\.radius = 2\.0: must be smaller than vessel\.radius = 0\.001"),        # the 1 mm vessel
     ({"bead": {"density": 0.0}}, ParameterError, r"bead\.density = 0\.0: must be > 0"),
