@@ -18,6 +18,7 @@ import signal
 import tempfile
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -196,3 +197,12 @@ def test_simulate_ends_cleanly_on_any_scenario(tables):
             bad = {k: v for k, v in metrics.items() if k not in WINDOWED
                    and (v is None or (isinstance(v, float) and not math.isfinite(v)))}
             assert not bad, f"non-finite metrics {bad} in a run not marked diverged:\n{text}"
+
+
+def test_the_fuzzer_reached_both_endings():
+    # Runs after the fuzzer (pytest keeps the file's order): a fuzzer whose every example is refused at
+    # the first key would prove nothing about the runs, so both endings must be common.
+    if sum(COUNTS.values()) < 200:
+        pytest.skip("the fuzzer did not run in this session (run the whole file)")
+    print(f"fuzzer: {COUNTS[0]} runs ended with exit 0, {COUNTS[2]} with exit 2")
+    assert COUNTS[0] >= 20 and COUNTS[2] >= 20, COUNTS
