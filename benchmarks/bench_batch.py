@@ -20,7 +20,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 import mrcontrol as mr
-from mrcontrol.sweeps import run_members, sweep
+from mrcontrol.studies.sweep import run_members, sweep
 
 
 def members(n):

@@ -17,7 +17,7 @@ import numpy as np
 
 import mrcontrol
 from mrcontrol.plotting import show_or_save
-from mrcontrol import analysis
+from mrcontrol.studies import linear_analysis as analysis
 
 
 def main(argv=None):

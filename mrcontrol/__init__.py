@@ -10,40 +10,40 @@ from importlib.metadata import PackageNotFoundError, version as _version
 from .errors import AlgebraicLoopError, MrcontrolError, ParameterError, ScenarioFileError, UnknownKeyError
 
 # Kernels: one copy of each block's math, wrapped as python-control blocks
-from .blocks import Kernel, io_block, vector_labels
+from .blocks.kernel import Kernel, io_block, vector_labels
 
 # Physics and parameters
-from .physics import (
+from .blocks.physics import (
     GRAVITY, Bead, Blood, apparent_weight, bead_mass, bead_volume, drag_force, magnetic_force,
     reynolds_number,
 )
 
 # Sources: trajectory, blood flow, disturbance
-from .trajectory import (
+from .blocks.trajectory import (
     TRAJECTORY_PRESETS, Segment, Trajectory, evaluate_trajectory, quintic_coefficients,
     trajectory_kernel, trajectory_preset, trajectory_source,
 )
-from .environment import (
+from .blocks.environment import (
     Disturbance, FlowProfile, disturbance_force, disturbance_kernel, disturbance_source, flow_kernel,
     flow_source, flow_speed,
 )
 
 # Plant
-from .plant import (
+from .blocks.plant import (
     DEFAULT_SUBSTEPS, PlantConstants, continuous_plant, plant_acceleration, plant_constants,
     plant_kernel, rk4_hold_step, sampled_plant,
 )
 
 # Controller, actuator, sensor
-from .controller import (
+from .blocks.controller import (
     CONTROLLER_STATES, ESTIMATION_MODES, ControlGains, Controller, control_gains, controller_block,
     controller_estimates, controller_initial_state, controller_kernel, controller_law, filtered_derivative,
 )
-from .actuator import Actuator, saturate, saturation_block, saturation_kernel
-from .sensor import Sensor, noise_kernel, noise_source, noise_table, sensor_block, sensor_kernel
+from .blocks.actuator import Actuator, saturate, saturation_block, saturation_kernel
+from .blocks.sensor import Sensor, noise_kernel, noise_source, noise_table, sensor_block, sensor_kernel
 
 # Filters and estimators
-from .filters import (
+from .blocks.filters import (
     PLACEMENTS, Filter, kalman_block, kalman_design, kalman_initial_state, kalman_kernel, kalman_step,
     lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
 )
@@ -53,12 +53,10 @@ from .vessel import Vessel, centreline_distance, path_direction, vessel_geometry
 
 # Scenario, loop, metrics
 from .scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
-from .loop import (
-    LOOP_OUTPUTS, SimulationResult, build_blocks, build_kernels, build_loop, error_block, initial_state,
-    signal, simulate,
-)
+from .diagram import LOOP_OUTPUTS, build_blocks, build_kernels, build_loop, error_block, initial_state
+from .simulation import SimulationResult, signal, simulate
 from .batch import BatchResult, plan, run_kernels, simulate_batch
-from .sweeps import SweepTable, sweep
+from .studies.sweep import SweepTable, sweep
 from .metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, finite_prefix, tracking_error
 
 try:

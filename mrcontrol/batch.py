@@ -13,7 +13,8 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import AlgebraicLoopError, ParameterError
-from .loop import build_kernels, build_loop, initial_state, scenario_metrics
+from .diagram import build_kernels, build_loop, initial_state
+from .simulation import scenario_metrics
 from .scenario import Scenario
 
 __all__ = ["Plan", "plan", "run_kernels", "BatchResult", "simulate_batch"]
@@ -139,7 +140,7 @@ def run_kernels(plan_, x0, times, record=None):
     Returns
     -------
     dict
-        Output base name → array (n_axes, B, n_t), like :func:`mrcontrol.loop.signal` per member.
+        Output base name → array (n_axes, B, n_t), like :func:`mrcontrol.simulation.signal` per member.
     """
     x = np.array(x0, dtype=float)
     B = x.shape[1]

@@ -18,7 +18,8 @@ import numpy as np
 from . import _io
 from ._format import num, percent
 from .errors import MrcontrolError, ParameterError
-from .loop import LOOP_OUTPUTS, signal
+from .diagram import LOOP_OUTPUTS
+from .simulation import signal
 
 __all__ = ["main", "timeseries_csv"]
 
@@ -43,7 +44,7 @@ def timeseries_csv(result):
 def _cmd_simulate(args):
     from .plotting import plot_run, save_figure
     from .scenario import load_scenario
-    from .loop import simulate
+    from .simulation import simulate
 
     scenario = load_scenario(args.scenario)
     result = simulate(scenario)
@@ -69,7 +70,7 @@ def _printable(name):
 
 
 def _cmd_reproduce(args):
-    from .reproduce import reproduce
+    from .studies.reproduce import reproduce
 
     table = reproduce(args.figures, out=args.out, progress=not args.quiet)
     n_pass = sum(r["verdict"] == "pass" for r in table.values())
@@ -85,7 +86,7 @@ def _load(path):
 
 
 def _cmd_analyze(args):
-    from .analyze import analyze
+    from .studies.analysis_report import analyze
 
     if args.seeds < 1:
         raise ParameterError(f"--seeds = {args.seeds}: must be >= 1")
@@ -106,7 +107,7 @@ def _cmd_analyze(args):
 
 def _cmd_sweep(args):
     from .errors import ParameterError
-    from .sweeps import parse_grid_spec, sweep, write_sweep
+    from .studies.sweep import parse_grid_spec, sweep, write_sweep
 
     from .metrics import METRIC_KEYS
     if args.metric not in METRIC_KEYS:
@@ -150,7 +151,7 @@ def _cmd_sweep(args):
 
 def _cmd_tune(args):
     from .errors import ParameterError
-    from .tune import seed_sets, tune, write_tuning
+    from .studies.tune import seed_sets, tune, write_tuning
 
     seeds, held = seed_sets(args.seeds, args.validation_seeds, names=("--seeds", "--validation-seeds"))
     if args.tv_bound is not None and not 0 < args.tv_bound < float("inf"):
@@ -178,7 +179,7 @@ def _cmd_tune(args):
 
 
 def _cmd_compare_filters(args):
-    from .compare import TUNED_SETTINGS, SETTINGS_PRESETS, compare_filters, write_comparison
+    from .studies.filter_comparison import TUNED_SETTINGS, SETTINGS_PRESETS, compare_filters, write_comparison
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario) if args.scenario else None

@@ -1,6 +1,6 @@
 """Plots in the thesis's style: error in mm, field gradient in mT/m, the actuator limit drawn.
 
-The functions take a :class:`~mrcontrol.loop.SimulationResult` or a :class:`~mrcontrol.batch.BatchResult`
+The functions take a :class:`~mrcontrol.simulation.SimulationResult` or a :class:`~mrcontrol.batch.BatchResult`
 (one member is drawn, and for a batch the 5–95 % envelope of the error over the members is shaded) and
 return a matplotlib ``Figure``; nothing is shown. :func:`save_figure` writes a PNG whole or not at all.
 """
@@ -31,7 +31,7 @@ class Trace(NamedTuple):
 def trace(result, member=0):
     """A :class:`Trace` of a simulation result, or of one member of a batch result."""
     if hasattr(result, "response"):
-        from .loop import signal
+        from .simulation import signal
         r = result.response
         return Trace(r.time, signal(r, "p"), signal(r, "p_d"), signal(r, "u_sat"), result.scenario)
     s = result.signals

@@ -14,15 +14,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validate as _v
-from .actuator import Actuator
-from .controller import Controller
-from .environment import Disturbance, FlowProfile
+from .blocks.actuator import Actuator
+from .blocks.controller import Controller
+from .blocks.environment import Disturbance, FlowProfile
 from .errors import ParameterError, ScenarioFileError, UnknownKeyError
-from .filters import Filter
-from .physics import Bead, Blood
-from .plant import DEFAULT_SUBSTEPS
-from .sensor import Sensor
-from .trajectory import Segment, Trajectory, trajectory_preset
+from .blocks.filters import Filter
+from .blocks.physics import Bead, Blood
+from .blocks.plant import DEFAULT_SUBSTEPS
+from .blocks.sensor import Sensor
+from .blocks.trajectory import Segment, Trajectory, trajectory_preset
 from .vessel import Vessel, centreline_distance, vessel_geometry
 
 __all__ = ["AXES", "MAX_STEPS", "MAX_SUBSTEPS", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
@@ -36,7 +36,7 @@ MAX_STEPS = 10**6
 #: The shortest filter time constant, in sample times: below it the low-pass passes the input through
 #: and the filtered differentiator's (s - z)/T_c is lost to rounding.
 MIN_TIME_CONSTANT_PERIODS = 1e-6
-#: Most RK4 sub-steps per period; 3 already meet 1e-9 m over the thesis run (``tests/test_plant.py``).
+#: Most RK4 sub-steps per period; 3 already meet 1e-9 m over the thesis run (``tests/blocks/test_plant.py``).
 MAX_SUBSTEPS = 100
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
-from mrcontrol.reproduce import figure_ids, figure_scenario, thesis_figures
+from mrcontrol.studies.reproduce import figure_ids, figure_scenario, thesis_figures
 
 SEEDED = {f["id"] for f in thesis_figures()["figures"] if f.get("seeds")}
 

@@ -7,9 +7,9 @@ from hypothesis import given, settings, strategies as st
 
 import mrcontrol as mc
 from mrcontrol.batch import plan, run_kernels, simulate_batch
-from mrcontrol.blocks import Kernel, io_block
+from mrcontrol.blocks.kernel import Kernel, io_block
 from mrcontrol.errors import AlgebraicLoopError, ParameterError
-from mrcontrol.loop import KALMAN_OUTPUTS, LOOP_OUTPUTS
+from mrcontrol.diagram import KALMAN_OUTPUTS, LOOP_OUTPUTS
 from mrcontrol.scenario import Scenario, scenario_from_dict
 
 L = 0.002

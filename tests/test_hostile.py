@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
-from mrcontrol.actuator import saturate
-from mrcontrol.analyze import analyze
+from mrcontrol.blocks.actuator import saturate
+from mrcontrol.studies.analysis_report import analyze
 from mrcontrol.cli import main, timeseries_csv
 from mrcontrol.errors import ParameterError, ScenarioFileError
 
@@ -263,9 +263,9 @@ def test_an_existing_output_folder_is_replaced_file_by_file(tmp_path):
 
 
 def test_an_unwritable_out_is_found_before_the_run(tmp_path, capsys, monkeypatch):
-    import mrcontrol.loop as loop
+    import mrcontrol.simulation as simulation
     ran = []
-    monkeypatch.setattr(loop, "simulate", lambda *a, **k: ran.append(1))
+    monkeypatch.setattr(simulation, "simulate", lambda *a, **k: ran.append(1))
     (tmp_path / "file").write_text("")
     f = tmp_path / "s.toml"
     f.write_text("[simulation]\nduration = 0.02\n")

@@ -6,7 +6,7 @@ import pytest
 import mrcontrol as mc
 from mrcontrol.errors import ParameterError, ScenarioFileError, UnknownKeyError
 from mrcontrol.scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
-from mrcontrol.trajectory import Segment, Trajectory, trajectory_preset
+from mrcontrol.blocks.trajectory import Segment, Trajectory, trajectory_preset
 
 SQ = np.sqrt(0.5)
 

@@ -1,0 +1,78 @@
+"""The gradient coil's limit: saturation math and block (eq. 2-31).
+
+Real gradient coils limit each channel, so the default limits each axis to ±u_max. The ``norm`` option
+scales the whole command vector down to length u_max instead, keeping its direction.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as _v
+from .kernel import Kernel, io_block, vector_labels
+
+__all__ = ["Actuator", "saturate", "saturation_kernel", "saturation_block"]
+
+LIMITS = ("per-axis", "norm")
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """Actuator limit.
+
+    Parameters
+    ----------
+    u_max : float or None
+        Field-gradient limit, T/m (> 0). None (default) means no limit. The thesis's is 0.07.
+    limit : {"per-axis", "norm"}
+        Limit each axis (default) or the vector's Euclidean norm.
+    """
+
+    u_max: object = None
+    limit: str = "per-axis"
+
+    def __post_init__(self):
+        if self.u_max is not None:
+            object.__setattr__(self, "u_max", _v.real("actuator.u_max", self.u_max, gt=0))
+        _v.choice("actuator.limit", self.limit, LIMITS)
+
+
+def saturate(u, u_max, norm=False):
+    """Saturated command u* = sat_{u_max}(u) (eq. 2-31), T/m.
+
+    Parameters
+    ----------
+    u : array_like, shape (n_axes, *batch)
+        Command, T/m.
+    u_max : float or array_like, shape batch
+        Limit, T/m; ``inf`` for none.
+    norm : bool
+        Scale the vector to norm ``u_max`` instead of clipping each axis.
+    """
+    u = np.asarray(u, dtype=float)
+    if norm:
+        size = np.sqrt(np.sum(u * u, axis=0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # A NaN size (one axis NaN) fails ``size <= u_max`` and scales every axis by NaN: the
+            # vector has no length, so no axis may pass unlimited.
+            scale = np.where(size <= u_max, 1.0, u_max / size)
+            return u * scale
+    return np.clip(u, -u_max, u_max)
+
+
+def saturation_kernel(u_max, n_axes, norm=False):
+    """Kernel of :func:`saturation_block`; ``u_max`` a float or batch array (``inf`` for no limit)."""
+    def output(t, x, u):
+        return saturate(u, u_max, norm)
+
+    return Kernel(inputs=tuple(vector_labels("u", n_axes)), outputs=tuple(vector_labels("u_sat", n_axes)),
+                  output=output)
+
+
+def saturation_block(actuator, n_axes, *, name="sat"):
+    """Saturation block: static (``dt=None``), inputs ``u[i]``, outputs ``u_sat[i]`` (T/m).
+
+    Equations: eq. 2-31.
+    """
+    u_max = np.inf if actuator.u_max is None else actuator.u_max
+    return io_block(saturation_kernel(u_max, n_axes, actuator.limit == "norm"), name=name, dt=None)

@@ -1,0 +1,160 @@
+"""The blood flow and the disturbance force: parameters, pure functions and source blocks.
+
+Both sources are functions of time, so they are static blocks (``dt=None``) that connect to the sampled
+loop; the plant holds their value over each controller period.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as _v
+from .kernel import Kernel, io_block, vector_labels
+from ..errors import ParameterError
+
+__all__ = [
+    "FlowProfile",
+    "Disturbance",
+    "flow_speed",
+    "disturbance_force",
+    "flow_kernel",
+    "disturbance_kernel",
+    "flow_source",
+    "disturbance_source",
+]
+
+_TIME_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class FlowProfile:
+    """Blood-flow speed along the flow direction, ``mean + amplitude · sin(2π · frequency · t)``.
+
+    The default is the thesis's ``0.045 + 0.055 sin(2πt)`` m/s (Table 3-1 read with errata 1), peak
+    100 mm/s. A constant flow has ``amplitude = 0``. A user-supplied profile is any callable
+    ``function(t) -> speed`` (m/s); it replaces the sine.
+
+    Parameters
+    ----------
+    mean : float
+        Mean speed, m/s. Default 0.045.
+    amplitude : float
+        Sine amplitude, m/s (>= 0). Default 0.055.
+    frequency : float
+        Sine frequency, Hz (>= 0). Default 1.
+    function : callable or None
+        ``function(t)`` gives the speed in m/s at time t in s. Default None (the sine).
+    """
+
+    mean: float = 0.045
+    amplitude: float = 0.055
+    frequency: float = 1.0
+    function: object = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "mean", _v.real("blood.flow.mean", self.mean))
+        object.__setattr__(self, "amplitude", _v.real("blood.flow.amplitude", self.amplitude, ge=0))
+        object.__setattr__(self, "frequency", _v.real("blood.flow.frequency", self.frequency, ge=0))
+        if self.function is not None and not callable(self.function):
+            raise ParameterError(f"blood.flow.function = {self.function!r}: must be callable or None")
+
+    def __call__(self, t):
+        """Flow speed at ``t`` (m/s)."""
+        if self.function is not None:
+            return np.asarray(self.function(t), dtype=float)
+        return flow_speed(t, self.mean, self.amplitude, self.frequency)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """A step force on the bead along z (Fig. 3-7b, errata 10).
+
+    Parameters
+    ----------
+    force : float
+        Step value, N along +z (negative pushes down). Default 0 (no disturbance). The thesis's is
+        -2.5e-6 N.
+    start : float
+        Step time, s (>= 0). Default 1.
+    """
+
+    force: float = 0.0
+    start: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "force", _v.real("disturbance.force", self.force))
+        object.__setattr__(self, "start", _v.real("disturbance.start", self.start, ge=0))
+
+
+def flow_speed(t, mean, amplitude, frequency):
+    """``mean + amplitude sin(2π frequency t)`` in m/s; broadcasts over batched parameters."""
+    return mean + amplitude * np.sin(2.0 * np.pi * frequency * t)
+
+
+def disturbance_force(t, force, start):
+    """The step ``force · [t >= start]`` in N; broadcasts over batched parameters."""
+    return np.where(t >= np.asarray(start) - _TIME_EPS, force, 0.0)
+
+
+def _unit(direction, name):
+    d = np.asarray(direction, dtype=float)
+    norm = np.linalg.norm(d)
+    if d.ndim != 1 or not np.isfinite(norm) or norm == 0:
+        raise ParameterError(f"{name} = {list(np.atleast_1d(d))}: must be a non-zero vector")
+    return d / norm
+
+
+def flow_kernel(speed, direction):
+    """Kernel of :func:`flow_source`; ``speed(t)`` returns a float or a batch array (m/s)."""
+    unit = _unit(direction, "flow direction")
+
+    def output(t, x, u):
+        return unit[:, None] * np.atleast_1d(speed(t))[None, :]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("v_f", unit.size)), output=output)
+
+
+def disturbance_kernel(force, start, up):
+    """Kernel of :func:`disturbance_source`; ``force`` and ``start`` are floats or batch arrays."""
+    up = np.asarray(up, dtype=float)
+
+    def output(t, x, u):
+        return up[:, None] * np.atleast_1d(disturbance_force(t, force, start))[None, :]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("d", up.size)), output=output)
+
+
+def flow_source(profile, direction, *, name="flow"):
+    """Blood-flow source block: ``v_f = speed(t) · direction``.
+
+    Parameters
+    ----------
+    profile : FlowProfile
+    direction : array_like, shape (n_axes,)
+        Direction the blood flows in (normalised here); the thesis's is down, -z.
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Static (``dt=None``); outputs ``v_f[i]`` per axis, m/s.
+    """
+    return io_block(flow_kernel(profile, direction), name=name, dt=None)
+
+
+def disturbance_source(disturbance, up, *, name="dist"):
+    """Disturbance source block: ``d = force · [t >= start] · up``.
+
+    Parameters
+    ----------
+    disturbance : Disturbance
+    up : array_like, shape (n_axes,)
+        The +z unit vector in the model's axes (all zeros when z is not modelled).
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Static (``dt=None``); outputs ``d[i]`` per axis, N.
+    """
+    return io_block(disturbance_kernel(disturbance.force, disturbance.start, up), name=name, dt=None)

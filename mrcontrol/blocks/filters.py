@@ -1,0 +1,303 @@
+"""Filters against measurement noise (§2.4.3, §3.4): a first-order low-pass block and a Kalman estimator.
+
+**Low-pass filter.** A first-order filter ``T_c ẏ = u - y`` discretised by backward Euler at the period
+L: ``y_k = α u_k + (1 - α) y_{k-1}`` with ``α = L / (T_c + L)``. This is eq. 2-36 with the printed τ
+read as the ratio L / T_c (errata 13): ``τ/(1+τ) = α``. Its DC gain is 1 and its step response is
+``1 - (1 - α)^{k+1}``, whose time constant ``L / ln(1 + L/T_c)`` is T_c + L/2 to first order. It sits on
+the measured position (``feedback``, location 1 of Fig. 3-13) or on the command (``command``,
+location 2, where the TDC's previous command is the filtered one; eq. 2-37). The filtered
+differentiators (``velocity``, ``acceleration``, eq. 3-18) live in the controller, see
+:func:`mrcontrol.blocks.controller.filtered_derivative`.
+
+**Kalman estimator.** A ``filterpy`` Kalman filter on a constant-acceleration model of each axis,
+``x = [p, v, a]``, ``F = [[1, L, L²/2], [0, 1, L], [0, 0, 1]]``, ``H = [1, 0, 0]``, with the process noise
+of a continuous white jerk of spectral density q (``filterpy.common.Q_continuous_white_noise``) and the
+measurement variance R. filterpy designs the filter (:func:`kalman_design`); the block runs the same
+predict/update equations (the Joseph form filterpy uses) on numpy arrays, vectorised over axes and
+batch members, with ``x̂`` and ``P`` in the block's state, so one simulation never leaks into the next.
+
+Tuning: R is the sensor's noise variance (a²/3 for uniform ±a, σ² for Gaussian) and should stay so. q sets
+the bandwidth: a larger q trusts the measurement more (less lag, more noise in v̂ and â); a smaller q
+smooths more. The acceleration of the bead changes by metres per second squared within milliseconds
+when the controller reacts, so q must be large enough to follow it; ``mrcontrol compare-filters`` reports
+what each setting costs.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as _v
+from .kernel import Kernel, io_block, vector_labels
+from ..errors import ParameterError
+
+__all__ = [
+    "PLACEMENTS",
+    "Filter",
+    "lowpass_alpha",
+    "lowpass_kernel",
+    "lowpass_block",
+    "kalman_design",
+    "kalman_step",
+    "kalman_initial_state",
+    "kalman_kernel",
+    "kalman_block",
+    "measurement_variance",
+]
+
+#: Where a filter can sit.
+PLACEMENTS = ("none", "feedback", "command", "velocity", "acceleration", "kalman")
+
+KALMAN_STATES = ("p_hat", "v_hat", "a_hat")
+
+
+def _covariance(name, value):
+    try:
+        m = np.asarray(value, dtype=float)
+        if np.asarray(value).dtype.kind not in "iuf":     # booleans and strings are not variances
+            m = None
+    except (TypeError, ValueError):
+        m = None
+    if m is not None and m.shape == (3,):
+        m = np.diag(m)
+    if m is None or m.shape != (3, 3) or not np.all(np.isfinite(m)):
+        raise ParameterError(f"{name} = {value!r}: must be 3 variances or a 3x3 matrix")
+    scale = np.max(np.abs(m))
+    # Symmetry to rounding, relative to each entry (variances here span 1e-9 m² to 1e2 (m/s²)²).
+    asym = np.abs(m - m.T) > 1e-12 * np.maximum(np.abs(m), np.abs(m.T)) + 1e-300
+    if asym.any() or scale == 0 or np.any(np.linalg.eigvalsh((m + m.T) / 2) <= 0):
+        raise ParameterError(f"{name} = {value!r}: must be symmetric positive definite")
+    return tuple(map(tuple, m.tolist()))
+
+
+@dataclass(frozen=True)
+class Filter:
+    """The ``[filter]`` section.
+
+    Parameters
+    ----------
+    placement : {"none", "feedback", "command", "velocity", "acceleration", "kalman"}
+        Default "none".
+    time_constant : float
+        T_c of the low-pass filter or the filtered differentiator, s (> 0). Default 0.01 (§3.4).
+    measurement_variance : float or None
+        Kalman R, m² (> 0). None (default) takes it from the sensor's noise spec.
+    process_noise : float
+        Kalman q, the spectral density of the white jerk, m²/s⁵ (> 0). Default 3e5: with the default
+        (Fig. 3-5b) gains under ±0.1 mm noise and 70 mT/m it keeps the 95th-percentile peak error over
+        seeds 0-49 at 0.56 mm (q = 1e3 lags: 1.72 mm).
+    initial_covariance : 3 variances, a 3x3 matrix, or None
+        Kalman P_0 for (p, v, a) in m², (m/s)², (m/s²)²; must be symmetric positive definite.
+        None (default) is diag(R, 1e-4, 1e2).
+    """
+
+    placement: str = "none"
+    time_constant: float = 0.01
+    measurement_variance: object = None
+    process_noise: float = 3e5
+    initial_covariance: object = None
+
+    def __post_init__(self):
+        _v.choice("filter.placement", self.placement, PLACEMENTS)
+        object.__setattr__(self, "time_constant", _v.real("filter.time_constant", self.time_constant, gt=0))
+        if self.measurement_variance is not None:
+            object.__setattr__(self, "measurement_variance",
+                               _v.real("filter.measurement_variance", self.measurement_variance, gt=0))
+        object.__setattr__(self, "process_noise", _v.real("filter.process_noise", self.process_noise, gt=0))
+        if self.initial_covariance is not None:
+            object.__setattr__(self, "initial_covariance",
+                               _covariance("filter.initial_covariance", self.initial_covariance))
+
+
+def measurement_variance(sensor, filt=None, floor=1e-12):
+    """Kalman R (m²): the filter's own value, else the sensor's noise variance, else ``floor``."""
+    if filt is not None and filt.measurement_variance is not None:
+        return filt.measurement_variance
+    if sensor.noise == "uniform":
+        r = sensor.amplitude**2 / 3.0
+    elif sensor.noise == "gaussian":
+        r = sensor.amplitude**2
+    else:
+        r = 0.0
+    return max(r, floor)
+
+
+def lowpass_alpha(time_constant, dt):
+    """Backward-Euler gain ``α = L / (T_c + L)`` (the τ/(1+τ) of eq. 2-36)."""
+    return dt / (np.asarray(time_constant, dtype=float) + dt)
+
+
+def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
+    """Kernel of :func:`lowpass_block`; ``time_constant`` a float or batch array."""
+    alpha = lowpass_alpha(time_constant, dt)
+
+    def output(t, x, u):
+        return alpha * u + (1.0 - alpha) * x
+
+    def update(t, x, u):
+        return output(t, x, u)
+
+    out = tuple(vector_labels(f"{signal}_f", n_axes))
+    return Kernel(inputs=tuple(vector_labels(signal, n_axes)), outputs=out, states=out,
+                  output=output, update=update)
+
+
+def lowpass_block(time_constant, n_axes, dt, *, signal="y", name="lpf"):
+    """First-order low-pass filter block (backward Euler, eq. 2-36 with errata 13).
+
+    Parameters
+    ----------
+    time_constant : float
+        T_c, s (> 0).
+    n_axes : int
+    dt : float
+        Period L, s.
+    signal : str
+        Base name of the filtered signal: inputs ``{signal}[i]``, outputs ``{signal}_f[i]``.
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+
+    Notes
+    -----
+    States
+        ``{signal}_f[i]``: the previous output.
+    Inputs / Outputs
+        ``{signal}[i]`` → ``{signal}_f[i] = α {signal} + (1 - α) {signal}_f,prev``, α = L / (T_c + L).
+    Equations
+        eq. 2-36 (errata 13); direct feedthrough.
+    """
+    _v.real("filter.time_constant", time_constant, gt=0)
+    return io_block(lowpass_kernel(time_constant, n_axes, dt, signal), name=name, dt=dt)
+
+
+def kalman_design(dt, R, q, P0=None):
+    """The filterpy ``KalmanFilter`` of one axis: constant-acceleration model at period ``dt``.
+
+    Parameters
+    ----------
+    dt : float
+        Period L, s.
+    R : float
+        Measurement variance, m².
+    q : float
+        Spectral density of the white jerk, m²/s⁵.
+    P0 : array_like (3, 3), optional
+        Initial covariance; default diag(R, 1e-4, 1e2).
+    """
+    from filterpy.common import Q_continuous_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    kf = KalmanFilter(dim_x=3, dim_z=1)
+    kf.F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    kf.H = np.array([[1.0, 0.0, 0.0]])
+    kf.R = np.array([[float(R)]])
+    kf.Q = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=float(q))
+    kf.P = np.diag([float(R), 1e-4, 1e2]) if P0 is None else np.array(P0, dtype=float)
+    return kf
+
+
+def kalman_step(x, P, y, F, Q, R):
+    """Predict and update, vectorised: the equations of filterpy's ``predict()`` then ``update(y)``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (3, *batch)
+        Posterior state [p, v, a] at k-1.
+    P : ndarray, shape (3, 3, *batch)
+        Posterior covariance at k-1.
+    y : ndarray, shape batch
+        Measurement at k, m.
+    F : ndarray, shape (3, 3)
+    Q : ndarray, shape (3, 3) or (3, 3, *batch)
+    R : float or ndarray, shape batch
+
+    Returns
+    -------
+    x, P : ndarray
+        Posterior at k. The covariance update is the Joseph form ``(I - KH) P (I - KH)ᵀ + K R Kᵀ``.
+    """
+    x = np.einsum("ij,j...->i...", F, x)
+    P = np.einsum("ij,jk...,lk->il...", F, P, F) + (Q if np.ndim(Q) == 2 and np.ndim(P) == 2
+                                                       else _expand(Q, P.ndim))
+    S = P[0, 0] + R
+    K = P[:, 0] / S
+    x = x + K * (y - x[0])
+    eye = np.eye(3).reshape((3, 3) + (1,) * (P.ndim - 2))
+    ikh = eye - K[:, None] * np.array([1.0, 0.0, 0.0]).reshape((1, 3) + (1,) * (P.ndim - 2))
+    P = np.einsum("ij...,jk...,lk...->il...", ikh, P, ikh) + K[:, None] * K[None, :] * R
+    return x, P
+
+
+def _expand(Q, ndim):
+    Q = np.asarray(Q, dtype=float)
+    return Q.reshape(Q.shape + (1,) * (ndim - Q.ndim))
+
+
+def kalman_initial_state(p0, P0):
+    """Flat initial state of :func:`kalman_block`: x̂ = [p0, 0, 0] per axis, then P0 per axis."""
+    p0 = np.asarray(p0, dtype=float)
+    n = p0.size
+    x = np.concatenate([p0, np.zeros(n), np.zeros(n)])
+    P = np.repeat(np.asarray(P0, dtype=float).reshape(9, 1), n, axis=1).reshape(-1)
+    return np.concatenate([x, P])
+
+
+def kalman_kernel(F, Q, R, n_axes):
+    """Kernel of :func:`kalman_block`; ``Q`` may be (3, 3) or (3, 3, B) and ``R`` a float or (B,)."""
+    n = n_axes
+    Q = np.asarray(Q, dtype=float)
+    Qb = Q[:, :, None, :] if Q.ndim == 3 else Q[:, :, None, None]     # (3, 3, 1, B|1)
+
+    def step(x, u):
+        xs = x[:3 * n].reshape(3, n, -1)
+        P = x[3 * n:].reshape(3, 3, n, -1)
+        return kalman_step(xs, P, u.reshape(n, -1), F, Qb, R)
+
+    def output(t, x, u):
+        xs, _ = step(x, u)
+        return xs.reshape(3 * n, -1)
+
+    def update(t, x, u):
+        xs, P = step(x, u)
+        return np.concatenate([xs.reshape(3 * n, -1), P.reshape(9 * n, -1)])
+
+    P_labels = [f"P{i}{j}[{a}]" for i in range(3) for j in range(3) for a in range(n)]
+    x_labels = [lab for s in KALMAN_STATES for lab in vector_labels(s, n)]
+    return Kernel(inputs=tuple(vector_labels("y", n)), outputs=tuple(x_labels),
+                  states=tuple(x_labels + P_labels), output=output, update=update)
+
+
+def kalman_block(n_axes, dt, R, q, P0=None, *, name="kf"):
+    """Kalman estimator block: ``y[i]`` → ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]``.
+
+    Parameters
+    ----------
+    n_axes : int
+    dt : float
+        Period L, s.
+    R : float
+        Measurement variance, m² (> 0).
+    q : float
+        Process-noise spectral density (white jerk), m²/s⁵ (> 0).
+    P0 : array_like (3, 3), optional
+        Initial covariance (see :func:`kalman_design`).
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Discrete-time. The output is the posterior after the measurement at k (direct feedthrough).
+
+    Notes
+    -----
+    States
+        ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (posterior at k-1), then ``Pjk[i]`` the covariance.
+        See :func:`kalman_initial_state`.
+    Equations
+        Constant-acceleration Kalman filter; predict and Joseph-form update as in filterpy.
+    """
+    kf = kalman_design(dt, R, q, P0)
+    return io_block(kalman_kernel(kf.F, kf.Q, kf.R[0, 0], n_axes), name=name, dt=dt)

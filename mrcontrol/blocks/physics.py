@@ -1,0 +1,187 @@
+"""Physics of a magnetic bead in blood: parameters and the force laws (pure numpy).
+
+Every function broadcasts: vector quantities have the axis as their **first** dimension and any batch
+dimensions after it, shape ``(n_axes, *batch)``; scalar parameters may be floats or arrays of shape
+``batch`` (they broadcast against the trailing axes).
+
+Equations (thesis numbering, read with ``ERRATA.md``):
+
+* magnetic force ``F_m = V M u`` (eq. 3-2 without µ0, errata 3), ``u`` the field gradient in T/m;
+* drag (eqs. 3-3 to 3-5) with ``C_d Re`` expanded so that it is finite at zero relative speed
+  (errata 18): ``F_d = [6 π η r + ½ ρ_f A |Δv| (6 / (1 + √Re) + 0.4)] Δv``, ``Δv = v - v_f``,
+  ``Re = 2 ρ_f |Δv| r / η``;
+* apparent weight ``W_a = V (ρ_r - ρ_f) g`` along -z (eq. 3-6).
+"""
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import _validate as _v
+
+__all__ = [
+    "GRAVITY",
+    "MIN_BEAD_RADIUS",
+    "Bead",
+    "Blood",
+    "bead_volume",
+    "bead_mass",
+    "apparent_weight",
+    "reynolds_number",
+    "drag_force",
+    "DragCoefficients",
+    "drag_coefficients",
+    "drag_from_coefficients",
+    "magnetic_force",
+]
+
+#: Standard gravity, m/s².
+GRAVITY = 9.81
+#: The smallest bead radius, m (0.1 µm): far below it, V = 4/3 π r³ underflows to zero.
+MIN_BEAD_RADIUS = 1e-7
+
+
+@dataclass(frozen=True)
+class Bead:
+    """The ferromagnetic bead (Table 3-1).
+
+    Parameters
+    ----------
+    radius : float
+        Sphere radius r, m (>= :data:`MIN_BEAD_RADIUS`, 0.1 µm: smaller, its volume underflows). Default 300e-6.
+    density : float
+        Bead density ρ_r, kg/m³ (> 0). Default 8000.
+    magnetization : float
+        Magnetization M, A/m (> 0). Default 1.95e6.
+    """
+
+    radius: float = 300e-6
+    density: float = 8000.0
+    magnetization: float = 1.95e6
+
+    def __post_init__(self):
+        object.__setattr__(self, "radius", _v.real("bead.radius", self.radius, ge=MIN_BEAD_RADIUS))
+        for name in ("density", "magnetization"):
+            object.__setattr__(self, name, _v.real(f"bead.{name}", getattr(self, name), gt=0))
+
+    @property
+    def volume(self):
+        """Bead volume V = 4/3 π r³, m³."""
+        return bead_volume(self.radius)
+
+    @property
+    def mass(self):
+        """Bead mass m = ρ_r V, kg."""
+        return bead_mass(self.radius, self.density)
+
+    @property
+    def tdc_gain(self):
+        """The true TDC gain G = m / (V M) = ρ_r / M, (T/m)/(m/s²) (eq. 2-6)."""
+        return self.density / self.magnetization
+
+
+@dataclass(frozen=True)
+class Blood:
+    """The blood (Table 3-1, errata 1).
+
+    Parameters
+    ----------
+    viscosity : float
+        Dynamic viscosity η, Pa·s (> 0). Default 5e-3.
+    density : float
+        Density ρ_f, kg/m³ (> 0). Default 1060.
+    drag_scale : float
+        Factor on the whole drag force (>= 0), for the thesis's "drag +20 %" runs. Default 1.
+    """
+
+    viscosity: float = 5e-3
+    density: float = 1060.0
+    drag_scale: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "viscosity", _v.real("blood.viscosity", self.viscosity, gt=0))
+        object.__setattr__(self, "density", _v.real("blood.density", self.density, gt=0))
+        object.__setattr__(self, "drag_scale", _v.real("blood.drag_scale", self.drag_scale, ge=0))
+
+
+def bead_volume(radius):
+    """Sphere volume 4/3 π r³ (m³) of a radius in m."""
+    return 4.0 / 3.0 * np.pi * np.asarray(radius, dtype=float) ** 3
+
+
+def bead_mass(radius, density):
+    """Bead mass ρ_r V (kg)."""
+    return density * bead_volume(radius)
+
+
+def apparent_weight(radius, bead_density, fluid_density, g=GRAVITY):
+    """Apparent weight W_a = V (ρ_r - ρ_f) g (N, positive means it pulls down), eq. 3-6."""
+    return bead_volume(radius) * (bead_density - fluid_density) * g
+
+
+def reynolds_number(speed, radius, fluid_density, viscosity):
+    """Reynolds number Re = 2 ρ_f |Δv| r / η (eq. 3-5) of a relative speed |Δv| in m/s."""
+    return 2.0 * fluid_density * np.abs(speed) * radius / viscosity
+
+
+class DragCoefficients(NamedTuple):
+    """The constant factors of the drag law, made once per bead and blood (floats or batch arrays).
+
+    ``F_d = Δv (stokes + |Δv| (form / (1 + reynolds_root √|Δv|) + newton))``, i.e. Stokes drag plus
+    ``½ ρ_f A |Δv| Δv (6 / (1 + √Re) + 0.4)``.
+    """
+
+    stokes: object          #: 6 π η r · scale, N/(m/s)
+    form: object            #: 6 · ½ ρ_f π r² · scale, N/(m/s)²
+    newton: object          #: 0.4 · ½ ρ_f π r² · scale, N/(m/s)²
+    reynolds_root: object   #: √(2 ρ_f r / η), so that √Re = reynolds_root √|Δv|
+
+
+def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
+    """The :class:`DragCoefficients` of a bead radius (m), blood density (kg/m³) and viscosity (Pa·s)."""
+    quadratic = drag_scale * 0.5 * fluid_density * np.pi * radius**2
+    return DragCoefficients(
+        stokes=drag_scale * 6.0 * np.pi * viscosity * radius,
+        form=6.0 * quadratic,
+        newton=0.4 * quadratic,
+        reynolds_root=np.sqrt(2.0 * fluid_density * radius / viscosity),
+    )
+
+
+def drag_from_coefficients(dv, c):
+    """Drag force (N) of a relative velocity ``dv`` (shape (n_axes, *batch)) with coefficients ``c``."""
+    speed = np.abs(dv[0]) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0))
+    return dv * (c.stokes + speed * (c.form / (1.0 + c.reynolds_root * np.sqrt(speed)) + c.newton))
+
+
+def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
+    """Drag force on the bead, N, shape of ``dv`` (eqs. 3-3 to 3-5, errata 18).
+
+    Parameters
+    ----------
+    dv : array_like, shape (n_axes, *batch)
+        Relative velocity v - v_f of the bead with respect to the blood, m/s.
+    radius, fluid_density, viscosity : float or array_like, shape batch
+        r (m), ρ_f (kg/m³), η (Pa·s).
+    drag_scale : float or array_like, shape batch
+        Factor on the whole force.
+
+    Returns
+    -------
+    ndarray, shape (n_axes, *batch)
+        The drag force, pointing along ``dv`` (the force *opposes* motion: the plant subtracts it).
+
+    Notes
+    -----
+    ``C_d = 24/Re + 6/(1 + √Re) + 0.4`` is infinite at Re = 0, but ``½ ρ_f A C_d |Δv| Δv`` is not:
+    with ``Re = 2 ρ_f |Δv| r / η`` the 24/Re term is exactly Stokes drag 6 π η r Δv. The force is odd,
+    finite and monotone in Δv. The speed is the norm of ``dv`` over the axes.
+    """
+    dv = np.asarray(dv, dtype=float)
+    return drag_from_coefficients(dv, drag_coefficients(radius, fluid_density, viscosity, drag_scale))
+
+
+def magnetic_force(u, volume, magnetization):
+    """Magnetic force F_m = V M u (N), u the field gradient in T/m (eq. 3-2 read without µ0, errata 3)."""
+    return volume * magnetization * np.asarray(u, dtype=float)

@@ -1,0 +1,105 @@
+"""Position sensor ``y = p + n`` and its measurement-noise source (errata 17).
+
+The noise is drawn once, from a seeded :class:`numpy.random.Generator`, into a table with one value per
+axis and sample; the source block plays the table back as a function of time. It is a separate block,
+so the noise is a signal in the diagram.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import _validate as _v
+from .kernel import Kernel, io_block, vector_labels
+
+__all__ = ["Sensor", "noise_table", "noise_kernel", "sensor_kernel", "noise_source", "sensor_block"]
+
+NOISE_KINDS = ("none", "uniform", "gaussian")
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """Measurement noise.
+
+    Parameters
+    ----------
+    noise : {"none", "uniform", "gaussian"}
+        ``uniform``: i.i.d. on [-amplitude, +amplitude] (the thesis's ±0.1 mm, errata 17);
+        ``gaussian``: i.i.d. normal with standard deviation ``amplitude``. Default "none".
+    amplitude : float
+        Half-width or standard deviation, m (>= 0). Default 1e-4.
+    """
+
+    noise: str = "none"
+    amplitude: float = 1e-4
+
+    def __post_init__(self):
+        _v.choice("sensor.noise", self.noise, NOISE_KINDS)
+        object.__setattr__(self, "amplitude", _v.real("sensor.amplitude", self.amplitude, ge=0))
+
+
+def noise_table(sensor, n_samples, n_axes, rng):
+    """Noise samples, m, shape (n_axes, n_samples); independent per axis and sample.
+
+    Parameters
+    ----------
+    sensor : Sensor
+    n_samples, n_axes : int
+    rng : numpy.random.Generator
+        The only source of randomness; the same seed gives the same table.
+    """
+    if sensor.noise == "uniform":
+        return rng.uniform(-sensor.amplitude, sensor.amplitude, size=(n_axes, n_samples))
+    if sensor.noise == "gaussian":
+        return rng.normal(0.0, sensor.amplitude, size=(n_axes, n_samples))
+    return np.zeros((n_axes, n_samples))
+
+
+def noise_kernel(table, dt):
+    """Kernel of :func:`noise_source`.
+
+    ``table`` has shape (n_axes, n_samples) or, batched, (n_axes, B, n_samples).
+    """
+    table = np.array(table, dtype=float)
+    table.setflags(write=False)
+    n_axes, n_samples = table.shape[0], table.shape[-1]
+    batched = table.ndim == 3
+
+    def output(t, x, u):
+        k = min(max(int(round(t / dt)), 0), n_samples - 1)
+        return table[..., k] if batched else table[:, k:k + 1]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("n", n_axes)), output=output)
+
+
+def sensor_kernel(n_axes):
+    """Kernel of :func:`sensor_block`."""
+    def output(t, x, u):
+        return u[:n_axes] + u[n_axes:]
+
+    return Kernel(inputs=tuple(vector_labels("p", n_axes) + vector_labels("n", n_axes)),
+                  outputs=tuple(vector_labels("y", n_axes)), output=output)
+
+
+def noise_source(table, dt, *, name="noise"):
+    """Noise source block: plays ``table[:, k]`` at ``t = k·dt``.
+
+    Parameters
+    ----------
+    table : ndarray, shape (n_axes, n_samples)
+        From :func:`noise_table`. Past its end the last column is held.
+    dt : float
+        Sample period, s.
+    name : str
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Static (``dt=None``), outputs ``n[i]`` (m).
+    """
+    return io_block(noise_kernel(table, dt), name=name, dt=None)
+
+
+def sensor_block(n_axes, *, name="sensor"):
+    """Sensor block ``y = p + n``: static (``dt=None``); inputs ``p[i]``, ``n[i]``; outputs ``y[i]`` (m)."""
+    return io_block(sensor_kernel(n_axes), name=name, dt=None)

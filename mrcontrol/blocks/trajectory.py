@@ -1,0 +1,221 @@
+"""Desired trajectory: rest-to-rest quintic segments (eqs. 3-6 to 3-13) and its source block.
+
+A trajectory starts at a point and moves through segments; each segment is a quintic polynomial from
+the previous point to its ``to`` point in ``duration`` seconds, with zero velocity and acceleration at
+both ends (the boundary conditions of eqs. 3-7 to 3-12). After the last segment the trajectory holds
+its final point.
+
+The printed third segment of eq. 3-13 does not start at 10 mm (errata 5); the ``thesis-1d`` preset
+builds it from the boundary conditions instead, which gives ``p(t) = 0.01 - q(t - 3.5)``.
+"""
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from .. import _validate as _v
+from .kernel import Kernel, io_block, vector_labels
+from ..errors import ParameterError
+
+__all__ = [
+    "Segment",
+    "Trajectory",
+    "TRAJECTORY_PRESETS",
+    "trajectory_preset",
+    "quintic_coefficients",
+    "evaluate_trajectory",
+    "trajectory_kernel",
+    "trajectory_source",
+]
+
+
+def quintic_coefficients(p0, pf, tf, v0=0.0, vf=0.0, a0=0.0, af=0.0):
+    """Coefficients a_0 … a_5 of the quintic of eqs. 3-7 to 3-12.
+
+    Eq. 3-11 is printed with ``30 p_f - 30 p_0``; the quintic that meets the boundary conditions (and
+    the coefficients printed in eq. 3-13) has ``30 p_0 - 30 p_f``, which is what is used here.
+
+    Parameters
+    ----------
+    p0, pf : float or array_like
+        Start and end positions, m.
+    tf : float
+        Segment duration, s (> 0).
+    v0, vf, a0, af : float or array_like
+        Start and end velocities (m/s) and accelerations (m/s²).
+
+    Returns
+    -------
+    ndarray, shape (6, *broadcast shape)
+        ``a[k]`` multiplies ``t**k``.
+    """
+    p0, pf, v0, vf, a0, af = np.broadcast_arrays(*(np.asarray(x, float) for x in (p0, pf, v0, vf, a0, af)))
+    a_0 = p0
+    a_1 = v0
+    a_2 = a0 / 2.0
+    a_3 = (20 * pf - 20 * p0 - (8 * vf + 12 * v0) * tf - (3 * a0 - af) * tf**2) / (2 * tf**3)
+    a_4 = (30 * p0 - 30 * pf + (14 * vf + 16 * v0) * tf + (3 * a0 - 2 * af) * tf**2) / (2 * tf**4)
+    a_5 = (12 * pf - 12 * p0 - (6 * vf + 6 * v0) * tf - (a0 - af) * tf**2) / (2 * tf**5)
+    return np.stack([a_0, a_1, a_2, a_3, a_4, a_5])
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One rest-to-rest quintic move.
+
+    Parameters
+    ----------
+    to : tuple of float
+        End point, m, one value per axis.
+    duration : float
+        Time of the move, s (> 0).
+    """
+
+    to: tuple
+    duration: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "to", _v.vector("trajectory.segments.to", self.to))
+        object.__setattr__(self, "duration", _v.real("trajectory.segments.duration", self.duration, gt=0))
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A start point and a sequence of :class:`Segment`.
+
+    Parameters
+    ----------
+    start : tuple of float
+        Start point, m, one value per axis.
+    segments : tuple of Segment
+        The moves, in order; each ``to`` has as many values as ``start``.
+    """
+
+    start: tuple = (0.0,)
+    segments: tuple = field(default_factory=lambda: _thesis_1d_segments())
+
+    def __post_init__(self):
+        object.__setattr__(self, "start", _v.vector("trajectory.start", self.start))
+        segs = tuple(s if isinstance(s, Segment) else Segment(**s) for s in self.segments)
+        for i, s in enumerate(segs):
+            if len(s.to) != len(self.start):
+                raise ParameterError(
+                    f"trajectory.segments[{i}].to = {list(s.to)}: must have {len(self.start)} "
+                    f"value(s), like trajectory.start")
+        object.__setattr__(self, "segments", segs)
+
+    @property
+    def n_axes(self):
+        """Number of axes the trajectory moves on."""
+        return len(self.start)
+
+    @cached_property
+    def boundaries(self):
+        """Segment start and end times, s: array of length ``len(segments) + 1``, from 0."""
+        b = np.concatenate([[0.0], np.cumsum([s.duration for s in self.segments])])
+        b.setflags(write=False)
+        return b
+
+    @cached_property
+    def _coef(self):
+        if not self.segments:
+            return np.asarray(self.start, dtype=float)[None, None, :] * np.eye(6)[:1, :, None]
+        points = [self.start] + [s.to for s in self.segments]
+        c = np.stack([quintic_coefficients(points[i], points[i + 1], s.duration)
+                      for i, s in enumerate(self.segments)])
+        c.setflags(write=False)
+        return c
+
+    def coefficients(self):
+        """Quintic coefficients, shape (n_segments, 6, n_axes); a_k multiplies τ**k."""
+        return self._coef.copy()
+
+    def __call__(self, t):
+        """Desired position, velocity and acceleration at ``t`` (see :func:`evaluate_trajectory`)."""
+        return evaluate_trajectory(self, t)
+
+
+def _thesis_1d_segments():
+    return (Segment((0.01,), 1.5), Segment((0.01,), 2.0), Segment((0.0,), 1.5))
+
+
+#: Named trajectories: the thesis's 1-D profile (eq. 3-13) and its 2-D 45° move (§3.1.4-A).
+TRAJECTORY_PRESETS = {
+    "thesis-1d": lambda: Trajectory((0.0,), _thesis_1d_segments()),
+    "thesis-2d": lambda: Trajectory((0.0, 0.0), (Segment((0.01, 0.01), 1.5),)),
+}
+
+
+def trajectory_preset(name):
+    """The :class:`Trajectory` of a preset name (``"thesis-1d"`` or ``"thesis-2d"``)."""
+    _v.choice("trajectory.preset", name, tuple(TRAJECTORY_PRESETS))
+    return TRAJECTORY_PRESETS[name]()
+
+
+def evaluate_trajectory(traj, t):
+    """Desired position, velocity and acceleration.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    t : float or array_like, shape (n_t,)
+        Time, s. Before 0 the trajectory is at its start; after the end it holds its last point.
+
+    Returns
+    -------
+    p_d, v_d, a_d : ndarray, shape (n_axes,) or (n_axes, n_t)
+        In m, m/s and m/s².
+    """
+    t = np.asarray(t, dtype=float)
+    bounds = traj.boundaries
+    coef = traj._coef                                # (n_seg, 6, n_axes)
+    n_seg = coef.shape[0]
+    if t.ndim == 0:                                  # fast path for the IO block
+        i = min(max(int(np.searchsorted(bounds, t, side="right")) - 1, 0), n_seg - 1)
+        dur = bounds[i + 1] - bounds[i] if len(bounds) > 1 else 0.0
+        tau = min(max(float(t) - bounds[i], 0.0), dur)
+        c = coef[i]                                  # (6, n_axes)
+    else:
+        idx = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, n_seg - 1)
+        dur = np.diff(bounds)[idx] if len(bounds) > 1 else np.zeros_like(t)
+        tau = np.clip(t - bounds[idx], 0.0, dur)
+        c = np.moveaxis(np.moveaxis(coef[idx], -1, 0), -1, 0)   # (6, n_axes, n_t)
+    p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
+    v = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))
+    a = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
+    return p, v, a
+
+
+def trajectory_kernel(traj):
+    """The :class:`~mrcontrol.blocks.Kernel` of :func:`trajectory_source` (outputs of shape (3 n_axes, 1))."""
+    n = traj.n_axes
+
+    def output(t, x, u):
+        return np.concatenate(evaluate_trajectory(traj, t))[:, None]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("p_d", n) + vector_labels("v_d", n)
+                                           + vector_labels("a_d", n)), output=output)
+
+
+def trajectory_source(traj, *, name="traj"):
+    """Trajectory source block.
+
+    A static block (``dt=None``, no states, no inputs), so it connects to the sampled loop.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    name : str
+        System name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Outputs ``p_d[i]``, ``v_d[i]``, ``a_d[i]`` for each axis i (m, m/s, m/s²).
+
+    Notes
+    -----
+    Equations: eqs. 3-6 to 3-12 per segment; eq. 3-13 for the thesis-1d preset.
+    """
+    return io_block(trajectory_kernel(traj), name=name, dt=None)

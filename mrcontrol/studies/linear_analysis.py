@@ -1,0 +1,634 @@
+"""Linear analysis of the block diagram: desired dynamics, operating points, the sampled closed loop,
+the Ḡ stability limit, loop margins and noise paths — on python-control's LTI tools.
+
+**What linearisation does to the TSM term.** The TSM term ``K_tsm |x|^γ sat(λ x)`` behaves like
+``K_tsm λ |x|^γ x`` near the sliding manifold, so for γ > 0 its derivative at x = 0 is exactly zero:
+the TSM term drops out of the linear model, whose dynamics are those of the TDC law alone. Finite
+differences cannot see that (the slope of ``|x|^{1+γ}`` over a step h is ``h^γ``, which vanishes only
+slowly), so :func:`linearize_loop` linearises the loop with ``K_tsm = 0`` — the same diagram, with the
+derivative the TSM term has at the operating point. The TSM's nonlinear effect must be judged by
+simulation. The manifold's integral then feeds nothing back, and states that no other state or output
+depends on (that integral, unused differentiator-filter states) are left out of the eigenvalues: their
+eigenvalue 1 is not a property of the loop.
+
+**Margins with more than one axis.** The loop is broken at one command direction at a time, the
+others closed (:func:`loop_margins`, :func:`multiaxis_margins`, :data:`MARGIN_DEFINITION`): at each
+axis, and along and across the vessel, where the linear loop decouples into its modes. The crossovers
+are found on the frequency response (:func:`frequency_margins`), not by ``control.margin``. The
+nonlinear check of the Ḡ limit displaces the bead along and across the vessel
+(:func:`perturbation_directions`), so that it excites every mode.
+"""
+
+from dataclasses import replace
+from typing import NamedTuple
+
+import control
+import numpy as np
+
+from ..batch import plan, run_kernels
+from ..errors import MrcontrolError
+from ..blocks.filters import measurement_variance
+from ..diagram import _connections, build_blocks, build_kernels, build_loop, initial_state
+from ..blocks.physics import drag_force
+from ..blocks.plant import plant_constants
+from ..blocks.trajectory import Trajectory
+
+__all__ = [
+    "AnalysisError", "desired_dynamics", "sliding_manifold", "hover_scenario", "trim_command",
+    "operating_point", "run_from_operating_point", "linearize_loop", "LinearLoop", "spectral_radius", "gbar_critical",
+    "gbar_critical_nonlinear", "perturbation_directions", "open_loop", "MARGIN_DEFINITION", "margin_directions",
+    "loop_margins", "multiaxis_margins", "frequency_margins", "noise_input_loop", "noise_path",
+]
+
+
+class AnalysisError(MrcontrolError, ValueError):
+    """The analysis cannot be done for this scenario (no operating point, an unstable loop, …)."""
+
+
+# --- desired dynamics -----------------------------------------------------------------------------
+
+def desired_dynamics(Kd, Kp):
+    """The desired error dynamics s² + K_d s + K_p (eq. 2-9) as a transfer function and its numbers.
+
+    Returns
+    -------
+    dict
+        ``tf`` = 1 / (s² + K_d s + K_p) (from the TDE error ε to e, eq. 2-18), ``poles``,
+        ``natural_frequency`` ω_n = √K_p (rad/s), ``damping_ratio`` ζ = K_d / (2 √K_p) and
+        ``settling_time`` (2 %, s, from the step response).
+    """
+    tf = control.tf([1.0], [1.0, float(Kd), float(Kp)])
+    wn = float(np.sqrt(Kp))
+    zeta = float(Kd) / (2.0 * wn) if wn > 0 else float("inf")
+    info = control.step_info(tf, SettlingTimeThreshold=0.02)
+    return {"tf": tf, "poles": np.sort_complex(control.poles(tf)), "natural_frequency": wn,
+            "damping_ratio": zeta, "settling_time": float(info["SettlingTime"])}
+
+
+def sliding_manifold(Kd, Kp):
+    """The sliding variable of eq. 2-20, x = ė + K_d e + K_p ∫e, as the transfer function e → x.
+
+    ``(s² + K_d s + K_p) / s``: its zeros are the desired poles (on x = 0 the error obeys eq. 2-9) and
+    the integral gives a pole at 0.
+    """
+    return control.tf([1.0, float(Kd), float(Kp)], [1.0, 0.0])
+
+
+# --- operating points -----------------------------------------------------------------------------
+
+def hover_scenario(scenario, position=None, flow_speed=None, force=None):
+    """The scenario held at a fixed point: constant p_d, a constant flow and a constant force.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    position : array_like, optional
+        Hover point, m (default the trajectory's start).
+    flow_speed : float, optional
+        Constant flow speed down the vessel, m/s (default the profile's mean).
+    force : float, optional
+        Disturbance force along z, N, acting from t = 0 (default the scenario's).
+    """
+    speed = scenario.flow.mean if flow_speed is None else float(flow_speed)
+    if not np.isfinite(speed):
+        raise AnalysisError(f"flow speed = {speed!r}: an unbounded flow has no operating point")
+    p = scenario.trajectory.start if position is None else tuple(np.atleast_1d(position).astype(float))
+    f = scenario.disturbance.force if force is None else float(force)
+    vessel = scenario.vessel
+    if scenario.n_axes > 1:     # the vessel may default to the path's direction: keep it, not the hold's
+        point, unit = scenario.geometry
+        vessel = replace(vessel, direction=tuple(unit.tolist()), point=tuple(point.tolist()))
+    return replace(_noise_off(scenario), trajectory=Trajectory(p, ()), vessel=vessel,
+                   flow=replace(scenario.flow, mean=speed, amplitude=0.0, function=None),
+                   disturbance=replace(scenario.disturbance, force=f, start=0.0))
+
+
+def _noise_off(scenario):
+    """The scenario without sensor noise, keeping the Kalman R that the noise spec implied."""
+    f = scenario.filter
+    if f.measurement_variance is None and scenario.sensor.noise != "none":
+        f = replace(f, measurement_variance=measurement_variance(scenario.sensor, f))
+    return replace(scenario, sensor=replace(scenario.sensor, noise="none"), filter=f)
+
+
+def trim_command(scenario):
+    """The command (T/m, per axis) that holds the bead still in a hover scenario, by hand:
+    ``V M u = W_a ẑ + F_d(-v_f) - d`` (eq. 3-1 with p̈ = ṗ = 0)."""
+    k = plant_constants(scenario.bead, scenario.blood, scenario.up)
+    v_f = scenario.flow.mean * scenario.flow_direction
+    drag = drag_force(-v_f, k.radius, k.fluid_density, k.viscosity, k.drag_scale)
+    d = scenario.disturbance.force * scenario.up
+    return (k.weight + drag - d) / k.force_gain
+
+
+def _tdc_only(scenario):
+    return replace(scenario, controller=replace(scenario.controller, Ktsm=0.0))
+
+
+def operating_point(scenario, start=None):
+    """``control.find_operating_point`` of the sampled closed loop of a hover scenario.
+
+    The search starts from the loop's rest state (command 0), not from the answer, or from ``start``
+    (a state of the same loop, e.g. the operating point found with other gains). Returns
+    ``(loop, xeq)`` and raises :class:`AnalysisError` when there is no operating point: a trim beyond
+    the actuator limit, or a search that does not converge.
+    """
+    u = trim_command(scenario)
+    u_max = scenario.actuator.u_max
+    if u_max is not None:
+        size = np.linalg.norm(u) if scenario.actuator.limit == "norm" else np.max(np.abs(u))
+        if size > u_max:
+            raise AnalysisError(
+                f"no operating point: holding the bead needs {size * 1e3:.1f} mT/m, more than "
+                f"actuator.u_max = {u_max * 1e3:.1f} mT/m (weight, drag of a {scenario.flow.mean:g} m/s flow "
+                f"and the disturbance)")
+    loop = build_loop(scenario)
+    x0 = initial_state(scenario, loop)
+    if scenario.filter.placement == "kalman":
+        x0 = _steady_covariance(scenario, loop, x0)
+    if start is not None:
+        x0 = np.asarray(start, dtype=float)
+    residual, xeq, message = _search(loop, x0)
+    for _ in range(2):                    # a search that stalls near the answer is restarted from there
+        if residual <= 1e-8 or residual == float("inf"):
+            break
+        residual, xeq, message = min((residual, xeq, message), _search(loop, xeq), key=lambda r: r[0])
+    if residual > 1e-8:                   # judged by the state update itself, not the solver's flag
+        raise AnalysisError(f"no operating point found for this scenario (the search stopped with a "
+                            f"state update of {residual:.3g}: {message})")
+    return loop, xeq
+
+
+def _search(loop, x0):
+    """One ``find_operating_point`` from ``x0``: (largest state update there, the state, the message)."""
+    with np.errstate(all="ignore"):
+        try:
+            res = control.find_operating_point(loop, x0, [], return_result=True)
+            xeq = np.asarray(res.states, dtype=float)
+            step = loop._rhs(0.0, xeq, np.zeros(0)) - xeq
+        except RuntimeError:               # python-control cannot step a NaN state ("algebraic loop")
+            return float("inf"), x0, "the search reached a non-finite state"
+    residual = float(np.max(np.abs(step))) if np.all(np.isfinite(step)) else float("inf")
+    return residual, xeq, res.result.message.strip()
+
+
+def _steady_covariance(scenario, loop, x0):
+    """Start the search with the Kalman covariance at its steady state.
+
+    The covariance entries span 1e-9 m² to 1e2 (m/s²)², far below the root finder's tolerance at the
+    small end, so the search alone would accept a covariance that has not converged; the Riccati
+    recursion does not depend on the measurements, so its fixed point is found here by iterating it.
+    """
+    from ..blocks.filters import kalman_step
+    from ..diagram import _kalman
+    kf = _kalman(scenario)
+    P = kf.P.copy()
+    for _ in range(20000):
+        _, P_next = kalman_step(np.zeros(3), P, 0.0, kf.F, kf.Q, kf.R[0, 0])
+        if np.allclose(P_next, P, rtol=1e-13, atol=0):
+            break
+        P = P_next
+    x0 = x0.copy()
+    n = scenario.n_axes
+    start = next(i for i, lab in enumerate(loop.state_labels) if lab.startswith("kf_P00["))
+    x0[start:start + 9 * n] = np.repeat(P.reshape(9, 1), n, axis=1).reshape(-1)
+    return x0
+
+
+# --- closed-loop linearisation ---------------------------------------------------------------------
+
+class LinearLoop(NamedTuple):
+    """The linearised sampled closed loop."""
+
+    sys: control.StateSpace   #: discrete-time, dt = L (all states)
+    xeq: np.ndarray           #: operating point of the full loop
+    kept: list                #: labels of the states whose eigenvalues count
+    eigenvalues: np.ndarray   #: discrete eigenvalues of the kept states
+    spectral_radius: float
+    continuous_poles: np.ndarray   #: log(z) / L
+
+
+def _dead_states(A, C):
+    """Indices of states nothing depends on (no other state, no output), removed repeatedly."""
+    keep = list(range(A.shape[0]))
+    changed = True
+    while changed:
+        changed = False
+        for i in list(keep):
+            others = [j for j in keep if j != i]
+            if not np.any(A[others, i]) and not np.any(C[:, i]):
+                keep.remove(i)
+                changed = True
+    return keep
+
+
+def linearize_loop(scenario, start=None):
+    """``control.linearize`` of the sampled closed loop at its hover operating point.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario (see :func:`hover_scenario`).
+    start : array_like, optional
+        Where the operating-point search starts (see :func:`operating_point`).
+
+    Returns
+    -------
+    LinearLoop
+    """
+    sc = _tdc_only(scenario)
+    loop, xeq = operating_point(sc, start)
+    lin = control.linearize(loop, xeq, [])
+    A, C = np.asarray(lin.A), np.asarray(lin.C)
+    keep = _dead_states(A, C)
+    ev = np.linalg.eigvals(A[np.ix_(keep, keep)])
+    L = sc.simulation.sample_time
+    with np.errstate(divide="ignore"):
+        cpoles = np.log(ev.astype(complex)) / L
+    return LinearLoop(lin, xeq, [loop.state_labels[i] for i in keep], ev, float(np.max(np.abs(ev))), cpoles)
+
+
+def spectral_radius(scenario):
+    """Spectral radius of the linearised sampled closed loop (< 1: locally stable)."""
+    return linearize_loop(scenario).spectral_radius
+
+
+def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
+    """The smallest Ḡ above which the spectral radius of the linear loop reaches 1 (bisection).
+
+    ``scenario`` is a hover scenario; its ``controller.Gbar`` is replaced. Returns NaN when the loop
+    is stable over the whole bracket.
+    """
+    # The hover state does not depend on Ḡ (the error is zero there), so every search starts from the
+    # one found with the scenario's own gains: far from it, at a large Ḡ, a search from rest may stall.
+    start = linearize_loop(scenario).xeq
+
+    def rho(g):
+        sc = replace(scenario, controller=replace(scenario.controller, Gbar=g))
+        return linearize_loop(sc, start).spectral_radius
+
+    if rho(lo) >= 1.0:
+        raise AnalysisError(f"the loop is unstable already at Gbar = {lo:g}")
+    if rho(hi) < 1.0:
+        return float("nan")
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if rho(mid) < 1.0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def perturbation_directions(scenario):
+    """Unit displacements that excite every mode of the loop: along and across the vessel.
+
+    With one axis, that axis. With more, the vessel frame of :func:`margin_directions` (along the
+    centre line, then across it): the linear loop decouples there, so each displacement excites one
+    mode. Displacing all axes equally does not: in a 45° vessel it moves the bead along the vessel only
+    and misses the cross-vessel mode, which sees only the drag secant and is the less damped one.
+
+    Returns
+    -------
+    ndarray, shape (n_directions, n_axes)
+    """
+    axes, frame = margin_directions(scenario)
+    return np.array(list((frame or axes).values()))
+
+
+def gbar_critical_nonlinear(scenario, gbars, duration=2.0, offset=5e-6, directions=None):
+    """The Ḡ limit of the nonlinear sampled loop, from one batched run over a grid of Ḡ.
+
+    Like the linear prediction it is the limit of the TDC law: the TSM term is off (it drops out of the
+    linear model; near the manifold its |x|^γ keeps a small chattering that never decays).
+
+    Each member starts at its hover operating point with the bead displaced by ``offset`` (m) along one
+    of ``directions`` and runs ``duration`` s; it is unstable when the distance from the hover point over
+    the last quarter of the run is still as large as the initial offset (the oscillation did not decay)
+    or the run diverges. A Ḡ is unstable when the run along any direction is.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario.
+    gbars : array_like
+        The Ḡ grid, increasing.
+    duration, offset : float
+        Run length (s) and displacement (m).
+    directions : array_like, optional
+        Displacement directions, shape (k, n_axes); default :func:`perturbation_directions`.
+
+    Returns
+    -------
+    gbar_limit : float
+        The first unstable Ḡ of the grid, interpolated halfway to the last stable one (NaN if none).
+    growth : ndarray
+        Largest distance over the last quarter divided by the offset, per Ḡ (the largest over the
+        directions).
+    """
+    gbars = np.asarray(gbars, dtype=float)
+    sc = _tdc_only(replace(scenario, simulation=replace(scenario.simulation, duration=duration)))
+    dirs = perturbation_directions(sc) if directions is None else np.array(
+        [_unit(d, sc.n_axes) for d in np.atleast_2d(np.asarray(directions, dtype=float))])
+    members = [replace(sc, controller=replace(sc.controller, Gbar=float(g))) for _ in dirs for g in gbars]
+    offsets = offset * np.repeat(dirs.T, gbars.size, axis=1)                      # (n_axes, B)
+    out = run_from_operating_point(members, ("p",), offset=offsets)
+    rel = out["p"] - np.asarray(sc.trajectory.start)[:, None, None]
+    with np.errstate(all="ignore"):                   # a diverged member's inf - inf is a NaN, judged below
+        dev = np.sqrt(np.sum(rel * rel, axis=0))                                  # (B, n_t)
+    # not np.nanmax: it warns on a member that is NaN throughout, which is marked unstable here anyway
+    q4 = np.max(np.where(np.isnan(dev), -np.inf, dev)[:, 3 * dev.shape[-1] // 4:], axis=-1)
+    growth = np.where(np.all(np.isfinite(dev), axis=-1), q4 / offset, np.inf)
+    growth = np.max(growth.reshape(len(dirs), gbars.size), axis=0)
+    unstable = ~(growth < 1.0)
+    if not unstable.any():
+        return float("nan"), growth
+    j = int(np.argmax(unstable))
+    return (float(gbars[j]) if j == 0 else 0.5 * float(gbars[j - 1] + gbars[j])), growth
+
+
+def run_from_operating_point(members, record, offset=0.0):
+    """One batched run of structurally equal hover scenarios, every member starting at the operating
+    point of the first (found with the noise off) with the bead displaced by ``offset`` (m).
+
+    Parameters
+    ----------
+    members : sequence of Scenario
+    record : tuple of str
+        Loop outputs to record.
+    offset : float or array_like
+        A float displaces every axis by it; an array of shape (n_axes,) or (n_axes, len(members)) is
+        the displacement vector (per member).
+
+    Returns the recorded loop outputs, as :func:`mrcontrol.batch.run_kernels`.
+    """
+    loop, xeq = operating_point(_noise_off(members[0]))
+    x0 = np.repeat(xeq[:, None], len(members), axis=1)
+    rows = [i for i, lab in enumerate(loop.state_labels) if lab.startswith("plant_p[")]
+    off = np.asarray(offset, dtype=float)
+    if off.shape not in ((), (len(rows),), (len(rows), len(members))):
+        raise AnalysisError(f"offset of shape {off.shape}: must be a float, ({len(rows)},) or "
+                            f"({len(rows)}, {len(members)})")
+    x0[rows] += off[:, None] if off.ndim == 1 else off
+    return run_kernels(plan(loop, build_kernels(members)), x0, members[0].simulation.times, record=record)
+
+
+# --- loop margins and noise paths ------------------------------------------------------------------
+
+#: How the margins of a loop with more than one axis are defined (written into analysis.md).
+MARGIN_DEFINITION = (
+    "Each margin is that of the loop broken at one command direction, with the commands along every "
+    "other direction of an orthonormal frame closed: L(z) = -du_sat/du_in for an input u_in along that "
+    "direction only. 'axes' breaks the command of one axis with the other axes closed; 'vessel_frame' "
+    "breaks it along the vessel and across it, where the linear loop decouples (identical gains on every "
+    "axis: the drag's Jacobian has its eigenvectors along and across the flow, the weight is constant), "
+    "so those are the margins of the loop's own modes. The gain margin is the smallest factor k > 1 for "
+    "which k L(e^{jωL}) = -1 at some 0 < ω ≤ π/L; since Ḡ scales every command, Ḡ times the smallest "
+    "gain margin of the vessel frame is the critical Ḡ. The phase margin is 180° + arg L at the gain "
+    "crossover |L| = 1, in (-180°, 180°] (the smallest in magnitude if |L| crosses 1 more than once); "
+    "where |L| never crosses 1 there is no gain crossover and no phase margin (null in the JSON). "
+    "'smallest' is the smallest over all the breaks listed.")
+
+
+def open_loop(scenario):
+    """The diagram broken at the actuator input: input ``u_in[i]`` drives the plant, output ``u_sat[i]``
+    is what the loop would feed back. Built with ``control.interconnect`` from the same blocks and
+    signal names as :func:`~mrcontrol.diagram.build_loop`."""
+    sc = _tdc_only(scenario)
+    blocks = build_blocks(sc)
+    conns = [c for c in _connections(sc.filter.placement) if c[0] != "plant.u"]
+    n = sc.n_axes
+    return control.interconnect(
+        list(blocks.values()), connections=conns, inplist=["plant.u"], check_unused=False,
+        inputs=[f"u_in[{i}]" for i in range(n)], outlist=["sat.u_sat", "plant.p"],
+        outputs=[f"u_sat[{i}]" for i in range(n)] + [f"p[{i}]" for i in range(n)], name="open_loop")
+
+
+def _open_loop_linear(scenario):
+    """``control.linearize`` of :func:`open_loop` at the hover operating point (MIMO ``u_in → u_sat, p``)."""
+    sc = _tdc_only(scenario)
+    _, xeq = operating_point(sc)
+    # The open loop's states are the closed loop's, in the same subsystem order.
+    return control.linearize(open_loop(sc), xeq, trim_command(sc))
+
+
+def margin_directions(scenario):
+    """The command directions the loop is broken at: each axis, and (two or more axes) the vessel frame.
+
+    Returns
+    -------
+    axes, vessel_frame : dict
+        Name → unit vector, shape (n_axes,): ``{"x": e_x, …}`` and ``{"along": up the vessel,
+        "across": …}`` (``"across 1"``, ``"across 2"`` with three axes; empty with one axis).
+    """
+    n = scenario.n_axes
+    axes = {a: np.eye(n)[i] for i, a in enumerate(scenario.axes)}
+    if n == 1:
+        return axes, {}
+    unit = scenario.geometry[1]
+    q, _ = np.linalg.qr(np.column_stack([unit, np.eye(n)]))
+    q = q[:, :n] * np.sign(q[:, 0] @ unit)                 # the first column is +unit
+    names = ["across"] if n == 2 else [f"across {k}" for k in range(1, n)]
+    return axes, {"along": unit, **dict(zip(names, q[:, 1:].T))}
+
+
+def _broken_at(lin, direction):
+    """SISO ``L(z) = -du_sat/du_in`` along ``direction``, the orthogonal command directions closed."""
+    n = lin.ninputs
+    q, _ = np.linalg.qr(np.column_stack([direction, np.eye(n)]))
+    T = np.column_stack([direction, q[:, 1:n]])            # orthonormal, first column the direction
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (lin.A, lin.B, lin.C, lin.D))
+    G = control.ss(A, B @ T, T.T @ C[:n], T.T @ D[:n] @ T, lin.dt)
+    closed = control.feedback(G, np.diag([0.0] + [1.0] * (n - 1)), sign=1)   # u_in = u_sat off channel 0
+    return -_reduced(closed, 0, 0)
+
+
+def loop_margins(scenario, axis=0, direction=None):
+    """Gain and phase margins of the loop broken at one command, the other axes closed.
+
+    The loop transfer is ``L(z) = -∂u_sat/∂u_in`` (the loop closes with ``u_in = u_sat``, so with
+    python-control's negative-feedback convention ``L`` is minus the open-loop transfer). See
+    :data:`MARGIN_DEFINITION`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario.
+    axis : int
+        The axis whose command is broken (ignored when ``direction`` is given).
+    direction : array_like, optional
+        A unit command direction, shape (n_axes,), to break at instead (e.g. across the vessel).
+
+    Returns
+    -------
+    dict
+        ``L`` (discrete SISO StateSpace), ``gain_margin`` (ratio), ``phase_margin`` (deg), ``wg`` (phase
+        crossover), ``wp`` (gain crossover, rad/s) — None where there is no crossover —,
+        ``gain_reduction_margin``, ``S`` = 1/(1+L), ``T`` = L/(1+L), ``n_axes``.
+    """
+    lin = _open_loop_linear(scenario)
+    n = scenario.n_axes
+    d = np.eye(n)[axis] if direction is None else _unit(direction, n)
+    return _margin_record(_broken_at(lin, d), n)
+
+
+def _unit(direction, n):
+    d = np.asarray(direction, dtype=float).reshape(-1)
+    if d.size != n or not np.all(np.isfinite(d)) or not np.any(d):
+        raise AnalysisError(f"direction = {d.tolist()}: must be a finite non-zero vector of {n} value(s)")
+    return d / np.linalg.norm(d)
+
+
+def _margin_record(Lsys, n):
+    m = frequency_margins(Lsys)
+    S = control.feedback(control.ss([], [], [], [[1.0]], dt=Lsys.dt), Lsys)
+    T = control.feedback(Lsys, 1.0)
+    return {"L": Lsys, "gain_margin": m["gain_margin"], "phase_margin": m["phase_margin_deg"],
+            "wg": m["phase_crossover_rad_s"], "wp": m["gain_crossover_rad_s"],
+            "gain_reduction_margin": m["gain_reduction_margin"], "S": S, "T": T, "n_axes": n}
+
+
+def multiaxis_margins(scenario):
+    """The margins of every break point of :func:`margin_directions`, and the smallest.
+
+    Returns
+    -------
+    dict
+        ``definition`` (:data:`MARGIN_DEFINITION`), ``axes`` and ``vessel_frame`` (name → the dict of
+        :func:`frequency_margins`, the vessel frame's with its ``direction``), ``smallest``
+        (``gain_margin`` with its ``gain_margin_at`` and ``phase_crossover_rad_s``, ``phase_margin_deg``
+        with its ``phase_margin_at`` and ``gain_crossover_rad_s``) and ``_systems`` (name → L).
+    """
+    lin = _open_loop_linear(scenario)
+    axes, frame = margin_directions(scenario)
+    out = {"definition": MARGIN_DEFINITION, "axes": {}, "vessel_frame": {}, "_systems": {}}
+    for group, dirs in (("axes", axes), ("vessel_frame", frame)):
+        for name, d in dirs.items():
+            Lsys = _broken_at(lin, d)
+            out[group][name] = frequency_margins(Lsys)
+            if group == "vessel_frame":
+                out[group][name]["direction"] = [float(v) for v in d]
+            out["_systems"][f"{group}:{name}"] = Lsys
+    out["smallest"] = _smallest({**{f"axis {k}": v for k, v in out["axes"].items()}, **out["vessel_frame"]})
+    return out
+
+
+def _smallest(records):
+    """The smallest gain and phase margins over named records (None when none has one)."""
+    def pick(key):
+        have = {k: v for k, v in records.items() if v[key] is not None}
+        return min(have, key=lambda k: have[k][key]) if have else None
+    g, p = pick("gain_margin"), pick("phase_margin_deg")
+    return {"gain_margin": records[g]["gain_margin"] if g else None, "gain_margin_at": g,
+            "phase_crossover_rad_s": records[g]["phase_crossover_rad_s"] if g else None,
+            "phase_margin_deg": records[p]["phase_margin_deg"] if p else None, "phase_margin_at": p,
+            "gain_crossover_rad_s": records[p]["gain_crossover_rad_s"] if p else None}
+
+
+def _roots(f, w):
+    """The sign changes of ``f`` on the grid ``w``, refined with ``scipy.optimize.brentq``."""
+    from scipy.optimize import brentq
+    v = f(w)
+    idx = np.nonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0)[0]
+    return np.array([brentq(lambda x: float(f(np.array([x]))[0]), w[i], w[i + 1], xtol=1e-13 * w[i],
+                            rtol=1e-14) for i in idx])
+
+
+def frequency_margins(Lsys, n_grid=4000):
+    """Gain and phase margins of a discrete SISO loop transfer from its frequency response.
+
+    Every crossover is located on a logarithmic grid from 1e-3 rad/s to the Nyquist frequency π/L and
+    refined with ``brentq`` on ``control.frequency_response``; ``π/L`` itself (where ``L(-1)`` is real) is a
+    phase crossover when ``L(-1) < 0``. ``control.margin`` is not used: for these loops (a double
+    integrator at z = 1, a dozen states) its polynomial method warns and falls back to a coarse grid
+    that finds crossovers which are not there.
+
+    Returns
+    -------
+    dict
+        ``gain_margin`` (smallest k > 1 with k L = -1), ``phase_crossover_rad_s`` (where),
+        ``gain_reduction_margin`` (largest k < 1 with k L = -1: the loop is conditionally stable),
+        ``phase_margin_deg`` (180° + arg L at the gain crossover, in (-180°, 180°], the smallest in
+        magnitude) and ``gain_crossover_rad_s``. Each is None when there is no such crossover.
+    """
+    w_n = np.pi / Lsys.dt
+
+    def resp(w):
+        return np.atleast_1d(np.squeeze(control.frequency_response(Lsys, w).complex))
+
+    w = np.logspace(-3, np.log10(w_n), n_grid)[:-1]
+    w180 = [x for x in _roots(lambda x: resp(x).imag, w) if resp(np.array([x]))[0].real < 0]
+    if resp(np.array([w_n]))[0].real < 0:
+        w180.append(w_n)
+    gms = [(float(1.0 / abs(resp(np.array([x]))[0])), float(x)) for x in w180]
+    up = min((g for g in gms if g[0] > 1.0), default=(None, None))
+    down = max((g for g in gms if g[0] < 1.0), default=(None, None))
+    pms = []
+    for x in _roots(lambda x: np.abs(resp(x)) - 1.0, w):
+        pm = 180.0 + float(np.degrees(np.angle(resp(np.array([x]))[0])))
+        pms.append((pm - 360.0 if pm > 180.0 else pm, float(x)))
+    pm = min(pms, key=lambda p: abs(p[0]), default=(None, None))
+    return {"gain_margin": up[0], "phase_crossover_rad_s": up[1], "gain_reduction_margin": down[0],
+            "phase_margin_deg": pm[0], "gain_crossover_rad_s": pm[1]}
+
+
+def noise_input_loop(scenario):
+    """The closed loop with the sensor noise as an input ``n[i]`` (the noise block left out), and its
+    hover operating point. Outputs ``u_sat[i]``, ``e[i]``, ``p[i]``. The TSM term is off, as in
+    :func:`linearize_loop`.
+
+    Returns
+    -------
+    sys : control.InterconnectedSystem
+    xeq : ndarray
+        The operating point with ``n = 0``.
+    """
+    sc = _tdc_only(_noise_off(scenario))
+    _, xeq = operating_point(sc)
+    blocks = build_blocks(sc)
+    conns = [c for c in _connections(sc.filter.placement) if c[0] != "sensor.n"]
+    n = sc.n_axes
+    sys = control.interconnect(
+        [b for name, b in blocks.items() if name != "noise"], connections=conns, inplist=["sensor.n"],
+        inputs=[f"n[{i}]" for i in range(n)], outlist=["sat.u_sat", "err.e", "plant.p"],
+        outputs=[f"{s}[{i}]" for s in ("u_sat", "e", "p") for i in range(n)], check_unused=False,
+        name="noise_path")
+    return sys, xeq
+
+
+def noise_path(scenario):
+    """Linear transfers from sensor noise ``n`` to the command ``u_sat`` and to the error ``e = p_d - p``.
+
+    Returns
+    -------
+    dict
+        ``to_u``, ``to_e`` (discrete SISO StateSpace, axis 0) and ``var_u``, ``var_e``: the variance each
+        predicts for white noise of the scenario's variance (uniform ±a: a²/3), from the H2 norm
+        ``Σ h_k²`` of the impulse response.
+    """
+    sys, xeq = noise_input_loop(scenario)
+    n = scenario.n_axes
+    lin = control.linearize(sys, xeq, np.zeros(n))
+    to_u, to_e = _reduced(lin, 0, 0), _reduced(lin, n, 0)
+    s = scenario.sensor
+    var = s.amplitude**2 / 3.0 if s.noise == "uniform" else s.amplitude**2
+    return {"to_u": to_u, "to_e": to_e, "var_u": var * _h2(to_u), "var_e": var * _h2(to_e), "noise_variance": var}
+
+
+def _reduced(lin, out, inp):
+    """The SISO channel ``inp → out`` of a linearisation, without the states nothing depends on."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (lin.A, lin.B, lin.C, lin.D))
+    keep = _dead_states(A, C[[out], :])
+    ix = np.ix_(keep, keep)
+    return control.ss(A[ix], B[keep][:, [inp]], C[[out]][:, keep], D[[out]][:, [inp]], lin.dt)
+
+
+def _h2(sys, tol=1e-14):
+    """Σ h_k² of a discrete SISO system (its impulse response's energy); inf if it does not decay."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+    if rho >= 1.0:
+        return float("inf")
+    n = int(np.ceil(np.log(tol) / np.log(max(rho, 1e-3)))) + 10
+    x, total = B[:, 0].copy(), float(D[0, 0] ** 2)
+    for _ in range(n):
+        total += float((C @ x)[0] ** 2)
+        x = A @ x
+    return total

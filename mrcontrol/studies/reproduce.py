@@ -1,0 +1,375 @@
+"""Rebuild the thesis's figures and compare every metric with the value the thesis reports.
+
+The figures, their scenarios and the reported values are package data
+(``mrcontrol/data/thesis_results.json``), each row citing its figure. A noise-free figure is one run
+through :func:`mrcontrol.simulate` (python-control's ``input_output_response``). A noise figure
+(``"seeds": N`` in its row) is N runs, seeds 0 … N-1, through the batched runner
+(:func:`mrcontrol.simulate_batch`); its metrics are the median and the 5–95 % range over the seeds.
+
+A check is one of:
+
+* ``thesis`` with ``abs_tol`` or ``rel_tol``: ``|ours - thesis| <= tol`` (``rel_tol`` times |thesis|);
+* ``thesis`` with ``in_seed_range``: the thesis's single value lies in our 5–95 % range over seeds;
+* ``range: [lo, hi]``, ``at_most`` or ``above``: a bound on our value (the median over seeds);
+* ``ref`` (another figure) with ``abs_tol``/``rel_tol`` (agreement with that figure's value),
+  ``ratio_at_least`` (ours >= k · ref) or ``greater`` (ours > ref);
+* ``equals``: a metric's exact value.
+
+The error is ``e = p_d - p`` from the true position. For the noise figures the checks are also
+evaluated on the error as measured, ``p_d - y`` (what the controller and a scope on the sensor see);
+the thesis does not say which it plotted. A figure's verdict is ``pass`` when all its checks pass on
+the true error, ``pass (measured error)`` when they pass only on the measured one, else ``FAIL``.
+"""
+
+import json
+import os
+import re
+from importlib import resources
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .. import _io
+from .._format import num
+from ..errors import ParameterError
+from ..simulation import signal, simulate
+from ..metrics import compute_metrics, tracking_error
+from ..scenario import Scenario
+
+__all__ = ["thesis_figures", "figure_ids", "figure_scenario", "extra_metrics", "evaluate_check",
+           "run_figures", "reproduce", "results_markdown"]
+
+VERDICTS = ("pass", "pass (measured error)", "FAIL")
+
+
+def thesis_figures():
+    """The reproduction table: a dict with ``source``, ``common`` and ``figures`` (a list of rows)."""
+    text = resources.files("mrcontrol").joinpath("data/thesis_results.json").read_text("utf-8")
+    return json.loads(text)
+
+
+def figure_ids():
+    """All figure ids, in thesis order (``"3-4a"``, …)."""
+    return [f["id"] for f in thesis_figures()["figures"]]
+
+
+def _rows():
+    return {f["id"]: f for f in thesis_figures()["figures"]}
+
+
+def _expand(requested):
+    """Figure ids from user arguments: ``3-5b`` or a group such as ``3-5`` (its a/b/c)."""
+    ids = figure_ids()
+    if not requested:
+        return ids
+    out = []
+    for r in requested:
+        r = r.removeprefix("fig").removeprefix("Fig.").strip().lstrip("_-. ")
+        match = [i for i in ids if i == r] or [i for i in ids if re.fullmatch(re.escape(r) + r"[a-i](-[a-i])?", i)]
+        if not match:
+            raise ParameterError(f"figure {r!r}: unknown; known figures are {', '.join(ids)}")
+        out += [m for m in match if m not in out]
+    return out
+
+
+def figure_scenario(fig_id, base=None, seed=None):
+    """The :class:`~mrcontrol.scenario.Scenario` of a thesis figure (``base`` defaults to the thesis's)."""
+    rows = _rows()
+    if fig_id not in rows:
+        raise ParameterError(f"figure {fig_id!r}: unknown; known figures are {', '.join(rows)}")
+    changes = dict(rows[fig_id]["scenario"])
+    if seed is not None:
+        changes["simulation.seed"] = seed
+    return (base or Scenario()).updated(changes)
+
+
+def extra_metrics(t, p_d, p, u_sat, scenario):
+    """Figure-specific metrics beyond ``metrics.json``, for one run or a batch (arrays ``(n_axes, *B, n_t)``).
+
+    * ``windup_excursion_mm``: −``error_min_mm``, how far the bead overshoots above the target;
+    * ``disturbance_peak_mm``: max |e| over the 0.5 s after the disturbance step starts;
+    * ``max_abs_u_after_disturbance``: max |u*| (T/m) from the step on.
+    """
+    e = tracking_error(p_d, p) * 1e3
+    u = np.abs(np.asarray(u_sat))
+    start = scenario.disturbance.start
+    after = t >= start - 1e-9
+    window = after & (t <= start + 0.5 + 1e-9)
+    nan = np.full(e.shape[:-1], np.nan)
+    return {
+        "windup_excursion_mm": -np.min(e, axis=-1),
+        "disturbance_peak_mm": np.max(np.abs(e[..., window]), axis=-1) if window.any() else nan,
+        "max_abs_u_after_disturbance": np.max(u[..., after], axis=(0, -1)) if after.any() else nan,
+    }
+
+
+def evaluate_check(check, values, ref_values=None, ranges=None):
+    """Evaluate one check; returns a dict with ``metric``, ``ours``, ``target``, ``criterion``, ``passed``.
+
+    ``values`` maps metric names to our value (the median over seeds for a noise figure), ``ranges`` to
+    the 5–95 % range over seeds, ``ref_values`` to the referenced figure's values.
+    """
+    metric = check["metric"]
+    ours = values[metric]
+    out = {"metric": metric, "ours": ours}
+    if "equals" in check:
+        out.update(target=check["equals"], criterion=f"== {check['equals']}", passed=bool(ours == check["equals"]))
+        return out
+    if "range" in check:
+        lo, hi = check["range"]
+        out.update(target=[lo, hi], criterion=f"in [{lo:g}, {hi:g}]", passed=bool(lo <= ours <= hi))
+        return out
+    if "at_most" in check:
+        out.update(target=check["at_most"], criterion=f"< {check['at_most']:g}", passed=bool(ours < check["at_most"]))
+        return out
+    if "above" in check:
+        out.update(target=check["above"], criterion=f"> {check['above']:g}", passed=bool(ours > check["above"]))
+        return out
+    if "in_seed_range" in check:
+        lo, hi = ranges[metric]
+        target = check["thesis"]
+        out.update(range=[lo, hi], target=target, criterion="thesis value in our 5-95 % range",
+                   passed=bool(lo <= target <= hi))
+        return out
+    if "ref" in check:
+        target = ref_values[metric]
+        label = f"fig. {check['ref']}"
+    else:
+        target = check["thesis"]
+        label = "thesis"
+    out["target"] = target
+    if "ratio_at_least" in check:
+        k = check["ratio_at_least"]
+        out.update(criterion=f">= {k:g} x {label} ({ours / target:.1f} x)", passed=bool(ours >= k * target))
+    elif "greater" in check:
+        out.update(criterion=f"> {label}", passed=bool(ours > target))
+    elif "rel_tol" in check:
+        tol = check["rel_tol"]
+        out.update(criterion=f"within {tol:.0%} of {label}", passed=bool(abs(ours - target) <= tol * abs(target)))
+    else:
+        tol = check["abs_tol"]
+        out.update(criterion=f"within {tol:g} of {label}", passed=bool(abs(ours - target) <= tol + 1e-12))
+    return out
+
+
+def _needed(ids, rows):
+    needed = list(ids)
+    for i in needed:
+        for c in rows[i]["checks"]:
+            if "ref" in c and c["ref"] not in needed:
+                needed.append(c["ref"])
+    return needed
+
+
+def _summary(metrics):
+    """Median and 5–95 % range of each metric over seeds (booleans as fractions)."""
+    med, rng = {}, {}
+    for k, v in metrics.items():
+        v = np.asarray(v, dtype=float)
+        if np.isnan(v).all():                  # e.g. the hold band of a run with one segment
+            med[k], rng[k] = float("nan"), (float("nan"), float("nan"))
+            continue
+        med[k] = float(np.nanmedian(v))
+        lo, hi = np.nanpercentile(v, [5, 95])
+        rng[k] = (float(lo), float(hi))
+    return med, rng
+
+
+def _seeded_values(result, scenario):
+    """(values, ranges, measured values, measured ranges) of a batch of seeds."""
+    s = result.signals
+    t = result.time
+    full = {**result.metrics, **extra_metrics(t, s["p_d"], s["p"], s["u_sat"], scenario)}
+    full["wall_free_fraction"] = ~np.asarray(result.metrics["wall_contact"])
+    full["diverged_fraction"] = np.asarray(result.metrics["diverged"])
+    values, ranges = _summary(full)
+    for key in ("wall_free_fraction", "diverged_fraction", "wall_contact", "diverged"):
+        values[key] = float(np.mean(full[key]))
+    meas = compute_metrics(t, s["p_d"], s["y"], s["u_sat"], scenario.trajectory.boundaries,
+                           scenario.actuator.u_max)
+    meas = {k: meas[k] for k in _ERROR_METRICS}
+    meas["wall_free_fraction"] = ~np.asarray(meas["wall_contact"])
+    mvalues, mranges = _summary(meas)
+    mvalues["wall_contact"] = float(np.mean(meas["wall_contact"]))
+    mvalues["wall_free_fraction"] = 1.0 - mvalues["wall_contact"]
+    # Metrics that do not depend on how the error is read (commands, divergence) are shared.
+    return values, ranges, {**values, **mvalues}, {**ranges, **mranges}
+
+
+_ERROR_METRICS = ("error_min_mm", "error_max_mm", "transient_peak_mm", "hold_min_mm", "hold_max_mm",
+                  "peak_abs_error_mm", "wall_contact")
+
+
+def run_figures(ids, progress=True, seeds=None):
+    """Simulate the figures ``ids`` (and those their checks refer to).
+
+    Parameters
+    ----------
+    ids : list of str
+    progress : bool
+        Show a progress bar on stderr.
+    seeds : int, optional
+        Override the number of seeds of the noise figures (default: each row's, 50).
+
+    Returns
+    -------
+    dict
+        Figure id → ``{"result": SimulationResult or BatchResult, "values": …, "ranges": …,
+        "measured": …, "measured_ranges": …}``.
+    """
+    from ..batch import simulate_batch
+
+    rows = _rows()
+    out = {}
+    bar = tqdm(_needed(ids, rows), desc="reproduce", unit="fig", disable=not progress, leave=False)
+    for i in bar:
+        bar.set_postfix_str(f"Fig. {i}")
+        n_seeds = rows[i].get("seeds")
+        if n_seeds:
+            n_seeds = seeds or n_seeds
+            scs = [figure_scenario(i, seed=s) for s in range(n_seeds)]
+            res = simulate_batch(scs, record=("p", "p_d", "u_sat", "y"))
+            values, ranges, mv, mr = _seeded_values(res, scs[0])
+            out[i] = {"result": res, "values": values, "ranges": ranges, "measured": mv,
+                      "measured_ranges": mr, "seeds": n_seeds}
+        else:
+            res = simulate(figure_scenario(i))
+            r = res.response
+            extra = extra_metrics(r.time, signal(r, "p_d"), signal(r, "p"), signal(r, "u_sat"), res.scenario)
+            values = {**res.metrics, **{k: float(v) for k, v in extra.items()}}
+            out[i] = {"result": res, "values": values, "ranges": None, "measured": None,
+                      "measured_ranges": None, "seeds": None}
+    bar.close()
+    return out
+
+
+def _evaluate(ids, runs):
+    rows = _rows()
+    table = {}
+    for i in ids:
+        row, run = rows[i], runs[i]
+
+        def checks_on(vkey, rkey):
+            return [evaluate_check(c, run[vkey] if run[vkey] is not None else run["values"],
+                                   runs[c["ref"]][vkey] or runs[c["ref"]]["values"] if "ref" in c else None,
+                                   run[rkey] if run[rkey] is not None else run["ranges"])
+                    for c in row["checks"]]
+
+        checks = checks_on("values", "ranges")
+        measured = checks_on("measured", "measured_ranges") if run["seeds"] else checks
+        if all(c["passed"] for c in checks):
+            verdict = "pass"
+        elif all(c["passed"] for c in measured):
+            verdict = "pass (measured error)"
+        else:
+            verdict = "FAIL"
+        for c, m in zip(checks, measured):
+            c["passed_measured"] = m["passed"]
+            c["ours_measured"] = m["ours"]
+            if "range" in m:
+                c["range_measured"] = m["range"]
+        table[i] = {
+            "title": row["title"], "scenario": row["scenario"], "reported": row["reported"],
+            "seeds": run["seeds"], "metrics": run["values"], "ranges": run["ranges"],
+            "measured": run["measured"], "measured_ranges": run["measured_ranges"],
+            "checks": checks, "verdict": verdict,
+        }
+    return table
+
+
+def _fmt(v):
+    return str(v) if v is None else num(v)
+
+
+def results_markdown(table, source):
+    """The ``results.md`` text of an evaluated table."""
+    counts = {v: sum(r["verdict"] == v for r in table.values()) for v in VERDICTS}
+    lines = [
+        "# mrcontrol reproduce: the thesis's figures",
+        "",
+        f"Source: {source}.",
+        "",
+        f"**{counts['pass']} of {len(table)} figures pass**, {counts['pass (measured error)']} more pass "
+        f"only on the measured error, {counts['FAIL']} fail. Errors in mm (e = p_d - p from the true "
+        "position), commands in T/m. Noise figures: median [5 %, 95 %] over the seeds; 'measured' is the "
+        "same on p_d - y.",
+        "",
+        "| Figure | Run | Thesis reports | Metric | Ours | Measured | Target | Criterion | Check | Verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for i, r in table.items():
+        for k, c in enumerate(r["checks"]):
+            ours = _fmt(c["ours"]) + (f" {_fmt(c['range'])}" if "range" in c else "")
+            meas = (_fmt(c["ours_measured"]) + (f" {_fmt(c['range_measured'])}" if "range_measured" in c else "")
+                    if r["seeds"] else "")
+            check = "pass" if c["passed"] else ("pass (measured)" if c["passed_measured"] else "**FAIL**")
+            head = (f"{i}" + (f" ({r['seeds']} seeds)" if r["seeds"] else ""), r["title"], r["reported"])
+            if k:
+                head = ("", "", "")
+            verdict = (r["verdict"] if r["verdict"] != "FAIL" else "**FAIL**") if k == 0 else ""
+            lines.append(f"| {' | '.join(head)} | {c['metric']} | {ours} | {meas} | {_fmt(c['target'])} | "
+                         f"{c['criterion']} | {check} | {verdict} |")
+    lines += ["", "## All metrics (noise figures: medians over the seeds)", "",
+              "| Figure | transient peak | hold min | hold max | error min | error max | max abs u (mT/m) "
+              "| rms u (mT/m) | TV(u) (T/m) | saturated | wall contact | verdict |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for i, r in table.items():
+        m = r["metrics"]
+        lines.append(
+            f"| {i} | {m['transient_peak_mm']:.3f} | {m['hold_min_mm']:.3f} | {m['hold_max_mm']:.3f} | "
+            f"{m['error_min_mm']:.3f} | {m['error_max_mm']:.3f} | {m['max_abs_u'] * 1e3:.1f} | "
+            f"{m['rms_u'] * 1e3:.1f} | {m['u_total_variation']:.3f} | {m['saturated_fraction']:.3f} | "
+            f"{float(m['wall_contact']):.2f} | {r['verdict']} |")
+    lines += ["", "Notes:",
+              "- Fig. 3-9 is the run of Fig. 3-10c with the thesis's K_aw = 30, which diverges under the "
+              "written anti-windup law (errata 11); Fig. 3-10c uses K_aw = 2.",
+              "- 3-4c: the thesis says 'almost 100 times'; the criterion used is at least 10 times.",
+              "- 3-10c: with both anti-windups the bead no longer overshoots after the saturation; the "
+              "remaining -error_min is the ordinary dip of the descent (about -0.08 mm, as in 3-5b). "
+              "K_aw = 2 also reacts to the start-up saturation: the first transient is 0.59 mm instead of "
+              "0.31 mm (3-8).",
+              "- Noise figures: the thesis reports one unknown random draw. Its hold bands are wider than "
+              "ours on the true error and match the error as measured (p_d - y) better, which suggests "
+              "its plots showed the measured error.",
+              "- 3-14 and 3-15 are 'worse than without the filter (Fig. 3-12)': compared with Fig. 3-12b.",
+              ""]
+    return "\n".join(lines)
+
+
+def reproduce(figures=None, out=None, progress=True, seeds=None):
+    """Rebuild thesis figures, compare with the reported values and optionally write the outputs.
+
+    Parameters
+    ----------
+    figures : list of str, optional
+        Figure ids or groups (``["3-5b", "3-10"]``); default all.
+    out : path-like, optional
+        Directory for ``results.json``, ``results.md`` and one ``fig_<id>.png`` per figure.
+    progress : bool
+        Show a progress bar on stderr.
+    seeds : int, optional
+        Seeds per noise figure (default each row's, 50).
+
+    Returns
+    -------
+    dict
+        Figure id → evaluated row (``metrics``, ``ranges``, ``checks``, ``verdict``, …).
+    """
+    from ..plotting import plot_run, save_figure
+
+    if seeds is not None and (isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2):
+        raise ParameterError(f"seeds = {seeds!r}: must be an integer >= 2")
+    ids = _expand(figures)
+    runs = run_figures(ids, progress=progress, seeds=seeds)
+    table = _evaluate(ids, runs)
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
+        data = thesis_figures()
+        rows = _rows()
+        for i in ids:
+            suffix = f" ({runs[i]['seeds']} seeds, seed 0 drawn)" if runs[i]["seeds"] else ""
+            fig = plot_run(runs[i]["result"], title=f"Fig. {i}: {rows[i]['title']}{suffix}", kind=rows[i]["plot"])
+            save_figure(fig, os.path.join(out, f"fig_{i}.png"))
+        _io.write_json(os.path.join(out, "results.json"), {"source": data["source"], "figures": table})
+        _io.write_text(os.path.join(out, "results.md"), results_markdown(table, data["source"]))
+    return table

@@ -1,0 +1,484 @@
+"""Parameter sweeps: the product of a grid of scenario values and noise seeds, run in batches.
+
+``sweep(scenario, grid={"controller.Gbar": [...], "controller.Ktsm": [...]}, seeds=10)`` makes one member
+per combination of grid values and seed, runs them with the batched runner in batches of
+``batch_size`` members on any :class:`concurrent.futures.Executor` (a local process pool by default for
+large sweeps; ``dask.distributed``'s ``Client.get_executor()`` works unchanged), and returns a tidy
+table: one row per member with the swept values under their dotted keys, ``seed``, and every
+``metrics.json`` key. A member with seed s has exactly the metrics of :func:`mrcontrol.simulate` on the
+same scenario with ``simulation.seed = s``.
+"""
+
+import itertools
+import math
+import os
+from collections.abc import Mapping
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from numbers import Integral
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from .. import _io
+from .. import _validate as _v
+from ..errors import ParameterError, UnknownKeyError
+from ..metrics import METRIC_KEYS
+from ..scenario import Scenario
+
+__all__ = ["SweepTable", "parse_grid_spec", "sweep", "sweep_members", "run_members", "heatmap", "write_sweep"]
+
+#: Members per batch; large enough to amortise Python's per-step overhead.
+BATCH_SIZE = 250
+#: Sweeps with more members than this run on a local process pool unless an executor is given.
+POOL_THRESHOLD = 400
+#: At most this many members (grid points × seeds) per sweep: about 20 minutes of 5 s runs on 2 cores.
+MAX_MEMBERS = 10**6
+#: At most this many bytes for the batches that run at once (the runner's arrays, estimated).
+MAX_BATCH_BYTES = 4 * 2**30
+#: Peak bytes of one batch per axis, member and sample: the recorded signals p, p_d, u_sat, the noise
+#: table and the metrics' temporaries (``tracemalloc`` measures about 10.5 float64 in ``simulate_batch``).
+_BYTES_PER_SAMPLE = 11 * 8
+
+
+class SweepTable:
+    """A tidy table: ``rows`` is a list of dicts, all with the keys ``columns``."""
+
+    def __init__(self, rows, columns):
+        self.rows = list(rows)
+        self.columns = list(columns)
+
+    def __len__(self):
+        return len(self.rows)
+
+    def __getitem__(self, i):
+        return self.rows[i]
+
+    def __iter__(self):
+        return iter(self.rows)
+
+    def column(self, name):
+        """One column as a numpy array."""
+        if name not in self.columns:
+            raise UnknownKeyError(f"column {name!r}: not in the table; columns are {', '.join(self.columns)}")
+        return np.array([r[name] for r in self.rows])
+
+    def to_csv(self):
+        """CSV text with a header row."""
+        def cell(v):
+            if isinstance(v, bool):
+                return "true" if v else "false"
+            if isinstance(v, float):
+                return "" if math.isnan(v) else repr(v)
+            return str(v)
+        lines = [",".join(self.columns)]
+        lines += [",".join(cell(r[c]) for c in self.columns) for r in self.rows]
+        return "\n".join(lines) + "\n"
+
+    def to_records(self):
+        """The rows as plain dicts (JSON-ready)."""
+        return [dict(r) for r in self.rows]
+
+    def to_pandas(self):  # pragma: no cover - optional dependency
+        """A ``pandas.DataFrame`` of the table (needs pandas)."""
+        import pandas as pd
+        return pd.DataFrame(self.rows, columns=self.columns)
+
+
+def _number(key, text):
+    try:
+        return float(text)
+    except ValueError:
+        raise ParameterError(f"--grid {key}: {text!r} is not a number") from None
+
+
+def _value(key, text, integer):
+    """One value of a ``--grid`` list: a float, or an int for an integer key (``3`` or ``3.0``)."""
+    v = _number(key, text)
+    if not integer:
+        return v
+    if not math.isfinite(v) or v != round(v):
+        raise ParameterError(f"--grid {key}: {text!r} is not an integer; {key} takes integers")
+    return int(v)
+
+
+def _count(key, text):
+    """NUM of ``START:STOP:NUM``: a whole number from 1 to ``MAX_MEMBERS``."""
+    try:
+        num = float(text)
+    except ValueError:
+        num = math.nan
+    if not math.isfinite(num) or num != round(num) or num < 1:
+        raise ParameterError(f"--grid {key}: NUM = {text!r} must be a whole number >= 1 (empty range)")
+    if num > MAX_MEMBERS:
+        raise ParameterError(f"--grid {key}: NUM = {text!r}: at most {MAX_MEMBERS} values")
+    return int(num)
+
+
+def _range(key, text, integer):
+    """``START:STOP:NUM``: NUM values, linearly spaced, ends included (integers for an integer key)."""
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise ParameterError(f"--grid {key}: {text!r} must be START:STOP:NUM")
+    start, stop, num = _number(key, parts[0]), _number(key, parts[1]), _count(key, parts[2])
+    if num == 1 and start != stop:
+        raise ParameterError(f"--grid {key}: NUM = 1 gives START only; STOP = {stop!r} would be ignored "
+                             f"(give NUM >= 2, or {key}=V)")
+    values = np.linspace(start, stop, num).tolist()
+    if not integer:
+        return values
+    for v in values:
+        if not math.isfinite(v) or abs(v - round(v)) > 1e-9 * max(1.0, abs(v)):
+            raise ParameterError(f"--grid {key}={text} gives {v!r}, not an integer; {key} takes integers, "
+                                 "so START and STOP must be whole and (STOP - START)/(NUM - 1) too")
+    return [int(round(v)) for v in values]
+
+
+def parse_grid_spec(spec, scenario=None):
+    """Parse ``key=start:stop:num`` (``num`` values, linearly spaced, ends included) or ``key=v1,v2,…``.
+
+    The key must be a scenario key (checked against ``scenario``, default the thesis's). Values are
+    floats, or ints for an integer key (``simulation.seed``, ``simulation.substeps``). Returns
+    ``(key, values)``.
+    """
+    if not isinstance(spec, str) or "=" not in spec:
+        raise ParameterError(f"--grid {spec!r}: must be KEY=START:STOP:NUM or KEY=V1,V2,...")
+    key, _, text = spec.partition("=")
+    key, text = key.strip(), text.strip()
+    if not key:
+        raise ParameterError(f"--grid {spec!r}: the KEY before '=' is empty; must be KEY=START:STOP:NUM or KEY=V1,V2,...")
+    scenario = Scenario() if scenario is None else scenario
+    _check_key(key, scenario, "--grid")
+    if not text:
+        raise ParameterError(f"--grid {key}: empty range")
+    integer = _is_integer_key(key, scenario)
+    if ":" in text:
+        return key, _range(key, text, integer)
+    items = [v.strip() for v in text.split(",")]
+    if "" in items:
+        raise ParameterError(f"--grid {key}: an empty value in {text!r}; must be V1,V2,...")
+    return key, [_value(key, v, integer) for v in items]
+
+
+def _check_key(key, scenario, where):
+    if isinstance(_current(key, scenario), dict):
+        raise ParameterError(f"{where} {key}: a section, not a key; name a value in it, e.g. controller.Gbar")
+    try:
+        scenario.updated({key: _probe(key, scenario)})
+    except UnknownKeyError:
+        raise UnknownKeyError(f"{where} {key}: unknown scenario key") from None
+    except ParameterError:
+        pass            # the key exists; the probe value may just be out of range
+
+
+def _current(key, scenario):
+    """The key's value in ``scenario.to_dict()``, or None."""
+    node = scenario.to_dict()
+    for p in key.split("."):
+        node = node.get(p) if isinstance(node, dict) else None
+    return node
+
+
+def _probe(key, scenario):
+    node = _current(key, scenario)
+    return node if isinstance(node, (int, float)) and not isinstance(node, bool) else 1.0
+
+
+def _is_integer_key(key, scenario):
+    node = _current(key, scenario)
+    return isinstance(node, int) and not isinstance(node, bool)
+
+
+def _length(values):
+    if isinstance(values, range):   # exact, also past sys.maxsize where len() overflows
+        return max(0, -((values.start - values.stop) // values.step))
+    return len(values)
+
+
+def _frozen(v):
+    if isinstance(v, (list, tuple)):
+        return tuple(_frozen(x) for x in v)
+    try:
+        hash(v)
+    except TypeError:
+        return repr(v)
+    return v
+
+
+def _duplicate(values):
+    """The first value that appears twice in ``values``, as a 1-tuple, or None."""
+    seen = set()
+    for v in values:
+        f = _frozen(v)
+        if f in seen:
+            return (v,)
+        seen.add(f)
+    return None
+
+
+def _check_scenario(scenario):
+    if not isinstance(scenario, Scenario):
+        raise ParameterError(f"scenario = {scenario!r}: must be a mrcontrol.Scenario; load a TOML file with "
+                             "mrcontrol.load_scenario first")
+
+
+def _grid(scenario, grid):
+    """The grid's keys and their value lists, checked (not yet applied to the scenario)."""
+    if not isinstance(grid, Mapping):
+        raise ParameterError(f"grid = {grid!r}: must be a dict of dotted scenario key -> list of values, "
+                             "e.g. {'controller.Gbar': [0.0005, 0.001]}")
+    keys, lists = [], []
+    for key, values in grid.items():
+        if not isinstance(key, str):
+            raise ParameterError(f"grid key {key!r}: must be a dotted scenario key (a str), e.g. 'controller.Gbar'")
+        _check_key(key, scenario, "grid")
+        if isinstance(values, np.ndarray):
+            values = values.tolist()
+        if not isinstance(values, (list, tuple, range)) or not values:
+            raise ParameterError(f"grid {key} = {values!r}: must be a non-empty list of values, e.g. "
+                                 f"{{{key!r}: [v1, v2]}}")
+        if _length(values) > MAX_MEMBERS:
+            raise ParameterError(f"grid {key}: {_length(values)} values; at most {MAX_MEMBERS} per sweep")
+        values = list(values)
+        dup = _duplicate(values)
+        if dup is not None:
+            raise ParameterError(f"grid {key}: the value {dup[0]!r} appears more than once; give each value once")
+        keys.append(key)
+        lists.append(values)
+    return keys, lists
+
+
+def _seeds(seeds, grid):
+    """The seeds as a range or list of ints, or ``(None,)``: each member keeps its scenario's seed."""
+    if seeds is None:
+        return (None,)
+    if "simulation.seed" in grid:
+        raise ParameterError(f"seeds = {seeds!r} and grid simulation.seed both set the seed; give only one "
+                             "(without seeds, each member runs its grid seed)")
+    if isinstance(seeds, Integral) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ParameterError(f"seeds = {seeds!r}: a count must be >= 1 (it means seeds 0 … N-1)")
+        return range(int(seeds))
+    if isinstance(seeds, np.ndarray):
+        seeds = seeds.tolist()
+    if not isinstance(seeds, (list, tuple, range)):
+        raise ParameterError(f"seeds = {seeds!r}: must be a count N >= 1 (seeds 0 … N-1) or a non-empty list "
+                             "of integer seeds >= 0")
+    if not seeds:
+        raise ParameterError(f"seeds = {seeds!r}: must be a non-empty list of seeds (or a count N >= 1)")
+    if _length(seeds) > MAX_MEMBERS:
+        raise ParameterError(f"seeds: {_length(seeds)} seeds; at most {MAX_MEMBERS} per sweep")
+    for i, s in enumerate(seeds):
+        if isinstance(s, bool) or not isinstance(s, Integral) or s < 0:
+            raise ParameterError(f"seeds[{i}] = {s!r}: must be an integer >= 0")
+    dup = _duplicate(seeds)
+    if dup is not None:
+        raise ParameterError(f"seeds = {list(seeds)!r}: seed {dup[0]!r} appears more than once; give each seed once")
+    return [int(s) for s in seeds]
+
+
+def _check_count(lists, seeds):
+    n = math.prod(len(v) for v in lists) * _length(seeds)
+    if n > MAX_MEMBERS:
+        sizes = " × ".join(str(len(v)) for v in lists)
+        grid = f"{sizes} grid values × " if lists else ""
+        n_seeds = f"{_length(seeds)} seed(s)" if seeds != (None,) else "1 seed"
+        raise ParameterError(f"sweep: {grid}{n_seeds} = {n} members; at most {MAX_MEMBERS} per sweep "
+                             "(split it, or give fewer values or seeds)")
+
+
+def sweep_members(scenario, grid, seeds=None):
+    """The member scenarios and their swept values: ``[(values dict, seed, Scenario), …]``.
+
+    ``seeds`` is a count N (seeds 0 … N-1), a list of distinct seeds, or None: each member keeps the seed
+    of its scenario (the base scenario's, or its value of a grid over ``simulation.seed``). Every argument
+    is checked, and the member count bounded by ``MAX_MEMBERS``, before any member is made.
+    """
+    _check_scenario(scenario)
+    keys, lists = _grid(scenario, grid)
+    seeds = _seeds(seeds, grid)
+    _check_count(lists, seeds)
+    members = []
+    for combo in itertools.product(*lists):
+        values = dict(zip(keys, combo))
+        base = scenario.updated(values) if values else scenario
+        for s in seeds:
+            sc = base if s is None else base.updated({"simulation.seed": s})
+            members.append((values, sc.simulation.seed, sc))
+    return members
+
+
+def run_members(scenarios):
+    """Simulate a list of structurally equal scenarios in one batch; returns the metrics as lists."""
+    from ..batch import simulate_batch
+    res = simulate_batch(scenarios)
+    return {k: np.asarray(v).tolist() for k, v in res.metrics.items()}
+
+
+def _check_options(executor, batch_size, progress):
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ParameterError(f"batch_size = {batch_size!r}: must be an integer >= 1")
+    if executor is not None and not isinstance(executor, Executor):
+        raise ParameterError(f"executor = {executor!r}: must be a concurrent.futures.Executor instance, e.g. "
+                             "ProcessPoolExecutor(2) or a dask Client's client.get_executor()")
+    _v.boolean("progress", progress)
+
+
+def _chunks(members, batch_size):
+    """Batches of member indices; members of equal structure together (a structural key splits them)."""
+    from ..diagram import _structure
+    groups = {}
+    for i, (_, _, sc) in enumerate(members):
+        groups.setdefault(repr(_structure(sc)), []).append(i)
+    return [idx[j:j + batch_size] for idx in groups.values() for j in range(0, len(idx), batch_size)]
+
+
+def _check_memory(members, chunks, batch_size, at_once):
+    """Refuse batches whose arrays (``_BYTES_PER_SAMPLE`` per axis, member and sample) pass MAX_BATCH_BYTES."""
+    def size(chunk):
+        sim = members[chunk[0]][2]
+        return len(sim.axes) * len(chunk) * (sim.simulation.n_steps + 1)
+    chunk = max(chunks, key=size)
+    need = _BYTES_PER_SAMPLE * size(chunk) * at_once
+    if need > MAX_BATCH_BYTES:
+        sc = members[chunk[0]][2]
+        running = f"{at_once} batches at once, each" if at_once > 1 else "a batch"
+        raise ParameterError(
+            f"sweep: {running} of {len(chunk)} members × {sc.simulation.n_steps + 1} samples × {len(sc.axes)} "
+            f"axis(es) needs about {need / 2**30:.3g} GiB (limit {MAX_BATCH_BYTES / 2**30:g} GiB); lower "
+            f"batch_size ({batch_size}) or simulation.duration ({sc.simulation.duration:g} s)")
+
+
+def _run(members, chunks, executor, bar):
+    results = [None] * len(members)
+    if executor is None:
+        for chunk in chunks:
+            _store(results, chunk, run_members([members[i][2] for i in chunk]))
+            bar.update(len(chunk))
+        return results
+    futures = {}
+    for chunk in chunks:
+        try:
+            futures[executor.submit(run_members, [members[i][2] for i in chunk])] = chunk
+        except RuntimeError as exc:          # shut down, or a broken pool
+            for f in futures:
+                f.cancel()
+            raise ParameterError(f"executor = {executor!r}: cannot take work ({exc})") from None
+    for fut in as_completed(futures):
+        chunk = futures[fut]
+        _store(results, chunk, fut.result())
+        bar.update(len(chunk))
+    return results
+
+
+def sweep(scenario=None, grid=None, seeds=None, executor=None, batch_size=BATCH_SIZE, progress=False):
+    """Run the product of ``grid`` and ``seeds`` and return a :class:`SweepTable`.
+
+    Parameters
+    ----------
+    scenario : Scenario, optional
+        The base scenario (default the thesis's).
+    grid : dict, optional
+        Dotted scenario key → non-empty list of distinct values, e.g. ``{"controller.Gbar": [0.0005,
+        0.001]}``. Default: no key swept.
+    seeds : int or sequence of int, optional
+        Noise seeds per grid point: a count N means 0 … N-1, a list its distinct seeds >= 0. Default: the
+        scenario's own ``simulation.seed`` (or, with a grid over ``simulation.seed``, each grid seed).
+    executor : concurrent.futures.Executor, optional
+        Where the batches run. Default: in this process for small sweeps, a local process pool (one
+        worker per core) for more than ``POOL_THRESHOLD`` members.
+    batch_size : int
+        Members per batch.
+    progress : bool
+        Show a progress bar with the remaining time.
+
+    At most ``MAX_MEMBERS`` members, and batches of at most ``MAX_BATCH_BYTES`` (estimated) at once; a
+    bigger sweep is refused before anything runs.
+    """
+    scenario = Scenario() if scenario is None else scenario
+    grid = {} if grid is None else grid
+    _check_options(executor, batch_size, progress)
+    members = sweep_members(scenario, grid, seeds)
+    chunks = _chunks(members, batch_size)
+    pool = executor is None and len(members) > POOL_THRESHOLD
+    workers = min(os.cpu_count() or 1, len(chunks)) if pool else 1
+    _check_memory(members, chunks, batch_size, workers)
+    if pool:
+        executor = ProcessPoolExecutor(max_workers=workers)
+    bar = tqdm(total=len(members), desc="sweep", unit="run", disable=not progress, leave=False)
+    try:
+        results = _run(members, chunks, executor, bar)
+    finally:
+        bar.close()
+        if pool:
+            executor.shutdown()
+    keys = list(grid)
+    rows = [{**values, "seed": seed, **results[i]} for i, (values, seed, _) in enumerate(members)]
+    return SweepTable(rows, keys + ["seed"] + list(METRIC_KEYS))
+
+
+def _store(results, chunk, metrics):
+    for j, i in enumerate(chunk):
+        results[i] = {k: (bool(v[j]) if isinstance(v[j], bool) else float(v[j])) for k, v in metrics.items()}
+
+
+def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None):
+    """A heat map of the median of ``metric`` over seeds on the grid ``x`` × ``y``.
+
+    Cells where any seed diverged are hatched and marked ``D``; cells with wall contact in any seed are
+    outlined and marked ``W``. ``mark`` = (x value, y value) draws a star (e.g. the thesis's gains).
+    """
+    import matplotlib.pyplot as plt
+    xs = sorted(set(table.column(x).tolist()))
+    ys = sorted(set(table.column(y).tolist()))
+    Z = np.full((len(ys), len(xs)), np.nan)
+    div = np.zeros_like(Z, bool)
+    wall = np.zeros_like(Z, bool)
+    cells = {}
+    for r in table:
+        cells.setdefault((r[x], r[y]), []).append(r)
+    for (vx, vy), rows in cells.items():
+        i, j = ys.index(vy), xs.index(vx)
+        vals = np.array([r[metric] for r in rows], dtype=float)
+        Z[i, j] = np.nanmedian(vals) if np.isfinite(vals).any() else np.nan
+        div[i, j] = any(r["diverged"] for r in rows)
+        wall[i, j] = any(r["wall_contact"] for r in rows)
+    fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
+    shown = np.where(div, np.nan, Z)
+    finite = shown[np.isfinite(shown) & (shown > 0)]
+    norm = None
+    if finite.size and finite.max() / finite.min() > 20:         # a log scale keeps the good cells apart
+        from matplotlib.colors import LogNorm
+        norm = LogNorm(finite.min(), finite.max())
+    im = ax.pcolormesh(_edges(xs), _edges(ys), shown, shading="flat", cmap="viridis", norm=norm)
+    fig.colorbar(im, ax=ax, label=f"median {metric}")
+    for i, vy in enumerate(ys):
+        for j, vx in enumerate(xs):
+            if div[i, j]:
+                ax.text(vx, vy, "D", ha="center", va="center", fontsize=7, color="C3")
+            elif wall[i, j]:
+                ax.text(vx, vy, "W", ha="center", va="center", fontsize=7, color="w")
+    if mark is not None:
+        ax.plot([mark[0]], [mark[1]], marker="*", ms=16, color="C1", mec="k", label="thesis's gains")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set(xlabel=x, ylabel=y, title=title or f"{metric}: D diverged, W wall contact")
+    return fig
+
+
+def _edges(v):
+    v = np.asarray(v, dtype=float)
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5]) if v[0] == 0 else np.array([v[0] * 0.95, v[0] * 1.05])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def write_sweep(table, out, metric="peak_abs_error_mm", mark=None):
+    """Write ``sweep.csv``, ``sweep.json`` and, for a grid of two keys, ``heatmap.png`` into ``out``."""
+    from ..plotting import save_figure
+    os.makedirs(out, exist_ok=True)
+    keys = [c for c in table.columns if c not in ("seed",) and c not in METRIC_KEYS]
+    fig = heatmap(table, keys[0], keys[1], metric, mark) if len(keys) == 2 else None
+    _io.write_text(os.path.join(out, "sweep.csv"), table.to_csv())
+    _io.write_json(os.path.join(out, "sweep.json"), {"columns": table.columns, "rows": table.to_records()})
+    if fig is not None:
+        save_figure(fig, os.path.join(out, "heatmap.png"))

@@ -1,0 +1,443 @@
+"""Automatic gain tuning: ``scipy.optimize.differential_evolution`` over batched evaluations.
+
+The thesis tuned its gains by hand (§2.4.2). :func:`tune` searches Ḡ, K_tsm, γ, λ, K_d and K_p on one set
+of noise seeds (the *tuning set*) to minimise the tail of ``peak_abs_error_mm``, estimated as a normal
+99th percentile (mean + 2.326 standard deviations over the seeds), subject to no divergence, no wall
+contact, a normal 1st percentile of the wall clearance (mean - 2.326 sd) of at least ``wall_margin_mm``,
+and a bound on the median ``u_total_variation`` (the chattering); the actuator limit is the scenario's
+saturation. A fitted percentile uses every seed, so unlike the maximum or the 95th percentile of 20 seeds
+it cannot be won by a gain set that is merely lucky on the two or three worst of them. Each generation of
+the search is one batched run: every candidate × every tuning seed. Constraints enter as penalties, graded
+by how far they are violated, so an infeasible candidate always scores worse than a feasible one.
+
+The result is then judged, with the thesis's reference sets beside it, on a disjoint *held-out* set of
+seeds (default 1000 … 1999) that the search never saw; those are the numbers the summary quotes.
+"""
+
+import json
+import math
+import os
+import re
+
+import numpy as np
+from scipy.optimize import differential_evolution
+from scipy.special import ndtri
+from tqdm.auto import tqdm
+
+from .. import _io
+from .._format import num, percent
+from .linear_analysis import desired_dynamics
+from ..batch import simulate_batch
+from ..errors import ParameterError
+from ..scenario import Scenario
+
+__all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "LOG_KEYS", "REFERENCE_SETS", "VALIDATION_START", "WALL_GOAL",
+           "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "evaluate_gains", "seed_sets", "tune", "tuning_markdown",
+           "scenario_toml", "write_tuning"]
+
+#: The gains the search varies, as dotted scenario keys.
+TUNED_KEYS = ("controller.Gbar", "controller.Ktsm", "controller.gamma", "controller.lam", "controller.Kd",
+              "controller.Kp", "filter.time_constant", "filter.process_noise")
+#: Search bounds of each tuned key.
+DEFAULT_BOUNDS = {"controller.Gbar": (5e-5, 3e-3), "controller.Ktsm": (0.0, 800.0),
+                  "controller.gamma": (0.2, 0.95), "controller.lam": (1.0, 200.0),
+                  "controller.Kd": (5.0, 80.0), "controller.Kp": (10.0, 1600.0)}
+#: Keys searched on a logarithmic scale (positive gains spanning decades).
+LOG_KEYS = ("controller.Gbar", "controller.lam", "controller.Kd", "controller.Kp", "filter.time_constant",
+            "filter.process_noise")
+#: The thesis's hand-tuned sets for noise (Fig. 3-12), reported beside the result.
+_THESIS = {"controller.gamma": 0.6, "controller.lam": 50.0, "controller.Kd": 20.0, "controller.Kp": 100.0}
+REFERENCE_SETS = {
+    "Fig. 3-12a": {"controller.Gbar": 0.0002, "controller.Ktsm": 250.0, **_THESIS},
+    "Fig. 3-12b": {"controller.Gbar": 0.0002, "controller.Ktsm": 370.0, **_THESIS},
+    "Fig. 3-12c": {"controller.Gbar": 0.0003, "controller.Ktsm": 150.0, **_THESIS},
+}
+PENALTY = 100.0
+#: Most members in one batched run (bounds the memory of the recorded signals, ~60 kB per 5 s member).
+BATCH_MEMBERS = 1500
+#: First held-out seed when the validation set is given as a count.
+VALIDATION_START = 1000
+#: The goal on the held-out seeds: at most this fraction of them touches the wall.
+WALL_GOAL = 0.01
+#: Default margin (mm) the tuning seeds' normal 1st percentile of the wall clearance must keep.
+WALL_MARGIN_MM = 0.02
+#: Standard deviations of the normal 99th percentile (``scipy.special.ndtri(0.99)``).
+TAIL_Z = float(ndtri(0.99))
+
+
+def _seed_list(name, seeds, start):
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ParameterError(f"{name} = {seeds}: must be at least 1 (a count of seeds, 1 or more)")
+        return list(range(start, start + int(seeds)))
+    try:
+        seeds = list(seeds)
+        out = [int(s) for s in seeds]
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {seeds!r}: must be a count >= 1 or a list of seeds >= 0") from None
+    if not out or min(out) < 0 or len(set(out)) != len(out) or any(s != o for s, o in zip(seeds, out)):
+        raise ParameterError(f"{name} = {seeds!r}: must be a non-empty list of distinct integer seeds >= 0")
+    return out
+
+
+def _describe(seeds):
+    if seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}..{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
+    return str(seeds)
+
+
+def seed_sets(seeds, validation_seeds, names=("seeds", "validation_seeds")):
+    """The tuning and held-out seed lists, checked to be valid and disjoint.
+
+    Parameters
+    ----------
+    seeds : int or sequence of int
+        Tuning seeds; a count N means 0 … N-1.
+    validation_seeds : int or sequence of int
+        Held-out seeds; a count N means :data:`VALIDATION_START` … VALIDATION_START + N - 1.
+    names : tuple of str
+        The option names the error messages use (the command line passes its flags).
+
+    Returns
+    -------
+    tuple of list of int
+
+    Raises
+    ------
+    ParameterError
+        For a count below 1, a negative or repeated seed, or a held-out set that shares a seed with the
+        tuning set.
+    """
+    tuning = _seed_list(names[0], seeds, 0)
+    held = _seed_list(names[1], validation_seeds, VALIDATION_START)
+    common = sorted(set(tuning) & set(held))
+    if common:
+        raise ParameterError(
+            f"{names[1]} = {_describe(held)}: overlaps the tuning seeds {names[0]} = {_describe(tuning)} in "
+            f"{len(common)} seed(s) (first {common[0]}); the held-out seeds must all lie outside "
+            f"{_describe(tuning)}")
+    return tuning, held
+
+
+def evaluate_gains(scenario, gain_sets, seeds):
+    """Metrics of each gain set over the seeds, from one batched run.
+
+    Returns
+    -------
+    list of dict
+        Per gain set: ``p95_peak_abs_error_mm``, ``p99_peak_abs_error_mm``, ``max_peak_abs_error_mm``,
+        ``median_peak_abs_error_mm``, ``min_wall_clearance_mm`` (the least over the seeds),
+        ``tail_peak_abs_error_mm`` and ``tail_wall_clearance_mm`` (mean ± :data:`TAIL_Z` sample standard
+        deviations over the finite values: the normal 99th and 1st percentiles),
+        ``median_u_total_variation``, ``median_rms_u``, ``median_saturated_fraction``,
+        ``wall_contact_fraction``, ``diverged_fraction``, ``diverged_any``, ``wall_contact_any``.
+    """
+    members = [scenario.updated({**g, "simulation.seed": int(s)}) for g in gain_sets for s in seeds]
+    parts = [simulate_batch(members[i:i + BATCH_MEMBERS]).metrics for i in range(0, len(members), BATCH_MEMBERS)]
+    m = {k: np.concatenate([np.atleast_1d(p[k]) for p in parts]) for k in parts[0]}
+    S = len(seeds)
+    return [_summary({k: np.asarray(v)[i * S:(i + 1) * S] for k, v in m.items()}) for i in range(len(gain_sets))]
+
+
+def _summary(m):
+    peak = np.asarray(m["peak_abs_error_mm"], dtype=float)
+    clear = np.asarray(m["min_wall_clearance_mm"], dtype=float)
+    ok = np.isfinite(peak).any()
+
+    def pct(q):
+        return float(np.nanpercentile(peak, q)) if ok else float("inf")
+
+    wall, div = np.asarray(m["wall_contact"], bool), np.asarray(m["diverged"], bool)
+    return {
+        "tail_peak_abs_error_mm": _tail(peak, +1), "tail_wall_clearance_mm": _tail(clear, -1),
+        "p95_peak_abs_error_mm": pct(95), "p99_peak_abs_error_mm": pct(99), "max_peak_abs_error_mm": pct(100),
+        "median_peak_abs_error_mm": pct(50),
+        "min_wall_clearance_mm": float(np.nanmin(clear)) if np.isfinite(clear).any() else float("-inf"),
+        "median_u_total_variation": float(np.median(m["u_total_variation"])),
+        "median_rms_u": float(np.median(m["rms_u"])),
+        "median_saturated_fraction": float(np.median(m["saturated_fraction"])),
+        "wall_contact_fraction": float(np.mean(wall)), "diverged_fraction": float(np.mean(div)),
+        "diverged_any": bool(np.any(div)), "wall_contact_any": bool(np.any(wall)),
+    }
+
+
+def _tail(x, sign):
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return sign * float("inf")
+    sd = float(np.std(x, ddof=1)) if x.size > 1 else 0.0
+    return float(np.mean(x)) + sign * TAIL_Z * sd
+
+
+def _score(r, tv_bound, wall_margin_mm=WALL_MARGIN_MM):
+    """The search's objective: the normal p99 of the peak (mm) plus graded penalties for each violated
+    constraint.
+
+    Divergence on any seed costs ``PENALTY * (1 + fraction)``; wall contact on any seed, or a normal 1st
+    percentile of the wall clearance below ``wall_margin_mm``, costs ``PENALTY * (0.1 + shortfall in mm +
+    wall-contact fraction)``; a median chattering above ``tv_bound`` costs ``PENALTY * (0.1 + relative
+    excess)``.
+    """
+    s = r["tail_peak_abs_error_mm"]
+    if not np.isfinite(s):
+        return 10 * PENALTY
+    if r["diverged_fraction"] > 0:
+        s += PENALTY * (1.0 + r["diverged_fraction"])
+    shortfall = wall_margin_mm - r["tail_wall_clearance_mm"]
+    if shortfall > 0 or r["wall_contact_fraction"] > 0:
+        s += PENALTY * (0.1 + min(max(shortfall, 0.0), 10.0) + r["wall_contact_fraction"])
+    excess = r["median_u_total_variation"] / tv_bound - 1.0
+    if excess > 0:                       # any violation costs more than any feasible candidate
+        s += PENALTY * (0.1 + excess)
+    return s
+
+
+def _check_bounds(bounds):
+    bounds = dict(DEFAULT_BOUNDS if bounds is None else bounds)
+    for k, (lo, hi) in bounds.items():
+        if k not in TUNED_KEYS:
+            raise ParameterError(f"bounds: {k!r} is not tunable; tunable keys are {', '.join(TUNED_KEYS)}")
+        if not lo < hi:
+            raise ParameterError(f"bounds[{k!r}] = ({lo}, {hi}): low must be below high")
+    return bounds
+
+
+def _check_margin(margin):
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < float("inf"):
+        raise ParameterError(f"wall_margin_mm = {margin!r}: must be a finite number >= 0 (mm)")
+    return float(margin)
+
+
+def _search(scenario, seeds, bounds, score, maxiter, popsize, seed, bar):
+    """Run ``differential_evolution``; returns the best gains, its score and the candidate count."""
+    keys = list(bounds)
+    logs = [k in LOG_KEYS and bounds[k][0] > 0 for k in keys]
+    count = {"evaluations": 0}
+
+    def to_gains(col):
+        return {k: float(10.0 ** v if lg else v) for k, v, lg in zip(keys, col, logs)}
+
+    def objective(X):
+        X = np.atleast_2d(X)
+        if X.shape[0] != len(keys):
+            X = X.T
+        sets = [to_gains(col) for col in X.T]
+        count["evaluations"] += len(sets)
+        return np.array([score(r) for r in evaluate_gains(scenario, sets, seeds)])
+
+    x0 = [np.clip(REFERENCE_SETS["Fig. 3-12b"].get(k, 0.5 * (lo + hi)), lo, hi) for k, (lo, hi) in bounds.items()]
+    x0 = [np.log10(v) if lg else v for v, lg in zip(x0, logs)]
+    search = [tuple(np.log10(bounds[k])) if lg else bounds[k] for k, lg in zip(keys, logs)]
+    def callback(*args, **kwargs):       # returns None: a true value would stop the search
+        bar.update(1)
+
+    result = differential_evolution(objective, search, vectorized=True, updating="deferred",
+                                    maxiter=maxiter, popsize=popsize, seed=seed, polish=False, x0=x0,
+                                    tol=1e-6, callback=callback)
+    return to_gains(result.x), float(result.fun), count["evaluations"]
+
+
+def _dynamics(scenario):
+    """ζ and ω_n of the desired dynamics s² + K_d s + K_p (per axis when the gains are per axis)."""
+    c = scenario.controller
+    kd, kp = np.broadcast_arrays(np.atleast_1d(c.Kd), np.atleast_1d(c.Kp))
+    dyn = [desired_dynamics(d, p) for d, p in zip(kd, kp)]
+    one = len(dyn) == 1
+    pick = (lambda k: dyn[0][k]) if one else (lambda k: [d[k] for d in dyn])
+    return {"Kd": c.Kd, "Kp": c.Kp, "natural_frequency_rad_s": pick("natural_frequency"),
+            "damping_ratio": pick("damping_ratio")}
+
+
+def _judged(metrics, seeds):
+    return {"seeds": list(seeds), **metrics, "meets_wall_goal": bool(metrics["wall_contact_fraction"] <= WALL_GOAL
+                                                                    and not metrics["diverged_any"])}
+
+
+def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=None,
+         wall_margin_mm=WALL_MARGIN_MM, maxiter=25, popsize=10, seed=0, progress=True):
+    """Search the gains of ``scenario`` (default: the thesis's noise case under 70 mT/m) on the tuning
+    seeds, then judge them and the thesis's sets on the disjoint held-out seeds.
+
+    Parameters
+    ----------
+    scenario : Scenario, optional
+    seeds : int or sequence of int
+        Tuning seeds every candidate is evaluated on (a count N means 0 … N-1).
+    validation_seeds : int or sequence of int
+        Held-out seeds the result is judged on (a count N means 1000 … 999 + N; default 1000 … 1999, so
+        a 1 % wall-contact rate is resolved to about ±0.3 %); must not share a seed with ``seeds``.
+    bounds : dict, optional
+        Dotted key → (low, high); default :data:`DEFAULT_BOUNDS`.
+    tv_bound : float, optional
+        Upper bound on the median ``u_total_variation`` (T/m, > 0). Default: that of Fig. 3-12b's gains on
+        the tuning seeds, so the result is at least as calm as the thesis's best noise setting; a higher
+        bound buys distance from the wall with chattering.
+    wall_margin_mm : float
+        Margin (mm, >= 0) that the normal 1st percentile of the tuning seeds' wall clearance (mean - 2.326
+        standard deviations) must keep from the wall.
+    maxiter, popsize, seed
+        ``differential_evolution``'s iterations, population size multiplier and seed.
+
+    Returns
+    -------
+    dict
+        ``gains`` (dotted keys), ``dynamics`` (ζ and ω_n of the tuned K_d, K_p), ``validation`` (the
+        result on the held-out seeds: ``seeds``, the :func:`evaluate_gains` metrics, ``meets_wall_goal``,
+        ``references``), ``tuning_set`` (the same on the tuning seeds, with ``score`` and ``tv_bound``),
+        ``wall_goal``, ``wall_margin_mm``, ``evaluations`` and ``scenario`` (the tuned scenario as a dict).
+    """
+    if scenario is None:
+        scenario = Scenario().updated({"sensor.noise": "uniform", "actuator.u_max": 0.07})
+    seeds, held = seed_sets(seeds, validation_seeds)
+    bounds = _check_bounds(bounds)
+    wall_margin_mm = _check_margin(wall_margin_mm)
+    if tv_bound is not None and (isinstance(tv_bound, bool) or not isinstance(tv_bound, (int, float))
+                                 or not 0 < tv_bound < float("inf")):
+        raise ParameterError(f"tv_bound = {tv_bound!r}: must be a finite number > 0 (T/m)")
+    refs = dict(zip(REFERENCE_SETS, evaluate_gains(scenario, list(REFERENCE_SETS.values()), seeds)))
+    if tv_bound is None:
+        tv_bound = refs["Fig. 3-12b"]["median_u_total_variation"]
+    with tqdm(total=maxiter + 2, desc="tune", unit="gen", disable=not progress, leave=False) as bar:
+        best, score, n = _search(scenario, seeds, bounds, lambda r: _score(r, tv_bound, wall_margin_mm),
+                                 maxiter, popsize, seed, bar)
+        bar.set_postfix_str("held-out seeds")
+        tuned, *held_refs = evaluate_gains(scenario, [best, *REFERENCE_SETS.values()], held)
+        bar.update(1)
+    tuning = {**_judged(evaluate_gains(scenario, [best], seeds)[0], seeds), "references": refs,
+              "score": score, "tv_bound": tv_bound}
+    validation = {**_judged(tuned, held), "references": dict(zip(REFERENCE_SETS, held_refs))}
+    final = scenario.updated(best)
+    return {"gains": best, "dynamics": _dynamics(final), "validation": validation, "tuning_set": tuning,
+            "wall_goal": WALL_GOAL, "wall_margin_mm": float(wall_margin_mm), "evaluations": n,
+            "scenario": final.to_dict()}
+
+
+def _wall_sentence(v):
+    n, hit = len(v["seeds"]), round(v["wall_contact_fraction"] * len(v["seeds"]))
+    if v["meets_wall_goal"]:
+        return (f"**Wall goal met:** {percent(v['wall_contact_fraction'])} of the held-out seeds ({hit} of {n}) "
+                f"touch the wall (goal: at most {percent(WALL_GOAL)}).")
+    div = f", {percent(v['diverged_fraction'])} diverge" if v["diverged_any"] else ""
+    return (f"**WALL GOAL NOT MET:** {percent(v['wall_contact_fraction'])} of the held-out seeds ({hit} of {n}) "
+            f"touch the wall{div}; the goal is at most {percent(WALL_GOAL)}.")
+
+
+def _table(r):
+    v = r["validation"]
+    keys = list(r["gains"])
+    lines = ["| gains | " + " | ".join(k.split(".")[-1] for k in keys) + " | p95 peak (mm) | p99 peak (mm) | "
+             "median peak (mm) | median TV (T/m) | median rms u (mT/m) | saturated | wall contact | diverged |",
+             "|---" * (len(keys) + 9) + "|"]
+    rows = [("tuned", r["gains"], v)] + [(name, REFERENCE_SETS.get(name, {}), m)
+                                         for name, m in v["references"].items()]
+    for name, g, m in rows:
+        lines.append(
+            f"| {name} | " + " | ".join(num(g.get(k, float("nan"))) for k in keys) + " | "
+            f"{num(m['p95_peak_abs_error_mm'])} | {num(m['p99_peak_abs_error_mm'])} | "
+            f"{num(m['median_peak_abs_error_mm'])} | {num(m['median_u_total_variation'])} | "
+            f"{num(m['median_rms_u'] * 1e3)} | {num(m['median_saturated_fraction'])} | "
+            f"{percent(m['wall_contact_fraction'])} | {percent(m['diverged_fraction'])} |")
+    return lines
+
+
+def tuning_markdown(r):
+    """The ``tuning.md`` text of a :func:`tune` result: held-out numbers only."""
+    v, t, d = r["validation"], r["tuning_set"], r["dynamics"]
+    b = v["references"]["Fig. 3-12b"]
+    gains = ", ".join(f"{k.split('.')[-1]} = {num(x)}" for k, x in r["gains"].items())
+    lines = [
+        "# mrcontrol tune", "",
+        f"Tuned on {len(t['seeds'])} seeds ({_describe(t['seeds'])}); **every number below is on "
+        f"{len(v['seeds'])} held-out seeds ({_describe(v['seeds'])}) the search never saw**, the thesis's "
+        "sets included.", "",
+        f"The search minimised the tuning seeds' normal 99th percentile of the peak |e| (mean + {num(TAIL_Z)} sd) "
+        f"subject to no divergence, no wall contact, a normal 1st percentile of the wall clearance of at least "
+        f"{num(r['wall_margin_mm'])} mm and median u_total_variation <= {num(t['tv_bound'])} T/m "
+        f"({r['evaluations']} candidate gain sets, each on every tuning seed).", "",
+        _wall_sentence(v), "",
+        f"Tuned gains: {gains}; desired dynamics s^2 + K_d s + K_p with zeta = {num(d['damping_ratio'])}, "
+        f"omega_n = {num(d['natural_frequency_rad_s'])} rad/s.", "",
+    ]
+    lines += _table(r)
+    better = b["p95_peak_abs_error_mm"] - v["p95_peak_abs_error_mm"]
+    ratio = b["median_u_total_variation"] / v["median_u_total_variation"]
+    verdict = better >= 0 and ratio >= 1
+    calm = f"{num(ratio)}x lower" if ratio >= 1 else f"{num(1 / ratio)}x higher"
+    lines += ["", f"Against Fig. 3-12b on the same held-out seeds: p95 peak {num(v['p95_peak_abs_error_mm'])} vs "
+              f"{num(b['p95_peak_abs_error_mm'])} mm ({better:+.4g} mm better), chattering {calm}, "
+              f"wall contact {percent(v['wall_contact_fraction'])} vs {percent(b['wall_contact_fraction'])}. "
+              f"**{'At least as good on both.' if verdict else 'Not better on both.'}**", ""]
+    return "\n".join(lines)
+
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _toml_key(k):
+    return k if _BARE_KEY.match(str(k)) else json.dumps(str(k), ensure_ascii=False)
+
+
+def _toml_value(v, key):
+    """One TOML value: bool, int, float (``repr``, full precision), string or (nested) array."""
+    if hasattr(v, "item") and not isinstance(v, (list, tuple, dict)):
+        v = v.item()
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)      # JSON's escapes are all valid TOML escapes
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x, key) for x in v) + "]"
+    raise ParameterError(f"{key} = {v!r}: cannot be written as TOML (a {type(v).__name__})")
+
+
+def _is_table_array(v):
+    return isinstance(v, (list, tuple)) and len(v) > 0 and all(isinstance(x, dict) for x in v)
+
+
+def _toml_table(path, table, header, lines):
+    if header:
+        lines += ["", header]
+    for k, v in table.items():
+        if v is not None and not isinstance(v, dict) and not _is_table_array(v):
+            lines.append(f"{_toml_key(k)} = {_toml_value(v, '.'.join(path + [str(k)]))}")
+    for k, v in table.items():
+        sub = path + [str(k)]
+        name = ".".join(_toml_key(p) for p in sub)
+        if isinstance(v, dict):
+            _toml_table(sub, v, f"[{name}]", lines)
+        elif _is_table_array(v):
+            for item in v:
+                _toml_table(sub, item, f"[[{name}]]", lines)
+
+
+def scenario_toml(scenario):
+    """A scenario (or its :meth:`~mrcontrol.Scenario.to_dict`) as TOML text that :func:`load_scenario` reads back.
+
+    Every section is written; None values are left out (they mean "the default"), floats use ``repr`` so
+    they round-trip exactly, and arrays of tables (``trajectory.segments``) use ``[[...]]``.
+    """
+    data = scenario.to_dict() if isinstance(scenario, Scenario) else scenario
+    lines = ["# mrcontrol scenario (SI units), written by mrcontrol tune"]
+    _toml_table([], data, None, lines)
+    return "\n".join(lines).strip("\n") + "\n"
+
+
+def write_tuning(r, out):
+    """Write ``tuning.json``, ``tuning.md`` and ``tuned.toml`` (the tuned scenario) into ``out``.
+
+    Returns
+    -------
+    dict
+        ``json``, ``md`` and ``toml``: the paths written.
+    """
+    os.makedirs(out, exist_ok=True)
+    paths = {"json": os.path.join(out, "tuning.json"), "md": os.path.join(out, "tuning.md"),
+             "toml": os.path.join(out, "tuned.toml")}
+    _io.write_json(paths["json"], r)
+    _io.write_text(paths["md"], tuning_markdown(r))
+    _io.write_text(paths["toml"], scenario_toml(r["scenario"]))
+    return paths

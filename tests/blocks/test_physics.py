@@ -1,0 +1,156 @@
+"""Bead and blood physics: the thesis's derived constants and the drag law (errata 3, 18)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+
+import mrcontrol as mc
+from mrcontrol.errors import ParameterError
+from mrcontrol.blocks.physics import (
+    Bead, Blood, apparent_weight, bead_mass, bead_volume, drag_force, magnetic_force, reynolds_number,
+)
+
+R, RHO_R, RHO_F, ETA, M = 300e-6, 8000.0, 1060.0, 5e-3, 1.95e6
+
+
+def test_bead_volume_and_mass_match_errata_constants():
+    # V = 4/3 π (3e-4)³ = 4/3 π 2.7e-11 = 1.1310e-10 m³; m = 8000 V = 9.048e-7 kg (ERRATA "derived").
+    assert bead_volume(R) == pytest.approx(1.131e-10, rel=1e-3)
+    assert bead_volume(R) == pytest.approx(4.0 / 3.0 * math.pi * 2.7e-11, rel=1e-12)
+    assert bead_mass(R, RHO_R) == pytest.approx(9.048e-7, rel=1e-4)
+    assert Bead().volume == pytest.approx(1.131e-10, rel=1e-3)
+    assert Bead().mass == pytest.approx(9.048e-7, rel=1e-4)
+
+
+def test_apparent_weight_matches_eq_3_14():
+    # Eq. 3-14 prints W_a = 7.69e-6 N. The code uses g = 9.81, which gives
+    # 1.13097e-10 * 6940 * 9.81 = 7.6998e-6 N, i.e. 0.13 % above the printed (truncated) value;
+    # rel=2e-3 accepts that rounding of the printed figure but nothing larger.
+    w = apparent_weight(R, RHO_R, RHO_F)
+    assert w == pytest.approx(7.69e-6, rel=2e-3)
+    assert w == pytest.approx(1.1309733552923e-10 * 6940.0 * 9.81, rel=1e-10)
+    assert mc.GRAVITY == 9.81
+    # g is a parameter: halving it halves the weight.
+    assert apparent_weight(R, RHO_R, RHO_F, g=9.81 / 2) == pytest.approx(w / 2, rel=1e-12)
+
+
+def test_drag_matches_eq_3_14_at_peak_relative_speed():
+    # ERRATA 1: a 100 mm/s flow against a bead rising at 12.5 mm/s -> |Δv| = 112.5 mm/s -> 6.32e-6 N.
+    f = drag_force([0.1125], R, RHO_F, ETA)
+    assert f.shape == (1,)
+    assert f[0] == pytest.approx(6.32e-6, rel=1e-3)
+
+
+def test_drag_hand_calculation():
+    # Re = 2*1060*0.1*3e-4/5e-3 = 12.72; C_d Re expanded:
+    # coef = 6π η r + ½ ρ_f π r² |Δv| (6/(1+√Re) + 0.4)
+    dv = 0.1
+    re = 2 * 1060 * 0.1 * 3e-4 / 5e-3
+    assert reynolds_number(dv, R, RHO_F, ETA) == pytest.approx(12.72, rel=1e-12)
+    stokes = 6 * math.pi * 5e-3 * 3e-4 * dv                         # 2.827e-6 N
+    inertial = 0.5 * 1060 * math.pi * 9e-8 * dv * dv * (6 / (1 + math.sqrt(re)) + 0.4)
+    assert drag_force([dv], R, RHO_F, ETA)[0] == pytest.approx(stokes + inertial, rel=1e-12)
+    # And it equals the textbook ½ ρ A C_d v² with C_d = 24/Re + 6/(1+√Re) + 0.4 (eq. 3-4).
+    cd = 24 / re + 6 / (1 + math.sqrt(re)) + 0.4
+    assert drag_force([dv], R, RHO_F, ETA)[0] == pytest.approx(0.5 * 1060 * math.pi * 9e-8 * cd * dv**2,
+                                                                rel=1e-12)
+
+
+def test_drag_is_finite_and_stokes_like_at_zero_relative_speed():
+    assert drag_force([0.0], R, RHO_F, ETA)[0] == 0.0
+    assert drag_force(np.zeros((2, 3)), R, RHO_F, ETA).tolist() == [[0.0] * 3] * 2
+    # Slope at 0 is the Stokes coefficient 6π η r (the 24/Re term of C_d).
+    eps = 1e-12
+    assert drag_force([eps], R, RHO_F, ETA)[0] / eps == pytest.approx(6 * math.pi * ETA * R, rel=1e-4)
+
+
+def test_drag_scale_multiplies_the_whole_force():
+    f1 = drag_force([0.05], R, RHO_F, ETA)
+    f12 = drag_force([0.05], R, RHO_F, ETA, drag_scale=1.2)
+    assert f12[0] == pytest.approx(1.2 * f1[0], rel=1e-14)
+
+
+# No subnormals: coef * 5e-324 underflows to 0, a float artefact, not physics.
+speeds = st.floats(min_value=-2.0, max_value=2.0, allow_nan=False, allow_subnormal=False)
+# For the 2-D norm, keep components away from the range where dv*dv underflows (|dv| < 1e-154 m/s,
+# physically meaningless); zero stays in.
+components = st.one_of(st.just(0.0), st.floats(1e-9, 2.0), st.floats(-2.0, -1e-9))
+
+
+@given(dv=speeds)
+def test_drag_is_odd_and_finite(dv):
+    f = drag_force([dv], R, RHO_F, ETA)[0]
+    assert np.isfinite(f)
+    assert drag_force([-dv], R, RHO_F, ETA)[0] == -f
+    assert np.sign(f) == np.sign(dv)
+
+
+@given(a=speeds, b=speeds)
+def test_drag_is_monotone(a, b):
+    lo, hi = sorted((a, b))
+    assert drag_force([lo], R, RHO_F, ETA)[0] <= drag_force([hi], R, RHO_F, ETA)[0]
+
+
+@given(dx=components, dz=components)
+def test_2d_drag_uses_the_norm_of_the_relative_velocity(dx, dz):
+    dv = np.array([dx, dz])
+    f = drag_force(dv, R, RHO_F, ETA)
+    speed = math.hypot(dx, dz)
+    f1 = drag_force([speed], R, RHO_F, ETA)[0]
+    assert np.linalg.norm(f) == pytest.approx(f1, rel=1e-12, abs=1e-300)
+    # Parallel to dv: the 2-D cross product vanishes and the dot product is |f||dv|.
+    assert f[0] * dz - f[1] * dx == pytest.approx(0.0, abs=1e-12 * max(f1 * speed, 1e-300))
+    assert f @ dv == pytest.approx(f1 * speed, rel=1e-12, abs=1e-300)
+
+
+def test_2d_drag_is_not_per_axis_drag():
+    # With per-axis |Δv| the x-component would be drag_1d(0.03); with the norm it is larger.
+    f = drag_force([[0.03], [0.04]], R, RHO_F, ETA)
+    coef = drag_force([0.05], R, RHO_F, ETA)[0] / 0.05
+    assert f[:, 0] == pytest.approx([coef * 0.03, coef * 0.04], rel=1e-12)
+    assert f[0, 0] > drag_force([0.03], R, RHO_F, ETA)[0] * 1.01
+
+
+def test_drag_broadcasts_over_batched_parameters():
+    dv = np.array([[0.01, 0.05, 0.1]])                 # (n_axes=1, batch=3)
+    radius = np.array([100e-6, 300e-6, 500e-6])
+    batch = drag_force(dv, radius, RHO_F, ETA)
+    single = [drag_force([dv[0, i]], radius[i], RHO_F, ETA)[0] for i in range(3)]
+    assert batch.shape == (1, 3)
+    np.testing.assert_allclose(batch[0], single, rtol=1e-14)
+
+
+def test_tdc_gain_and_magnetic_force():
+    # True TDC gain m/(V M) = ρ_r / M = 8000 / 1.95e6 = 4.1026e-3 (T/m)/(m/s²).
+    assert Bead().tdc_gain == pytest.approx(4.10e-3, rel=1e-3)
+    assert Bead().tdc_gain == pytest.approx(Bead().mass / (Bead().volume * M), rel=1e-12)
+    # Eq. 3-15: 14e-6 N / (M V) = 0.0635 T/m (no µ0, errata 3): F_m(0.0635) ≈ 14e-6 N.
+    assert magnetic_force(0.0635, Bead().volume, M) == pytest.approx(14.0e-6, rel=2e-3)
+    # Eq. 3-14 + 3-15: W_a + F_d(112.5 mm/s) over V M is 63.5 mT/m.
+    need = (apparent_weight(R, RHO_R, RHO_F) + drag_force([0.1125], R, RHO_F, ETA)[0]) / (Bead().volume * M)
+    assert need == pytest.approx(0.0635, rel=2e-3)
+
+
+def test_defaults_are_table_3_1():
+    b, bl = Bead(), Blood()
+    assert (b.radius, b.density, b.magnetization) == (300e-6, 8000.0, 1.95e6)
+    assert (bl.viscosity, bl.density, bl.drag_scale) == (5e-3, 1060.0, 1.0)
+
+
+@pytest.mark.parametrize("cls, field, value, pattern", [
+    (Bead, "radius", 0.0, r"bead\.radius = 0\.0: must be >= 1e-07"),
+    (Bead, "radius", -1e-4, r"bead\.radius = -0\.0001: must be >= 1e-07"),
+    (Bead, "density", -5.0, r"bead\.density = -5\.0: must be > 0"),
+    (Bead, "magnetization", 0, r"bead\.magnetization = 0\.0: must be > 0"),
+    (Blood, "viscosity", 0.0, r"blood\.viscosity = 0\.0: must be > 0"),
+    (Blood, "density", -1.0, r"blood\.density = -1\.0: must be > 0"),
+    (Blood, "drag_scale", -0.1, r"blood\.drag_scale = -0\.1: must be >= 0"),
+    (Bead, "radius", float("nan"), r"bead\.radius = nan: must be finite"),
+    (Bead, "radius", "3e-4", r"bead\.radius = '3e-4': must be a real number"),
+    (Blood, "viscosity", True, r"blood\.viscosity = True: must be a real number"),
+])
+def test_bad_physical_parameters_rejected(cls, field, value, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        cls(**{field: value})

@@ -1,0 +1,167 @@
+"""The bead model (eq. 3-1): acceleration, the RK4 zero-order-hold step, both blocks, and the sub-step
+convergence test that chose DEFAULT_SUBSTEPS."""
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+from scipy.integrate import solve_ivp
+
+import mrcontrol as mc
+from mrcontrol.blocks.physics import Bead, Blood, apparent_weight, drag_force
+from mrcontrol.blocks.plant import (
+    DEFAULT_SUBSTEPS, PlantConstants, continuous_plant, plant_acceleration, plant_constants,
+    rk4_hold_step, sampled_plant,
+)
+
+L = 0.002
+K = plant_constants(Bead(), Blood(), [1.0])
+VM = Bead().volume * Bead().magnetization          # 2.2054e-4 N/(T/m)
+
+
+def test_plant_constants_of_the_thesis():
+    assert K.mass == pytest.approx(9.048e-7, rel=1e-4)
+    assert K.force_gain == pytest.approx(1.1309733552923e-10 * 1.95e6, rel=1e-12)
+    np.testing.assert_allclose(K.weight, [apparent_weight(300e-6, 8000, 1060)], rtol=1e-15)
+    assert (K.radius, K.fluid_density, K.viscosity, K.drag_scale) == (300e-6, 1060.0, 5e-3, 1.0)
+    k2 = plant_constants(Bead(), Blood(), [0.0, 1.0])
+    np.testing.assert_array_equal(k2.weight, [0.0, K.weight[0]])
+
+
+def test_acceleration_hand_calculation():
+    # a = (V M u - F_d(v - v_f) - W_a + d) / m with u = 0.05, v = 0.01, v_f = -0.02, d = -1e-6.
+    v, u, vf, d = 0.01, 0.05, -0.02, -1e-6
+    fd = drag_force([v - vf], 300e-6, 1060.0, 5e-3)[0]
+    w = apparent_weight(300e-6, 8000.0, 1060.0)
+    expected = (VM * u - fd - w + d) / Bead().mass
+    got = plant_acceleration(np.array([v]), np.array([u]), np.array([vf]), np.array([d]), K)
+    assert got[0] == pytest.approx(expected, rel=1e-14)
+    # Free fall in still blood, at rest: -W_a/m = -(1 - 1060/8000) g = -8.50 m/s².
+    a0 = plant_acceleration(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), K)[0]
+    assert a0 == pytest.approx(-(1 - 1060 / 8000) * 9.81, rel=1e-12)
+
+
+@pytest.mark.parametrize("v_f", [-0.1, -0.045, 0.0, 0.01, 0.1])
+def test_force_balance_gives_zero_acceleration(v_f):
+    # Bead at rest (v = 0) in a constant flow v_f along z: Δv = -v_f, so it needs
+    # u = (W_a + F_d(-v_f)) / (V M). At the flow peak (v_f = -0.1) that is
+    # (7.700 + 5.396) µN / 2.2054e-4 = 59.4 mT/m.
+    w = apparent_weight(300e-6, 8000.0, 1060.0)
+    u = (w + drag_force([-v_f], 300e-6, 1060.0, 5e-3)[0]) / VM
+    args = (np.zeros(1), np.array([u]), np.array([v_f]), np.zeros(1), K)
+    assert plant_acceleration(*args)[0] == pytest.approx(0.0, abs=1e-9)
+    p, v = rk4_hold_step(np.array([0.004]), *args, L)
+    assert p[0] == pytest.approx(0.004, abs=1e-15)
+    assert v[0] == pytest.approx(0.0, abs=1e-12)
+    if v_f == -0.1:
+        assert u == pytest.approx(0.0594, rel=2e-3)
+
+
+CASES = [
+    # (p0, v0), (u, v_f, d): held inputs of one period; smooth: Δv stays away from 0
+    ((0.0, 0.0), (0.07, -0.1, 0.0), True),              # lifting against the peak flow
+    ((0.003, 0.0125), (0.05, -0.02, -2.5e-6), True),    # moving up with the disturbance
+    ((0.01, -0.01), (0.0635, -0.045, 0.0), True),
+    # Sinking from rest in still blood: Δv starts at 0, where the drag's |Δv|^(3/2) term is not C²,
+    # so RK4 drops to about third order (error ratio ~8 per halving) and the error is larger.
+    ((0.0, 0.0), (0.0, 0.0, 0.0), False),
+]
+
+
+@pytest.mark.parametrize("x0, inputs, smooth", CASES)
+def test_sampled_plant_matches_continuous_plant_over_one_period(x0, inputs, smooth):
+    cont = continuous_plant(K, 1)
+    assert cont.dt == 0
+    sol = solve_ivp(lambda t, x: cont.dynamics(t, x, inputs), (0.0, L), x0, method="DOP853",
+                    rtol=1e-13, atol=1e-18)
+    exact = sol.y[:, -1]
+    errors = {}
+    for n in sorted({1, 2, 4, 32, DEFAULT_SUBSTEPS}):
+        samp = sampled_plant(K, 1, L, n_substeps=n)
+        assert samp.dt == L
+        errors[n] = np.abs(samp.dynamics(0.0, x0, inputs) - exact)
+    # 32 sub-steps agree with the tight-tolerance integration to 3e-14 m and 1e-11 m/s.
+    assert errors[32][0] < 3e-14 and errors[32][1] < 1e-11, errors
+    # The default: within 2e-11 m and 3e-9 m/s per period (2e-10 m and 6e-8 m/s from Δv = 0).
+    tol_p, tol_v = (2e-11, 3e-9) if smooth else (2e-10, 6e-8)
+    d = errors[DEFAULT_SUBSTEPS]
+    assert d[0] < tol_p and d[1] < tol_v, errors
+    # Classical RK4 is fourth order: halving h divides the error by about 16 (about 8 when not C²).
+    lo, hi = (12, 20) if smooth else (6, 12)
+    assert lo < errors[1][1] / errors[2][1] < hi, errors
+    assert lo < errors[2][1] / errors[4][1] < hi, errors
+    # Output is the state, no feedthrough.
+    samp = sampled_plant(K, 1, L)
+    np.testing.assert_array_equal(samp.output(0.0, x0, inputs), x0)
+
+
+def test_plant_block_signals():
+    for blk in (continuous_plant(K, 2), sampled_plant(plant_constants(Bead(), Blood(), [0, 1]), 2, L)):
+        assert blk.state_labels == ["p[0]", "p[1]", "v[0]", "v[1]"]
+        assert blk.output_labels == ["p[0]", "p[1]", "v[0]", "v[1]"]
+        assert blk.input_labels == ["u[0]", "u[1]", "v_f[0]", "v_f[1]", "d[0]", "d[1]"]
+
+
+def test_sampled_plant_runs_rk4_hold_step():
+    k2 = plant_constants(Bead(), Blood(), [0.0, 1.0])
+    blk = sampled_plant(k2, 2, L, n_substeps=3)
+    x0 = np.array([0.001, 0.002, 0.003, -0.004])
+    u = np.array([0.01, 0.06, 0.0, -0.08, 1e-6, -2e-6])
+    p, v = rk4_hold_step(x0[:2], x0[2:], u[:2], u[2:4], u[4:], k2, L, 3)
+    np.testing.assert_array_equal(blk.dynamics(0.0, x0, u), np.concatenate([p, v]))
+
+
+def test_continuous_plant_dynamics_is_eq_3_1():
+    cont = continuous_plant(K, 1)
+    x, u = [0.002, 0.01], [0.05, -0.02, -1e-6]
+    a = plant_acceleration(np.array([0.01]), np.array([0.05]), np.array([-0.02]), np.array([-1e-6]), K)
+    np.testing.assert_allclose(cont.dynamics(0.0, x, u), [0.01, a[0]], rtol=1e-15)
+
+
+def test_convergence_of_the_substeps_over_the_thesis_run(thesis_run):
+    """THE CONVERGENCE TEST: DEFAULT_SUBSTEPS is within 1e-9 m of a 32-sub-step reference over 5 s."""
+    assert mc.Scenario().simulation.substeps == DEFAULT_SUBSTEPS   # thesis_run uses the default
+    p_default = mc.signal(thesis_run.response, "p")
+    p = {k: mc.signal(mc.simulate(mc.Scenario().updated({"simulation.substeps": k})).response, "p")
+         for k in (1, 32)}
+    assert p_default.shape == p[32].shape == (1, 2501)
+    diff = {k: float(np.max(np.abs(p[k] - p[32]))) for k in (1,)}
+    diff[DEFAULT_SUBSTEPS] = float(np.max(np.abs(p_default - p[32])))
+    msg = (f"max |p - p_32| over 5 s: 1 sub-step {diff[1]:.3e} m, "
+           f"{DEFAULT_SUBSTEPS} sub-steps (default) {diff[DEFAULT_SUBSTEPS]:.3e} m")
+    print(msg)
+    assert diff[DEFAULT_SUBSTEPS] < 1e-9, msg
+    # The test can tell the sub-step counts apart: one sub-step is measurably worse.
+    assert diff[1] > diff[DEFAULT_SUBSTEPS], msg
+
+
+@given(u=st.lists(st.floats(-0.1, 0.1), min_size=4, max_size=4),
+       vf=st.lists(st.floats(-0.1, 0.1), min_size=4, max_size=4),
+       radius=st.lists(st.floats(100e-6, 500e-6), min_size=4, max_size=4))
+def test_rk4_hold_step_batch_equals_separate_calls(u, vf, radius):
+    B = 4
+    beads = [Bead(radius=r) for r in radius]
+    ks = [plant_constants(b, Blood(), [1.0]) for b in beads]
+    kb = PlantConstants(
+        mass=np.array([k.mass for k in ks]), force_gain=np.array([k.force_gain for k in ks]),
+        radius=np.array(radius), fluid_density=1060.0, viscosity=5e-3, drag_scale=1.0,
+        weight=np.stack([k.weight for k in ks], axis=-1))       # (1, B)
+    p0 = np.linspace(0.0, 0.003, B)[None, :]
+    v0 = np.linspace(-0.01, 0.02, B)[None, :]
+    ub, vfb, db = np.array(u)[None, :], np.array(vf)[None, :], np.full((1, B), -1e-6)
+    pb, vb = rk4_hold_step(p0, v0, ub, vfb, db, kb, L)
+    assert pb.shape == vb.shape == (1, B)
+    for i in range(B):
+        ps, vs = rk4_hold_step(p0[:, i], v0[:, i], ub[:, i], vfb[:, i], db[:, i], ks[i], L)
+        np.testing.assert_allclose([pb[0, i], vb[0, i]], [ps[0], vs[0]], rtol=1e-13, atol=1e-18)
+
+
+def test_rk4_hold_step_batch_over_u_only():
+    u = np.array([[0.0, 0.03, 0.0635, 0.09]])
+    z = np.zeros((1, 4))
+    pb, vb = rk4_hold_step(z, z, u, z - 0.1, z, K, L)
+    for i in range(4):
+        ps, vs = rk4_hold_step(np.zeros(1), np.zeros(1), u[:, i], np.array([-0.1]), np.zeros(1), K, L)
+        assert pb[0, i] == pytest.approx(ps[0], rel=1e-14, abs=1e-20)
+        assert vb[0, i] == pytest.approx(vs[0], rel=1e-14, abs=1e-20)
+    # More lift gives a higher bead: the batch members really differ.
+    assert np.all(np.diff(pb[0]) > 0)
