@@ -1,11 +1,11 @@
 """Fig. 3-10a/b/c of the thesis: the anti-windup schemes under a saturated actuator.
 
 All three runs use the Fig. 3-5b gains, an actuator limit u_max = 0.07 T/m (70 mT/m) and a downward
-disturbance step of 2.5e-6 N from t = 1 s (errata 10), which asks for more gradient than the limit:
+disturbance step of 2.5e-6 N from t = 1 s (reading 10), which asks for more gradient than the limit:
 
 * (a) no anti-windup;
-* (b) TDC anti-windup (the TDC term uses the previous saturated command, errata 12);
-* (c) TDC plus TSM anti-windup with K_aw = 2 (errata 11: the thesis's "30" diverges with the written law).
+* (b) TDC anti-windup (the TDC term uses the previous saturated command, reading 12);
+* (c) TDC plus TSM anti-windup with K_aw = 2 (reading 11: the thesis's "30" diverges with the written law).
 
 One row per case: left the position error in mm, right the field gradient in mT/m with the limit as a
 dashed black line. Prints each run's windup excursion, -min(e), in mm.

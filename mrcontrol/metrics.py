@@ -1,7 +1,7 @@
 """Run metrics from the true position and the saturated command (pure numpy, batch-aware).
 
 The error is ``e = p_d - p`` from the **true** position ``plant.p`` (never the measurement): signed in
-1-D, the Euclidean norm in 2-D and 3-D (eq. 3-19 with its sign fixed, errata 14).
+1-D, the Euclidean norm in 2-D and 3-D (eq. 3-19 with its sign fixed, reading 14).
 """
 
 import warnings

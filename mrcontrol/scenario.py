@@ -1,6 +1,6 @@
 """The scenario: one frozen dataclass tree that mirrors the TOML sections one to one.
 
-``Scenario()`` is the thesis's default run (Table 3-1 read with the errata, Fig. 3-5b gains).
+``Scenario()`` is the thesis's default run (Table 3-1 as read in docs/thesis-readings.md, Fig. 3-5b gains).
 :func:`load_scenario` reads a TOML file, :func:`scenario_from_dict` a mapping of the same shape, and
 :meth:`Scenario.updated` replaces values by dotted key (``{"controller.Gbar": 0.003}``). Unknown
 sections and keys are rejected, so a typo never passes silently.

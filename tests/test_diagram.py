@@ -59,7 +59,7 @@ def test_fig_3_5b_reproduced(thesis_run):
     assert m["hold_max_mm"] == pytest.approx(0.06, abs=0.02)
     assert m["diverged"] is False and m["wall_contact"] is False
     assert m["saturated_fraction"] == 0.0
-    # Errata 8: the bead first sinks under its weight, so the early error is positive.
+    # Reading 8: the bead first sinks under its weight, so the early error is positive.
     e = mc.signal(response, "e")[0]
     assert e[1] > 0 and e[np.argmax(np.abs(e[:750]))] > 0
     # Eq. 3-15: lifting against the peak flow needs at least 63.5 mT/m; the peak command is above

@@ -1,4 +1,4 @@
-"""Run metrics on hand-made arrays with known answers (errata 14 for the 2-D error)."""
+"""Run metrics on hand-made arrays with known answers (reading 14 for the 2-D error)."""
 
 import math
 

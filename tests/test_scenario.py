@@ -19,7 +19,7 @@ def test_defaults_are_table_3_1_with_errata():
     assert s.simulation.substeps == mc.DEFAULT_SUBSTEPS
     assert (s.bead.radius, s.bead.density, s.bead.magnetization) == (300e-6, 8000.0, 1.95e6)
     assert (s.blood.viscosity, s.blood.density, s.blood.drag_scale) == (5e-3, 1060.0, 1.0)
-    # errata 1: 0.045 + 0.055 sin 2πt, down
+    # reading 1: 0.045 + 0.055 sin 2πt, down
     assert (s.flow.mean, s.flow.amplitude, s.flow.frequency, s.flow.function) == (0.045, 0.055, 1.0, None)
     np.testing.assert_array_equal(s.flow_direction, [-1.0])
     assert s.trajectory == trajectory_preset("thesis-1d")

@@ -2,15 +2,15 @@
 
 At each sample k (period L) with measurement y_k:
 
-* error ``e = p_d - y`` and its rate ``ė = v_d - (y_k - y_{k-1}) / L`` (eq. 2-32, errata 7);
-* acceleration estimate ``p̈_{t-L}``: ``delayed`` (default, errata 6)
+* error ``e = p_d - y`` and its rate ``ė = v_d - (y_k - y_{k-1}) / L`` (eq. 2-32, reading 7);
+* acceleration estimate ``p̈_{t-L}``: ``delayed`` (default, reading 6)
   ``(y_{k-1} - 2 y_{k-2} + y_{k-3}) / L²``, or ``central`` ``(y_k - 2 y_{k-1} + y_{k-2}) / L²``;
 * integral ``I_k = I_{k-1} + L (e_k + K_aw (u*_{k-1} - u_{k-1}))`` (rectangle rule; the anti-windup term
   of eq. 2-30 uses the last period's saturated and unsaturated commands, which are the ones known);
 * sliding variable ``x = ė + K_d e + K_p I`` (eqs. 2-20, 2-30);
 * command ``u = u_prev + Ḡ (p̈_d - p̈_{t-L} + K_d ė + K_p e + K_tsm |x|^γ sat(λ x))`` (eq. 2-28/2-29 with
-  p̈_d, errata 4; sat is ``clip(·, -1, 1)``, errata 9), where ``u_prev`` is the previous **saturated**
-  command u* with TDC anti-windup (errata 12) and the previous unsaturated one without.
+  p̈_d, reading 4; sat is ``clip(·, -1, 1)``, reading 9), where ``u_prev`` is the previous **saturated**
+  command u* with TDC anti-windup (reading 12) and the previous unsaturated one without.
 
 The ``tdc`` law is the same with the TSM term off (eq. 2-15).
 
@@ -76,9 +76,9 @@ class Controller:
     Kaw : float
         TSM (integral) anti-windup gain K_aw, in (m·s⁻¹)/(T/m) per the written law (>= 0). Default 0.
     tdc_antiwindup : bool
-        Use the previous saturated command in the TDC term (errata 12). Default False.
+        Use the previous saturated command in the TDC term (reading 12). Default False.
     acceleration_estimate : {"delayed", "central"}
-        Finite-difference form of p̈_{t-L} (errata 6). Default "delayed".
+        Finite-difference form of p̈_{t-L} (reading 6). Default "delayed".
 
     Every gain may also be a list with one value per axis (one law per axis, per-axis gains).
     """
@@ -311,7 +311,7 @@ def controller_block(controller, n_axes, dt, *, name="ctrl", mode="difference", 
         ``u[i]`` command, T/m. It depends directly on ``y``, the trajectory and the estimates, not on
         ``u_sat`` or ``u_cmd``.
     Equations
-        2-15, 2-20, 2-28 to 2-33, 3-18 (errata 4, 6, 7, 9, 11, 12).
+        2-15, 2-20, 2-28 to 2-33, 3-18 (readings 4, 6, 7, 9, 11, 12).
     """
     kernel = controller_kernel(control_gains(controller), n_axes, dt, mode, time_constant)
     return io_block(kernel, name=name, dt=dt)

@@ -30,7 +30,7 @@ _TIME_EPS = 1e-12
 class FlowProfile:
     """Blood-flow speed along the flow direction, ``mean + amplitude · sin(2π · frequency · t)``.
 
-    The default is the thesis's ``0.045 + 0.055 sin(2πt)`` m/s (Table 3-1 read with errata 1), peak
+    The default is the thesis's ``0.045 + 0.055 sin(2πt)`` m/s (Table 3-1 read with reading 1), peak
     100 mm/s. A constant flow has ``amplitude = 0``. A user-supplied profile is any callable
     ``function(t) -> speed`` (m/s); it replaces the sine.
 
@@ -67,7 +67,7 @@ class FlowProfile:
 
 @dataclass(frozen=True)
 class Disturbance:
-    """A step force on the bead along z (Fig. 3-7b, errata 10).
+    """A step force on the bead along z (Fig. 3-7b, reading 10).
 
     Parameters
     ----------

@@ -2,7 +2,7 @@
 
 **Low-pass filter.** A first-order filter ``T_c ẏ = u - y`` discretised by backward Euler at the period
 L: ``y_k = α u_k + (1 - α) y_{k-1}`` with ``α = L / (T_c + L)``. This is eq. 2-36 with the printed τ
-read as the ratio L / T_c (errata 13): ``τ/(1+τ) = α``. Its DC gain is 1 and its step response is
+read as the ratio L / T_c (reading 13): ``τ/(1+τ) = α``. Its DC gain is 1 and its step response is
 ``1 - (1 - α)^{k+1}``, whose time constant ``L / ln(1 + L/T_c)`` is T_c + L/2 to first order. It sits on
 the measured position (``feedback``, location 1 of Fig. 3-13) or on the command (``command``,
 location 2, where the TDC's previous command is the filtered one; eq. 2-37). The filtered
@@ -143,7 +143,7 @@ def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
 
 
 def lowpass_block(time_constant, n_axes, dt, *, signal="y", name="lpf"):
-    """First-order low-pass filter block (backward Euler, eq. 2-36 with errata 13).
+    """First-order low-pass filter block (backward Euler, eq. 2-36 with reading 13).
 
     Parameters
     ----------
@@ -167,7 +167,7 @@ def lowpass_block(time_constant, n_axes, dt, *, signal="y", name="lpf"):
     Inputs / Outputs
         ``{signal}[i]`` → ``{signal}_f[i] = α {signal} + (1 - α) {signal}_f,prev``, α = L / (T_c + L).
     Equations
-        eq. 2-36 (errata 13); direct feedthrough.
+        eq. 2-36 (reading 13); direct feedthrough.
     """
     _v.real("filter.time_constant", time_constant, gt=0)
     return io_block(lowpass_kernel(time_constant, n_axes, dt, signal), name=name, dt=dt)

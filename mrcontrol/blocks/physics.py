@@ -4,11 +4,11 @@ Every function broadcasts: vector quantities have the axis as their **first** di
 dimensions after it, shape ``(n_axes, *batch)``; scalar parameters may be floats or arrays of shape
 ``batch`` (they broadcast against the trailing axes).
 
-Equations (thesis numbering, read with ``ERRATA.md``):
+Equations (thesis numbering, read as in ``docs/thesis-readings.md``):
 
-* magnetic force ``F_m = V M u`` (eq. 3-2 without µ0, errata 3), ``u`` the field gradient in T/m;
+* magnetic force ``F_m = V M u`` (eq. 3-2 without µ0, reading 3), ``u`` the field gradient in T/m;
 * drag (eqs. 3-3 to 3-5) with ``C_d Re`` expanded so that it is finite at zero relative speed
-  (errata 18): ``F_d = [6 π η r + ½ ρ_f A |Δv| (6 / (1 + √Re) + 0.4)] Δv``, ``Δv = v - v_f``,
+  (reading 18): ``F_d = [6 π η r + ½ ρ_f A |Δv| (6 / (1 + √Re) + 0.4)] Δv``, ``Δv = v - v_f``,
   ``Re = 2 ρ_f |Δv| r / η``;
 * apparent weight ``W_a = V (ρ_r - ρ_f) g`` along -z (eq. 3-6).
 """
@@ -83,7 +83,7 @@ class Bead:
 
 @dataclass(frozen=True)
 class Blood:
-    """The blood (Table 3-1, errata 1).
+    """The blood (Table 3-1, reading 1).
 
     Parameters
     ----------
@@ -156,7 +156,7 @@ def drag_from_coefficients(dv, c):
 
 
 def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
-    """Drag force on the bead, N, shape of ``dv`` (eqs. 3-3 to 3-5, errata 18).
+    """Drag force on the bead, N, shape of ``dv`` (eqs. 3-3 to 3-5, reading 18).
 
     Parameters
     ----------
@@ -183,5 +183,5 @@ def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
 
 
 def magnetic_force(u, volume, magnetization):
-    """Magnetic force F_m = V M u (N), u the field gradient in T/m (eq. 3-2 read without µ0, errata 3)."""
+    """Magnetic force F_m = V M u (N), u the field gradient in T/m (eq. 3-2 read without µ0, reading 3)."""
     return volume * magnetization * np.asarray(u, dtype=float)

@@ -181,7 +181,7 @@ def continuous_plant(constants, n_axes, *, name="plant"):
     Outputs
         ``p[i]``, ``v[i]``.
     Equations
-        eq. 3-1 with eqs. 3-2 to 3-6 (errata 3, 18).
+        eq. 3-1 with eqs. 3-2 to 3-6 (readings 3, 18).
     """
     return io_block(plant_kernel(_column(constants), n_axes), name=name, dt=0)
 

@@ -1,4 +1,4 @@
-"""Position sensor ``y = p + n`` and its measurement-noise source (errata 17).
+"""Position sensor ``y = p + n`` and its measurement-noise source (reading 17).
 
 The noise is drawn once, from a seeded :class:`numpy.random.Generator`, into a table with one value per
 axis and sample; the source block plays the table back as a function of time. It is a separate block,
@@ -24,7 +24,7 @@ class Sensor:
     Parameters
     ----------
     noise : {"none", "uniform", "gaussian"}
-        ``uniform``: i.i.d. on [-amplitude, +amplitude] (the thesis's ±0.1 mm, errata 17);
+        ``uniform``: i.i.d. on [-amplitude, +amplitude] (the thesis's ±0.1 mm, reading 17);
         ``gaussian``: i.i.d. normal with standard deviation ``amplitude``. Default "none".
     amplitude : float
         Half-width or standard deviation, m (>= 0). Default 1e-4.

@@ -5,7 +5,7 @@ the previous point to its ``to`` point in ``duration`` seconds, with zero veloci
 both ends (the boundary conditions of eqs. 3-7 to 3-12). After the last segment the trajectory holds
 its final point.
 
-The printed third segment of eq. 3-13 does not start at 10 mm (errata 5); the ``thesis-1d`` preset
+The printed third segment of eq. 3-13 does not start at 10 mm (reading 5); the ``thesis-1d`` preset
 builds it from the boundary conditions instead, which gives ``p(t) = 0.01 - q(t - 3.5)``.
 """
 

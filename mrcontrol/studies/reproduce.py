@@ -322,7 +322,7 @@ def results_markdown(table, source):
             f"{float(m['wall_contact']):.2f} | {r['verdict']} |")
     lines += ["", "Notes:",
               "- Fig. 3-9 is the run of Fig. 3-10c with the thesis's K_aw = 30, which diverges under the "
-              "written anti-windup law (errata 11); Fig. 3-10c uses K_aw = 2.",
+              "written anti-windup law (reading 11); Fig. 3-10c uses K_aw = 2.",
               "- 3-4c: the thesis says 'almost 100 times'; the criterion used is at least 10 times.",
               "- 3-10c: with both anti-windups the bead no longer overshoots after the saturation; the "
               "remaining -error_min is the ordinary dip of the descent (about -0.08 mm, as in 3-5b). "

@@ -1,4 +1,4 @@
-"""The sampled TDC / TDC+TSM law (eqs. 2-15, 2-28 to 2-33, 3-18, errata 4, 6, 7, 9, 11, 12) and its block."""
+"""The sampled TDC / TDC+TSM law (eqs. 2-15, 2-28 to 2-33, 3-18, readings 4, 6, 7, 9, 11, 12) and its block."""
 
 import dataclasses
 
@@ -290,7 +290,7 @@ def test_acceleration_mode_delays_its_estimate_by_one_sample():
 
 def test_at_rest_on_target_the_first_command_is_the_feedforward():
     # Start at rest at p0 = p_d with the initial state: e = ė = p̈ = I = 0, x = 0, so
-    # u_0 = Ḡ a_d(0). The thesis's bead then sinks under its weight (errata 8).
+    # u_0 = Ḡ a_d(0). The thesis's bead then sinks under its weight (reading 8).
     for mode in ("difference", "velocity", "acceleration"):
         blk = controller_block(Controller(), 1, L, mode=mode, time_constant=0.01)
         x0 = controller_initial_state([0.0])

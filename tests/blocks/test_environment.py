@@ -1,4 +1,4 @@
-"""Blood flow (Table 3-1, errata 1) and the disturbance step (errata 10): functions and source blocks."""
+"""Blood flow (Table 3-1, reading 1) and the disturbance step (reading 10): functions and source blocks."""
 
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Filters against measurement noise (§2.4.3, §3.4; eqs. 2-36, 2-37, 3-18; errata 13) and the Kalman block."""
+"""Filters against measurement noise (§2.4.3, §3.4; eqs. 2-36, 2-37, 3-18; reading 13) and the Kalman block."""
 
 import control
 import numpy as np
@@ -21,7 +21,7 @@ THESIS_TC = (0.005, 0.01, 0.05, 0.1)      # the time constants of Figs. 3-14 to 
 
 
 # --------------------------------------------------------------------------------------------------
-# Low-pass filter (eq. 2-36, backward Euler, errata 13)
+# Low-pass filter (eq. 2-36, backward Euler, reading 13)
 # --------------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("tc, alpha", [
@@ -39,7 +39,7 @@ def test_lowpass_dc_gain_is_exactly_one_and_alpha_is_eq_2_36(tc, dt):
     a = float(lowpass_alpha(tc, dt))
     assert 0.0 < a < 1.0
     assert a + (1.0 - a) == 1.0                          # the two weights sum to 1 exactly: DC gain 1
-    tau = dt / tc                                        # errata 13: the printed τ is the ratio L / T_c
+    tau = dt / tc                                        # reading 13: the printed τ is the ratio L / T_c
     assert tau / (1.0 + tau) == pytest.approx(a, rel=1e-14)
     assert 1.0 / (1.0 + tau) == pytest.approx(1.0 - a, rel=1e-12)
 
@@ -113,7 +113,7 @@ def test_lowpass_kernel_broadcasts_per_member_time_constants():
 # K_aw (u*_{k-1} - u_{k-1}) sees the same u1 (the command as sent on) and u* in both, so the identity
 # survives a saturating actuator with K_aw > 0.
 #
-# It does NOT survive the TDC anti-windup (errata 12) once the actuator saturates: that law starts from
+# It does NOT survive the TDC anti-windup (reading 12) once the actuator saturates: that law starts from
 # the previous *saturated* command, u_k = u*_{k-1} + Ḡ(…), so the filtered loop gives
 #     u^f_k = α u*_{k-1} + (1-α) u^f_{k-1} + α Ḡ(…)
 # while the scaled one gives u_k = u*_{k-1} + α Ḡ(…): the filter only pulls a fraction α of the way back

@@ -1,4 +1,4 @@
-"""Bead and blood physics: the thesis's derived constants and the drag law (errata 3, 18)."""
+"""Bead and blood physics: the thesis's derived constants and the drag law (readings 3, 18)."""
 
 import math
 
@@ -16,7 +16,7 @@ R, RHO_R, RHO_F, ETA, M = 300e-6, 8000.0, 1060.0, 5e-3, 1.95e6
 
 
 def test_bead_volume_and_mass_match_errata_constants():
-    # V = 4/3 π (3e-4)³ = 4/3 π 2.7e-11 = 1.1310e-10 m³; m = 8000 V = 9.048e-7 kg (ERRATA "derived").
+    # V = 4/3 π (3e-4)³ = 4/3 π 2.7e-11 = 1.1310e-10 m³; m = 8000 V = 9.048e-7 kg (reading 25).
     assert bead_volume(R) == pytest.approx(1.131e-10, rel=1e-3)
     assert bead_volume(R) == pytest.approx(4.0 / 3.0 * math.pi * 2.7e-11, rel=1e-12)
     assert bead_mass(R, RHO_R) == pytest.approx(9.048e-7, rel=1e-4)
@@ -37,7 +37,7 @@ def test_apparent_weight_matches_eq_3_14():
 
 
 def test_drag_matches_eq_3_14_at_peak_relative_speed():
-    # ERRATA 1: a 100 mm/s flow against a bead rising at 12.5 mm/s -> |Δv| = 112.5 mm/s -> 6.32e-6 N.
+    # Reading 1: a 100 mm/s flow against a bead rising at 12.5 mm/s -> |Δv| = 112.5 mm/s -> 6.32e-6 N.
     f = drag_force([0.1125], R, RHO_F, ETA)
     assert f.shape == (1,)
     assert f[0] == pytest.approx(6.32e-6, rel=1e-3)
@@ -126,7 +126,7 @@ def test_tdc_gain_and_magnetic_force():
     # True TDC gain m/(V M) = ρ_r / M = 8000 / 1.95e6 = 4.1026e-3 (T/m)/(m/s²).
     assert Bead().tdc_gain == pytest.approx(4.10e-3, rel=1e-3)
     assert Bead().tdc_gain == pytest.approx(Bead().mass / (Bead().volume * M), rel=1e-12)
-    # Eq. 3-15: 14e-6 N / (M V) = 0.0635 T/m (no µ0, errata 3): F_m(0.0635) ≈ 14e-6 N.
+    # Eq. 3-15: 14e-6 N / (M V) = 0.0635 T/m (no µ0, reading 3): F_m(0.0635) ≈ 14e-6 N.
     assert magnetic_force(0.0635, Bead().volume, M) == pytest.approx(14.0e-6, rel=2e-3)
     # Eq. 3-14 + 3-15: W_a + F_d(112.5 mm/s) over V M is 63.5 mT/m.
     need = (apparent_weight(R, RHO_R, RHO_F) + drag_force([0.1125], R, RHO_F, ETA)[0]) / (Bead().volume * M)

@@ -1,4 +1,4 @@
-"""Sensor y = p + n and the seeded measurement-noise table (errata 17)."""
+"""Sensor y = p + n and the seeded measurement-noise table (reading 17)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Desired trajectory: quintic segments (eqs. 3-6 to 3-13, errata 5) and the source block."""
+"""Desired trajectory: quintic segments (eqs. 3-6 to 3-13, reading 5) and the source block."""
 
 import math
 
@@ -55,7 +55,7 @@ def test_thesis_1d_hold_and_third_segment():
     np.testing.assert_allclose(p[0], 0.01, rtol=0, atol=1e-15)
     np.testing.assert_allclose(v[0], 0.0, atol=1e-15)
     np.testing.assert_allclose(a[0], 0.0, atol=1e-15)
-    # Errata 5: the third segment is 0.01 - q(t - 3.5), not the printed -0.029 t³ + ...
+    # Reading 5: the third segment is 0.01 - q(t - 3.5), not the printed -0.029 t³ + ...
     t3 = np.linspace(3.5, 5.0, 61)
     p3, _, _ = traj(t3)
     np.testing.assert_allclose(p3[0], 0.01 - q(t3 - 3.5), rtol=0, atol=1e-15)
@@ -68,7 +68,7 @@ def test_thesis_1d_first_segment_values():
     t = np.linspace(0, 1.5, 31)
     p, v, a = traj(t)
     np.testing.assert_allclose(p[0], q(t), rtol=0, atol=1e-15)
-    # Mid-move: half way, peak speed 15/8 * 10 mm / 1.5 s = 12.5 mm/s (errata 1), zero acceleration.
+    # Mid-move: half way, peak speed 15/8 * 10 mm / 1.5 s = 12.5 mm/s (reading 1), zero acceleration.
     p, v, a = traj(0.75)
     assert p[0] == pytest.approx(0.005, abs=1e-15)
     assert v[0] == pytest.approx(0.0125, rel=1e-12)
