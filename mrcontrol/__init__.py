@@ -37,15 +37,15 @@ from .blocks.plant import (
 # Controller, actuator, sensor
 from .blocks.controller import (
     CONTROLLER_STATES, ESTIMATION_MODES, ControlGains, Controller, control_gains, controller_block,
-    controller_estimates, controller_initial_state, controller_kernel, controller_law, filtered_derivative,
+    controller_estimates, controller_initial_state, controller_kernel, controller_law,
 )
 from .blocks.actuator import Actuator, saturate, saturation_block, saturation_kernel
 from .blocks.sensor import Sensor, noise_kernel, noise_source, noise_table, sensor_block, sensor_kernel
 
 # Filters and estimators
 from .blocks.filters import (
-    PLACEMENTS, Filter, kalman_block, kalman_design, kalman_initial_state, kalman_kernel, kalman_step,
-    lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
+    PLACEMENTS, Filter, filtered_derivative, kalman_block, kalman_design, kalman_initial_state, kalman_kernel,
+    kalman_step, lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
 )
 
 # Vessel geometry
@@ -57,6 +57,9 @@ from .diagram import LOOP_OUTPUTS, build_blocks, build_kernels, build_loop, erro
 from .simulation import SimulationResult, signal, simulate
 from .batch import BatchResult, plan, run_kernels, simulate_batch
 from .studies.sweep import SweepTable, sweep
+
+# Named gain sets and scenarios (the thesis's, the noise case, the tuned sets): mrcontrol.presets
+from . import presets
 from .metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, finite_prefix, tracking_error
 
 try:
@@ -98,5 +101,7 @@ __all__ = [
     # batched runner
     "BatchResult", "plan", "run_kernels", "simulate_batch", "SweepTable", "sweep",
     "DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "finite_prefix", "tracking_error",
+    # named gain sets and scenarios
+    "presets",
     "__version__",
 ]

@@ -8,26 +8,22 @@ from .errors import ParameterError
 __all__ = []
 
 
-def _fmt(value):
-    return repr(value)
-
-
 def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
     """Return ``value`` as a float, or raise :class:`ParameterError` naming ``name``.
 
     ``gt``/``ge``/``lt``/``le`` bound the value; the message states the allowed range.
     """
     if isinstance(value, bool) or not isinstance(value, Real):
-        raise ParameterError(f"{name} = {_fmt(value)}: must be a real number")
+        raise ParameterError(f"{name} = {value!r}: must be a real number")
     value = float(value)
     if math.isnan(value) or (math.isinf(value) and not allow_inf):
-        raise ParameterError(f"{name} = {_fmt(value)}: must be finite")
+        raise ParameterError(f"{name} = {value!r}: must be finite")
     lo = f"> {gt:g}" if gt is not None else (f">= {ge:g}" if ge is not None else None)
     hi = f"< {lt:g}" if lt is not None else (f"<= {le:g}" if le is not None else None)
     allowed = " and ".join(s for s in (lo, hi) if s)
     if ((gt is not None and not value > gt) or (ge is not None and not value >= ge)
             or (lt is not None and not value < lt) or (le is not None and not value <= le)):
-        raise ParameterError(f"{name} = {_fmt(value)}: must be {allowed}")
+        raise ParameterError(f"{name} = {value!r}: must be {allowed}")
     return value
 
 
@@ -46,17 +42,17 @@ def integer(name, value, *, ge=None, le=None):
     ``ge``/``le`` bound the value; the message states the allowed range.
     """
     if isinstance(value, bool) or not isinstance(value, Integral):
-        raise ParameterError(f"{name} = {_fmt(value)}: must be an integer")
+        raise ParameterError(f"{name} = {value!r}: must be an integer")
     if (ge is not None and value < ge) or (le is not None and value > le):
         allowed = " and ".join(s for s in (ge is not None and f">= {ge}", le is not None and f"<= {le}") if s)
-        raise ParameterError(f"{name} = {_fmt(value)}: must be {allowed}")
+        raise ParameterError(f"{name} = {value!r}: must be {allowed}")
     return int(value)
 
 
 def boolean(name, value):
     """Return ``value`` if it is a bool, or raise :class:`ParameterError`."""
     if not isinstance(value, bool):
-        raise ParameterError(f"{name} = {_fmt(value)}: must be true or false")
+        raise ParameterError(f"{name} = {value!r}: must be true or false")
     return value
 
 
@@ -64,17 +60,17 @@ def choice(name, value, allowed):
     """Return ``value`` if it is one of ``allowed``, or raise :class:`ParameterError`."""
     if not isinstance(value, str) or value not in allowed:
         opts = " | ".join(repr(a) for a in allowed)
-        raise ParameterError(f"{name} = {_fmt(value)}: must be one of {opts}")
+        raise ParameterError(f"{name} = {value!r}: must be one of {opts}")
     return value
 
 
 def vector(name, value, *, length=None):
     """Return ``value`` as a tuple of finite floats, or raise :class:`ParameterError`."""
     if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
-        raise ParameterError(f"{name} = {_fmt(value)}: must be a list of numbers")
+        raise ParameterError(f"{name} = {value!r}: must be a list of numbers")
     out = tuple(real(f"{name}[{i}]", v) for i, v in enumerate(value))
     if length is not None and len(out) != length:
-        raise ParameterError(f"{name} = {_fmt(list(value))}: must have {length} element(s), one per axis")
+        raise ParameterError(f"{name} = {list(value)!r}: must have {length} element(s), one per axis")
     if not out:
         raise ParameterError(f"{name} = []: must not be empty")
     return out

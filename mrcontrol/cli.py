@@ -1,12 +1,15 @@
 """The ``mrcontrol`` command line.
 
 ``mrcontrol simulate FILE.toml --out DIR`` runs one scenario; ``mrcontrol reproduce [--out DIR]
-[FIGURE ...]`` rebuilds the thesis's figures; ``analyze``, ``sweep`` and ``tune`` do the linear
-analysis, batched parameter sweeps and automatic gain tuning. A bad scenario, key or value gives one line on stderr and
-exit status 2, never a traceback. Every output file is written whole or not at all.
+[FIGURE ...]`` rebuilds the thesis's figures; ``compare-filters`` runs one noisy scenario under every
+filter placement; ``analyze``, ``sweep`` and ``tune`` do the linear analysis, batched parameter sweeps
+and gain tuning judged on held-out seeds. A bad scenario, key, value or option gives one line on
+stderr and exit status 2, never a traceback. The outputs of a command appear in ``--out`` whole or not
+at all (:func:`mrcontrol._io.output_dir`). Each option's default is its function's own.
 """
 
 import argparse
+import inspect
 import io
 import os
 import signal as _signal
@@ -28,6 +31,11 @@ def timeseries_csv(result):
     """CSV text of a run: a header ``t,p_z,v_z,…`` (each signal per axis), one row per sample.
 
     Values keep full precision (17 significant digits, so each reads back as the same float).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        What :func:`mrcontrol.simulate` returns.
     """
     resp = result.response
     cols, names = [resp.time], ["t"]
@@ -134,15 +142,10 @@ def _cmd_sweep(args):
             executor.shutdown()
     keys = list(grid)
     mark = None
-    if len(keys) == 2:
-        d = sc.to_dict()
-        vals = []
-        for k in keys:
-            node = d
-            for part in k.split("."):
-                node = node.get(part) if isinstance(node, dict) else None
-            vals.append(node if isinstance(node, (int, float)) else None)
-        mark = tuple(vals) if None not in vals else None
+    if len(keys) == 2:                    # the scenario's own point, starred on the heat map
+        vals = [sc.value(k) for k in keys]
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
+        mark = tuple(vals) if numeric else None
     write_sweep(table, args.out, metric=args.metric, mark=mark)
     n_div = int(sum(r["diverged"] for r in table))
     print(f"{len(table)} runs ({n_div} diverged) -> {args.destination}")
@@ -179,7 +182,8 @@ def _cmd_tune(args):
 
 
 def _cmd_compare_filters(args):
-    from .studies.filter_comparison import TUNED_SETTINGS, SETTINGS_PRESETS, compare_filters, write_comparison
+    from .presets import SETTINGS_PRESETS, TUNED_SETTINGS
+    from .studies.filter_comparison import compare_filters, write_comparison
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario) if args.scenario else None
@@ -201,29 +205,51 @@ def _cmd_compare_filters(args):
     return 0
 
 
+def _default(func, name):
+    """The default of ``func``'s parameter ``name``: one home for each default, the function's own."""
+    return inspect.signature(func).parameters[name].default
+
+
 def _parser():
     p = _Parser(prog="mrcontrol", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add in (_add_simulate, _add_reproduce, _add_analyze, _add_sweep, _add_tune, _add_compare_filters):
+        add(sub)
+    return p
 
+
+def _out_and_quiet(cmd, out):
+    cmd.add_argument("--out", default=out, help="output directory (default: %(default)s)")
+    cmd.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_simulate(sub):
     s = sub.add_parser("simulate", help="run one scenario TOML file")
     s.add_argument("scenario", help="scenario TOML file (SI units)")
     s.add_argument("--out", default="mrcontrol-out", help="output directory (default: %(default)s)")
     s.set_defaults(func=_cmd_simulate)
 
+
+def _add_reproduce(sub):
     r = sub.add_parser("reproduce", help="rebuild the thesis's figures and compare with its numbers")
     r.add_argument("figures", nargs="*", metavar="FIGURE", help="figure ids or groups, e.g. 3-5b 3-10 (default all)")
-    r.add_argument("--out", default="mrcontrol-results", help="output directory (default: %(default)s)")
-    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    _out_and_quiet(r, "mrcontrol-results")
     r.add_argument("--strict", action="store_true", help="exit with status 1 when a verdict fails")
     r.set_defaults(func=_cmd_reproduce)
 
+
+def _add_analyze(sub):
+    from .studies.analysis_report import analyze
     a = sub.add_parser("analyze", help="linear analysis: desired dynamics, stability limit, margins, noise paths")
     a.add_argument("scenario", nargs="?", help="scenario TOML file (default: the thesis's)")
-    a.add_argument("--out", default="mrcontrol-analysis", help="output directory (default: %(default)s)")
-    a.add_argument("--seeds", type=int, default=20, help="Monte-Carlo seeds per placement (default: %(default)s)")
-    a.add_argument("--quiet", action="store_true", help="no progress bar")
+    a.add_argument("--seeds", type=int, default=_default(analyze, "seeds"),
+                   help="Monte-Carlo seeds per placement (default: %(default)s)")
+    _out_and_quiet(a, "mrcontrol-analysis")
     a.set_defaults(func=_cmd_analyze)
 
+
+def _add_sweep(sub):
+    from .studies.sweep import write_sweep
     w = sub.add_parser("sweep", help="run a grid of scenario values over seeds in batches")
     w.add_argument("scenario", help="scenario TOML file")
     w.add_argument("--grid", action="append", default=[], metavar="KEY=START:STOP:NUM",
@@ -231,28 +257,35 @@ def _parser():
     w.add_argument("--seeds", type=int, default=None,
                    help="noise seeds 0..N-1 per grid point (default: the scenario's simulation.seed)")
     w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core for large sweeps)")
-    w.add_argument("--metric", default="peak_abs_error_mm", help="metric of the heat map (default: %(default)s)")
-    w.add_argument("--out", default="mrcontrol-sweep", help="output directory (default: %(default)s)")
-    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.add_argument("--metric", default=_default(write_sweep, "metric"), help="metric of the heat map (default: %(default)s)")
+    _out_and_quiet(w, "mrcontrol-sweep")
     w.set_defaults(func=_cmd_sweep)
 
+
+def _add_tune(sub):
+    from .studies.tune import tune
     t = sub.add_parser("tune", help="search the gains with scipy.optimize over batched runs, judged on "
                                     "held-out seeds")
     t.add_argument("scenario", nargs="?", help="scenario TOML file (default: the thesis's noise case, 70 mT/m)")
-    t.add_argument("--seeds", type=int, default=20, help="tuning seeds 0..N-1 per candidate (default: %(default)s)")
-    t.add_argument("--validation-seeds", type=int, default=1000,
+    t.add_argument("--seeds", type=int, default=_default(tune, "seeds"),
+                   help="tuning seeds 0..N-1 per candidate (default: %(default)s)")
+    t.add_argument("--validation-seeds", type=int, default=_default(tune, "validation_seeds"),
                    help="held-out seeds 1000..999+N the result and the thesis's sets are judged on "
                         "(default: %(default)s)")
-    t.add_argument("--wall-margin", type=float, default=0.02,
+    t.add_argument("--wall-margin", type=float, default=_default(tune, "wall_margin_mm"),
                    help="margin (mm) the tuning seeds' normal 1st percentile of the wall clearance must keep "
                         "(default: %(default)s)")
-    t.add_argument("--tv-bound", type=float, default=None,
+    t.add_argument("--tv-bound", type=float, default=_default(tune, "tv_bound"),
                    help="largest median u_total_variation (T/m) allowed (default: Fig. 3-12b's on the tuning seeds)")
-    t.add_argument("--maxiter", type=int, default=25, help="generations of the search (default: %(default)s)")
-    t.add_argument("--out", default="mrcontrol-tune", help="output directory (default: %(default)s)")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--maxiter", type=int, default=_default(tune, "maxiter"),
+                   help="generations of the search (default: %(default)s)")
+    _out_and_quiet(t, "mrcontrol-tune")
     t.set_defaults(func=_cmd_tune)
 
+
+def _add_compare_filters(sub):
+    from .presets import SETTINGS_PRESETS
+    from .studies.filter_comparison import compare_filters
     c = sub.add_parser("compare-filters", help="run one noisy scenario under every filter placement over seeds",
                        description="Run one noisy scenario under every filter placement over the seeds 0..N-1. "
                        "By default every placement runs the scenario's own controller and filter settings; "
@@ -260,9 +293,9 @@ def _parser():
     c.add_argument("scenario", nargs="?", default=None,
                    help="scenario TOML file (default: the thesis's noise case, +-0.1 mm, u_max = 70 mT/m, whose "
                    "own controller is Fig. 3-12b's: Gbar 0.0002, Ktsm 370, gamma 0.6, lam 50, Kd 20, Kp 100)")
-    c.add_argument("--seeds", type=int, default=50, help="noise seeds 0..N-1 per placement (default: %(default)s)")
-    c.add_argument("--out", default="mrcontrol-compare", help="output directory (default: %(default)s)")
-    c.add_argument("--settings", choices=("scenario", "thesis", "tuned"), default="scenario",
+    c.add_argument("--seeds", type=int, default=_default(compare_filters, "seeds"),
+                   help="noise seeds 0..N-1 per placement (default: %(default)s)")
+    c.add_argument("--settings", choices=tuple(SETTINGS_PRESETS), default=_default(compare_filters, "settings"),
                    help="per-placement settings: 'scenario' = the scenario's own for every placement; 'thesis' = "
                    "the thesis's gain set for each placement it gives one for (Figs. 3-12b, 3-15a, 3-15b, 3-17a, "
                    "3-18c; kalman keeps the scenario's own); 'tuned' = 'thesis' plus the tuned Kalman set "
@@ -270,9 +303,8 @@ def _parser():
     c.add_argument("--kalman-low-chatter", action="store_true",
                    help="run the Kalman estimator with the tuned set that cuts the chattering 3x below Fig. 3-12b "
                    "(p95 peak ~0.77 mm), with any --settings")
-    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    _out_and_quiet(c, "mrcontrol-compare")
     c.set_defaults(func=_cmd_compare_filters)
-    return p
 
 
 class _Parser(argparse.ArgumentParser):
@@ -299,7 +331,13 @@ def _run(args):
 
 def main(argv=None):
     """Entry point; returns the exit status (0 success, 1 a failed verdict with ``--strict``, 2 a usage
-    or input error, 130 interrupted)."""
+    or input error, 130 interrupted).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after ``mrcontrol`` (default: ``sys.argv[1:]``).
+    """
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:             # --help (0) or a usage error, already reported in one line (2)
@@ -324,7 +362,3 @@ def main(argv=None):
 
 def _oneline(text):
     return " ".join(str(text).split())
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -20,15 +20,20 @@ systems, and the batched runner of :mod:`mrcontrol.batch` steps the same kernels
 import control
 import numpy as np
 
-from .blocks.actuator import saturation_kernel
-from .blocks.controller import ControlGains, control_gains, controller_initial_state, controller_kernel
-from .blocks.environment import disturbance_kernel, flow_kernel, flow_speed
-from .blocks.filters import kalman_design, kalman_initial_state, kalman_kernel, lowpass_kernel, measurement_variance
+from .blocks.actuator import saturation_block, saturation_kernel
+from .blocks.controller import (
+    ControlGains, control_gains, controller_block, controller_initial_state, controller_kernel,
+)
+from .blocks.environment import disturbance_kernel, disturbance_source, flow_kernel, flow_source, flow_speed
+from .blocks.filters import (
+    PLACEMENT_ESTIMATES, kalman_block, kalman_design, kalman_initial_state, kalman_kernel, lowpass_block,
+    lowpass_kernel, measurement_variance,
+)
 from .blocks.kernel import Kernel, io_block, vector_labels
-from .blocks.plant import PlantConstants, plant_constants, plant_kernel
-from .blocks.sensor import noise_kernel, noise_table, sensor_kernel
-from .blocks.trajectory import trajectory_kernel
-from .errors import ParameterError, UnknownKeyError
+from .blocks.plant import PlantConstants, plant_constants, plant_kernel, sampled_plant
+from .blocks.sensor import noise_kernel, noise_source, noise_table, sensor_block, sensor_kernel
+from .blocks.trajectory import trajectory_kernel, trajectory_source
+from .errors import ParameterError
 from .scenario import Scenario
 
 __all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "build_kernels", "build_blocks", "build_loop", "error_block",
@@ -39,11 +44,15 @@ LOOP_OUTPUTS = ("p", "v", "p_d", "e", "u", "u_sat", "y")
 #: Extra outputs of a loop with the Kalman estimator: its position, velocity and acceleration estimates.
 KALMAN_OUTPUTS = ("p_hat", "v_hat", "a_hat")
 
-_MODE = {"velocity": "velocity", "acceleration": "acceleration", "kalman": "external"}
-
 
 def error_kernel(n_axes):
-    """Kernel of :func:`error_block`."""
+    """Kernel of :func:`error_block`.
+
+    Parameters
+    ----------
+    n_axes : int
+        Number of modelled axes.
+    """
     def output(t, x, u):
         return u[:n_axes] - u[n_axes:]
 
@@ -52,7 +61,21 @@ def error_kernel(n_axes):
 
 
 def error_block(n_axes, *, name="err"):
-    """Summing junction ``e = p_d - p``: static, inputs ``p_d[i]``, ``p[i]``; outputs ``e[i]`` (m)."""
+    """Summing junction ``e = p_d - p``: static, inputs ``p_d[i]``, ``p[i]``; outputs ``e[i]`` (m).
+
+    Parameters
+    ----------
+    n_axes : int
+        Number of modelled axes.
+    name : str
+        System name.
+
+    Examples
+    --------
+    >>> err = error_block(2)
+    >>> err.input_labels, err.output(0.0, [], [0.01, 0.01, 0.0, 0.0025]).tolist()
+    (['p_d[0]', 'p_d[1]', 'p[0]', 'p[1]'], [0.01, 0.0075])
+    """
     return io_block(error_kernel(n_axes), name=name, dt=None)
 
 
@@ -128,9 +151,9 @@ def build_kernels(scenarios):
         "dist": disturbance_kernel(col(lambda s: s.disturbance.force), col(lambda s: s.disturbance.start), sc0.up),
         "noise": noise_kernel(np.stack(tables, axis=1), L),
         "sensor": sensor_kernel(n),
-        "ctrl": controller_kernel(g, n, L, _MODE.get(placement, "difference"),
+        "ctrl": controller_kernel(g, n, L, PLACEMENT_ESTIMATES[placement],
                                   col(lambda s: s.filter.time_constant)),
-        "sat": saturation_kernel(col(lambda s: np.inf if s.actuator.u_max is None else s.actuator.u_max), n,
+        "sat": saturation_kernel(col(lambda s: s.actuator.limit_value), n,
                                  sc0.actuator.limit == "norm"),
         "plant": plant_kernel(k, n, L, sim.substeps),
         "err": error_kernel(n),
@@ -155,12 +178,40 @@ def _kalman(sc):
 def build_blocks(scenario):
     """The blocks of Fig. 3-1 for ``scenario``, as a dict name → ``control.NonlinearIOSystem``.
 
-    The noise table is drawn here from ``numpy.random.default_rng(scenario.simulation.seed)``.
+    Each block comes from its public factory (:func:`~mrcontrol.blocks.controller.controller_block`,
+    :func:`~mrcontrol.blocks.plant.sampled_plant`, …), as a user composing the diagram by hand would
+    build it; the batched runner steps the same kernels (:func:`build_kernels`, equal to the last bit:
+    ``tests/test_agreement.py``). The noise table is drawn here from
+    ``numpy.random.default_rng(scenario.simulation.seed)``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Examples
+    --------
+    >>> blocks = build_blocks(Scenario())
+    >>> {name: b.dt for name, b in blocks.items() if b.dt is not None}
+    {'ctrl': 0.002, 'plant': 0.002}
     """
-    L = scenario.simulation.sample_time
-    static = {"traj", "flow", "dist", "noise", "sensor", "sat", "err"}
-    return {name: io_block(k, name=name, dt=None if name in static else L)
-            for name, k in build_kernels(scenario).items()}
+    sc, sim = scenario, scenario.simulation
+    n, L, f = sc.n_axes, sim.sample_time, sc.filter
+    table = noise_table(sc.sensor, sim.n_steps + 1, n, np.random.default_rng(sim.seed))
+    blocks = [
+        trajectory_source(sc.trajectory), flow_source(sc.flow, sc.flow_direction),
+        disturbance_source(sc.disturbance, sc.up), noise_source(table, L), sensor_block(n),
+        controller_block(sc.controller, n, L, mode=PLACEMENT_ESTIMATES[f.placement], time_constant=f.time_constant),
+        saturation_block(sc.actuator, n),
+        sampled_plant(plant_constants(sc.bead, sc.blood, sc.up), n, L, n_substeps=sim.substeps),
+        error_block(n),
+    ]
+    if f.placement in ("feedback", "command"):
+        signal, name = ("y", "yfilt") if f.placement == "feedback" else ("u", "ufilt")
+        blocks.append(lowpass_block(f.time_constant, n, L, signal=signal, name=name))
+    elif f.placement == "kalman":
+        kf = _kalman(sc)
+        blocks.append(kalman_block(n, L, kf.R[0, 0], f.process_noise, kf.P, name="kf"))
+    return {b.name: b for b in blocks}
 
 
 def _connections(placement):
@@ -186,15 +237,13 @@ _OUTPUT_SOURCES = {"p": "plant.p", "v": "plant.v", "p_d": "traj.p_d", "e": "err.
                    "u": "ctrl.u", "u_sat": "sat.u_sat", "y": "sensor.y"}
 
 
-def build_loop(scenario=None, **kwargs):
+def build_loop(scenario=None):
     """Assemble Fig. 3-1 for a scenario with :func:`control.interconnect`.
 
     Parameters
     ----------
     scenario : Scenario, optional
         Default: ``Scenario()``, the thesis's Fig. 3-5b run.
-    **kwargs
-        None are accepted; an unknown keyword raises :class:`~mrcontrol.errors.UnknownKeyError`.
 
     Returns
     -------
@@ -206,8 +255,6 @@ def build_loop(scenario=None, **kwargs):
         plus ``yfilt`` (feedback filter), ``ufilt`` (command filter) or ``kf`` (Kalman estimator)
         by ``scenario.filter.placement``.
     """
-    if kwargs:
-        raise UnknownKeyError(f"build_loop() got unknown keyword(s): {', '.join(sorted(kwargs))}")
     scenario = Scenario() if scenario is None else scenario
     n = scenario.n_axes
     blocks = build_blocks(scenario)
@@ -220,7 +267,17 @@ def build_loop(scenario=None, **kwargs):
 
 
 def loop_outputs(scenario):
-    """Base names of the loop's outputs, in order: :data:`LOOP_OUTPUTS`, and the Kalman estimates."""
+    """Base names of the loop's outputs, in order: :data:`LOOP_OUTPUTS`, and the Kalman estimates.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Examples
+    --------
+    >>> loop_outputs(Scenario().updated({"filter.placement": "kalman"}))[-3:]
+    ['p_hat', 'v_hat', 'a_hat']
+    """
     return list(LOOP_OUTPUTS) + (list(KALMAN_OUTPUTS) if scenario.filter.placement == "kalman" else [])
 
 
@@ -240,6 +297,12 @@ def initial_state(scenario, loop):
     the start and its previous commands and integral are 0 (so the bead first sinks under its weight);
     a feedback filter starts at the start, a command filter at 0, the Kalman filter at the start at rest
     with its initial covariance.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    loop : control.InterconnectedSystem
+        The scenario's loop, as :func:`build_loop` names its blocks.
     """
     parts = _initial_parts(scenario)
     unknown = [sys.name for sys in loop.syslist if sys.nstates and sys.name not in parts]

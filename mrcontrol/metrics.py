@@ -8,10 +8,14 @@ import warnings
 
 import numpy as np
 
+from .blocks.physics import Bead
+from .vessel import Vessel
+
 __all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "tracking_error", "finite_prefix", "compute_metrics"]
 
-#: |e| at or above this (m) touches the wall: 1 mm vessel radius - 0.3 mm bead radius (§3.1.5).
-WALL_LIMIT = 0.7e-3
+#: |e| at or above this (m) touches the wall in the default geometry: R - r, the 1 mm vessel radius less
+#: the 0.3 mm bead radius (§3.1.5); a scenario's own is :attr:`mrcontrol.scenario.Scenario.wall_room`.
+WALL_LIMIT = round(Vessel().radius - Bead().radius, 12)      # to the picometre: 1e-3 - 3e-4 is 7.000…01e-4
 #: |e| above this (m), or a non-finite state, marks a run as diverged.
 DIVERGENCE_LIMIT = 10e-3
 
@@ -49,6 +53,18 @@ def finite_prefix(p, u_sat):
     """Mask of the samples before the first non-finite position or command, shape ``p.shape[1:]``.
 
     A run that blows up is scored on this finite part; past it nothing is counted.
+
+    Parameters
+    ----------
+    p : array_like, shape (n_axes, *batch, n_t)
+        Positions, m.
+    u_sat : array_like, shape (n_axes, *batch, n_t)
+        Saturated commands, T/m.
+
+    Examples
+    --------
+    >>> finite_prefix([[0.0, 1.0, float("nan"), 2.0]], [[0.0, 0.0, 0.0, 0.0]]).tolist()
+    [True, True, False, False]
     """
     ok = np.all(np.isfinite(p), axis=0) & np.all(np.isfinite(np.asarray(u_sat, dtype=float)), axis=0)
     return np.cumprod(ok, axis=-1, dtype=bool)
@@ -91,7 +107,7 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clea
     norm_limit : bool
         The limit applies to the command vector's norm (``actuator.limit = "norm"``), not per axis.
     clearance : array_like, shape (*batch, n_t), optional
-        Wall clearance (m) from :func:`mrcontrol.vessel.wall_clearance`. Default ``0.7 mm - |e|``, the
+        Wall clearance (m) from :func:`mrcontrol.vessel.wall_clearance`. Default ``WALL_LIMIT - |e|`` (0.7 mm - |e|), the
         thesis's rule (§3.1.5).
 
     Returns

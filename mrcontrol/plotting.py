@@ -11,7 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from ._io import atomic_path
-from .metrics import WALL_LIMIT, tracking_error
+from ._format import num
+from .metrics import tracking_error
 
 __all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane",
            "plot_run", "save_figure", "show_or_save"]
@@ -29,7 +30,15 @@ class Trace(NamedTuple):
 
 
 def trace(result, member=0):
-    """A :class:`Trace` of a simulation result, or of one member of a batch result."""
+    """A :class:`Trace` of a simulation result, or of one member of a batch result.
+
+    Parameters
+    ----------
+    result : SimulationResult or BatchResult
+        A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
+    member : int
+        The batch member drawn (ignored for a single run).
+    """
     if hasattr(result, "response"):
         from .simulation import signal
         r = result.response
@@ -64,7 +73,17 @@ def _title(fig, title):
 
 
 def plot_error_and_gradient(result, title=None, member=0):
-    """Left: position error e = p_d - p in mm (wall target ±0.7 mm dotted). Right: ∇B in mT/m."""
+    """Left: position error e = p_d - p in mm, the wall (R - r, ±0.7 mm for the thesis) dotted. Right: ∇B in mT/m.
+
+    Parameters
+    ----------
+    result : SimulationResult or BatchResult
+        A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
+    title : str, optional
+        Figure title.
+    member : int
+        The batch member drawn (ignored for a single run).
+    """
     tr = trace(result, member)
     one_axis = tr.scenario.n_axes == 1
     fig, (ax_e, ax_u) = plt.subplots(1, 2, figsize=(11, 3.6), constrained_layout=True)
@@ -73,8 +92,8 @@ def plot_error_and_gradient(result, title=None, member=0):
         ax_e.fill_between(tr.time, tr.band[0] * 1e3, tr.band[1] * 1e3, color="C0", alpha=0.25, lw=0,
                           label="5–95 % over seeds")
     ax_e.plot(tr.time, e, lw=0.9, color="C0", label=f"seed {tr.scenario.simulation.seed}" if tr.band is not None else None)
-    lim = WALL_LIMIT * 1e3
-    ax_e.axhline(lim, color="C3", ls=":", lw=0.9, label="wall target ±0.7 mm")
+    lim = tr.scenario.wall_room * 1e3
+    ax_e.axhline(lim, color="C3", ls=":", lw=0.9, label=f"wall ±{num(lim)} mm")
     if one_axis:
         ax_e.axhline(-lim, color="C3", ls=":", lw=0.9)
     finite = e[np.isfinite(e)]
@@ -90,7 +109,17 @@ def plot_error_and_gradient(result, title=None, member=0):
 
 
 def plot_trajectory_and_gradient(result, title=None, member=0):
-    """Left: desired (solid) and actual (dotted) position in mm. Right: ∇B in mT/m (Fig. 3-4 style)."""
+    """Left: desired (solid) and actual (dotted) position in mm. Right: ∇B in mT/m (Fig. 3-4 style).
+
+    Parameters
+    ----------
+    result : SimulationResult or BatchResult
+        A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
+    title : str, optional
+        Figure title.
+    member : int
+        The batch member drawn (ignored for a single run).
+    """
     tr = trace(result, member)
     fig, (ax_p, ax_u) = plt.subplots(1, 2, figsize=(11, 3.6), constrained_layout=True)
     for i, name in enumerate(tr.scenario.axes):
@@ -106,7 +135,17 @@ def plot_trajectory_and_gradient(result, title=None, member=0):
 
 def plot_plane(result, title=None, member=0):
     """Fig. 3-19 style for a 2-axis run: the path in the plane with the vessel walls and the bead drawn
-    at its true radius where the error is largest; the error over time; both axes' field gradients."""
+    at its true radius where the error is largest; the error over time; both axes' field gradients.
+
+    Parameters
+    ----------
+    result : SimulationResult or BatchResult
+        A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
+    title : str, optional
+        Figure title.
+    member : int
+        The batch member drawn (ignored for a single run).
+    """
     tr = trace(result, member)
     sc = tr.scenario
     if sc.n_axes != 2:
@@ -149,7 +188,19 @@ def plot_plane(result, title=None, member=0):
 
 def plot_run(result, title=None, kind="error", member=0):
     """``kind="error"`` → :func:`plot_error_and_gradient`; ``"trajectory"`` → the Fig. 3-4 style;
-    ``"plane"`` → :func:`plot_plane`."""
+    ``"plane"`` → :func:`plot_plane`.
+
+    Parameters
+    ----------
+    result : SimulationResult or BatchResult
+        A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
+    title : str, optional
+        Figure title.
+    kind : {"error", "trajectory", "plane"}
+        Which figure.
+    member : int
+        The batch member drawn (ignored for a single run).
+    """
     if kind == "trajectory":
         return plot_trajectory_and_gradient(result, title, member)
     if kind == "plane":
@@ -158,7 +209,15 @@ def plot_run(result, title=None, kind="error", member=0):
 
 
 def save_figure(fig, path, dpi=120):
-    """Save ``fig`` as PNG at ``path`` atomically (a temporary file, then a rename) and close it."""
+    """Save ``fig`` as PNG at ``path`` atomically (a temporary file, then a rename) and close it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or path-like
+    dpi : int
+        Resolution, dots per inch.
+    """
     try:
         with atomic_path(path, suffix=".png") as tmp:
             fig.savefig(tmp, dpi=dpi, format="png")
@@ -168,7 +227,15 @@ def save_figure(fig, path, dpi=120):
 
 
 def show_or_save(fig, path, dpi=120):
-    """Save ``fig`` as PNG at ``path`` (atomically), say so, and show it when the backend is interactive."""
+    """Save ``fig`` as PNG at ``path`` (atomically), say so, and show it when the backend is interactive.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or path-like
+    dpi : int
+        Resolution, dots per inch.
+    """
     import matplotlib
     interactive = matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo", "template")
     if interactive:

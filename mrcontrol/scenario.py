@@ -181,7 +181,7 @@ class Scenario:
         point, unit = self.geometry
         path = self.path_points
         d = centreline_distance(path.T, point, unit)
-        room = self.vessel.radius - self.bead.radius
+        room = self.wall_room
         if not d.max() <= room:
             i = int(np.argmax(d))
             what = "trajectory.start" if i == 0 else f"trajectory.segments[{i - 1}].to"
@@ -189,6 +189,11 @@ class Scenario:
                 f"{what} = {path[i].tolist()}: outside the vessel (the bead's centre would be "
                 f"{d[i] * 1e3:.4g} mm from the centre line; at most {room * 1e3:.4g} mm fits); move the path "
                 "or set [vessel] direction and point along it")
+
+    @property
+    def wall_room(self):
+        """How far the bead's centre may be from the centre line, m: R - r (0.7 mm for the thesis)."""
+        return self.vessel.radius - self.bead.radius
 
     @property
     def path_points(self):
@@ -260,6 +265,34 @@ class Scenario:
                 raise UnknownKeyError(f"unknown scenario key {key!r}")
             node[parts[-1]] = value
         return scenario_from_dict(data)
+
+    def value(self, key):
+        """The value of a dotted scenario key, as in the TOML file; None for an optional key left unset.
+
+        Parameters
+        ----------
+        key : str
+            A dotted key such as ``"controller.Gbar"`` or ``"blood.flow.mean"``.
+
+        Raises
+        ------
+        UnknownKeyError
+            For a key that is not in the scenario.
+
+        Examples
+        --------
+        >>> Scenario().value("controller.Gbar"), Scenario().value("actuator.u_max")
+        (0.001, None)
+        """
+        parts = key.split(".") if isinstance(key, str) else [None]
+        node = self.to_dict()
+        for part in parts:
+            if not isinstance(node, dict) or part not in node:
+                if _known_optional(parts):
+                    return None
+                raise UnknownKeyError(f"unknown scenario key {key!r}")
+            node = node[part]
+        return node
 
     def _replaced(self, changes):
         # The common case, ``section.field`` (and ``blood.flow.field``): replace the dataclasses directly,
@@ -349,12 +382,13 @@ def _fields(cls, exclude=()):
 
 
 def _check_keys(section, table, allowed):
+    # A table's keys; ``section`` None is the top level, whose keys are the sections.
     if not isinstance(table, dict):
-        raise ParameterError(f"[{section}] = {table!r}: must be a table")
+        raise ParameterError(f"{'scenario' if section is None else f'[{section}]'} = {table!r}: must be a table")
     for key in table:
         if key not in allowed:
-            raise UnknownKeyError(
-                f"unknown key {section}.{key!s}: allowed keys are {', '.join(allowed)}")
+            what, kind = (f"section [{key}]", "sections") if section is None else (f"key {section}.{key!s}", "keys")
+            raise UnknownKeyError(f"unknown {what}: allowed {kind} are {', '.join(allowed)}")
 
 
 def _trajectory(table):
@@ -384,6 +418,16 @@ def _trajectory(table):
 def scenario_from_dict(data):
     """Build a :class:`Scenario` from a TOML-shaped mapping; every section and key is optional.
 
+    Parameters
+    ----------
+    data : dict
+        Section name → table, as a TOML file reads (``{"controller": {"Gbar": 0.003}}``).
+
+    Examples
+    --------
+    >>> scenario_from_dict({"controller": {"Gbar": 0.003}}).controller.Gbar
+    0.003
+
     Raises
     ------
     UnknownKeyError
@@ -391,12 +435,7 @@ def scenario_from_dict(data):
     ParameterError
         For a value out of range.
     """
-    if not isinstance(data, dict):
-        raise ParameterError(f"scenario = {data!r}: must be a table")
-    for section in data:
-        if section not in _SECTIONS:
-            raise UnknownKeyError(
-                f"unknown section [{section}]: allowed sections are {', '.join(_SECTIONS)}")
+    _check_keys(None, data, list(_SECTIONS))
     kwargs = {}
     for section, cls in _SECTIONS.items():
         table = data.get(section, {})
@@ -417,6 +456,11 @@ def scenario_from_dict(data):
 
 def load_scenario(path):
     """Read a scenario TOML file (SI units) into a :class:`Scenario`.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The TOML file; its sections and keys are those of :func:`scenario_from_dict`.
 
     Raises
     ------

@@ -30,7 +30,20 @@ class SimulationResult(NamedTuple):
 
 
 def signal(response, name):
-    """The rows of a vector output ``name`` of a loop response, shape (n_axes, n_t)."""
+    """The rows of a vector output ``name`` of a loop response, shape (n_axes, n_t).
+
+    Parameters
+    ----------
+    response : control.TimeResponseData
+        A response of the loop (outputs labelled ``name[i]``).
+    name : str
+        A base name of :data:`~mrcontrol.diagram.LOOP_OUTPUTS`, e.g. ``"p"``.
+
+    Raises
+    ------
+    UnknownKeyError
+        If the response has no output of that name.
+    """
     labels = list(response.output_labels)
     rows = [i for i, lab in enumerate(labels) if lab.startswith(name + "[")]
     if not rows:
@@ -42,8 +55,22 @@ def signal(response, name):
 def scenario_metrics(scenarios, t, p_d, p, u_sat):
     """:func:`~mrcontrol.metrics.compute_metrics` with the scenario's segment bounds, limit and vessel.
 
-    ``scenarios`` is one scenario (arrays ``(n_axes, n_t)``) or the members of a batch (arrays
-    ``(n_axes, B, n_t)``).
+    Parameters
+    ----------
+    scenarios : Scenario or sequence of Scenario
+        One scenario (arrays of shape ``(n_axes, n_t)``) or the members of a batch (arrays of shape
+        ``(n_axes, B, n_t)``).
+    t : array_like, shape (n_t,)
+        Sample times, s.
+    p_d, p : array_like
+        Desired and true positions, m.
+    u_sat : array_like
+        Saturated command, T/m.
+
+    Returns
+    -------
+    dict
+        As :func:`~mrcontrol.metrics.compute_metrics`.
     """
     batch = not isinstance(scenarios, Scenario)
     scs = list(scenarios) if batch else [scenarios]
@@ -53,14 +80,14 @@ def scenario_metrics(scenarios, t, p_d, p, u_sat):
     clearance = wall_clearance(p, p_d, col([s.vessel.radius for s in scs]), col([s.bead.radius for s in scs]),
                                point, unit)
     if batch:
-        u_max = np.array([np.inf if s.actuator.u_max is None else s.actuator.u_max for s in scs])
+        u_max = np.array([s.actuator.limit_value for s in scs])
     else:
         u_max = sc0.actuator.u_max
     return compute_metrics(t, p_d, p, u_sat, sc0.trajectory.boundaries, u_max,
                            norm_limit=sc0.actuator.limit == "norm", clearance=clearance)
 
 
-def simulate(scenario=None, **kwargs):
+def simulate(scenario=None):
     """Run the closed loop with :func:`control.input_output_response` and compute its metrics.
 
     A diverging run is reported through ``metrics["diverged"]``, never raised. A run whose signals
@@ -79,11 +106,8 @@ def simulate(scenario=None, **kwargs):
     Raises
     ------
     ParameterError
-        If ``scenario`` is not a :class:`~mrcontrol.scenario.Scenario` (a file path, say), or an
-        unknown keyword is given.
+        If ``scenario`` is not a :class:`~mrcontrol.scenario.Scenario` (a file path, say).
     """
-    if kwargs:
-        raise UnknownKeyError(f"simulate() got unknown keyword(s): {', '.join(sorted(kwargs))}")
     scenario = Scenario() if scenario is None else scenario
     if not isinstance(scenario, Scenario):
         raise ParameterError(f"simulate(scenario={scenario!r}): must be a Scenario (read a TOML file with "

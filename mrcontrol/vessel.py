@@ -120,14 +120,43 @@ def vessel_geometry(vessel, axes, points):
 
 
 def centreline_distance(p, point, unit):
-    """Distance (m) of positions ``p`` (shape (n_axes, …)) from the line through ``point`` along ``unit``."""
+    """Distance (m) of positions ``p`` from the line through ``point`` along ``unit``.
+
+    Parameters
+    ----------
+    p : array_like, shape (n_axes, ...)
+        Positions, m.
+    point : array_like, shape (n_axes,)
+        A point of the line, m.
+    unit : array_like, shape (n_axes,)
+        Unit direction of the line.
+
+    Returns
+    -------
+    ndarray, shape ``p.shape[1:]``
+
+    Examples
+    --------
+    >>> centreline_distance([[0.003], [0.004]], [0.0, 0.0], [0.0, 1.0]).round(12).tolist()
+    [0.003]
+    """
     rel = np.asarray(p, dtype=float) - np.asarray(point, dtype=float).reshape((-1,) + (1,) * (np.ndim(p) - 1))
     along = np.tensordot(unit, rel, axes=(0, 0))
     return np.sqrt(np.maximum(np.sum(rel * rel, axis=0) - along * along, 0.0))
 
 
 def wall_clearance(p, p_d, vessel_radius, bead_radius, point, unit):
-    """Wall clearance ``R - r - d`` (m), shape ``p.shape[1:]``; see the module notes for one axis."""
+    """Wall clearance ``R - r - d`` (m), shape ``p.shape[1:]``; see the module notes for one axis.
+
+    Parameters
+    ----------
+    p, p_d : array_like, shape (n_axes, ...)
+        True and desired positions, m (with one axis, d = |p_d - p|).
+    vessel_radius, bead_radius : float or array_like
+        R and r, m (arrays broadcast over the batch).
+    point, unit : array_like, shape (n_axes,)
+        The centre line (:func:`vessel_geometry`).
+    """
     p = np.asarray(p, dtype=float)
     if p.shape[0] == 1:
         d = np.abs(np.asarray(p_d, dtype=float)[0] - p[0])

@@ -87,7 +87,7 @@ def test_reproduce_one_figure(tmp_path, capsys):
 
 
 def test_console_script_installed(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "mrcontrol.cli", "simulate", "missing.toml"],
+    proc = subprocess.run([sys.executable, "-m", "mrcontrol", "simulate", "missing.toml"],
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.startswith("mrcontrol: error: cannot read scenario file")

@@ -5,9 +5,8 @@ import pytest
 
 import mrcontrol as mc
 from mrcontrol.blocks.actuator import saturate
-from mrcontrol.blocks.controller import control_gains, controller_law
+from mrcontrol.blocks.controller import ControllerState, Reference, control_gains, controller_law
 from mrcontrol.blocks.environment import disturbance_force
-from mrcontrol.errors import UnknownKeyError
 from mrcontrol.blocks.plant import plant_constants, rk4_hold_step
 from mrcontrol.scenario import Scenario, scenario_from_dict
 from mrcontrol.blocks.sensor import noise_table
@@ -44,8 +43,9 @@ def test_loop_sample_time_follows_the_scenario():
 
 @pytest.mark.parametrize("fn", [mc.build_loop, mc.simulate])
 def test_unknown_keyword_rejected(fn):
-    with pytest.raises(UnknownKeyError, match=r"got unknown keyword\(s\): duration, seed"):
-        fn(Scenario(), seed=1, duration=1.0)
+    # Settings are scenario keys (Scenario.updated), never keywords: Python itself refuses them.
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'seed'"):
+        fn(Scenario(), seed=1)
 
 
 def test_fig_3_5b_reproduced(thesis_run):
@@ -140,8 +140,8 @@ def test_loop_equals_the_pure_functions_stepped_by_hand():
         t = i * L
         y = p + noise[:, i]
         p_d, v_d, a_d = evaluate_trajectory(sc.trajectory, t)
-        u, integral, zv, za, a1 = controller_law(y, p_d, v_d, a_d, y1, y2, y3, u1, us1, integral,
-                                                 zv, za, a1, g, L)
+        state = ControllerState(y1, y2, y3, u1, us1, integral, zv, za, a1)
+        u, integral, zv, za, a1 = controller_law(y, Reference(p_d, v_d, a_d), state, g, L)
         u_sat = saturate(u, 0.03)
         ps.append(p[0])
         us.append(u_sat[0])

@@ -36,6 +36,17 @@ class Actuator:
             object.__setattr__(self, "u_max", _v.real("actuator.u_max", self.u_max, gt=0))
         _v.choice("actuator.limit", self.limit, LIMITS)
 
+    @property
+    def limit_value(self):
+        """The limit as a number: u_max in T/m, ``inf`` for no limit (what :func:`saturate` takes).
+
+        Examples
+        --------
+        >>> Actuator(u_max=0.07).limit_value, Actuator().limit_value
+        (0.07, inf)
+        """
+        return np.inf if self.u_max is None else self.u_max
+
 
 def saturate(u, u_max, norm=False):
     """Saturated command u* = sat_{u_max}(u) (eq. 2-31), T/m.
@@ -48,6 +59,18 @@ def saturate(u, u_max, norm=False):
         Limit, T/m; ``inf`` for none.
     norm : bool
         Scale the vector to norm ``u_max`` instead of clipping each axis.
+
+    Returns
+    -------
+    ndarray, shape of ``u``
+        u*, T/m.
+
+    Examples
+    --------
+    >>> saturate([[0.1], [-0.02]], 0.07).tolist()
+    [[0.07], [-0.02]]
+    >>> [round(x, 12) for x in saturate([0.3, 0.4], 0.05, norm=True).tolist()]
+    [0.03, 0.04]
     """
     u = np.asarray(u, dtype=float)
     if norm:
@@ -61,7 +84,26 @@ def saturate(u, u_max, norm=False):
 
 
 def saturation_kernel(u_max, n_axes, norm=False):
-    """Kernel of :func:`saturation_block`; ``u_max`` a float or batch array (``inf`` for no limit)."""
+    """Kernel of :func:`saturation_block`.
+
+    Parameters
+    ----------
+    u_max : float or array_like, shape batch
+        Limit, T/m; ``inf`` for no limit (:attr:`Actuator.limit_value`).
+    n_axes : int
+        Number of modelled axes.
+    norm : bool
+        Limit the vector's norm instead of each axis.
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> saturation_kernel(0.07, 1).output(0.0, None, np.array([[0.1]])).tolist()
+    [[0.07]]
+    """
     def output(t, x, u):
         return saturate(u, u_max, norm)
 
@@ -73,6 +115,25 @@ def saturation_block(actuator, n_axes, *, name="sat"):
     """Saturation block: static (``dt=None``), inputs ``u[i]``, outputs ``u_sat[i]`` (T/m).
 
     Equations: eq. 2-31.
+
+    Parameters
+    ----------
+    actuator : Actuator
+        The limit (:attr:`Actuator.limit_value`) and whether it is per axis or on the norm.
+    n_axes : int
+        Number of modelled axes.
+    name : str
+        System name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+
+    Examples
+    --------
+    >>> sat = saturation_block(Actuator(u_max=0.07), 1)
+    >>> sat.input_labels, sat.output_labels, sat.output(0.0, [], [-0.1]).tolist()
+    (['u[0]'], ['u_sat[0]'], [-0.07])
     """
-    u_max = np.inf if actuator.u_max is None else actuator.u_max
-    return io_block(saturation_kernel(u_max, n_axes, actuator.limit == "norm"), name=name, dt=None)
+    kernel = saturation_kernel(actuator.limit_value, n_axes, actuator.limit == "norm")
+    return io_block(kernel, name=name, dt=None)

@@ -5,17 +5,23 @@ At each sample k (period L) with measurement y_k:
 * error ``e = p_d - y`` and its rate ``ė = v_d - (y_k - y_{k-1}) / L`` (eq. 2-32, reading 7);
 * acceleration estimate ``p̈_{t-L}``: ``delayed`` (default, reading 6)
   ``(y_{k-1} - 2 y_{k-2} + y_{k-3}) / L²``, or ``central`` ``(y_k - 2 y_{k-1} + y_{k-2}) / L²``;
-* integral ``I_k = I_{k-1} + L (e_k + K_aw (u*_{k-1} - u_{k-1}))`` (rectangle rule; the anti-windup term
-  of eq. 2-30 uses the last period's saturated and unsaturated commands, which are the ones known);
-* sliding variable ``x = ė + K_d e + K_p I`` (eqs. 2-20, 2-30);
-* command ``u = u_prev + Ḡ (p̈_d - p̈_{t-L} + K_d ė + K_p e + K_tsm |x|^γ sat(λ x))`` (eq. 2-28/2-29 with
-  p̈_d, reading 4; sat is ``clip(·, -1, 1)``, reading 9), where ``u_prev`` is the previous **saturated**
-  command u* with TDC anti-windup (reading 12) and the previous unsaturated one without.
+* integral ``I_k = I_{k-1} + L (e_k + K_aw (u*_{k-1} - u_{k-1}))`` (:func:`integral_update`: rectangle
+  rule; the anti-windup term of eq. 2-30 uses the last period's saturated and unsaturated commands, which
+  are the ones known; readings 11, 20);
+* sliding variable ``x = ė + K_d e + K_p I`` (:func:`sliding_variable`, eqs. 2-20, 2-30);
+* command ``u = u_prev + Ḡ (TDC term + TSM term)`` (eq. 2-28/2-29): the TDC term
+  ``p̈_d - p̈_{t-L} + K_d ė + K_p e`` (:func:`tdc_term`, with p̈_d, reading 4), the TSM term
+  ``K_tsm |x|^γ sat(λ x)`` (:func:`tsm_term`; sat is ``clip(·, -1, 1)``, reading 9), and ``u_prev`` the
+  previous **saturated** command u* with TDC anti-windup (reading 12) and the previous unsaturated one
+  without (:func:`previous_command`).
 
-The ``tdc`` law is the same with the TSM term off (eq. 2-15).
+The ``tdc`` law is the same with the TSM term off (eq. 2-15). The state rows are a
+:class:`ControllerState`, the desired motion a :class:`Reference` and the gains a :class:`ControlGains`.
 
-The rate and acceleration estimates can instead come from filtered differentiators (eq. 3-18) or from an
-external estimator (the Kalman block of :mod:`mrcontrol.blocks.filters`); see :data:`ESTIMATION_MODES`.
+The rate and acceleration estimates can instead come from filtered differentiators (eq. 3-18,
+:func:`~mrcontrol.blocks.filters.filtered_derivative`) or from an external estimator (the Kalman block of
+:mod:`mrcontrol.blocks.filters`); see :data:`ESTIMATION_MODES`, which follows the filter placements of
+:data:`~mrcontrol.blocks.filters.PLACEMENT_ESTIMATES`.
 """
 
 from dataclasses import dataclass
@@ -25,13 +31,27 @@ import numpy as np
 
 from .. import _validate as _v
 from ..errors import ParameterError
+from .filters import PLACEMENT_ESTIMATES, filtered_derivative
 from .kernel import Kernel, io_block, vector_labels
 
 __all__ = [
     "Controller",
     "ControlGains",
+    "ControllerState",
+    "Reference",
+    "ControlStep",
+    "Estimates",
+    "CONTROLLER_NAME",
     "CONTROLLER_STATES",
+    "CONTROLLER_STATE_NAMES",
+    "CONTROLLER_INPUTS",
+    "ESTIMATE_INPUTS",
     "control_gains",
+    "previous_command",
+    "integral_update",
+    "sliding_variable",
+    "tdc_term",
+    "tsm_term",
     "controller_law",
     "controller_estimates",
     "controller_initial_state",
@@ -43,16 +63,74 @@ __all__ = [
 LAWS = ("tdc", "tdc-tsm")
 ACCELERATION_ESTIMATES = ("delayed", "central")
 
+
+class ControllerState(NamedTuple):
+    """The controller's per-axis state rows, in the order they are stored (each (n_axes, *batch)).
+
+    See :func:`controller_initial_state` for the values at rest.
+    """
+
+    y1: object        #: measurement y_{k-1}, m
+    y2: object        #: measurement y_{k-2}, m
+    y3: object        #: measurement y_{k-3}, m
+    u1: object        #: previous command u_{k-1} as sent on (filtered with a command filter), T/m
+    us1: object       #: previous saturated command u*_{k-1}, T/m
+    integral: object  #: I_{k-1} of the TSM manifold (reading 20), m·s
+    zv: object        #: velocity-differentiator filter state (eq. 3-18), m
+    za: object        #: acceleration-differentiator filter state (eq. 3-18), m/s
+    a1: object        #: previous acceleration estimate, m/s²
+
+
+class Reference(NamedTuple):
+    """The desired motion at sample k, from the trajectory (each (n_axes, *batch))."""
+
+    p_d: object       #: desired position, m
+    v_d: object       #: desired velocity, m/s
+    a_d: object       #: desired acceleration, m/s² (reading 4)
+
+
+class Estimates(NamedTuple):
+    """What :func:`controller_estimates` returns: the error terms and the updated states."""
+
+    e: object         #: error p_d - y, m (reading 8)
+    e_dot: object     #: its rate v_d - v̂, m/s (eq. 2-32, reading 7)
+    acc: object       #: the p̈_{t-L} the TDC term uses, m/s² (readings 6, 23)
+    integral: object  #: I_k, m·s (reading 20)
+    zv: object        #: new velocity-differentiator state, m
+    za: object        #: new acceleration-differentiator state, m/s
+    a_now: object     #: current acceleration estimate, stored as the next ``a1``, m/s²
+
+
+class ControlStep(NamedTuple):
+    """What :func:`controller_law` returns: the command and the states the update stores."""
+
+    u: object         #: command u_k before saturation, T/m
+    integral: object  #: I_k, m·s
+    zv: object        #: new velocity-differentiator state, m
+    za: object        #: new acceleration-differentiator state, m/s
+    a_now: object     #: current acceleration estimate, m/s²
+
+
 #: Names of the controller's per-axis states, in the order they are stored: delayed measurements,
 #: previous command and saturated command, the integral, the states of the velocity and acceleration
-#: differentiator filters, and the previous acceleration estimate.
-CONTROLLER_STATES = ("y1", "y2", "y3", "u1", "us1", "integral", "zv", "za", "a1")
+#: differentiator filters, and the previous acceleration estimate (the fields of :class:`ControllerState`).
+CONTROLLER_STATES = ControllerState._fields
+#: The same names by field: ``CONTROLLER_STATE_NAMES.us1 == "us1"``.
+CONTROLLER_STATE_NAMES = ControllerState(*CONTROLLER_STATES)
+#: The controller's block name in the loop.
+CONTROLLER_NAME = "ctrl"
 
-#: Where the rate and acceleration estimates come from:
+#: Base names of the controller's inputs in every mode, in order.
+CONTROLLER_INPUTS = ("y",) + Reference._fields + ("u_sat", "u_cmd")
+#: Base names of the extra inputs of the ``external`` mode.
+ESTIMATE_INPUTS = ("v_hat", "a_hat")
+
+#: Where the rate and acceleration estimates come from (the values of
+#: :data:`~mrcontrol.blocks.filters.PLACEMENT_ESTIMATES`, in order):
 #: ``difference`` backward differences (eqs. 2-32, 2-33); ``velocity`` / ``acceleration`` a filtered
 #: differentiator (eq. 3-18) for that estimate; ``external`` the inputs ``v_hat``, ``a_hat`` (and the
 #: position estimate on ``y``) from an estimator block.
-ESTIMATION_MODES = ("difference", "velocity", "acceleration", "external")
+ESTIMATION_MODES = tuple(dict.fromkeys(PLACEMENT_ESTIMATES.values()))
 
 
 @dataclass(frozen=True)
@@ -112,13 +190,13 @@ class Controller:
 class ControlGains(NamedTuple):
     """The controller's numbers for :func:`controller_law`; each a float or a batch array."""
 
-    Gbar: object
-    Kd: object
-    Kp: object
-    Ktsm: object      #: 0 for the plain TDC law
-    gamma: object
-    lam: object
-    Kaw: object
+    Gbar: object      #: Ḡ, (T/m)/(m/s²)
+    Kd: object        #: K_d, 1/s
+    Kp: object        #: K_p, 1/s²
+    Ktsm: object      #: K_tsm; 0 for the plain TDC law
+    gamma: object     #: γ, in (0, 1)
+    lam: object       #: λ, s/m
+    Kaw: object       #: K_aw, m per T/m (reading 11)
     tdc_antiwindup: object  #: 1.0 uses the previous saturated command, 0.0 the unsaturated one
     central: bool           #: structural: the central acceleration estimate
 
@@ -129,7 +207,24 @@ def _gain(v):
 
 
 def control_gains(c):
-    """The :class:`ControlGains` of a :class:`Controller` (the one place settings become numbers)."""
+    """The :class:`ControlGains` of a :class:`Controller` (the one place settings become numbers).
+
+    Parameters
+    ----------
+    c : Controller
+        The settings; per-axis gains become columns of shape (n_axes, 1).
+
+    Returns
+    -------
+    ControlGains
+        K_tsm is 0 for the plain ``tdc`` law (eq. 2-15).
+
+    Examples
+    --------
+    >>> g = control_gains(Controller(law="tdc"))
+    >>> g.Gbar, g.Ktsm, g.tdc_antiwindup, g.central
+    (0.001, 0.0, 0.0, False)
+    """
     return ControlGains(
         Gbar=_gain(c.Gbar), Kd=_gain(c.Kd), Kp=_gain(c.Kp),
         Ktsm=_gain(c.Ktsm) if c.law == "tdc-tsm" else 0.0,
@@ -139,107 +234,313 @@ def control_gains(c):
     )
 
 
-def filtered_derivative(s, z, time_constant, dt):
-    """One step of the filtered differentiator of eq. 3-18, discretised by backward Euler.
+def previous_command(u1, us1, g):
+    """The previous command the TDC term builds on: u*_{k-1} with TDC anti-windup, else u_{k-1}.
 
-    ``z_k = α s_k + (1 - α) z_{k-1}`` with ``α = L / (T_c + L)`` is the low-pass state and
-    ``(s_k - z_k) / T_c`` the derivative estimate, i.e. ``s / (T_c s + 1)``; as T_c → 0 it becomes the
-    backward difference ``(s_k - s_{k-1}) / L``. Returns ``(derivative, z_k)``.
+    Eq. 2-29 with reading 12 (eq. 2-15 without anti-windup).
+
+    Parameters
+    ----------
+    u1 : array_like, shape (n_axes, *batch)
+        Previous command u_{k-1} as sent on, T/m.
+    us1 : array_like, shape (n_axes, *batch)
+        Previous saturated command u*_{k-1}, T/m.
+    g : ControlGains
+        ``g.tdc_antiwindup`` is 1.0 (saturated) or 0.0 (unsaturated), or a batch array of them.
+
+    Returns
+    -------
+    ndarray
+        u_prev, T/m.
+
+    Examples
+    --------
+    >>> g = control_gains(Controller(tdc_antiwindup=True))
+    >>> float(previous_command(0.01, 0.008, g))
+    0.008
     """
-    alpha = dt / (time_constant + dt)
-    z = alpha * s + (1.0 - alpha) * z
-    return (s - z) / time_constant, z
+    return g.tdc_antiwindup * us1 + (1.0 - g.tdc_antiwindup) * u1
 
 
-def controller_law(y, p_d, v_d, a_d, y1, y2, y3, u1, us1, integral, zv, za, a1, g, dt,
-                   mode="difference", time_constant=None, v_hat=None, a_hat=None):
-    """One sample of the control law.
+def integral_update(integral, e, u1, us1, g, dt):
+    """The integral of the TSM manifold with its anti-windup term (eq. 2-30, readings 11, 20).
+
+    ``I_k = I_{k-1} + L (e_k + K_aw (u*_{k-1} - u_{k-1}))``: the rectangle rule with the last period's
+    saturated and unsaturated commands, the ones known at sample k.
+
+    Parameters
+    ----------
+    integral : array_like, shape (n_axes, *batch)
+        I_{k-1}, m·s.
+    e : array_like, shape (n_axes, *batch)
+        Error e_k, m.
+    u1, us1 : array_like, shape (n_axes, *batch)
+        Previous command and saturated command, T/m.
+    g : ControlGains
+        Uses ``g.Kaw``, m per T/m.
+    dt : float
+        Period L, s.
+
+    Returns
+    -------
+    ndarray
+        I_k, m·s.
+
+    Examples
+    --------
+    >>> g = control_gains(Controller(Kaw=2.0))
+    >>> round(float(integral_update(6.76e-5, 2e-4, 0.01, 0.008, g, 0.002)), 12)
+    6e-05
+    """
+    return integral + dt * (e + g.Kaw * (us1 - u1))
+
+
+def sliding_variable(e, e_dot, integral, g):
+    """The TSM manifold ``x = ė + K_d e + K_p I`` (eqs. 2-20, 2-30).
+
+    Parameters
+    ----------
+    e : array_like, shape (n_axes, *batch)
+        Error, m.
+    e_dot : array_like, shape (n_axes, *batch)
+        Error rate, m/s.
+    integral : array_like, shape (n_axes, *batch)
+        I_k, m·s.
+    g : ControlGains
+        Uses ``g.Kd`` (1/s) and ``g.Kp`` (1/s²).
+
+    Returns
+    -------
+    ndarray
+        x, m/s.
+
+    Examples
+    --------
+    >>> round(float(sliding_variable(2e-4, 0.03, 6e-5, control_gains(Controller()))), 12)
+    0.04
+    """
+    return e_dot + g.Kd * e + g.Kp * integral
+
+
+def tsm_term(x, g):
+    """The TSM term ``K_tsm |x|^γ sat(λ x)``, m/s², with ``sat = clip(·, -1, 1)`` (eq. 2-28, reading 9).
+
+    Parameters
+    ----------
+    x : array_like, shape (n_axes, *batch)
+        Sliding variable, m/s (:func:`sliding_variable`).
+    g : ControlGains
+        Uses ``g.Ktsm`` (0 for the plain TDC law), ``g.gamma`` and ``g.lam``.
+
+    Returns
+    -------
+    ndarray
+        The TSM term, m/s².
+
+    Examples
+    --------
+    >>> round(float(tsm_term(0.04, control_gains(Controller(gamma=0.5)))), 9)
+    24.0
+    """
+    return g.Ktsm * np.abs(x) ** g.gamma * np.clip(g.lam * x, -1.0, 1.0)
+
+
+def tdc_term(a_d, acc, e, e_dot, g):
+    """The TDC term ``p̈_d - p̈_{t-L} + K_d ė + K_p e``, m/s² (eq. 2-15 with p̈_d, reading 4).
+
+    Parameters
+    ----------
+    a_d : array_like, shape (n_axes, *batch)
+        Desired acceleration, m/s².
+    acc : array_like, shape (n_axes, *batch)
+        Acceleration estimate p̈_{t-L}, m/s² (readings 6, 23).
+    e : array_like, shape (n_axes, *batch)
+        Error, m.
+    e_dot : array_like, shape (n_axes, *batch)
+        Error rate, m/s.
+    g : ControlGains
+        Uses ``g.Kd`` and ``g.Kp``.
+
+    Returns
+    -------
+    ndarray
+        The bracket of eq. 2-15 without Ḡ, m/s².
+
+    Examples
+    --------
+    >>> round(float(tdc_term(0.38, 5.0, 2e-4, 0.03, control_gains(Controller()))), 9)
+    -4.0
+    """
+    return a_d - acc + g.Kd * e_dot + g.Kp * e
+
+
+def controller_law(y, reference, state, g, dt, mode="difference", time_constant=None, v_hat=None, a_hat=None):
+    """One sample of the control law: ``u = u_prev + Ḡ (TDC term + TSM term)`` (eqs. 2-28, 2-29).
 
     Parameters
     ----------
     y : array_like, shape (n_axes, *batch)
         Measured (or estimated) position y_k, m.
-    p_d, v_d, a_d : array_like, shape (n_axes, *batch)
-        Desired position (m), velocity (m/s) and acceleration (m/s²).
-    y1, y2, y3 : array_like
-        Measurements y_{k-1}, y_{k-2}, y_{k-3}, m.
-    u1, us1 : array_like
-        Previous command u_{k-1} (the one sent on, filtered when a command filter is used) and
-        saturated command u*_{k-1}, T/m.
-    integral : array_like
-        I_{k-1}, m·s.
-    zv, za, a1 : array_like
-        Velocity- and acceleration-differentiator filter states, and the previous acceleration estimate.
+    reference : Reference
+        Desired position (m), velocity (m/s) and acceleration (m/s²), each (n_axes, *batch).
+    state : ControllerState
+        The controller's state at k (the rows of :data:`CONTROLLER_STATES`).
     g : ControlGains
+        The gains, floats or batch arrays.
     dt : float
         Period L, s.
     mode : str
         One of :data:`ESTIMATION_MODES`.
     time_constant : float or array_like
         T_c of the filtered differentiator (s), for the ``velocity`` and ``acceleration`` modes.
-    v_hat, a_hat : array_like
-        External velocity and acceleration estimates, for the ``external`` mode.
+    v_hat : array_like, optional
+        External velocity estimate (m/s), for the ``external`` mode.
+    a_hat : array_like, optional
+        External acceleration estimate (m/s²), for the ``external`` mode.
 
     Returns
     -------
-    u : ndarray
-        Command u_k, T/m (before saturation).
-    integral, zv, za, a_now : ndarray
-        The updated integral, filter states and acceleration estimate, for the state update.
+    ControlStep
+        The command u_k (T/m, before saturation) and the updated integral, filter states and
+        acceleration estimate, for the state update.
+
+    Examples
+    --------
+    >>> x0 = ControllerState(*controller_initial_state([0.0]).reshape(len(CONTROLLER_STATES), 1))
+    >>> step = controller_law(0.0, Reference(0.0, 0.0, 0.5), x0, control_gains(Controller()), 0.002)
+    >>> round(float(step.u[0]), 12)
+    0.0005
     """
-    e, e_dot, acc, integral, zv, za, a_now = controller_estimates(
-        y, p_d, v_d, y1, y2, y3, u1, us1, integral, zv, za, a1, g, dt, mode, time_constant, v_hat, a_hat)
-    x = e_dot + g.Kd * e + g.Kp * integral
-    tsm = g.Ktsm * np.abs(x) ** g.gamma * np.clip(g.lam * x, -1.0, 1.0)
-    u_prev = g.tdc_antiwindup * us1 + (1.0 - g.tdc_antiwindup) * u1
-    u = u_prev + g.Gbar * (a_d - acc + g.Kd * e_dot + g.Kp * e + tsm)
-    return u, integral, zv, za, a_now
+    est = controller_estimates(y, reference, state, g, dt, mode, time_constant, v_hat, a_hat)
+    x = sliding_variable(est.e, est.e_dot, est.integral, g)
+    bracket = tdc_term(reference.a_d, est.acc, est.e, est.e_dot, g) + tsm_term(x, g)
+    u = previous_command(state.u1, state.us1, g) + g.Gbar * bracket
+    return ControlStep(u, est.integral, est.zv, est.za, est.a_now)
 
 
-def controller_estimates(y, p_d, v_d, y1, y2, y3, u1, us1, integral, zv, za, a1, g, dt,
-                         mode="difference", time_constant=None, v_hat=None, a_hat=None):
-    """The error, its rate, the acceleration estimate and the updated integral and filter states.
-
-    The part of :func:`controller_law` that the state update needs (arguments as there). Returns
-    ``(e, e_dot, acc, integral, zv, za, a_now)``: ``acc`` is the p̈_{t-L} the TDC term uses, ``a_now``
-    the current acceleration estimate that is stored as the next ``a1``.
-    """
-    e = p_d - y
+def _rate_and_acceleration(y, state, dt, mode, time_constant, v_hat, a_hat):
+    # v̂ and the current acceleration estimate, with the new differentiator states (readings 6, 7, 22).
+    zv, za = state.zv, state.za
     if mode == "external":
-        v_est, a_now = v_hat, a_hat
-    elif mode == "velocity":
+        return v_hat, a_hat, zv, za
+    if mode == "velocity":
         v_est, zv = filtered_derivative(y, zv, time_constant, dt)
     else:
-        v_est = (y - y1) / dt
+        v_est = (y - state.y1) / dt
     if mode == "acceleration":
-        a_now, za = filtered_derivative((y - y1) / dt, za, time_constant, dt)
-    elif mode != "external":
-        a_now = (y - 2.0 * y1 + y2) / dt**2
+        a_now, za = filtered_derivative((y - state.y1) / dt, za, time_constant, dt)
+    else:
+        a_now = (y - 2.0 * state.y1 + state.y2) / dt**2
+    return v_est, a_now, zv, za
+
+
+def controller_estimates(y, reference, state, g, dt, mode="difference", time_constant=None, v_hat=None,
+                         a_hat=None):
+    """The error, its rate, the acceleration estimate and the updated integral and filter states.
+
+    The part of :func:`controller_law` that the state update needs: eqs. 2-32, 2-33 (or eq. 3-18, or an
+    estimator's values) and the integral of eq. 2-30 (readings 6, 7, 20, 22, 23).
+
+    Parameters
+    ----------
+    y : array_like, shape (n_axes, *batch)
+        Measured (or estimated) position y_k, m.
+    reference : Reference
+        The desired motion; the estimates use ``p_d`` and ``v_d``.
+    state : ControllerState
+        The controller's state at k.
+    g : ControlGains
+        The gains; the estimates use ``g.Kaw`` and ``g.central``.
+    dt : float
+        Period L, s.
+    mode : str
+        One of :data:`ESTIMATION_MODES`.
+    time_constant : float or array_like
+        T_c (s) for the ``velocity`` and ``acceleration`` modes.
+    v_hat : array_like, optional
+        External velocity estimate (m/s), ``external`` mode.
+    a_hat : array_like, optional
+        External acceleration estimate (m/s²), ``external`` mode.
+
+    Returns
+    -------
+    Estimates
+        ``acc`` is the p̈_{t-L} the TDC term uses, ``a_now`` the current acceleration estimate that is
+        stored as the next ``a1``.
+
+    Examples
+    --------
+    >>> x0 = ControllerState(*controller_initial_state([0.0]).reshape(len(CONTROLLER_STATES), 1))
+    >>> y = np.array([1e-4])
+    >>> est = controller_estimates(y, Reference(0.0, 0.0, 0.0), x0, control_gains(Controller()), 0.002)
+    >>> round(float(est.e[0]), 12), round(float(est.e_dot[0]), 12), round(float(est.a_now[0]), 9)
+    (-0.0001, -0.05, 25.0)
+    """
+    e = reference.p_d - y
+    v_est, a_now, zv, za = _rate_and_acceleration(y, state, dt, mode, time_constant, v_hat, a_hat)
     if mode in ("acceleration", "external"):
-        acc = a_now if g.central else a1
+        acc = a_now if g.central else state.a1
     elif g.central:
         acc = a_now
     else:
-        acc = (y1 - 2.0 * y2 + y3) / dt**2
-    e_dot = v_d - v_est
-    integral = integral + dt * (e + g.Kaw * (us1 - u1))
-    return e, e_dot, acc, integral, zv, za, a_now
+        acc = (state.y1 - 2.0 * state.y2 + state.y3) / dt**2
+    e_dot = reference.v_d - v_est
+    integral = integral_update(state.integral, e, state.u1, state.us1, g, dt)
+    return Estimates(e, e_dot, acc, integral, zv, za, a_now)
 
 
 def controller_initial_state(p0):
-    """Initial controller state for a loop that starts at rest at ``p0`` (shape (n_axes,)).
+    """Initial controller state for a loop that starts at rest at ``p0``.
 
     Delayed measurements and the velocity-filter state equal ``p0``; previous commands, the integral,
-    the acceleration-filter state and the previous acceleration are 0. Returns the flat state vector,
-    ordered as :data:`CONTROLLER_STATES` (each block of n_axes values).
+    the acceleration-filter state and the previous acceleration are 0.
+
+    Parameters
+    ----------
+    p0 : array_like, shape (n_axes,)
+        Start position, m.
+
+    Returns
+    -------
+    ndarray, shape (len(CONTROLLER_STATES) * n_axes,)
+        The flat state vector, ordered as :data:`CONTROLLER_STATES` (each block of n_axes values).
+
+    Examples
+    --------
+    >>> controller_initial_state([0.001]).tolist()
+    [0.001, 0.001, 0.001, 0.0, 0.0, 0.0, 0.001, 0.0, 0.0]
     """
     p0 = np.asarray(p0, dtype=float)
     z = np.zeros_like(p0)
-    return np.concatenate([p0, p0, p0, z, z, z, p0, z, z])
+    return np.concatenate(ControllerState(y1=p0, y2=p0, y3=p0, u1=z, us1=z, integral=z, zv=p0, za=z, a1=z))
 
 
 def controller_kernel(gains, n_axes, dt, mode="difference", time_constant=None):
-    """Kernel of :func:`controller_block`; ``gains`` fields may be batch arrays."""
+    """Kernel of :func:`controller_block`.
+
+    Parameters
+    ----------
+    gains : ControlGains
+        The gains; fields may be batch arrays.
+    n_axes : int
+        Number of modelled axes.
+    dt : float
+        Period L, s.
+    mode : str
+        Estimation mode, one of :data:`ESTIMATION_MODES`.
+    time_constant : float or array_like, optional
+        T_c (s) of the ``velocity`` and ``acceleration`` modes (> 0).
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> k = controller_kernel(control_gains(Controller()), 1, 0.002)
+    >>> k.inputs, k.outputs
+    (('y[0]', 'p_d[0]', 'v_d[0]', 'a_d[0]', 'u_sat[0]', 'u_cmd[0]'), ('u[0]',))
+    """
     n = n_axes
     _v.choice("controller estimation mode", mode, ESTIMATION_MODES)
     if mode in ("velocity", "acceleration"):
@@ -247,46 +548,51 @@ def controller_kernel(gains, n_axes, dt, mode="difference", time_constant=None):
             raise ParameterError(f"controller estimation mode {mode!r}: needs the filter's time_constant (s)")
         if np.any(np.asarray(time_constant, dtype=float) <= 0):
             raise ParameterError(f"filter.time_constant = {time_constant!r}: must be > 0")
-    names = ["y", "p_d", "v_d", "a_d", "u_sat", "u_cmd"] + (["v_hat", "a_hat"] if mode == "external" else [])
+    names = CONTROLLER_INPUTS + (ESTIMATE_INPUTS if mode == "external" else ())
     n_in = len(names)
     n_x = len(CONTROLLER_STATES)
 
     def split(x, u):
-        xs = x.reshape(n_x, n, -1)
-        us = u.reshape(n_in, n, -1)
-        ext = dict(v_hat=us[6], a_hat=us[7]) if mode == "external" else {}
-        return xs, us, ext
+        state = ControllerState(*x.reshape(n_x, n, -1))
+        us = dict(zip(names, u.reshape(n_in, n, -1)))
+        ref = Reference(*(us[s] for s in Reference._fields))
+        ext = {s: us[s] for s in ESTIMATE_INPUTS if s in us}
+        return state, us, ref, ext
 
     def output(t, x, u):
-        xs, us, ext = split(x, u)
-        return controller_law(us[0], us[1], us[2], us[3], *xs, gains, dt, mode, time_constant, **ext)[0]
+        state, us, ref, ext = split(x, u)
+        return controller_law(us["y"], ref, state, gains, dt, mode, time_constant, **ext).u
 
     def update(t, x, u):
         # The state update needs the estimates, not the command: the TSM term is not computed again.
-        xs, us, ext = split(x, u)
-        _, _, _, integral, zv, za, a_now = controller_estimates(
-            us[0], us[1], us[2], *xs[:3], xs[3], xs[4], xs[5], xs[6], xs[7], xs[8], gains, dt, mode,
-            time_constant, **ext)
-        return np.concatenate([us[0], xs[0], xs[1], us[5], us[4], integral, zv, za,
-                               np.broadcast_to(a_now, us[0].shape)])
+        state, us, ref, ext = split(x, u)
+        est = controller_estimates(us["y"], ref, state, gains, dt, mode, time_constant, **ext)
+        y = us["y"]
+        return np.concatenate(ControllerState(
+            y1=y, y2=state.y1, y3=state.y2, u1=us["u_cmd"], us1=us["u_sat"], integral=est.integral,
+            zv=est.zv, za=est.za, a1=np.broadcast_to(est.a_now, y.shape)))
 
     return Kernel(inputs=tuple(lab for s in names for lab in vector_labels(s, n)),
                   outputs=tuple(vector_labels("u", n)),
                   states=tuple(lab for s in CONTROLLER_STATES for lab in vector_labels(s, n)),
                   output=output, update=update,
-                  direct=("y", "p_d", "v_d", "a_d", "v_hat", "a_hat"))
+                  direct=("y",) + Reference._fields + ESTIMATE_INPUTS)
 
 
-def controller_block(controller, n_axes, dt, *, name="ctrl", mode="difference", time_constant=None):
+def controller_block(controller, n_axes, dt, *, name=CONTROLLER_NAME, mode="difference",
+                     time_constant=None):
     """The controller as a discrete-time IO block.
 
     Parameters
     ----------
     controller : Controller
+        The settings.
     n_axes : int
+        Number of modelled axes.
     dt : float
         Period L, s.
     name : str
+        System name.
     mode : str
         Estimation mode, one of :data:`ESTIMATION_MODES`. Default ``"difference"``.
     time_constant : float, optional
@@ -312,6 +618,13 @@ def controller_block(controller, n_axes, dt, *, name="ctrl", mode="difference", 
         ``u_sat`` or ``u_cmd``.
     Equations
         2-15, 2-20, 2-28 to 2-33, 3-18 (readings 4, 6, 7, 9, 11, 12).
+
+    Examples
+    --------
+    >>> blk = controller_block(Controller(), 1, 0.002)
+    >>> u = blk.output(0.0, controller_initial_state([0.0]), [0.0, 0.0, 0.0, 0.5, 0.0, 0.0])
+    >>> blk.output_labels, round(float(u[0]), 12)
+    (['u[0]'], 0.0005)
     """
     kernel = controller_kernel(control_gains(controller), n_axes, dt, mode, time_constant)
     return io_block(kernel, name=name, dt=dt)

@@ -87,12 +87,54 @@ class Disturbance:
 
 
 def flow_speed(t, mean, amplitude, frequency):
-    """``mean + amplitude sin(2π frequency t)`` in m/s; broadcasts over batched parameters."""
+    """Blood-flow speed ``mean + amplitude sin(2π frequency t)`` (Table 3-1, reading 1).
+
+    Parameters
+    ----------
+    t : float or array_like
+        Time, s.
+    mean : float or array_like, shape batch
+        Mean speed, m/s.
+    amplitude : float or array_like, shape batch
+        Sine amplitude, m/s.
+    frequency : float or array_like, shape batch
+        Sine frequency, Hz.
+
+    Returns
+    -------
+    float or ndarray
+        The speed, m/s; broadcasts over batched parameters.
+
+    Examples
+    --------
+    >>> round(float(flow_speed(0.25, 0.045, 0.055, 1.0)), 12)
+    0.1
+    """
     return mean + amplitude * np.sin(2.0 * np.pi * frequency * t)
 
 
 def disturbance_force(t, force, start):
-    """The step ``force · [t >= start]`` in N; broadcasts over batched parameters."""
+    """The disturbance step ``force · [t >= start]`` (reading 10).
+
+    Parameters
+    ----------
+    t : float or array_like
+        Time, s; a sample within 1e-12 s of ``start`` counts as after it.
+    force : float or array_like, shape batch
+        Step value, N along +z.
+    start : float or array_like, shape batch
+        Step time, s.
+
+    Returns
+    -------
+    ndarray
+        The force, N; broadcasts over batched parameters.
+
+    Examples
+    --------
+    >>> disturbance_force(np.array([0.5, 1.0]), -2.5e-6, 1.0).tolist()
+    [0.0, -2.5e-06]
+    """
     return np.where(t >= np.asarray(start) - _TIME_EPS, force, 0.0)
 
 
@@ -105,7 +147,25 @@ def _unit(direction, name):
 
 
 def flow_kernel(speed, direction):
-    """Kernel of :func:`flow_source`; ``speed(t)`` returns a float or a batch array (m/s)."""
+    """Kernel of :func:`flow_source`.
+
+    Parameters
+    ----------
+    speed : callable
+        ``speed(t)`` returns the speed at t (s), a float or a batch array (m/s).
+    direction : array_like, shape (n_axes,)
+        Direction the blood flows in (normalised here).
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> k = flow_kernel(FlowProfile(), [0.0, -2.0])
+    >>> k.outputs, k.output(0.0, None, None).tolist()
+    (('v_f[0]', 'v_f[1]'), [[0.0], [-0.045]])
+    """
     unit = _unit(direction, "flow direction")
 
     def output(t, x, u):
@@ -115,7 +175,26 @@ def flow_kernel(speed, direction):
 
 
 def disturbance_kernel(force, start, up):
-    """Kernel of :func:`disturbance_source`; ``force`` and ``start`` are floats or batch arrays."""
+    """Kernel of :func:`disturbance_source`.
+
+    Parameters
+    ----------
+    force : float or array_like, shape batch
+        Step value, N along +z.
+    start : float or array_like, shape batch
+        Step time, s.
+    up : array_like, shape (n_axes,)
+        The +z unit vector in the model's axes.
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> disturbance_kernel(-2.5e-6, 1.0, [1.0]).output(2.0, None, None).tolist()
+    [[-2.5e-06]]
+    """
     up = np.asarray(up, dtype=float)
 
     def output(t, x, u):
@@ -130,14 +209,22 @@ def flow_source(profile, direction, *, name="flow"):
     Parameters
     ----------
     profile : FlowProfile
+        The speed profile (any callable ``profile(t)`` in m/s).
     direction : array_like, shape (n_axes,)
         Direction the blood flows in (normalised here); the thesis's is down, -z.
     name : str
+        System name.
 
     Returns
     -------
     control.NonlinearIOSystem
         Static (``dt=None``); outputs ``v_f[i]`` per axis, m/s.
+
+    Examples
+    --------
+    >>> blk = flow_source(FlowProfile(), [-1.0])
+    >>> blk.output_labels, round(float(blk.output(0.25, [], [])[0]), 12)
+    (['v_f[0]'], -0.1)
     """
     return io_block(flow_kernel(profile, direction), name=name, dt=None)
 
@@ -148,13 +235,21 @@ def disturbance_source(disturbance, up, *, name="dist"):
     Parameters
     ----------
     disturbance : Disturbance
+        The step.
     up : array_like, shape (n_axes,)
         The +z unit vector in the model's axes (all zeros when z is not modelled).
     name : str
+        System name.
 
     Returns
     -------
     control.NonlinearIOSystem
         Static (``dt=None``); outputs ``d[i]`` per axis, N.
+
+    Examples
+    --------
+    >>> blk = disturbance_source(Disturbance(force=-2.5e-6), [1.0])
+    >>> blk.output(0.0, [], []).tolist(), blk.output(1.0, [], []).tolist()
+    ([0.0], [-2.5e-06])
     """
     return io_block(disturbance_kernel(disturbance.force, disturbance.start, up), name=name, dt=None)

@@ -5,9 +5,12 @@ L: ``y_k = α u_k + (1 - α) y_{k-1}`` with ``α = L / (T_c + L)``. This is eq. 
 read as the ratio L / T_c (reading 13): ``τ/(1+τ) = α``. Its DC gain is 1 and its step response is
 ``1 - (1 - α)^{k+1}``, whose time constant ``L / ln(1 + L/T_c)`` is T_c + L/2 to first order. It sits on
 the measured position (``feedback``, location 1 of Fig. 3-13) or on the command (``command``,
-location 2, where the TDC's previous command is the filtered one; eq. 2-37). The filtered
-differentiators (``velocity``, ``acceleration``, eq. 3-18) live in the controller, see
-:func:`mrcontrol.blocks.controller.filtered_derivative`.
+location 2, where the TDC's previous command is the filtered one; eq. 2-37).
+
+**Filtered differentiator.** :func:`filtered_derivative` is the same low-pass in the form
+``s / (T_c s + 1)`` of eq. 3-18 (reading 22); the controller calls it for its ``velocity`` and
+``acceleration`` estimates (reading 23). :data:`PLACEMENT_ESTIMATES` says, for each placement, which
+estimation mode the controller runs.
 
 **Kalman estimator.** A ``filterpy`` Kalman filter on a constant-acceleration model of each axis,
 ``x = [p, v, a]``, ``F = [[1, L, L²/2], [0, 1, L], [0, 0, 1]]``, ``H = [1, 0, 0]``, with the process noise
@@ -32,7 +35,12 @@ from .kernel import Kernel, io_block, vector_labels
 from ..errors import ParameterError
 
 __all__ = [
+    "PLACEMENT_ESTIMATES",
     "PLACEMENTS",
+    "KALMAN_NAME",
+    "KALMAN_STATES",
+    "KALMAN_COVARIANCE",
+    "filtered_derivative",
     "Filter",
     "lowpass_alpha",
     "lowpass_kernel",
@@ -45,10 +53,27 @@ __all__ = [
     "measurement_variance",
 ]
 
+#: Where a filter can sit (the keys, in order) and the controller's estimation mode each one needs
+#: (the values; see :data:`mrcontrol.blocks.controller.ESTIMATION_MODES`): ``difference`` backward
+#: differences (eqs. 2-32, 2-33), ``velocity`` / ``acceleration`` a filtered differentiator (eq. 3-18)
+#: for that estimate, ``external`` the estimates of the Kalman block.
+PLACEMENT_ESTIMATES = {
+    "none": "difference",
+    "feedback": "difference",
+    "command": "difference",
+    "velocity": "velocity",
+    "acceleration": "acceleration",
+    "kalman": "external",
+}
 #: Where a filter can sit.
-PLACEMENTS = ("none", "feedback", "command", "velocity", "acceleration", "kalman")
+PLACEMENTS = tuple(PLACEMENT_ESTIMATES)
 
+#: The Kalman block's name in the loop.
+KALMAN_NAME = "kf"
+#: The Kalman block's estimate states (and outputs), per axis: x̂ = [p, v, a].
 KALMAN_STATES = ("p_hat", "v_hat", "a_hat")
+#: The Kalman block's covariance states, per axis: ``Pjk`` is row j, column k of P.
+KALMAN_COVARIANCE = tuple(f"P{i}{j}" for i in range(3) for j in range(3))
 
 
 def _covariance(name, value):
@@ -110,7 +135,28 @@ class Filter:
 
 
 def measurement_variance(sensor, filt=None, floor=1e-12):
-    """Kalman R (m²): the filter's own value, else the sensor's noise variance, else ``floor``."""
+    """Kalman R (m²): the filter's own value, else the sensor's noise variance, else ``floor``.
+
+    Parameters
+    ----------
+    sensor : Sensor
+        The sensor (:class:`~mrcontrol.blocks.sensor.Sensor`): a²/3 for uniform ±a, σ² for Gaussian.
+    filt : Filter, optional
+        Its ``measurement_variance``, when set, wins.
+    floor : float
+        The smallest R, m² (for a noise-free sensor). Default 1e-12.
+
+    Returns
+    -------
+    float
+        R, m².
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.sensor import Sensor
+    >>> measurement_variance(Sensor("uniform", 3e-4)), measurement_variance(Sensor())
+    (3e-08, 1e-12)
+    """
     if filt is not None and filt.measurement_variance is not None:
         return filt.measurement_variance
     if sensor.noise == "uniform":
@@ -122,13 +168,87 @@ def measurement_variance(sensor, filt=None, floor=1e-12):
     return max(r, floor)
 
 
+def filtered_derivative(s, z, time_constant, dt):
+    """One step of the filtered differentiator of eq. 3-18, discretised by backward Euler (reading 22).
+
+    ``z_k = α s_k + (1 - α) z_{k-1}`` with ``α = L / (T_c + L)`` is the low-pass state and
+    ``(s_k - z_k) / T_c`` the derivative estimate, i.e. ``s / (T_c s + 1)``; as T_c → 0 it becomes the
+    backward difference ``(s_k - s_{k-1}) / L``.
+
+    Parameters
+    ----------
+    s : float or array_like, shape (n_axes, *batch)
+        The signal at k (m for a position, m/s for a velocity).
+    z : float or array_like, shape (n_axes, *batch)
+        The filter state z_{k-1}, in the unit of ``s``.
+    time_constant : float or array_like, shape batch
+        T_c, s (> 0).
+    dt : float
+        Period L, s.
+
+    Returns
+    -------
+    derivative, z : ndarray
+        The derivative estimate (unit of ``s`` per second) and the new state z_k.
+
+    Examples
+    --------
+    >>> d, z = filtered_derivative(1.0, 0.5, 0.008, 0.002)
+    >>> round(float(d), 9), round(float(z), 12)
+    (50.0, 0.6)
+    """
+    alpha = dt / (time_constant + dt)
+    z = alpha * s + (1.0 - alpha) * z
+    return (s - z) / time_constant, z
+
+
 def lowpass_alpha(time_constant, dt):
-    """Backward-Euler gain ``α = L / (T_c + L)`` (the τ/(1+τ) of eq. 2-36)."""
+    """Backward-Euler gain ``α = L / (T_c + L)`` (the τ/(1+τ) of eq. 2-36, reading 13).
+
+    Parameters
+    ----------
+    time_constant : float or array_like, shape batch
+        T_c, s.
+    dt : float
+        Period L, s.
+
+    Returns
+    -------
+    ndarray
+        α, dimensionless.
+
+    Examples
+    --------
+    >>> round(float(lowpass_alpha(0.008, 0.002)), 12)
+    0.2
+    """
     return dt / (np.asarray(time_constant, dtype=float) + dt)
 
 
 def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
-    """Kernel of :func:`lowpass_block`; ``time_constant`` a float or batch array."""
+    """Kernel of :func:`lowpass_block`.
+
+    Parameters
+    ----------
+    time_constant : float or array_like, shape batch
+        T_c, s.
+    n_axes : int
+        Number of modelled axes.
+    dt : float
+        Period L, s.
+    signal : str
+        Base name of the filtered signal.
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> k = lowpass_kernel(0.008, 1, 0.002, signal="u")
+    >>> k.states, round(float(k.output(0.0, np.zeros((1, 1)), np.ones((1, 1)))[0, 0]), 12)
+    (('u_f[0]',), 0.2)
+    """
     alpha = lowpass_alpha(time_constant, dt)
 
     def output(t, x, u):
@@ -150,11 +270,13 @@ def lowpass_block(time_constant, n_axes, dt, *, signal="y", name="lpf"):
     time_constant : float
         T_c, s (> 0).
     n_axes : int
+        Number of modelled axes.
     dt : float
         Period L, s.
     signal : str
         Base name of the filtered signal: inputs ``{signal}[i]``, outputs ``{signal}_f[i]``.
     name : str
+        System name.
 
     Returns
     -------
@@ -168,6 +290,12 @@ def lowpass_block(time_constant, n_axes, dt, *, signal="y", name="lpf"):
         ``{signal}[i]`` → ``{signal}_f[i] = α {signal} + (1 - α) {signal}_f,prev``, α = L / (T_c + L).
     Equations
         eq. 2-36 (reading 13); direct feedthrough.
+
+    Examples
+    --------
+    >>> blk = lowpass_block(0.008, 1, 0.002)
+    >>> blk.output_labels, round(float(blk.output(0.0, [0.0], [1.0])[0]), 12)
+    (['y_f[0]'], 0.2)
     """
     _v.real("filter.time_constant", time_constant, gt=0)
     return io_block(lowpass_kernel(time_constant, n_axes, dt, signal), name=name, dt=dt)
@@ -186,6 +314,16 @@ def kalman_design(dt, R, q, P0=None):
         Spectral density of the white jerk, m²/s⁵.
     P0 : array_like (3, 3), optional
         Initial covariance; default diag(R, 1e-4, 1e2).
+
+    Returns
+    -------
+    filterpy.kalman.KalmanFilter
+
+    Examples
+    --------
+    >>> kf = kalman_design(0.002, 3e-9, 3e5)
+    >>> kf.F[0].tolist(), kf.P.diagonal().tolist()
+    ([1.0, 0.002, 2e-06], [3e-09, 0.0001, 100.0])
     """
     from filterpy.common import Q_continuous_white_noise
     from filterpy.kalman import KalmanFilter
@@ -211,13 +349,23 @@ def kalman_step(x, P, y, F, Q, R):
     y : ndarray, shape batch
         Measurement at k, m.
     F : ndarray, shape (3, 3)
+        State transition.
     Q : ndarray, shape (3, 3) or (3, 3, *batch)
+        Process-noise covariance.
     R : float or ndarray, shape batch
+        Measurement variance, m².
 
     Returns
     -------
     x, P : ndarray
         Posterior at k. The covariance update is the Joseph form ``(I - KH) P (I - KH)ᵀ + K R Kᵀ``.
+
+    Examples
+    --------
+    >>> kf = kalman_design(0.002, 1e-8, 3e5)
+    >>> x, P = kalman_step(np.zeros(3), kf.P, 1e-4, kf.F, kf.Q, 1e-8)
+    >>> round(float(x[0]), 10)
+    5.30075e-05
     """
     x = np.einsum("ij,j...->i...", F, x)
     P = np.einsum("ij,jk...,lk->il...", F, P, F) + (Q if np.ndim(Q) == 2 and np.ndim(P) == 2
@@ -237,7 +385,26 @@ def _expand(Q, ndim):
 
 
 def kalman_initial_state(p0, P0):
-    """Flat initial state of :func:`kalman_block`: x̂ = [p0, 0, 0] per axis, then P0 per axis."""
+    """Flat initial state of :func:`kalman_block`: x̂ = [p0, 0, 0] per axis, then P0 per axis.
+
+    Parameters
+    ----------
+    p0 : array_like, shape (n_axes,)
+        Start position, m.
+    P0 : array_like, shape (3, 3)
+        Initial covariance (see :func:`kalman_design`).
+
+    Returns
+    -------
+    ndarray, shape (12 n_axes,)
+        Ordered as the block's states: :data:`KALMAN_STATES`, then :data:`KALMAN_COVARIANCE`.
+
+    Examples
+    --------
+    >>> x0 = kalman_initial_state([0.001], np.eye(3))
+    >>> x0[:3].tolist(), x0[3:].tolist()
+    ([0.001, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+    """
     p0 = np.asarray(p0, dtype=float)
     n = p0.size
     x = np.concatenate([p0, np.zeros(n), np.zeros(n)])
@@ -246,7 +413,30 @@ def kalman_initial_state(p0, P0):
 
 
 def kalman_kernel(F, Q, R, n_axes):
-    """Kernel of :func:`kalman_block`; ``Q`` may be (3, 3) or (3, 3, B) and ``R`` a float or (B,)."""
+    """Kernel of :func:`kalman_block`.
+
+    Parameters
+    ----------
+    F : ndarray, shape (3, 3)
+        State transition.
+    Q : ndarray, shape (3, 3) or (3, 3, B)
+        Process-noise covariance.
+    R : float or ndarray, shape (B,)
+        Measurement variance, m².
+    n_axes : int
+        Number of modelled axes.
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> kf = kalman_design(0.002, 1e-8, 3e5)
+    >>> k = kalman_kernel(kf.F, kf.Q, 1e-8, 1)
+    >>> k.outputs, len(k.states)
+    (('p_hat[0]', 'v_hat[0]', 'a_hat[0]'), 12)
+    """
     n = n_axes
     Q = np.asarray(Q, dtype=float)
     Qb = Q[:, :, None, :] if Q.ndim == 3 else Q[:, :, None, None]     # (3, 3, 1, B|1)
@@ -264,18 +454,19 @@ def kalman_kernel(F, Q, R, n_axes):
         xs, P = step(x, u)
         return np.concatenate([xs.reshape(3 * n, -1), P.reshape(9 * n, -1)])
 
-    P_labels = [f"P{i}{j}[{a}]" for i in range(3) for j in range(3) for a in range(n)]
+    P_labels = [lab for s in KALMAN_COVARIANCE for lab in vector_labels(s, n)]
     x_labels = [lab for s in KALMAN_STATES for lab in vector_labels(s, n)]
     return Kernel(inputs=tuple(vector_labels("y", n)), outputs=tuple(x_labels),
                   states=tuple(x_labels + P_labels), output=output, update=update)
 
 
-def kalman_block(n_axes, dt, R, q, P0=None, *, name="kf"):
+def kalman_block(n_axes, dt, R, q, P0=None, *, name=KALMAN_NAME):
     """Kalman estimator block: ``y[i]`` → ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]``.
 
     Parameters
     ----------
     n_axes : int
+        Number of modelled axes.
     dt : float
         Period L, s.
     R : float
@@ -285,6 +476,7 @@ def kalman_block(n_axes, dt, R, q, P0=None, *, name="kf"):
     P0 : array_like (3, 3), optional
         Initial covariance (see :func:`kalman_design`).
     name : str
+        System name.
 
     Returns
     -------
@@ -298,6 +490,12 @@ def kalman_block(n_axes, dt, R, q, P0=None, *, name="kf"):
         See :func:`kalman_initial_state`.
     Equations
         Constant-acceleration Kalman filter; predict and Joseph-form update as in filterpy.
+
+    Examples
+    --------
+    >>> blk = kalman_block(1, 0.002, 1e-8, 3e5)
+    >>> blk.output_labels, blk.state_labels[3:5]
+    (['p_hat[0]', 'v_hat[0]', 'a_hat[0]'], ['P00[0]', 'P01[0]'])
     """
     kf = kalman_design(dt, R, q, P0)
     return io_block(kalman_kernel(kf.F, kf.Q, kf.R[0, 0], n_axes), name=name, dt=dt)

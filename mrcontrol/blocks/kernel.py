@@ -13,12 +13,57 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-__all__ = ["Kernel", "io_block", "vector_labels"]
+__all__ = ["Kernel", "io_block", "vector_labels", "subsystem_labels"]
 
 
 def vector_labels(base, n):
-    """``["base[0]", …, "base[n-1]"]``: python-control's names for a vector signal."""
+    """``["base[0]", …, "base[n-1]"]``: python-control's names for a vector signal.
+
+    Parameters
+    ----------
+    base : str
+        The signal's base name (``"u"``, ``"p_d"``, …).
+    n : int
+        Its length (the number of axes).
+
+    Returns
+    -------
+    list of str
+
+    Examples
+    --------
+    >>> vector_labels("u", 2)
+    ['u[0]', 'u[1]']
+    """
     return [f"{base}[{i}]" for i in range(n)]
+
+
+def subsystem_labels(system, base, n):
+    """The labels ``control.interconnect`` gives a subsystem's vector state: ``system_base[i]``.
+
+    python-control prefixes each subsystem's state labels with the subsystem's name and
+    ``control.config.defaults["iosys.state_name_delim"]`` (``"_"``).
+
+    Parameters
+    ----------
+    system : str
+        The subsystem's name (``"ctrl"``, ``"plant"``, …).
+    base : str
+        The state's base name in the subsystem (``"us1"``, ``"p"``, …).
+    n : int
+        Its length (the number of axes).
+
+    Returns
+    -------
+    list of str
+
+    Examples
+    --------
+    >>> subsystem_labels("plant", "p", 2)
+    ['plant_p[0]', 'plant_p[1]']
+    """
+    delim = control.config.defaults["iosys.state_name_delim"]
+    return [f"{system}{delim}{lab}" for lab in vector_labels(base, n)]
 
 
 @dataclass(frozen=True)
@@ -58,6 +103,7 @@ def io_block(kernel, *, name, dt):
     Parameters
     ----------
     kernel : Kernel
+        The block's math.
     name : str
         System name (the prefix of its signals in ``control.interconnect``).
     dt : float or None
@@ -67,6 +113,13 @@ def io_block(kernel, *, name, dt):
     -------
     control.NonlinearIOSystem
         With the kernel attached as ``sys.kernel``, for the batched runner.
+
+    Examples
+    --------
+    >>> k = Kernel(inputs=("u[0]",), outputs=("y[0]",), output=lambda t, x, u: 2.0 * u)
+    >>> sys = io_block(k, name="gain", dt=None)
+    >>> sys.output(0.0, [], [1.5]).tolist(), sys.kernel is k
+    ([3.0], True)
     """
     def outfcn(t, x, u, params):
         x = np.asarray(x, dtype=float).reshape(-1, 1)
@@ -74,16 +127,14 @@ def io_block(kernel, *, name, dt):
         y = np.asarray(kernel.output(t, x, u), dtype=float)
         return y.reshape(len(kernel.outputs), -1)[:, 0]
 
-    updfcn = None
-    if kernel.update is not None:
-        def updfcn(t, x, u, params):
-            x = np.asarray(x, dtype=float).reshape(-1, 1)
-            u = np.asarray(u, dtype=float).reshape(-1, 1)
-            return np.asarray(kernel.update(t, x, u), dtype=float)[:, 0]
+    def updfcn(t, x, u, params):
+        x = np.asarray(x, dtype=float).reshape(-1, 1)
+        u = np.asarray(u, dtype=float).reshape(-1, 1)
+        return np.asarray(kernel.update(t, x, u), dtype=float)[:, 0]
 
     kwargs = dict(inputs=list(kernel.inputs), outputs=list(kernel.outputs), dt=dt, name=name)
     if kernel.states:
         kwargs["states"] = list(kernel.states)
-    sys = control.NonlinearIOSystem(updfcn, outfcn, **kwargs)
+    sys = control.NonlinearIOSystem(None if kernel.update is None else updfcn, outfcn, **kwargs)
     sys.kernel = kernel
     return sys

@@ -106,22 +106,103 @@ class Blood:
 
 
 def bead_volume(radius):
-    """Sphere volume 4/3 π r³ (m³) of a radius in m."""
+    """Sphere volume V = 4/3 π r³ (Table 3-1).
+
+    Parameters
+    ----------
+    radius : float or array_like, shape batch
+        Bead radius r, m.
+
+    Returns
+    -------
+    ndarray
+        V, m³.
+
+    Examples
+    --------
+    >>> round(float(bead_volume(300e-6)), 15)
+    1.13097e-10
+    """
     return 4.0 / 3.0 * np.pi * np.asarray(radius, dtype=float) ** 3
 
 
 def bead_mass(radius, density):
-    """Bead mass ρ_r V (kg)."""
+    """Bead mass m = ρ_r V (Table 3-1).
+
+    Parameters
+    ----------
+    radius : float or array_like, shape batch
+        Bead radius r, m.
+    density : float or array_like, shape batch
+        Bead density ρ_r, kg/m³.
+
+    Returns
+    -------
+    ndarray
+        m, kg.
+
+    Examples
+    --------
+    >>> round(float(bead_mass(300e-6, 8000.0)), 13)
+    9.047787e-07
+    """
     return density * bead_volume(radius)
 
 
 def apparent_weight(radius, bead_density, fluid_density, g=GRAVITY):
-    """Apparent weight W_a = V (ρ_r - ρ_f) g (N, positive means it pulls down), eq. 3-6."""
+    """Apparent weight W_a = V (ρ_r - ρ_f) g, eq. 3-6 (reading 24).
+
+    Parameters
+    ----------
+    radius : float or array_like, shape batch
+        Bead radius r, m.
+    bead_density : float or array_like, shape batch
+        ρ_r, kg/m³.
+    fluid_density : float or array_like, shape batch
+        ρ_f, kg/m³.
+    g : float
+        Gravity, m/s². Default :data:`GRAVITY`.
+
+    Returns
+    -------
+    ndarray
+        W_a, N; positive means it pulls down.
+
+    Examples
+    --------
+    >>> round(float(apparent_weight(300e-6, 8000.0, 1060.0)) * 1e6, 3)
+    7.7
+    """
     return bead_volume(radius) * (bead_density - fluid_density) * g
 
 
 def reynolds_number(speed, radius, fluid_density, viscosity):
-    """Reynolds number Re = 2 ρ_f |Δv| r / η (eq. 3-5) of a relative speed |Δv| in m/s."""
+    """Reynolds number Re = 2 ρ_f |Δv| r / η (eq. 3-5).
+
+    Not on the model path: the drag uses ``√Re = reynolds_root √|Δv|`` with the constant
+    :attr:`DragCoefficients.reynolds_root`, made once per bead and blood; this function is for reports.
+
+    Parameters
+    ----------
+    speed : float or array_like
+        Relative speed |Δv|, m/s (its absolute value is taken).
+    radius : float or array_like
+        Bead radius r, m.
+    fluid_density : float or array_like
+        ρ_f, kg/m³.
+    viscosity : float or array_like
+        η, Pa·s.
+
+    Returns
+    -------
+    float or ndarray
+        Re, dimensionless.
+
+    Examples
+    --------
+    >>> round(float(reynolds_number(0.1, 300e-6, 1060.0, 5e-3)), 6)
+    12.72
+    """
     return 2.0 * fluid_density * np.abs(speed) * radius / viscosity
 
 
@@ -139,7 +220,29 @@ class DragCoefficients(NamedTuple):
 
 
 def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
-    """The :class:`DragCoefficients` of a bead radius (m), blood density (kg/m³) and viscosity (Pa·s)."""
+    """The :class:`DragCoefficients` of a bead and blood (eqs. 3-3 to 3-5, reading 18).
+
+    Parameters
+    ----------
+    radius : float or array_like, shape batch
+        Bead radius r, m.
+    fluid_density : float or array_like, shape batch
+        ρ_f, kg/m³.
+    viscosity : float or array_like, shape batch
+        η, Pa·s.
+    drag_scale : float or array_like, shape batch
+        Factor on the whole force. Default 1.
+
+    Returns
+    -------
+    DragCoefficients
+
+    Examples
+    --------
+    >>> c = drag_coefficients(300e-6, 1060.0, 5e-3)
+    >>> round(float(c.stokes), 12), round(float(c.reynolds_root), 4)
+    (2.8274334e-05, 11.2783)
+    """
     quadratic = drag_scale * 0.5 * fluid_density * np.pi * radius**2
     return DragCoefficients(
         stokes=drag_scale * 6.0 * np.pi * viscosity * radius,
@@ -150,7 +253,26 @@ def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
 
 
 def drag_from_coefficients(dv, c):
-    """Drag force (N) of a relative velocity ``dv`` (shape (n_axes, *batch)) with coefficients ``c``."""
+    """Drag force of a relative velocity with precomputed coefficients (eqs. 3-3 to 3-5, reading 18).
+
+    Parameters
+    ----------
+    dv : ndarray, shape (n_axes, *batch)
+        Relative velocity v - v_f, m/s.
+    c : DragCoefficients
+        From :func:`drag_coefficients`.
+
+    Returns
+    -------
+    ndarray, shape of ``dv``
+        The drag force, N, pointing along ``dv``.
+
+    Examples
+    --------
+    >>> c = drag_coefficients(300e-6, 1060.0, 5e-3)
+    >>> round(float(drag_from_coefficients(np.array([0.1]), c)[0]) * 1e6, 4)
+    5.3958
+    """
     speed = np.abs(dv[0]) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0))
     return dv * (c.stokes + speed * (c.form / (1.0 + c.reynolds_root * np.sqrt(speed)) + c.newton))
 
@@ -172,6 +294,11 @@ def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
     ndarray, shape (n_axes, *batch)
         The drag force, pointing along ``dv`` (the force *opposes* motion: the plant subtracts it).
 
+    Examples
+    --------
+    >>> round(float(drag_force([[0.1]], 300e-6, 1060.0, 5e-3)[0, 0]) * 1e6, 4)
+    5.3958
+
     Notes
     -----
     ``C_d = 24/Re + 6/(1 + √Re) + 0.4`` is infinite at Re = 0, but ``½ ρ_f A C_d |Δv| Δv`` is not:
@@ -183,5 +310,27 @@ def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
 
 
 def magnetic_force(u, volume, magnetization):
-    """Magnetic force F_m = V M u (N), u the field gradient in T/m (eq. 3-2 read without µ0, reading 3)."""
+    """Magnetic force F_m = V M u (eq. 3-2 read without µ0, reading 3).
+
+    The plant calls it with ``volume`` = V M (its ``force_gain``) and ``magnetization`` = 1.
+
+    Parameters
+    ----------
+    u : array_like, shape (n_axes, *batch)
+        Field gradient, T/m.
+    volume : float or array_like, shape batch
+        Bead volume V, m³.
+    magnetization : float or array_like, shape batch
+        Magnetization M, A/m.
+
+    Returns
+    -------
+    ndarray, shape of ``u``
+        F_m, N.
+
+    Examples
+    --------
+    >>> round(float(magnetic_force(0.0635, bead_volume(300e-6), 1.95e6)) * 1e6, 3)
+    14.004
+    """
     return volume * magnetization * np.asarray(u, dtype=float)

@@ -15,10 +15,13 @@ from typing import NamedTuple
 import numpy as np
 
 from .kernel import Kernel, io_block, vector_labels
-from .physics import GRAVITY, apparent_weight, drag_coefficients, drag_from_coefficients
+from .physics import GRAVITY, apparent_weight, drag_coefficients, drag_from_coefficients, magnetic_force
 
 __all__ = [
     "DEFAULT_SUBSTEPS",
+    "PLANT_NAME",
+    "PLANT_STATES",
+    "PLANT_INPUTS",
     "PlantConstants",
     "plant_constants",
     "plant_acceleration",
@@ -33,6 +36,13 @@ __all__ = [
 #: sub-step, 9.8e-10 m with 2 (too close to the 1e-9 m requirement), 1.9e-10 m with 3 and 5.9e-11 m
 #: with 4. Three is the smallest count that meets 1e-9 m with a margin (5x).
 DEFAULT_SUBSTEPS = 3
+
+#: The plant's block name in the loop.
+PLANT_NAME = "plant"
+#: The plant's per-axis states, which are also its outputs: position p (m), velocity v (m/s).
+PLANT_STATES = ("p", "v")
+#: The plant's per-axis inputs: field gradient u (T/m), flow velocity v_f (m/s), force d (N).
+PLANT_INPUTS = ("u", "v_f", "d")
 
 
 class PlantConstants(NamedTuple):
@@ -57,8 +67,31 @@ class PlantConstants(NamedTuple):
 
 
 def plant_constants(bead, blood, up, g=GRAVITY):
-    """The :class:`PlantConstants` of a :class:`~mrcontrol.blocks.physics.Bead` and a
-    :class:`~mrcontrol.blocks.physics.Blood` with ``up`` the +z unit vector in the model's axes."""
+    """The :class:`PlantConstants` of a bead and the blood (eq. 3-1 with eqs. 3-2 to 3-6).
+
+    Parameters
+    ----------
+    bead : Bead
+        The bead (:class:`~mrcontrol.blocks.physics.Bead`).
+    blood : Blood
+        The blood (:class:`~mrcontrol.blocks.physics.Blood`).
+    up : array_like, shape (n_axes,)
+        The +z unit vector in the model's axes (the weight acts along -up).
+    g : float
+        Gravity, m/s². Default :data:`~mrcontrol.blocks.physics.GRAVITY`.
+
+    Returns
+    -------
+    PlantConstants
+        Float fields; ``weight`` of shape (n_axes,).
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.physics import Bead, Blood
+    >>> k = plant_constants(Bead(), Blood(), [1.0])
+    >>> round(k.mass * 1e9, 3), round(k.force_gain * 1e6, 4), round(float(k.weight[0]) * 1e6, 4)
+    (904.779, 220.5398, 7.6998)
+    """
     up = np.asarray(up, dtype=float)
     w = apparent_weight(bead.radius, bead.density, blood.density, g)
     return PlantConstants(
@@ -80,8 +113,27 @@ def plant_acceleration(v, u, v_f, d, k):
     v, u, v_f, d : array_like, shape (n_axes, *batch)
         Bead velocity (m/s), field gradient (T/m), flow velocity (m/s), disturbance force (N).
     k : PlantConstants
+        From :func:`plant_constants`; ``weight`` with the axis first.
+
+    Returns
+    -------
+    ndarray, shape (n_axes, *batch)
+        p̈, m/s².
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.physics import Bead, Blood
+    >>> k = plant_constants(Bead(), Blood(), [1.0])
+    >>> round(float(plant_acceleration(np.zeros((1, 1)), np.zeros((1, 1)), 0.0, 0.0, k)[0, 0]), 4)
+    -8.5102
     """
-    return _acceleration(v, k.force_gain * u - k.weight + d, v_f, k.drag, 1.0 / k.mass)
+    return _acceleration(v, _held_force(u, d, k.force_gain, k.weight), v_f, k.drag, 1.0 / k.mass)
+
+
+def _held_force(u, d, force_gain, weight):
+    # The forces that do not depend on v, summed once per period: V M u - W_a ẑ + d. The magnetic force
+    # is physics.magnetic_force with V M already multiplied out (force_gain), so its magnetization is 1.
+    return magnetic_force(u, force_gain, 1.0) - weight + d
 
 
 def _acceleration(v, held_force, v_f, drag, inv_mass):
@@ -99,6 +151,7 @@ def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
     u, v_f, d : array_like, shape (n_axes, *batch)
         Held inputs: field gradient (T/m), flow velocity (m/s), force (N).
     k : PlantConstants
+        From :func:`plant_constants`; ``weight`` with the axis first.
     dt : float
         Period, s.
     n_substeps : int
@@ -108,13 +161,22 @@ def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
     -------
     p, v : ndarray
         State at the end of the period.
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.physics import Bead, Blood
+    >>> k = plant_constants(Bead(), Blood(), [1.0])
+    >>> hover = np.full((1, 1), float(k.weight[0] / k.force_gain))      # V M u = W_a
+    >>> p, v = rk4_hold_step(np.zeros((1, 1)), np.zeros((1, 1)), hover, np.zeros((1, 1)), 0.0, k, 0.002)
+    >>> round(float(p[0, 0]), 15), round(float(v[0, 0]), 15)
+    (0.0, 0.0)
     """
     return _rk4(p, v, u, v_f, d, k.force_gain, k.weight, k.drag, 1.0 / k.mass, dt, n_substeps)
 
 
 def _rk4(p, v, u, v_f, d, force_gain, weight, drag, inv_mass, dt, n_substeps):
     h = dt / n_substeps
-    held = force_gain * u - weight + d
+    held = _held_force(u, d, force_gain, weight)
     for _ in range(n_substeps):
         a1 = _acceleration(v, held, v_f, drag, inv_mass)
         v2 = v + 0.5 * h * a1
@@ -129,8 +191,31 @@ def _rk4(p, v, u, v_f, d, force_gain, weight, drag, inv_mass, dt, n_substeps):
 
 
 def plant_kernel(constants, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
-    """Kernel of the plant blocks: ``dt=None`` gives the continuous right-hand side, a period the
-    sampled update (:func:`rk4_hold_step`). ``constants`` may hold batch arrays."""
+    """Kernel of the plant blocks (eq. 3-1).
+
+    Parameters
+    ----------
+    constants : PlantConstants
+        May hold batch arrays; ``weight`` of shape (n_axes, 1) or (n_axes, B).
+    n_axes : int
+        Number of modelled axes.
+    dt : float or None
+        ``None`` gives the continuous right-hand side, a period (s) the sampled update
+        (:func:`rk4_hold_step`).
+    n_substeps : int
+        RK4 sub-steps per period (see :data:`DEFAULT_SUBSTEPS`).
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.physics import Bead, Blood
+    >>> k = plant_kernel(plant_constants(Bead(), Blood(), [1.0]), 1, 0.002)
+    >>> k.inputs, k.states
+    (('u[0]', 'v_f[0]', 'd[0]'), ('p[0]', 'v[0]'))
+    """
     n = n_axes
 
     def split(x, u):
@@ -142,7 +227,8 @@ def plant_kernel(constants, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
     if dt is None:
         def update(t, x, u):
             p, v, uu, vf, d = split(x, u)
-            return np.concatenate([v, _acceleration(v, k.force_gain * uu - k.weight + d, vf, drag, inv_mass)])
+            held = _held_force(uu, d, k.force_gain, k.weight)
+            return np.concatenate([v, _acceleration(v, held, vf, drag, inv_mass)])
     else:
         def update(t, x, u):
             p, v, uu, vf, d = split(x, u)
@@ -151,14 +237,12 @@ def plant_kernel(constants, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
     def output(t, x, u):
         return x
 
-    return Kernel(
-        inputs=tuple(vector_labels("u", n) + vector_labels("v_f", n) + vector_labels("d", n)),
-        outputs=tuple(vector_labels("p", n) + vector_labels("v", n)),
-        states=tuple(vector_labels("p", n) + vector_labels("v", n)),
-        output=output, update=update, direct=())
+    states = tuple(lab for s in PLANT_STATES for lab in vector_labels(s, n))
+    return Kernel(inputs=tuple(lab for s in PLANT_INPUTS for lab in vector_labels(s, n)),
+                  outputs=states, states=states, output=output, update=update, direct=())
 
 
-def continuous_plant(constants, n_axes, *, name="plant"):
+def continuous_plant(constants, n_axes, *, name=PLANT_NAME):
     """Continuous-time bead model (``dt=0``), for analysis.
 
     Parameters
@@ -166,7 +250,9 @@ def continuous_plant(constants, n_axes, *, name="plant"):
     constants : PlantConstants
         From :func:`plant_constants` (float fields; ``weight`` of shape (n_axes,)).
     n_axes : int
+        Number of modelled axes.
     name : str
+        System name.
 
     Returns
     -------
@@ -182,28 +268,45 @@ def continuous_plant(constants, n_axes, *, name="plant"):
         ``p[i]``, ``v[i]``.
     Equations
         eq. 3-1 with eqs. 3-2 to 3-6 (readings 3, 18).
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.physics import Bead, Blood
+    >>> sys = continuous_plant(plant_constants(Bead(), Blood(), [1.0]), 1)
+    >>> [round(float(x), 4) for x in sys.dynamics(0.0, [0.0, 0.0], [0.0, 0.0, 0.0])]
+    [0.0, -8.5102]
     """
     return io_block(plant_kernel(_column(constants), n_axes), name=name, dt=0)
 
 
-def sampled_plant(constants, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name="plant"):
+def sampled_plant(constants, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name=PLANT_NAME):
     """Sampled bead model at the controller period ``dt``, inputs held over each period.
 
     Parameters
     ----------
     constants : PlantConstants
+        From :func:`plant_constants`.
     n_axes : int
+        Number of modelled axes.
     dt : float
         Controller period L, s.
     n_substeps : int
         RK4 sub-steps per period (see :data:`DEFAULT_SUBSTEPS`).
     name : str
+        System name.
 
     Returns
     -------
     control.NonlinearIOSystem
         Discrete-time, with the signals of :func:`continuous_plant`. The state update is
         :func:`rk4_hold_step`; the output is the state (no feedthrough).
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.physics import Bead, Blood
+    >>> sys = sampled_plant(plant_constants(Bead(), Blood(), [1.0]), 1, 0.002)
+    >>> sys.dt, sys.state_labels
+    (0.002, ['p[0]', 'v[0]'])
     """
     return io_block(plant_kernel(_column(constants), n_axes, dt, n_substeps), name=name, dt=dt)
 

@@ -44,9 +44,22 @@ def noise_table(sensor, n_samples, n_axes, rng):
     Parameters
     ----------
     sensor : Sensor
+        The noise kind and amplitude (reading 17).
     n_samples, n_axes : int
+        Table size.
     rng : numpy.random.Generator
         The only source of randomness; the same seed gives the same table.
+
+    Returns
+    -------
+    ndarray, shape (n_axes, n_samples)
+        Noise, m.
+
+    Examples
+    --------
+    >>> t = noise_table(Sensor("uniform", 1e-4), 1000, 1, np.random.default_rng(0))
+    >>> t.shape, bool(np.abs(t).max() <= 1e-4)
+    ((1, 1000), True)
     """
     if sensor.noise == "uniform":
         return rng.uniform(-sensor.amplitude, sensor.amplitude, size=(n_axes, n_samples))
@@ -58,7 +71,21 @@ def noise_table(sensor, n_samples, n_axes, rng):
 def noise_kernel(table, dt):
     """Kernel of :func:`noise_source`.
 
-    ``table`` has shape (n_axes, n_samples) or, batched, (n_axes, B, n_samples).
+    Parameters
+    ----------
+    table : array_like
+        Noise, m: shape (n_axes, n_samples) or, batched, (n_axes, B, n_samples).
+    dt : float
+        Sample period, s.
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> noise_kernel([[1e-5, 2e-5]], 0.002).output(0.002, None, None).tolist()
+    [[2e-05]]
     """
     table = np.array(table, dtype=float)
     table.setflags(write=False)
@@ -73,7 +100,22 @@ def noise_kernel(table, dt):
 
 
 def sensor_kernel(n_axes):
-    """Kernel of :func:`sensor_block`."""
+    """Kernel of :func:`sensor_block`.
+
+    Parameters
+    ----------
+    n_axes : int
+        Number of modelled axes.
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> sensor_kernel(1).output(0.0, None, np.array([[1e-3], [1e-4]])).round(12).tolist()
+    [[0.0011]]
+    """
     def output(t, x, u):
         return u[:n_axes] + u[n_axes:]
 
@@ -91,15 +133,39 @@ def noise_source(table, dt, *, name="noise"):
     dt : float
         Sample period, s.
     name : str
+        System name.
 
     Returns
     -------
     control.NonlinearIOSystem
         Static (``dt=None``), outputs ``n[i]`` (m).
+
+    Examples
+    --------
+    >>> src = noise_source(np.array([[1e-5, 2e-5]]), 0.002)
+    >>> src.output_labels, src.output(1.0, [], []).tolist()
+    (['n[0]'], [2e-05])
     """
     return io_block(noise_kernel(table, dt), name=name, dt=None)
 
 
 def sensor_block(n_axes, *, name="sensor"):
-    """Sensor block ``y = p + n``: static (``dt=None``); inputs ``p[i]``, ``n[i]``; outputs ``y[i]`` (m)."""
+    """Sensor block ``y = p + n``: static (``dt=None``); inputs ``p[i]``, ``n[i]``; outputs ``y[i]`` (m).
+
+    Parameters
+    ----------
+    n_axes : int
+        Number of modelled axes.
+    name : str
+        System name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+
+    Examples
+    --------
+    >>> sensor_block(1).input_labels
+    ['p[0]', 'n[0]']
+    """
     return io_block(sensor_kernel(n_axes), name=name, dt=None)

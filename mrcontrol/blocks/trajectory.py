@@ -49,6 +49,11 @@ def quintic_coefficients(p0, pf, tf, v0=0.0, vf=0.0, a0=0.0, af=0.0):
     -------
     ndarray, shape (6, *broadcast shape)
         ``a[k]`` multiplies ``t**k``.
+
+    Examples
+    --------
+    >>> [round(float(a), 6) for a in quintic_coefficients(0.0, 0.01, 1.5)]
+    [0.0, 0.0, 0.0, 0.02963, -0.02963, 0.007901]
     """
     p0, pf, v0, vf, a0, af = np.broadcast_arrays(*(np.asarray(x, float) for x in (p0, pf, v0, vf, a0, af)))
     a_0 = p0
@@ -148,7 +153,22 @@ TRAJECTORY_PRESETS = {
 
 
 def trajectory_preset(name):
-    """The :class:`Trajectory` of a preset name (``"thesis-1d"`` or ``"thesis-2d"``)."""
+    """The :class:`Trajectory` of a preset name (eq. 3-13 read as in reading 5; §3.1.4-A).
+
+    Parameters
+    ----------
+    name : {"thesis-1d", "thesis-2d"}
+        A key of :data:`TRAJECTORY_PRESETS`.
+
+    Returns
+    -------
+    Trajectory
+
+    Examples
+    --------
+    >>> trajectory_preset("thesis-1d").boundaries.tolist()
+    [0.0, 1.5, 3.5, 5.0]
+    """
     _v.choice("trajectory.preset", name, tuple(TRAJECTORY_PRESETS))
     return TRAJECTORY_PRESETS[name]()
 
@@ -159,6 +179,7 @@ def evaluate_trajectory(traj, t):
     Parameters
     ----------
     traj : Trajectory
+        The desired path.
     t : float or array_like, shape (n_t,)
         Time, s. Before 0 the trajectory is at its start; after the end it holds its last point.
 
@@ -166,6 +187,12 @@ def evaluate_trajectory(traj, t):
     -------
     p_d, v_d, a_d : ndarray, shape (n_axes,) or (n_axes, n_t)
         In m, m/s and m/s².
+
+    Examples
+    --------
+    >>> p_d, v_d, a_d = evaluate_trajectory(trajectory_preset("thesis-1d"), 0.75)
+    >>> round(float(p_d[0]), 9), round(float(v_d[0]), 9), round(float(a_d[0]), 9)
+    (0.005, 0.0125, 0.0)
     """
     t = np.asarray(t, dtype=float)
     bounds = traj.boundaries
@@ -188,7 +215,22 @@ def evaluate_trajectory(traj, t):
 
 
 def trajectory_kernel(traj):
-    """The :class:`~mrcontrol.blocks.Kernel` of :func:`trajectory_source` (outputs of shape (3 n_axes, 1))."""
+    """The :class:`~mrcontrol.blocks.Kernel` of :func:`trajectory_source` (outputs of shape (3 n_axes, 1)).
+
+    Parameters
+    ----------
+    traj : Trajectory
+        The desired path.
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    >>> trajectory_kernel(trajectory_preset("thesis-1d")).outputs
+    ('p_d[0]', 'v_d[0]', 'a_d[0]')
+    """
     n = traj.n_axes
 
     def output(t, x, u):
@@ -206,6 +248,7 @@ def trajectory_source(traj, *, name="traj"):
     Parameters
     ----------
     traj : Trajectory
+        The desired path.
     name : str
         System name.
 
@@ -213,6 +256,12 @@ def trajectory_source(traj, *, name="traj"):
     -------
     control.NonlinearIOSystem
         Outputs ``p_d[i]``, ``v_d[i]``, ``a_d[i]`` for each axis i (m, m/s, m/s²).
+
+    Examples
+    --------
+    >>> blk = trajectory_source(trajectory_preset("thesis-2d"))
+    >>> blk.output_labels, round(float(blk.output(1.5, [], [])[0]), 9)
+    (['p_d[0]', 'p_d[1]', 'v_d[0]', 'v_d[1]', 'a_d[0]', 'a_d[1]'], 0.01)
 
     Notes
     -----

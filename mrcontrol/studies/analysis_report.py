@@ -17,6 +17,8 @@ import control
 import numpy as np
 from tqdm.auto import tqdm
 
+from ..blocks.controller import CONTROLLER_NAME, CONTROLLER_STATE_NAMES
+from ..blocks.kernel import subsystem_labels
 from .. import _io
 from .. import _validate as _v
 from .._format import num
@@ -25,22 +27,14 @@ from .linear_analysis import (
     multiaxis_margins, noise_path, operating_point, run_from_operating_point, sliding_manifold,
     spectral_radius, trim_command,
 )
-from .filter_comparison import PLACEMENT_SETTINGS
 from ..errors import ParameterError
+from ..presets import NOISE_CASE, NOISE_SETTINGS, THESIS_GBARS
 from ..scenario import Scenario
 
 __all__ = ["FLOW_SPEEDS", "NOISE_SETTINGS", "THESIS_GBARS", "analyze", "analysis_markdown"]
 
 #: Flow speeds (m/s) of the Ḡ-limit sweep: still blood, the mean, the thesis's peak.
 FLOW_SPEEDS = (0.0, 0.02, 0.045, 0.07, 0.1)
-
-#: Fig. 3-4's gains: the thesis found Ḡ = 0.003 stable and 0.004 unstable (delayed estimate).
-THESIS_GBARS = (0.003, 0.004)
-
-#: Settings per filter placement for the noise paths: those of ``mrcontrol compare-filters``
-#: (:data:`mrcontrol.studies.filter_comparison.PLACEMENT_SETTINGS`), so both rank the same loops.
-NOISE_SETTINGS = {p: {k: v for k, v in s.items() if k not in ("source", "filter.placement")}
-                  for p, s in PLACEMENT_SETTINGS.items()}
 
 TSM_NOTE = ("Linearisation and the TSM term: K_tsm |x|^gamma sat(lambda x) ~ K_tsm lambda |x|^gamma x near "
             "x = 0, whose derivative at x = 0 is 0 for gamma > 0. The TSM term drops out of the linear model, "
@@ -72,6 +66,7 @@ def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_S
     Parameters
     ----------
     scenario : Scenario, optional
+        The scenario analysed (default the thesis's, :class:`~mrcontrol.scenario.Scenario`).
     out : path-like, optional
         Directory for ``analysis.json``, ``analysis.md`` and the plots.
     progress : bool
@@ -81,7 +76,7 @@ def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_S
     flow_speeds : sequence of float
         Flow speeds (m/s) of the Ḡ-limit sweep (default :data:`FLOW_SPEEDS`).
     placements : sequence of str, optional
-        Filter placements of the noise paths (default: all of :data:`NOISE_SETTINGS`).
+        Filter placements of the noise paths (default: all of :data:`mrcontrol.presets.NOISE_SETTINGS`).
 
     Returns
     -------
@@ -95,16 +90,7 @@ def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_S
     mrcontrol.errors.ParameterError
         For an unknown placement, an empty ``flow_speeds``, ``seeds`` < 1 or a scenario that is not one.
     """
-    sc = Scenario() if scenario is None else scenario
-    if not isinstance(sc, Scenario):
-        raise ParameterError(f"analyze(scenario={sc!r}): must be a Scenario (read a TOML file with "
-                             "mrcontrol.load_scenario first)")
-    seeds = _v.integer("seeds", seeds, ge=1)
-    placements = list(NOISE_SETTINGS) if placements is None else list(placements)
-    unknown = [p for p in placements if p not in NOISE_SETTINGS]
-    if unknown or not len(flow_speeds):
-        raise ParameterError(f"placements = {placements}, flow_speeds = {list(flow_speeds)}: placements must be "
-                             f"of {list(NOISE_SETTINGS)} and at least one flow speed is needed")
+    sc, seeds, placements = _arguments(scenario, seeds, flow_speeds, placements)
     steps = [("desired dynamics", lambda r, s: _desired(sc, r, s)),
              ("operating point", lambda r, s: _operating(sc, r)),
              ("Gbar limit", lambda r, s: _limits(sc, r, flow_speeds)),
@@ -123,6 +109,21 @@ def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_S
     return result
 
 
+def _arguments(scenario, seeds, flow_speeds, placements):
+    """``analyze``'s arguments checked: the scenario, the seed count and the placements as a list."""
+    sc = Scenario() if scenario is None else scenario
+    if not isinstance(sc, Scenario):
+        raise ParameterError(f"analyze(scenario={sc!r}): must be a Scenario (read a TOML file with "
+                             "mrcontrol.load_scenario first)")
+    seeds = _v.integer("seeds", seeds, ge=1)
+    placements = list(NOISE_SETTINGS) if placements is None else list(placements)
+    unknown = [p for p in placements if p not in NOISE_SETTINGS]
+    if unknown or not len(flow_speeds):
+        raise ParameterError(f"placements = {placements}, flow_speeds = {list(flow_speeds)}: placements must be "
+                             f"of {list(NOISE_SETTINGS)} and at least one flow speed is needed")
+    return sc, seeds, placements
+
+
 def _desired(sc, r, systems):
     c = sc.controller
     Kd, Kp = [float(np.mean(np.atleast_1d(v))) for v in (c.Kd, c.Kp)]
@@ -137,7 +138,8 @@ def _desired(sc, r, systems):
 def _operating(sc, r):
     hover = hover_scenario(sc)
     loop, xeq = operating_point(hover)
-    u_found = np.array([xeq[loop.state_labels.index(f"ctrl_us1[{i}]")] for i in range(sc.n_axes)])
+    u_found = np.array([xeq[loop.state_labels.index(lab)]
+                        for lab in subsystem_labels(CONTROLLER_NAME, CONTROLLER_STATE_NAMES.us1, sc.n_axes)])
     lin = linearize_loop(hover)
     r.update({"operating_point": {"position": list(hover.trajectory.start), "axes": list(sc.axes),
                                   "flow_speed": hover.flow.mean, "force": hover.disturbance.force,
@@ -193,8 +195,9 @@ def _margins(sc, r, systems):
 def _noise(sc, r, systems, placements, seeds):
     hover = hover_scenario(sc)
     noise = {}
-    amp = sc.sensor.amplitude if sc.sensor.noise != "none" else 1e-4
-    kind = sc.sensor.noise if sc.sensor.noise != "none" else "uniform"
+    quiet = sc.sensor.noise == "none"           # a noise-free scenario is analysed under the thesis's noise
+    amp = NOISE_CASE["sensor.amplitude"] if quiet else sc.sensor.amplitude
+    kind = NOISE_CASE["sensor.noise"] if quiet else sc.sensor.noise
     for placement in placements:
         changes = NOISE_SETTINGS[placement]
         h = hover.updated({**changes, "filter.placement": placement, "sensor.noise": kind, "sensor.amplitude": amp})
@@ -335,7 +338,17 @@ def _pct(a, b):
 
 
 def analysis_markdown(r):
-    """The ``analysis.md`` text: every verdict in it is computed from ``r``'s numbers."""
+    """The ``analysis.md`` text: every verdict in it is computed from ``r``'s numbers.
+
+    Parameters
+    ----------
+    r : dict
+        A result of :func:`analyze`.
+
+    Returns
+    -------
+    str
+    """
     lines = ["# mrcontrol analyze", ""]
     for section in (_md_desired, _md_loop, _md_limit, _md_margins, _md_noise):
         lines += section(r) + [""]

@@ -19,7 +19,8 @@ fractions of the seeds.
 
 **Which settings run.** By default (``settings="scenario"``) every placement runs the scenario's own
 controller and filter settings (gains, ``filter.time_constant``, ``filter.process_noise``, …); only
-``filter.placement`` and the seed change. The presets of :data:`SETTINGS_PRESETS` replace them per
+``filter.placement`` and the seed change. The presets of :data:`SETTINGS_PRESETS` (their home is
+:mod:`mrcontrol.presets`; this module re-exports them under their old names) replace them per
 placement only when asked for: ``"thesis"`` uses the thesis's gain set for each placement it gives one for
 (:data:`THESIS_SETTINGS`: Figs. 3-12b, 3-15a, 3-15b, 3-17a, 3-18c; the Kalman estimator, which the thesis
 lacks, keeps the scenario's own), ``"tuned"`` adds the tuned Kalman set (:data:`PLACEMENT_SETTINGS`). A
@@ -32,29 +33,7 @@ The default scenario, :data:`NOISE_SCENARIO`, is the thesis's noise case: unifor
 (``actuator.u_max = 0.07``) and, as its own controller, the thesis's best noise gains (Fig. 3-12b), so its
 default baseline is Fig. 3-12b.
 
-**How the tuned settings were found.** The thesis has no Kalman filter, so its gains were tuned
-(:data:`TUNED_SETTINGS`): a cross-entropy search
-(populations of 64 gain sets, every population in one batched run) over Ḡ, K_tsm, γ, λ, K_d, K_p, the
-process noise q and the initial covariance P_0, with the central acceleration estimate. Each candidate
-was scored on 8 full runs (median total variation, and the late peak error) and 64 start-up runs of
-0.2 s, because the peak error of this scenario is almost always the start-up sag in the first 20 ms (the
-bead falls under its weight until the command has built up) and its 95th percentile needs many seeds.
-The objective was the median total variation subject to the 95th-percentile peak staying under the wall;
-the winner was then checked on 50 and on 200 further full runs. **All tuning used seeds 1000–1249,
-never the report seeds 0–49**, so the reported numbers are not fitted to their own noise draws.
-
-The search found no setting that meets the goal. The peak-error constraint binds at the start-up: a
-controller that catches the falling bead within a few samples despite ±0.1 mm of noise also reacts to
-the noise later on. ``TUNED_SETTINGS["kalman"]`` keeps the 95th-percentile peak under the
-wall and cuts the chattering 1.44× below Fig. 3-12b; ``TUNED_SETTINGS["kalman-low-chatter"]`` cuts it
-3.15× with a 95th-percentile peak of about 0.77 mm, no worse than Fig. 3-12b's own (about 0.79 mm, which
-is over the wall too). The same search on the acceleration filter found at best no cut under the wall
-(median TV 24 T/m) and a 95th-percentile peak of about 1.3 mm at a 3.4× cut; none of the thesis's filter
-sets meets the goal either.
-
-For the Kalman filter with the package's default gains (Fig. 3-5b), the default process noise q = 1e3
-m²/s⁵ lags: under this noise its 95th-percentile peak is 1.8 mm with 100 % wall contact; q = 3e5 gives
-0.59 mm (measured on seeds 1000–1049).
+How the tuned settings were found, and why none meets the goal, is in ``docs/filter-tuning.md``.
 """
 
 import math
@@ -69,7 +48,13 @@ from .._format import num
 from ..errors import ParameterError, UnknownKeyError
 from ..blocks.filters import PLACEMENTS
 from ..metrics import WALL_LIMIT
+from ..presets import (  # noqa: F401  (re-exported: their home is mrcontrol.presets)
+    BASELINE_SETTINGS, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, PLACEMENT_SETTINGS, SETTINGS_PRESETS, THESIS_SETTINGS,
+    TUNED_SETTINGS,
+)
 from ..scenario import Scenario
+from ._seeds import seed_list
+from ._stats import percentiles, summary
 
 __all__ = [
     "NOISE_SCENARIO", "NOISE_SCENARIO_LABEL", "BASELINE_SETTINGS", "THESIS_SETTINGS", "TUNED_SETTINGS",
@@ -81,78 +66,6 @@ __all__ = [
 GOAL_TV_RATIO = 3.0
 #: … while the 95th percentile of the peak |e| stays below this (mm), the wall.
 GOAL_PEAK_MM = WALL_LIMIT * 1e3
-
-_THESIS_COMMON = {"controller.law": "tdc-tsm", "controller.Kd": 20.0, "controller.Kp": 100.0,
-                  "controller.lam": 50.0}
-
-#: The thesis's best noise setting (Fig. 3-12b, no filter): the ``none`` row of the ``thesis`` and
-#: ``tuned`` presets, and the controller of :data:`NOISE_SCENARIO`.
-BASELINE_SETTINGS = {
-    "source": "thesis Fig. 3-12b",
-    "filter.placement": "none",
-    "controller.Gbar": 0.0002, "controller.Ktsm": 370.0, "controller.gamma": 0.6, **_THESIS_COMMON,
-}
-
-#: The thesis's noise case (§3.4): uniform noise of ±0.1 mm and the 70 mT/m limit; its own controller is
-#: Fig. 3-12b's (:data:`BASELINE_SETTINGS`), its filter settings the package defaults.
-NOISE_SCENARIO = Scenario().updated({
-    "sensor.noise": "uniform", "sensor.amplitude": 1e-4, "actuator.u_max": 0.07,
-    **{k: v for k, v in BASELINE_SETTINGS.items() if k != "source"},
-})
-#: How rows that run :data:`NOISE_SCENARIO`'s own settings are labelled (``"scenario " + label``).
-NOISE_SCENARIO_LABEL = "thesis noise case (Fig. 3-12b gains)"
-
-#: The thesis's gain sets per placement (the thesis has no Kalman filter, so there is no ``kalman`` entry).
-THESIS_SETTINGS = {
-    "none": {**BASELINE_SETTINGS},
-    "feedback": {"source": "thesis Fig. 3-15a", "filter.placement": "feedback",
-                 "controller.Gbar": 0.001, "controller.Ktsm": 400.0, "controller.gamma": 0.6,
-                 "filter.time_constant": 0.01},
-    "command": {"source": "thesis Fig. 3-15b", "filter.placement": "command",
-                "controller.Gbar": 0.0005, "controller.Ktsm": 100.0, "controller.gamma": 0.6,
-                "filter.time_constant": 0.01},
-    "velocity": {"source": "thesis Fig. 3-17a", "filter.placement": "velocity",
-                 "controller.Gbar": 0.0005, "controller.Ktsm": 150.0, "controller.gamma": 0.6,
-                 "filter.time_constant": 0.01},
-    "acceleration": {"source": "thesis Fig. 3-18c (Fig. 3-17b gains, best T_c = 0.005 s)",
-                     "filter.placement": "acceleration",
-                     "controller.Gbar": 0.0005, "controller.Ktsm": 150.0, "controller.gamma": 0.6,
-                     "filter.time_constant": 0.005},
-}
-for _s in THESIS_SETTINGS.values():
-    for _k, _val in _THESIS_COMMON.items():
-        _s.setdefault(_k, _val)
-
-#: Settings found by the tuning described in the module docstring (tuning seeds 1000–1249, never 0–49).
-TUNED_SETTINGS = {
-    # The most chattering cut found with the 95th-percentile peak under the wall (p95 0.69 mm on seeds
-    # 1000-1049, 0.65 mm on 1050-1249; median TV 1.44x below Fig. 3-12b's on both).
-    "kalman": {
-        "source": "tuned (seeds 1000-1249): most TV cut with p95 peak < 0.7 mm",
-        "filter.placement": "kalman", "controller.acceleration_estimate": "central",
-        "controller.Gbar": 4.7e-4, "controller.Ktsm": 427.0, "controller.gamma": 0.65,
-        "controller.lam": 5.5, "controller.Kd": 41.3, "controller.Kp": 170.0,
-        "filter.process_noise": 5.3e4, "filter.initial_covariance": [4.15e-9, 2.6e-3, 1.29e4],
-    },
-    # The best tracking found with the median TV cut 3x: p95 0.78 mm on seeds 1000-1049 and 0.75 mm on
-    # 1050-1249 (Fig. 3-12b: 0.77 and 0.80 mm), median TV 3.15x below Fig. 3-12b's.
-    "kalman-low-chatter": {
-        "source": "tuned (seeds 1000-1249): best p95 peak with TV cut 3x",
-        "filter.placement": "kalman", "controller.acceleration_estimate": "central",
-        "controller.tdc_antiwindup": True,
-        "controller.Gbar": 3.71e-4, "controller.Ktsm": 773.0, "controller.gamma": 0.625,
-        "controller.lam": 2.94, "controller.Kd": 33.4, "controller.Kp": 125.0,
-        "filter.process_noise": 8.2e3, "filter.initial_covariance": [1.39e-9, 1.78e-3, 4.29e3],
-    },
-}
-
-#: The ``tuned`` preset: placement → dotted scenario keys, plus ``source``. The thesis's set where it
-#: gives one; the Kalman estimator's is tuned (``TUNED_SETTINGS["kalman"]``).
-PLACEMENT_SETTINGS = {**THESIS_SETTINGS, "kalman": TUNED_SETTINGS["kalman"]}
-
-#: The named settings of :func:`compare_filters`: preset → placement → dotted scenario keys. A placement
-#: a preset does not name runs the scenario's own settings.
-SETTINGS_PRESETS = {"scenario": {}, "thesis": THESIS_SETTINGS, "tuned": PLACEMENT_SETTINGS}
 
 #: Metrics summarised by median and 5–95 % range.
 SUMMARY_METRICS = ("peak_abs_error_mm", "u_total_variation", "rms_u", "saturated_fraction")
@@ -189,17 +102,8 @@ def _effective(sc):
     return {f"{sec}.{k}": v for sec in _SETTING_SECTIONS for k, v in d[sec].items()}
 
 
-def _stats(values):
-    v = np.asarray(values, dtype=float)
-    if np.isnan(v).all():
-        nan = float("nan")
-        return {"median": nan, "p5": nan, "p95": nan}
-    p5, med, p95 = np.nanpercentile(v, [5, 50, 95])
-    return {"median": float(med), "p5": float(p5), "p95": float(p95)}
-
-
 def _summarise(metrics, baseline_tv):
-    out = {k: _stats(metrics[k]) for k in SUMMARY_METRICS}
+    out = {k: summary(metrics[k]) for k in SUMMARY_METRICS}
     out["wall_contact_rate"] = float(np.mean(np.asarray(metrics["wall_contact"], dtype=bool)))
     out["diverged_rate"] = float(np.mean(np.asarray(metrics["diverged"], dtype=bool)))
     tv = out["u_total_variation"]["median"]
@@ -288,7 +192,7 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
     Parameters
     ----------
     scenario : Scenario, optional
-        Default :data:`NOISE_SCENARIO`. Its seed is replaced by each of the seeds.
+        Default :data:`~mrcontrol.presets.NOISE_SCENARIO`. Its seed is replaced by each of the seeds.
     seeds : int
         Number of noise seeds N (>= 1); the seeds are ``0 … N-1``, the same for every placement.
     placements : sequence of str, optional
@@ -323,35 +227,42 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
     """
     t0 = time.perf_counter()
     base, label = _base(scenario, label)
-    n = _v.integer("seeds", seeds, ge=1)
+    seeds = list(seed_list(seeds, counts_only=True))
     run = _placements(placements)
     jobs = _jobs(base, settings, label, run)     # validates every key before the first simulation
-    seed_list = list(range(n))
+    raw = _run_jobs(jobs, seeds, progress)
+    baseline_tv = summary(raw["none"]["u_total_variation"])["median"]
+    out = {p: _row(jobs[p], raw[p], baseline_tv) for p in run}
+    return {"scenario": base.to_dict(), "scenario_label": label, "seeds": seeds,
+            "goal": _goal(jobs["none"], raw["none"], baseline_tv, [p for p in run if out[p]["goal"]["meets_goal"]]),
+            "placements": out, "runtime_s": time.perf_counter() - t0}
+
+
+def _row(job, raw, baseline_tv):
+    """One placement's row: where its settings came from, what ran, its summaries and raw metrics."""
+    return {"source": job["source"], "overrides": job["overrides"], "settings": _effective(job["scenario"]),
+            **_summarise(raw, baseline_tv), "raw": {k: v.tolist() for k, v in raw.items()}}
+
+
+def _run_jobs(jobs, seeds, progress):
+    """Placement → the raw per-seed metrics of its job, one batched run per placement."""
     raw = {}
     bar = tqdm(list(jobs), desc="compare-filters", unit="placement", disable=not progress, leave=False)
     for p in bar:
         bar.set_postfix_str(p)
-        raw[p] = _run(jobs[p]["scenario"], seed_list)
+        raw[p] = _run(jobs[p]["scenario"], seeds)
     bar.close()
-    baseline_tv = float(np.nanmedian(raw["none"]["u_total_variation"]))
-    out = {}
-    for p in run:
-        out[p] = {"source": jobs[p]["source"], "overrides": jobs[p]["overrides"],
-                  "settings": _effective(jobs[p]["scenario"]), **_summarise(raw[p], baseline_tv),
-                  "raw": {k: v.tolist() for k, v in raw[p].items()}}
-    b = jobs["none"]
+    return raw
+
+
+def _goal(baseline, raw, baseline_tv, met_by):
+    """The ``goal`` entry of a result: the criterion, the baseline's job and numbers, who meets it."""
     return {
-        "scenario": base.to_dict(), "scenario_label": label, "seeds": seed_list,
-        "goal": {
-            "tv_ratio_at_least": GOAL_TV_RATIO, "p95_peak_below_mm": GOAL_PEAK_MM,
-            "baseline": f"placement none, {b['source']}", "baseline_source": b["source"],
-            "baseline_settings": _effective(b["scenario"]), "baseline_tv_median": baseline_tv,
-            "baseline_p95_peak_mm": float(np.nanpercentile(raw["none"]["peak_abs_error_mm"], 95)),
-            "baseline_raw_tv": raw["none"]["u_total_variation"].tolist(),
-            "met_by": [p for p in run if out[p]["goal"]["meets_goal"]],
-        },
-        "placements": out,
-        "runtime_s": time.perf_counter() - t0,
+        "tv_ratio_at_least": GOAL_TV_RATIO, "p95_peak_below_mm": GOAL_PEAK_MM,
+        "baseline": f"placement none, {baseline['source']}", "baseline_source": baseline["source"],
+        "baseline_settings": _effective(baseline["scenario"]), "baseline_tv_median": baseline_tv,
+        "baseline_p95_peak_mm": percentiles(raw["peak_abs_error_mm"], (95,))[0],
+        "baseline_raw_tv": raw["u_total_variation"].tolist(), "met_by": met_by,
     }
 
 
@@ -394,12 +305,22 @@ def _settings_lines(result):
         lines += ["Tuned settings were found on the tuning seeds 1000–1249, "
                   + (f"not on the report seeds 0–{n - 1}" if n <= 1000 else
                      f"which the report seeds 0–{n - 1} include: these numbers are partly fitted")
-                  + "; see `mrcontrol.studies.filter_comparison` for the search.", ""]
+                  + "; see docs/filter-tuning.md for the search.", ""]
     return lines
 
 
 def comparison_markdown(result):
-    """The ``comparison.md`` text of a :func:`compare_filters` result."""
+    """The ``comparison.md`` text of a :func:`compare_filters` result.
+
+    Parameters
+    ----------
+    result : dict
+        A result of :func:`compare_filters`.
+
+    Returns
+    -------
+    str
+    """
     g = result["goal"]
     n = len(result["seeds"])
     sc = result["scenario"]
@@ -438,7 +359,17 @@ def comparison_markdown(result):
 
 
 def plot_comparison(result):
-    """Tracking error against chattering: one point per placement (median, 5–95 % bars); a Figure."""
+    """Tracking error against chattering: one point per placement (median, 5–95 % bars); a Figure.
+
+    Parameters
+    ----------
+    result : dict
+        A result of :func:`compare_filters`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8.0, 6.8), constrained_layout=True)
@@ -473,6 +404,13 @@ def write_comparison(result, out_dir):
     All three are rendered in memory first, then each is written whole or not at all (a temporary file
     beside it, then a rename), so a failure while rendering leaves no file behind. Returns a dict
     ``{"json", "md", "png"}`` of the paths.
+
+    Parameters
+    ----------
+    result : dict
+        A result of :func:`compare_filters`.
+    out_dir : path-like
+        The directory to write into (made if missing).
     """
     import io
     import os

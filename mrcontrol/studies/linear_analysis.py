@@ -25,10 +25,13 @@ from typing import NamedTuple
 import control
 import numpy as np
 
+from ..blocks.filters import KALMAN_COVARIANCE, KALMAN_NAME
+from ..blocks.kernel import subsystem_labels
+from ..blocks.plant import PLANT_NAME, PLANT_STATES
 from ..batch import plan, run_kernels
 from ..errors import MrcontrolError
-from ..blocks.filters import measurement_variance
-from ..diagram import _connections, build_blocks, build_kernels, build_loop, initial_state
+from ..blocks.filters import kalman_step, measurement_variance
+from ..diagram import _connections, _kalman, build_blocks, build_kernels, build_loop, initial_state
 from ..blocks.physics import drag_force
 from ..blocks.plant import plant_constants
 from ..blocks.trajectory import Trajectory
@@ -50,12 +53,25 @@ class AnalysisError(MrcontrolError, ValueError):
 def desired_dynamics(Kd, Kp):
     """The desired error dynamics s² + K_d s + K_p (eq. 2-9) as a transfer function and its numbers.
 
+    Parameters
+    ----------
+    Kd : float
+        Derivative gain K_d (1/s).
+    Kp : float
+        Proportional gain K_p (1/s²).
+
     Returns
     -------
     dict
         ``tf`` = 1 / (s² + K_d s + K_p) (from the TDE error ε to e, eq. 2-18), ``poles``,
         ``natural_frequency`` ω_n = √K_p (rad/s), ``damping_ratio`` ζ = K_d / (2 √K_p) and
         ``settling_time`` (2 %, s, from the step response).
+
+    Examples
+    --------
+    >>> d = desired_dynamics(20.0, 100.0)          # the thesis's K_d, K_p: a double pole at -10
+    >>> d["natural_frequency"], d["damping_ratio"], d["poles"].real.tolist()
+    (10.0, 1.0, [-10.0, -10.0])
     """
     tf = control.tf([1.0], [1.0, float(Kd), float(Kp)])
     wn = float(np.sqrt(Kp))
@@ -70,6 +86,22 @@ def sliding_manifold(Kd, Kp):
 
     ``(s² + K_d s + K_p) / s``: its zeros are the desired poles (on x = 0 the error obeys eq. 2-9) and
     the integral gives a pole at 0.
+
+    Parameters
+    ----------
+    Kd : float
+        Derivative gain K_d (1/s).
+    Kp : float
+        Proportional gain K_p (1/s²).
+
+    Returns
+    -------
+    control.TransferFunction
+
+    Examples
+    --------
+    >>> sliding_manifold(20.0, 100.0).num[0][0].tolist(), sliding_manifold(20.0, 100.0).den[0][0].tolist()
+    ([1.0, 20.0, 100.0], [1.0, 0.0])
     """
     return control.tf([1.0, float(Kd), float(Kp)], [1.0, 0.0])
 
@@ -113,7 +145,17 @@ def _noise_off(scenario):
 
 def trim_command(scenario):
     """The command (T/m, per axis) that holds the bead still in a hover scenario, by hand:
-    ``V M u = W_a ẑ + F_d(-v_f) - d`` (eq. 3-1 with p̈ = ṗ = 0)."""
+    ``V M u = W_a ẑ + F_d(-v_f) - d`` (eq. 3-1 with p̈ = ṗ = 0).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario (see :func:`hover_scenario`).
+
+    Returns
+    -------
+    ndarray, shape (n_axes,)
+    """
     k = plant_constants(scenario.bead, scenario.blood, scenario.up)
     v_f = scenario.flow.mean * scenario.flow_direction
     drag = drag_force(-v_f, k.radius, k.fluid_density, k.viscosity, k.drag_scale)
@@ -132,6 +174,13 @@ def operating_point(scenario, start=None):
     (a state of the same loop, e.g. the operating point found with other gains). Returns
     ``(loop, xeq)`` and raises :class:`AnalysisError` when there is no operating point: a trim beyond
     the actuator limit, or a search that does not converge.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario (see :func:`hover_scenario`).
+    start : array_like, optional
+        A state of the same loop to start the search from (default the loop's rest state).
     """
     u = trim_command(scenario)
     u_max = scenario.actuator.u_max
@@ -177,10 +226,10 @@ def _steady_covariance(scenario, loop, x0):
 
     The covariance entries span 1e-9 m² to 1e2 (m/s²)², far below the root finder's tolerance at the
     small end, so the search alone would accept a covariance that has not converged; the Riccati
-    recursion does not depend on the measurements, so its fixed point is found here by iterating it.
+    recursion does not depend on the measurements, so its fixed point is found here by iterating it. The
+    design is the diagram's own (``mrcontrol.diagram._kalman``), so the search starts from the filter
+    that runs.
     """
-    from ..blocks.filters import kalman_step
-    from ..diagram import _kalman
     kf = _kalman(scenario)
     P = kf.P.copy()
     for _ in range(20000):
@@ -190,7 +239,7 @@ def _steady_covariance(scenario, loop, x0):
         P = P_next
     x0 = x0.copy()
     n = scenario.n_axes
-    start = next(i for i, lab in enumerate(loop.state_labels) if lab.startswith("kf_P00["))
+    start = loop.state_labels.index(subsystem_labels(KALMAN_NAME, KALMAN_COVARIANCE[0], 1)[0])
     x0[start:start + 9 * n] = np.repeat(P.reshape(9, 1), n, axis=1).reshape(-1)
     return x0
 
@@ -249,15 +298,37 @@ def linearize_loop(scenario, start=None):
 
 
 def spectral_radius(scenario):
-    """Spectral radius of the linearised sampled closed loop (< 1: locally stable)."""
+    """Spectral radius of the linearised sampled closed loop (< 1: locally stable).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario (see :func:`hover_scenario`).
+
+    Returns
+    -------
+    float
+    """
     return linearize_loop(scenario).spectral_radius
 
 
 def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
     """The smallest Ḡ above which the spectral radius of the linear loop reaches 1 (bisection).
 
-    ``scenario`` is a hover scenario; its ``controller.Gbar`` is replaced. Returns NaN when the loop
-    is stable over the whole bracket.
+    Returns NaN when the loop is stable over the whole bracket.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario (see :func:`hover_scenario`). Its ``controller.Gbar`` is replaced.
+    lo, hi : float
+        The bisection bracket of Ḡ.
+    tol : float
+        Width of the bracket at which the bisection stops.
+
+    Returns
+    -------
+    float
     """
     # The hover state does not depend on Ḡ (the error is zero there), so every search starts from the
     # one found with the scenario's own gains: far from it, at a large Ḡ, a search from rest may stall.
@@ -284,6 +355,11 @@ def perturbation_directions(scenario):
     centre line, then across it): the linear loop decouples there, so each displacement excites one
     mode. Displacing all axes equally does not: in a 45° vessel it moves the bead along the vessel only
     and misses the cross-vessel mode, which sees only the drag secant and is the less damped one.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its axes and vessel).
 
     Returns
     -------
@@ -361,7 +437,7 @@ def run_from_operating_point(members, record, offset=0.0):
     """
     loop, xeq = operating_point(_noise_off(members[0]))
     x0 = np.repeat(xeq[:, None], len(members), axis=1)
-    rows = [i for i, lab in enumerate(loop.state_labels) if lab.startswith("plant_p[")]
+    rows = [loop.state_labels.index(lab) for lab in subsystem_labels(PLANT_NAME, PLANT_STATES[0], members[0].n_axes)]
     off = np.asarray(offset, dtype=float)
     if off.shape not in ((), (len(rows),), (len(rows), len(members))):
         raise AnalysisError(f"offset of shape {off.shape}: must be a float, ({len(rows)},) or "
@@ -390,7 +466,17 @@ MARGIN_DEFINITION = (
 def open_loop(scenario):
     """The diagram broken at the actuator input: input ``u_in[i]`` drives the plant, output ``u_sat[i]``
     is what the loop would feed back. Built with ``control.interconnect`` from the same blocks and
-    signal names as :func:`~mrcontrol.diagram.build_loop`."""
+    signal names as :func:`~mrcontrol.diagram.build_loop`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario; the TSM term is switched off, as in :func:`linearize_loop`.
+
+    Returns
+    -------
+    control.InterconnectedSystem
+    """
     sc = _tdc_only(scenario)
     blocks = build_blocks(sc)
     conns = [c for c in _connections(sc.filter.placement) if c[0] != "plant.u"]
@@ -412,11 +498,22 @@ def _open_loop_linear(scenario):
 def margin_directions(scenario):
     """The command directions the loop is broken at: each axis, and (two or more axes) the vessel frame.
 
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its axes and vessel).
+
     Returns
     -------
     axes, vessel_frame : dict
         Name → unit vector, shape (n_axes,): ``{"x": e_x, …}`` and ``{"along": up the vessel,
         "across": …}`` (``"across 1"``, ``"across 2"`` with three axes; empty with one axis).
+
+    Examples
+    --------
+    >>> from mrcontrol import Scenario
+    >>> margin_directions(Scenario())                  # one axis: that axis, no vessel frame
+    ({'z': array([1.])}, {})
     """
     n = scenario.n_axes
     axes = {a: np.eye(n)[i] for i, a in enumerate(scenario.axes)}
@@ -488,6 +585,11 @@ def _margin_record(Lsys, n):
 def multiaxis_margins(scenario):
     """The margins of every break point of :func:`margin_directions`, and the smallest.
 
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario (see :func:`hover_scenario`).
+
     Returns
     -------
     dict
@@ -540,6 +642,13 @@ def frequency_margins(Lsys, n_grid=4000):
     integrator at z = 1, a dozen states) its polynomial method warns and falls back to a coarse grid
     that finds crossovers which are not there.
 
+    Parameters
+    ----------
+    Lsys : control.StateSpace
+        A discrete SISO loop transfer.
+    n_grid : int
+        Points of the logarithmic frequency grid the crossovers are bracketed on.
+
     Returns
     -------
     dict
@@ -574,6 +683,11 @@ def noise_input_loop(scenario):
     hover operating point. Outputs ``u_sat[i]``, ``e[i]``, ``p[i]``. The TSM term is off, as in
     :func:`linearize_loop`.
 
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario; its sensor noise is switched off (the noise becomes the input).
+
     Returns
     -------
     sys : control.InterconnectedSystem
@@ -596,19 +710,25 @@ def noise_input_loop(scenario):
 def noise_path(scenario):
     """Linear transfers from sensor noise ``n`` to the command ``u_sat`` and to the error ``e = p_d - p``.
 
+    Parameters
+    ----------
+    scenario : Scenario
+        A hover scenario (see :func:`hover_scenario`). Its sensor's noise sets the variance.
+
     Returns
     -------
     dict
         ``to_u``, ``to_e`` (discrete SISO StateSpace, axis 0) and ``var_u``, ``var_e``: the variance each
-        predicts for white noise of the scenario's variance (uniform ±a: a²/3), from the H2 norm
-        ``Σ h_k²`` of the impulse response.
+        predicts for white noise of the sensor's variance ``noise_variance``, from the H2 norm ``Σ h_k²``
+        of the impulse response. The variance is :func:`~mrcontrol.blocks.filters.measurement_variance`
+        of the sensor (uniform ±a: a²/3, gaussian: a², no noise: its floor of 1e-12 m²), the value the
+        Kalman filter's R defaults to.
     """
     sys, xeq = noise_input_loop(scenario)
     n = scenario.n_axes
     lin = control.linearize(sys, xeq, np.zeros(n))
     to_u, to_e = _reduced(lin, 0, 0), _reduced(lin, n, 0)
-    s = scenario.sensor
-    var = s.amplitude**2 / 3.0 if s.noise == "uniform" else s.amplitude**2
+    var = measurement_variance(scenario.sensor)
     return {"to_u": to_u, "to_e": to_e, "var_u": var * _h2(to_u), "var_e": var * _h2(to_e), "noise_variance": var}
 
 

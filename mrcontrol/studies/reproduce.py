@@ -33,8 +33,10 @@ from .. import _io
 from .._format import num
 from ..errors import ParameterError
 from ..simulation import signal, simulate
-from ..metrics import compute_metrics, tracking_error
+from ..metrics import tracking_error
+from ..simulation import scenario_metrics
 from ..scenario import Scenario
+from ._stats import summary
 
 __all__ = ["thesis_figures", "figure_ids", "figure_scenario", "extra_metrics", "evaluate_check",
            "run_figures", "reproduce", "results_markdown"]
@@ -49,7 +51,13 @@ def thesis_figures():
 
 
 def figure_ids():
-    """All figure ids, in thesis order (``"3-4a"``, …)."""
+    """All figure ids, in thesis order (``"3-4a"``, …).
+
+    Examples
+    --------
+    >>> figure_ids()[:3]
+    ['3-4a', '3-4b', '3-4c']
+    """
     return [f["id"] for f in thesis_figures()["figures"]]
 
 
@@ -73,7 +81,32 @@ def _expand(requested):
 
 
 def figure_scenario(fig_id, base=None, seed=None):
-    """The :class:`~mrcontrol.scenario.Scenario` of a thesis figure (``base`` defaults to the thesis's)."""
+    """The :class:`~mrcontrol.scenario.Scenario` of a thesis figure (``base`` defaults to the thesis's).
+
+    Parameters
+    ----------
+    fig_id : str
+        A figure id of :func:`figure_ids` (``"3-5b"``).
+    base : Scenario, optional
+        The scenario the figure's keys are applied to (default the thesis's).
+    seed : int, optional
+        ``simulation.seed`` of the result (default the base's).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ParameterError
+        For an unknown figure.
+
+    Examples
+    --------
+    >>> sc = figure_scenario("3-12b", seed=7)
+    >>> sc.controller.Ktsm, sc.sensor.noise, sc.simulation.seed
+    (370.0, 'uniform', 7)
+    """
     rows = _rows()
     if fig_id not in rows:
         raise ParameterError(f"figure {fig_id!r}: unknown; known figures are {', '.join(rows)}")
@@ -89,6 +122,21 @@ def extra_metrics(t, p_d, p, u_sat, scenario):
     * ``windup_excursion_mm``: −``error_min_mm``, how far the bead overshoots above the target;
     * ``disturbance_peak_mm``: max |e| over the 0.5 s after the disturbance step starts;
     * ``max_abs_u_after_disturbance``: max |u*| (T/m) from the step on.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times, s.
+    p_d, p : ndarray
+        Desired and true positions, m, shape ``(n_axes, *B, n_t)``.
+    u_sat : ndarray
+        Saturated command, T/m, same shape.
+    scenario : Scenario
+        The run's scenario (its disturbance start).
+
+    Returns
+    -------
+    dict
     """
     e = tracking_error(p_d, p) * 1e3
     u = np.abs(np.asarray(u_sat))
@@ -106,50 +154,68 @@ def extra_metrics(t, p_d, p, u_sat, scenario):
 def evaluate_check(check, values, ref_values=None, ranges=None):
     """Evaluate one check; returns a dict with ``metric``, ``ours``, ``target``, ``criterion``, ``passed``.
 
-    ``values`` maps metric names to our value (the median over seeds for a noise figure), ``ranges`` to
-    the 5–95 % range over seeds, ``ref_values`` to the referenced figure's values.
+    Parameters
+    ----------
+    check : dict
+        One check of a row of ``thesis_results.json``.
+    values : dict
+        Metric → our value (the median over seeds for a noise figure).
+    ref_values : dict, optional
+        Metric → the referenced figure's value (for a ``ref`` check).
+    ranges : dict, optional
+        Metric → our 5–95 % range over seeds (for an ``in_seed_range`` check).
+
+    Examples
+    --------
+    >>> c = evaluate_check({"metric": "transient_peak_mm", "thesis": 0.28, "abs_tol": 0.04}, {"transient_peak_mm": 0.3})
+    >>> c["criterion"], c["passed"]
+    ('within 0.04 of thesis', True)
     """
     metric = check["metric"]
     ours = values[metric]
     out = {"metric": metric, "ours": ours}
-    if "equals" in check:
-        out.update(target=check["equals"], criterion=f"== {check['equals']}", passed=bool(ours == check["equals"]))
-        return out
-    if "range" in check:
-        lo, hi = check["range"]
-        out.update(target=[lo, hi], criterion=f"in [{lo:g}, {hi:g}]", passed=bool(lo <= ours <= hi))
-        return out
-    if "at_most" in check:
-        out.update(target=check["at_most"], criterion=f"< {check['at_most']:g}", passed=bool(ours < check["at_most"]))
-        return out
-    if "above" in check:
-        out.update(target=check["above"], criterion=f"> {check['above']:g}", passed=bool(ours > check["above"]))
-        return out
+    bound = _bound(check, ours)
+    if bound is not None:
+        return {**out, **bound}
     if "in_seed_range" in check:
         lo, hi = ranges[metric]
         target = check["thesis"]
-        out.update(range=[lo, hi], target=target, criterion="thesis value in our 5-95 % range",
-                   passed=bool(lo <= target <= hi))
-        return out
+        return {**out, "range": [lo, hi], "target": target, "criterion": "thesis value in our 5-95 % range",
+                "passed": bool(lo <= target <= hi)}
     if "ref" in check:
-        target = ref_values[metric]
-        label = f"fig. {check['ref']}"
-    else:
-        target = check["thesis"]
-        label = "thesis"
-    out["target"] = target
+        return {**out, **_against(check, ours, ref_values[metric], f"fig. {check['ref']}")}
+    return {**out, **_against(check, ours, check["thesis"], "thesis")}
+
+
+def _bound(check, ours):
+    """A check against a fixed value or range (``equals``, ``range``, ``at_most``, ``above``), else None."""
+    if "equals" in check:
+        return {"target": check["equals"], "criterion": f"== {check['equals']}", "passed": bool(ours == check["equals"])}
+    if "range" in check:
+        lo, hi = check["range"]
+        return {"target": [lo, hi], "criterion": f"in [{lo:g}, {hi:g}]", "passed": bool(lo <= ours <= hi)}
+    if "at_most" in check:
+        return {"target": check["at_most"], "criterion": f"< {check['at_most']:g}", "passed": bool(ours < check["at_most"])}
+    if "above" in check:
+        return {"target": check["above"], "criterion": f"> {check['above']:g}", "passed": bool(ours > check["above"])}
+    return None
+
+
+def _against(check, ours, target, label):
+    """A check against a target value (the thesis's or another figure's, named ``label``)."""
     if "ratio_at_least" in check:
         k = check["ratio_at_least"]
-        out.update(criterion=f">= {k:g} x {label} ({ours / target:.1f} x)", passed=bool(ours >= k * target))
-    elif "greater" in check:
-        out.update(criterion=f"> {label}", passed=bool(ours > target))
-    elif "rel_tol" in check:
+        return {"target": target, "criterion": f">= {k:g} x {label} ({ours / target:.1f} x)",
+                "passed": bool(ours >= k * target)}
+    if "greater" in check:
+        return {"target": target, "criterion": f"> {label}", "passed": bool(ours > target)}
+    if "rel_tol" in check:
         tol = check["rel_tol"]
-        out.update(criterion=f"within {tol:.0%} of {label}", passed=bool(abs(ours - target) <= tol * abs(target)))
-    else:
-        tol = check["abs_tol"]
-        out.update(criterion=f"within {tol:g} of {label}", passed=bool(abs(ours - target) <= tol + 1e-12))
-    return out
+        return {"target": target, "criterion": f"within {tol:.0%} of {label}",
+                "passed": bool(abs(ours - target) <= tol * abs(target))}
+    tol = check["abs_tol"]
+    return {"target": target, "criterion": f"within {tol:g} of {label}",
+            "passed": bool(abs(ours - target) <= tol + 1e-12)}
 
 
 def _needed(ids, rows):
@@ -162,17 +228,9 @@ def _needed(ids, rows):
 
 
 def _summary(metrics):
-    """Median and 5–95 % range of each metric over seeds (booleans as fractions)."""
-    med, rng = {}, {}
-    for k, v in metrics.items():
-        v = np.asarray(v, dtype=float)
-        if np.isnan(v).all():                  # e.g. the hold band of a run with one segment
-            med[k], rng[k] = float("nan"), (float("nan"), float("nan"))
-            continue
-        med[k] = float(np.nanmedian(v))
-        lo, hi = np.nanpercentile(v, [5, 95])
-        rng[k] = (float(lo), float(hi))
-    return med, rng
+    """Median and 5–95 % range of each metric over seeds (booleans as fractions; NaN when none is finite)."""
+    stats = {k: summary(v) for k, v in metrics.items()}
+    return {k: s["median"] for k, s in stats.items()}, {k: (s["p5"], s["p95"]) for k, s in stats.items()}
 
 
 def _seeded_values(result, scenario):
@@ -185,8 +243,8 @@ def _seeded_values(result, scenario):
     values, ranges = _summary(full)
     for key in ("wall_free_fraction", "diverged_fraction", "wall_contact", "diverged"):
         values[key] = float(np.mean(full[key]))
-    meas = compute_metrics(t, s["p_d"], s["y"], s["u_sat"], scenario.trajectory.boundaries,
-                           scenario.actuator.u_max)
+    # The error as measured, p_d - y, scored with the scenario's own vessel and limit like the true one.
+    meas = scenario_metrics(result.scenarios, t, s["p_d"], s["y"], s["u_sat"])
     meas = {k: meas[k] for k in _ERROR_METRICS}
     meas["wall_free_fraction"] = ~np.asarray(meas["wall_contact"])
     mvalues, mranges = _summary(meas)
@@ -282,7 +340,19 @@ def _fmt(v):
 
 
 def results_markdown(table, source):
-    """The ``results.md`` text of an evaluated table."""
+    """The ``results.md`` text of an evaluated table.
+
+    Parameters
+    ----------
+    table : dict
+        Figure id → evaluated row, as :func:`reproduce` returns it.
+    source : str
+        The source the reported values come from (the ``source`` of :func:`thesis_figures`).
+
+    Returns
+    -------
+    str
+    """
     counts = {v: sum(r["verdict"] == v for r in table.values()) for v in VERDICTS}
     lines = [
         "# mrcontrol reproduce: the thesis's figures",
@@ -294,9 +364,14 @@ def results_markdown(table, source):
         "position), commands in T/m. Noise figures: median [5 %, 95 %] over the seeds; 'measured' is the "
         "same on p_d - y.",
         "",
-        "| Figure | Run | Thesis reports | Metric | Ours | Measured | Target | Criterion | Check | Verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    return "\n".join(lines + _checks_table(table) + _metrics_table(table) + list(_NOTES))
+
+
+def _checks_table(table):
+    """One row per check: ours (and as measured) against the target, with the figure's verdict."""
+    lines = ["| Figure | Run | Thesis reports | Metric | Ours | Measured | Target | Criterion | Check | Verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for i, r in table.items():
         for k, c in enumerate(r["checks"]):
             ours = _fmt(c["ours"]) + (f" {_fmt(c['range'])}" if "range" in c else "")
@@ -309,10 +384,15 @@ def results_markdown(table, source):
             verdict = (r["verdict"] if r["verdict"] != "FAIL" else "**FAIL**") if k == 0 else ""
             lines.append(f"| {' | '.join(head)} | {c['metric']} | {ours} | {meas} | {_fmt(c['target'])} | "
                          f"{c['criterion']} | {check} | {verdict} |")
-    lines += ["", "## All metrics (noise figures: medians over the seeds)", "",
-              "| Figure | transient peak | hold min | hold max | error min | error max | max abs u (mT/m) "
-              "| rms u (mT/m) | TV(u) (T/m) | saturated | wall contact | verdict |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    return lines
+
+
+def _metrics_table(table):
+    """Every metric of every figure (noise figures: medians over the seeds)."""
+    lines = ["", "## All metrics (noise figures: medians over the seeds)", "",
+             "| Figure | transient peak | hold min | hold max | error min | error max | max abs u (mT/m) "
+             "| rms u (mT/m) | TV(u) (T/m) | saturated | wall contact | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for i, r in table.items():
         m = r["metrics"]
         lines.append(
@@ -320,20 +400,25 @@ def results_markdown(table, source):
             f"{m['error_min_mm']:.3f} | {m['error_max_mm']:.3f} | {m['max_abs_u'] * 1e3:.1f} | "
             f"{m['rms_u'] * 1e3:.1f} | {m['u_total_variation']:.3f} | {m['saturated_fraction']:.3f} | "
             f"{float(m['wall_contact']):.2f} | {r['verdict']} |")
-    lines += ["", "Notes:",
-              "- Fig. 3-9 is the run of Fig. 3-10c with the thesis's K_aw = 30, which diverges under the "
-              "written anti-windup law (reading 11); Fig. 3-10c uses K_aw = 2.",
-              "- 3-4c: the thesis says 'almost 100 times'; the criterion used is at least 10 times.",
-              "- 3-10c: with both anti-windups the bead no longer overshoots after the saturation; the "
-              "remaining -error_min is the ordinary dip of the descent (about -0.08 mm, as in 3-5b). "
-              "K_aw = 2 also reacts to the start-up saturation: the first transient is 0.59 mm instead of "
-              "0.31 mm (3-8).",
-              "- Noise figures: the thesis reports one unknown random draw. Its hold bands are wider than "
-              "ours on the true error and match the error as measured (p_d - y) better, which suggests "
-              "its plots showed the measured error.",
-              "- 3-14 and 3-15 are 'worse than without the filter (Fig. 3-12)': compared with Fig. 3-12b.",
-              ""]
-    return "\n".join(lines)
+    return lines
+
+
+#: The notes under the tables of ``results.md``.
+_NOTES = (
+    "", "Notes:",
+    "- Fig. 3-9 is the run of Fig. 3-10c with the thesis's K_aw = 30, which diverges under the "
+    "written anti-windup law (reading 11); Fig. 3-10c uses K_aw = 2.",
+    "- 3-4c: the thesis says 'almost 100 times'; the criterion used is at least 10 times.",
+    "- 3-10c: with both anti-windups the bead no longer overshoots after the saturation; the "
+    "remaining -error_min is the ordinary dip of the descent (about -0.08 mm, as in 3-5b). "
+    "K_aw = 2 also reacts to the start-up saturation: the first transient is 0.59 mm instead of "
+    "0.31 mm (3-8).",
+    "- Noise figures: the thesis reports one unknown random draw. Its hold bands are wider than "
+    "ours on the true error and match the error as measured (p_d - y) better, which suggests "
+    "its plots showed the measured error.",
+    "- 3-14 and 3-15 are 'worse than without the filter (Fig. 3-12)': compared with Fig. 3-12b.",
+    "",
+)
 
 
 def reproduce(figures=None, out=None, progress=True, seeds=None):

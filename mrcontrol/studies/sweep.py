@@ -14,7 +14,6 @@ import math
 import os
 from collections.abc import Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
-from numbers import Integral
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -24,6 +23,8 @@ from .. import _validate as _v
 from ..errors import ParameterError, UnknownKeyError
 from ..metrics import METRIC_KEYS
 from ..scenario import Scenario
+from ._seeds import seed_list
+from ._stats import percentiles
 
 __all__ = ["SweepTable", "parse_grid_spec", "sweep", "sweep_members", "run_members", "heatmap", "write_sweep"]
 
@@ -44,6 +45,21 @@ class SweepTable:
     """A tidy table: ``rows`` is a list of dicts, all with the keys ``columns``."""
 
     def __init__(self, rows, columns):
+        """A table of ``rows``, each a dict with the keys ``columns``.
+
+        Parameters
+        ----------
+        rows : iterable of dict
+            One dict per member: column name → value.
+        columns : iterable of str
+            The column names, in order.
+
+        Examples
+        --------
+        >>> t = SweepTable([{"seed": 0, "rms_u": 0.5}, {"seed": 1, "rms_u": 0.25}], ["seed", "rms_u"])
+        >>> len(t), t.column("rms_u").tolist()
+        (2, [0.5, 0.25])
+        """
         self.rows = list(rows)
         self.columns = list(columns)
 
@@ -139,6 +155,25 @@ def parse_grid_spec(spec, scenario=None):
     The key must be a scenario key (checked against ``scenario``, default the thesis's). Values are
     floats, or ints for an integer key (``simulation.seed``, ``simulation.substeps``). Returns
     ``(key, values)``.
+
+    Parameters
+    ----------
+    spec : str
+        ``KEY=START:STOP:NUM`` or ``KEY=V1,V2,...``.
+    scenario : Scenario, optional
+        The scenario the key is checked against (default the thesis's).
+
+    Returns
+    -------
+    tuple
+        ``(key, values)``.
+
+    Examples
+    --------
+    >>> parse_grid_spec("controller.Gbar=0.0005:0.0015:3")
+    ('controller.Gbar', [0.0005, 0.001, 0.0015])
+    >>> parse_grid_spec("simulation.seed=1,2")            # an integer key takes integers
+    ('simulation.seed', [1, 2])
     """
     if not isinstance(spec, str) or "=" not in spec:
         raise ParameterError(f"--grid {spec!r}: must be KEY=START:STOP:NUM or KEY=V1,V2,...")
@@ -254,26 +289,7 @@ def _seeds(seeds, grid):
     if "simulation.seed" in grid:
         raise ParameterError(f"seeds = {seeds!r} and grid simulation.seed both set the seed; give only one "
                              "(without seeds, each member runs its grid seed)")
-    if isinstance(seeds, Integral) and not isinstance(seeds, bool):
-        if seeds < 1:
-            raise ParameterError(f"seeds = {seeds!r}: a count must be >= 1 (it means seeds 0 … N-1)")
-        return range(int(seeds))
-    if isinstance(seeds, np.ndarray):
-        seeds = seeds.tolist()
-    if not isinstance(seeds, (list, tuple, range)):
-        raise ParameterError(f"seeds = {seeds!r}: must be a count N >= 1 (seeds 0 … N-1) or a non-empty list "
-                             "of integer seeds >= 0")
-    if not seeds:
-        raise ParameterError(f"seeds = {seeds!r}: must be a non-empty list of seeds (or a count N >= 1)")
-    if _length(seeds) > MAX_MEMBERS:
-        raise ParameterError(f"seeds: {_length(seeds)} seeds; at most {MAX_MEMBERS} per sweep")
-    for i, s in enumerate(seeds):
-        if isinstance(s, bool) or not isinstance(s, Integral) or s < 0:
-            raise ParameterError(f"seeds[{i}] = {s!r}: must be an integer >= 0")
-    dup = _duplicate(seeds)
-    if dup is not None:
-        raise ParameterError(f"seeds = {list(seeds)!r}: seed {dup[0]!r} appears more than once; give each seed once")
-    return [int(s) for s in seeds]
+    return seed_list(seeds)
 
 
 def _check_count(lists, seeds):
@@ -292,6 +308,19 @@ def sweep_members(scenario, grid, seeds=None):
     ``seeds`` is a count N (seeds 0 … N-1), a list of distinct seeds, or None: each member keeps the seed
     of its scenario (the base scenario's, or its value of a grid over ``simulation.seed``). Every argument
     is checked, and the member count bounded by ``MAX_MEMBERS``, before any member is made.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The base scenario.
+    grid : dict
+        Dotted scenario key → list of distinct values.
+    seeds : int or sequence of int, optional
+        A count N (seeds 0 … N-1), a list of distinct seeds, or None.
+
+    Returns
+    -------
+    list of tuple
     """
     _check_scenario(scenario)
     keys, lists = _grid(scenario, grid)
@@ -308,7 +337,18 @@ def sweep_members(scenario, grid, seeds=None):
 
 
 def run_members(scenarios):
-    """Simulate a list of structurally equal scenarios in one batch; returns the metrics as lists."""
+    """Simulate a list of structurally equal scenarios in one batch; returns the metrics as lists.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        Structurally equal scenarios, run as one batch.
+
+    Returns
+    -------
+    dict
+        Metric → list, one value per scenario.
+    """
     from ..batch import simulate_batch
     res = simulate_batch(scenarios)
     return {k: np.asarray(v).tolist() for k, v in res.metrics.items()}
@@ -426,22 +466,26 @@ def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None):
 
     Cells where any seed diverged are hatched and marked ``D``; cells with wall contact in any seed are
     outlined and marked ``W``. ``mark`` = (x value, y value) draws a star (e.g. the thesis's gains).
+
+    Parameters
+    ----------
+    table : SweepTable
+        A sweep over (at least) the keys ``x`` and ``y``.
+    x, y : str
+        The swept keys on the axes.
+    metric : str
+        The metric coloured (its median over seeds).
+    mark : tuple of float, optional
+        ``(x value, y value)`` marked with a star.
+    title : str, optional
+        The title (default names the metric and the marks).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     import matplotlib.pyplot as plt
-    xs = sorted(set(table.column(x).tolist()))
-    ys = sorted(set(table.column(y).tolist()))
-    Z = np.full((len(ys), len(xs)), np.nan)
-    div = np.zeros_like(Z, bool)
-    wall = np.zeros_like(Z, bool)
-    cells = {}
-    for r in table:
-        cells.setdefault((r[x], r[y]), []).append(r)
-    for (vx, vy), rows in cells.items():
-        i, j = ys.index(vy), xs.index(vx)
-        vals = np.array([r[metric] for r in rows], dtype=float)
-        Z[i, j] = np.nanmedian(vals) if np.isfinite(vals).any() else np.nan
-        div[i, j] = any(r["diverged"] for r in rows)
-        wall[i, j] = any(r["wall_contact"] for r in rows)
+    xs, ys, Z, div, wall = _cells(table, x, y, metric)
     fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
     shown = np.where(div, np.nan, Z)
     finite = shown[np.isfinite(shown) & (shown > 0)]
@@ -464,6 +508,26 @@ def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None):
     return fig
 
 
+def _cells(table, x, y, metric):
+    """The grid values of ``x`` and ``y`` and, per cell, the median of ``metric`` and whether any seed
+    diverged or touched the wall."""
+    xs = sorted(set(table.column(x).tolist()))
+    ys = sorted(set(table.column(y).tolist()))
+    Z = np.full((len(ys), len(xs)), np.nan)
+    div = np.zeros_like(Z, bool)
+    wall = np.zeros_like(Z, bool)
+    cells = {}
+    for r in table:
+        cells.setdefault((r[x], r[y]), []).append(r)
+    for (vx, vy), rows in cells.items():
+        i, j = ys.index(vy), xs.index(vx)
+        vals = np.array([r[metric] for r in rows], dtype=float)
+        Z[i, j] = percentiles(vals, (50,))[0]
+        div[i, j] = any(r["diverged"] for r in rows)
+        wall[i, j] = any(r["wall_contact"] for r in rows)
+    return xs, ys, Z, div, wall
+
+
 def _edges(v):
     v = np.asarray(v, dtype=float)
     if v.size == 1:
@@ -473,7 +537,19 @@ def _edges(v):
 
 
 def write_sweep(table, out, metric="peak_abs_error_mm", mark=None):
-    """Write ``sweep.csv``, ``sweep.json`` and, for a grid of two keys, ``heatmap.png`` into ``out``."""
+    """Write ``sweep.csv``, ``sweep.json`` and, for a grid of two keys, ``heatmap.png`` into ``out``.
+
+    Parameters
+    ----------
+    table : SweepTable
+        The sweep to write.
+    out : path-like
+        The directory to write into (made if missing).
+    metric : str
+        The metric of the heat map.
+    mark : tuple of float, optional
+        A point the heat map marks (see :func:`heatmap`).
+    """
     from ..plotting import save_figure
     os.makedirs(out, exist_ok=True)
     keys = [c for c in table.columns if c not in ("seed",) and c not in METRIC_KEYS]

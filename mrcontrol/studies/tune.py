@@ -29,7 +29,10 @@ from .._format import num, percent
 from .linear_analysis import desired_dynamics
 from ..batch import simulate_batch
 from ..errors import ParameterError
+from ..presets import NOISE_CASE, REFERENCE_SETS
 from ..scenario import Scenario
+from ._seeds import seed_list
+from ._stats import percentiles
 
 __all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "LOG_KEYS", "REFERENCE_SETS", "VALIDATION_START", "WALL_GOAL",
            "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "evaluate_gains", "seed_sets", "tune", "tuning_markdown",
@@ -45,13 +48,6 @@ DEFAULT_BOUNDS = {"controller.Gbar": (5e-5, 3e-3), "controller.Ktsm": (0.0, 800.
 #: Keys searched on a logarithmic scale (positive gains spanning decades).
 LOG_KEYS = ("controller.Gbar", "controller.lam", "controller.Kd", "controller.Kp", "filter.time_constant",
             "filter.process_noise")
-#: The thesis's hand-tuned sets for noise (Fig. 3-12), reported beside the result.
-_THESIS = {"controller.gamma": 0.6, "controller.lam": 50.0, "controller.Kd": 20.0, "controller.Kp": 100.0}
-REFERENCE_SETS = {
-    "Fig. 3-12a": {"controller.Gbar": 0.0002, "controller.Ktsm": 250.0, **_THESIS},
-    "Fig. 3-12b": {"controller.Gbar": 0.0002, "controller.Ktsm": 370.0, **_THESIS},
-    "Fig. 3-12c": {"controller.Gbar": 0.0003, "controller.Ktsm": 150.0, **_THESIS},
-}
 PENALTY = 100.0
 #: Most members in one batched run (bounds the memory of the recorded signals, ~60 kB per 5 s member).
 BATCH_MEMBERS = 1500
@@ -63,21 +59,6 @@ WALL_GOAL = 0.01
 WALL_MARGIN_MM = 0.02
 #: Standard deviations of the normal 99th percentile (``scipy.special.ndtri(0.99)``).
 TAIL_Z = float(ndtri(0.99))
-
-
-def _seed_list(name, seeds, start):
-    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
-        if seeds < 1:
-            raise ParameterError(f"{name} = {seeds}: must be at least 1 (a count of seeds, 1 or more)")
-        return list(range(start, start + int(seeds)))
-    try:
-        seeds = list(seeds)
-        out = [int(s) for s in seeds]
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} = {seeds!r}: must be a count >= 1 or a list of seeds >= 0") from None
-    if not out or min(out) < 0 or len(set(out)) != len(out) or any(s != o for s, o in zip(seeds, out)):
-        raise ParameterError(f"{name} = {seeds!r}: must be a non-empty list of distinct integer seeds >= 0")
-    return out
 
 
 def _describe(seeds):
@@ -107,9 +88,14 @@ def seed_sets(seeds, validation_seeds, names=("seeds", "validation_seeds")):
     ParameterError
         For a count below 1, a negative or repeated seed, or a held-out set that shares a seed with the
         tuning set.
+
+    Examples
+    --------
+    >>> seed_sets(3, 2)
+    ([0, 1, 2], [1000, 1001])
     """
-    tuning = _seed_list(names[0], seeds, 0)
-    held = _seed_list(names[1], validation_seeds, VALIDATION_START)
+    tuning = list(seed_list(seeds, names[0]))
+    held = list(seed_list(validation_seeds, names[1], start=VALIDATION_START))
     common = sorted(set(tuning) & set(held))
     if common:
         raise ParameterError(
@@ -121,6 +107,15 @@ def seed_sets(seeds, validation_seeds, names=("seeds", "validation_seeds")):
 
 def evaluate_gains(scenario, gain_sets, seeds):
     """Metrics of each gain set over the seeds, from one batched run.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario the gains are applied to.
+    gain_sets : sequence of dict
+        Gain sets, each dotted scenario key → value.
+    seeds : sequence of int
+        Noise seeds every gain set runs on.
 
     Returns
     -------
@@ -142,16 +137,12 @@ def evaluate_gains(scenario, gain_sets, seeds):
 def _summary(m):
     peak = np.asarray(m["peak_abs_error_mm"], dtype=float)
     clear = np.asarray(m["min_wall_clearance_mm"], dtype=float)
-    ok = np.isfinite(peak).any()
-
-    def pct(q):
-        return float(np.nanpercentile(peak, q)) if ok else float("inf")
-
+    p50, p95, p99, p100 = percentiles(peak, (50, 95, 99, 100), empty=float("inf"))
     wall, div = np.asarray(m["wall_contact"], bool), np.asarray(m["diverged"], bool)
     return {
         "tail_peak_abs_error_mm": _tail(peak, +1), "tail_wall_clearance_mm": _tail(clear, -1),
-        "p95_peak_abs_error_mm": pct(95), "p99_peak_abs_error_mm": pct(99), "max_peak_abs_error_mm": pct(100),
-        "median_peak_abs_error_mm": pct(50),
+        "p95_peak_abs_error_mm": p95, "p99_peak_abs_error_mm": p99, "max_peak_abs_error_mm": p100,
+        "median_peak_abs_error_mm": p50,
         "min_wall_clearance_mm": float(np.nanmin(clear)) if np.isfinite(clear).any() else float("-inf"),
         "median_u_total_variation": float(np.median(m["u_total_variation"])),
         "median_rms_u": float(np.median(m["rms_u"])),
@@ -255,28 +246,34 @@ def _judged(metrics, seeds):
 
 def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=None,
          wall_margin_mm=WALL_MARGIN_MM, maxiter=25, popsize=10, seed=0, progress=True):
-    """Search the gains of ``scenario`` (default: the thesis's noise case under 70 mT/m) on the tuning
-    seeds, then judge them and the thesis's sets on the disjoint held-out seeds.
+    """Search the gains of ``scenario`` on the tuning seeds; judge them and the thesis's on held-out seeds.
 
     Parameters
     ----------
     scenario : Scenario, optional
+        The scenario whose gains are searched; default the thesis's noise case
+        (:data:`mrcontrol.presets.NOISE_CASE` on the default gains).
     seeds : int or sequence of int
         Tuning seeds every candidate is evaluated on (a count N means 0 … N-1).
     validation_seeds : int or sequence of int
-        Held-out seeds the result is judged on (a count N means 1000 … 999 + N; default 1000 … 1999, so
-        a 1 % wall-contact rate is resolved to about ±0.3 %); must not share a seed with ``seeds``.
+        Held-out seeds the result is judged on, none of ``seeds`` (a count N means 1000 … 999 + N; the
+        default 1000 … 1999 resolves a 1 % wall-contact rate to about ±0.3 %).
     bounds : dict, optional
         Dotted key → (low, high); default :data:`DEFAULT_BOUNDS`.
     tv_bound : float, optional
-        Upper bound on the median ``u_total_variation`` (T/m, > 0). Default: that of Fig. 3-12b's gains on
-        the tuning seeds, so the result is at least as calm as the thesis's best noise setting; a higher
-        bound buys distance from the wall with chattering.
+        Upper bound on the median ``u_total_variation`` (T/m, > 0); default Fig. 3-12b's on the tuning
+        seeds (as calm as the thesis's best noise setting; a higher bound buys wall distance with chattering).
     wall_margin_mm : float
         Margin (mm, >= 0) that the normal 1st percentile of the tuning seeds' wall clearance (mean - 2.326
         standard deviations) must keep from the wall.
-    maxiter, popsize, seed
-        ``differential_evolution``'s iterations, population size multiplier and seed.
+    maxiter : int
+        ``differential_evolution``'s most generations.
+    popsize : int
+        ``differential_evolution``'s population size multiplier.
+    seed : int
+        ``differential_evolution``'s random seed.
+    progress : bool
+        Show a progress bar on stderr.
 
     Returns
     -------
@@ -286,30 +283,43 @@ def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=N
         ``references``), ``tuning_set`` (the same on the tuning seeds, with ``score`` and ``tv_bound``),
         ``wall_goal``, ``wall_margin_mm``, ``evaluations`` and ``scenario`` (the tuned scenario as a dict).
     """
-    if scenario is None:
-        scenario = Scenario().updated({"sensor.noise": "uniform", "actuator.u_max": 0.07})
+    scenario = Scenario().updated(NOISE_CASE) if scenario is None else scenario
     seeds, held = seed_sets(seeds, validation_seeds)
-    bounds = _check_bounds(bounds)
-    wall_margin_mm = _check_margin(wall_margin_mm)
-    if tv_bound is not None and (isinstance(tv_bound, bool) or not isinstance(tv_bound, (int, float))
-                                 or not 0 < tv_bound < float("inf")):
-        raise ParameterError(f"tv_bound = {tv_bound!r}: must be a finite number > 0 (T/m)")
-    refs = dict(zip(REFERENCE_SETS, evaluate_gains(scenario, list(REFERENCE_SETS.values()), seeds)))
-    if tv_bound is None:
-        tv_bound = refs["Fig. 3-12b"]["median_u_total_variation"]
+    bounds, wall_margin_mm = _check_bounds(bounds), _check_margin(wall_margin_mm)
+    refs, tv_bound = _references(scenario, seeds, tv_bound)
     with tqdm(total=maxiter + 2, desc="tune", unit="gen", disable=not progress, leave=False) as bar:
         best, score, n = _search(scenario, seeds, bounds, lambda r: _score(r, tv_bound, wall_margin_mm),
                                  maxiter, popsize, seed, bar)
         bar.set_postfix_str("held-out seeds")
-        tuned, *held_refs = evaluate_gains(scenario, [best, *REFERENCE_SETS.values()], held)
-        bar.update(1)
-    tuning = {**_judged(evaluate_gains(scenario, [best], seeds)[0], seeds), "references": refs,
-              "score": score, "tv_bound": tv_bound}
-    validation = {**_judged(tuned, held), "references": dict(zip(REFERENCE_SETS, held_refs))}
+        r = _judge(scenario, best, seeds, held, refs, bar)
+    r["tuning_set"].update(score=score, tv_bound=tv_bound)
+    final = r.pop("scenario")
+    return {**r, "wall_goal": WALL_GOAL, "wall_margin_mm": float(wall_margin_mm), "evaluations": n,
+            "scenario": final}
+
+
+def _references(scenario, seeds, tv_bound):
+    """The thesis's reference sets on the tuning seeds, and the TV bound (checked, default Fig. 3-12b's)."""
+    _check_tv_bound(tv_bound)
+    refs = dict(zip(REFERENCE_SETS, evaluate_gains(scenario, list(REFERENCE_SETS.values()), seeds)))
+    return refs, refs["Fig. 3-12b"]["median_u_total_variation"] if tv_bound is None else tv_bound
+
+
+def _judge(scenario, best, seeds, held, refs, bar):
+    """The tuned gains judged on the held-out seeds (with the references) and on the tuning seeds."""
+    tuned, *held_refs = evaluate_gains(scenario, [best, *REFERENCE_SETS.values()], held)
+    bar.update(1)
     final = scenario.updated(best)
-    return {"gains": best, "dynamics": _dynamics(final), "validation": validation, "tuning_set": tuning,
-            "wall_goal": WALL_GOAL, "wall_margin_mm": float(wall_margin_mm), "evaluations": n,
+    return {"gains": best, "dynamics": _dynamics(final),
+            "validation": {**_judged(tuned, held), "references": dict(zip(REFERENCE_SETS, held_refs))},
+            "tuning_set": {**_judged(evaluate_gains(scenario, [best], seeds)[0], seeds), "references": refs},
             "scenario": final.to_dict()}
+
+
+def _check_tv_bound(tv_bound):
+    if tv_bound is not None and (isinstance(tv_bound, bool) or not isinstance(tv_bound, (int, float))
+                                 or not 0 < tv_bound < float("inf")):
+        raise ParameterError(f"tv_bound = {tv_bound!r}: must be a finite number > 0 (T/m)")
 
 
 def _wall_sentence(v):
@@ -341,7 +351,17 @@ def _table(r):
 
 
 def tuning_markdown(r):
-    """The ``tuning.md`` text of a :func:`tune` result: held-out numbers only."""
+    """The ``tuning.md`` text of a :func:`tune` result: held-out numbers only.
+
+    Parameters
+    ----------
+    r : dict
+        A result of :func:`tune`.
+
+    Returns
+    -------
+    str
+    """
     v, t, d = r["validation"], r["tuning_set"], r["dynamics"]
     b = v["references"]["Fig. 3-12b"]
     gains = ", ".join(f"{k.split('.')[-1]} = {num(x)}" for k, x in r["gains"].items())
@@ -419,6 +439,15 @@ def scenario_toml(scenario):
 
     Every section is written; None values are left out (they mean "the default"), floats use ``repr`` so
     they round-trip exactly, and arrays of tables (``trajectory.segments``) use ``[[...]]``.
+
+    Parameters
+    ----------
+    scenario : Scenario or dict
+        A scenario or its :meth:`~mrcontrol.Scenario.to_dict`.
+
+    Returns
+    -------
+    str
     """
     data = scenario.to_dict() if isinstance(scenario, Scenario) else scenario
     lines = ["# mrcontrol scenario (SI units), written by mrcontrol tune"]
@@ -428,6 +457,13 @@ def scenario_toml(scenario):
 
 def write_tuning(r, out):
     """Write ``tuning.json``, ``tuning.md`` and ``tuned.toml`` (the tuned scenario) into ``out``.
+
+    Parameters
+    ----------
+    r : dict
+        A result of :func:`tune`.
+    out : path-like
+        The directory to write into (made if missing).
 
     Returns
     -------

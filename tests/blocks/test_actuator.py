@@ -100,3 +100,10 @@ def test_actuator_defaults():
 def test_bad_actuator_rejected(kwargs, pattern):
     with pytest.raises(ParameterError, match=pattern):
         Actuator(**kwargs)
+
+
+def test_limit_value_is_u_max_or_inf_and_the_block_uses_it():
+    assert Actuator(u_max=0.07).limit_value == 0.07
+    assert Actuator().limit_value == np.inf
+    assert saturation_block(Actuator(), 1).output(0.0, [], [1e3]).tolist() == [1e3]
+    assert saturation_block(Actuator(u_max=0.07), 1).output(0.0, [], [1e3]).tolist() == [0.07]

@@ -8,9 +8,10 @@ from hypothesis import given, strategies as st
 
 import mrcontrol as mc
 from mrcontrol.blocks.controller import (
-    CONTROLLER_STATES, ESTIMATION_MODES, ControlGains, Controller, control_gains, controller_block,
-    controller_initial_state, controller_kernel, controller_law, filtered_derivative,
+    CONTROLLER_STATES, ESTIMATION_MODES, ControlGains, Controller, ControllerState, Reference, control_gains,
+    controller_block, controller_initial_state, controller_kernel, controller_law,
 )
+from mrcontrol.blocks.filters import filtered_derivative
 from mrcontrol.errors import ParameterError
 
 L = 0.002
@@ -64,8 +65,8 @@ def _law(controller, mode="difference", time_constant=None, ext=None, **over):
     """controller_law on one axis of the HAND numbers; returns (u, integral, zv, za, a_now) as floats."""
     args = {k: np.array([v]) for k, v in {**HAND, **over}.items()}
     ext = {k: np.array([v]) for k, v in (ext or {}).items()}
-    out = controller_law(args["y"], args["p_d"], args["v_d"], args["a_d"],
-                         *(args[k] for k in STATE_ORDER), control_gains(controller), L,
+    out = controller_law(args["y"], Reference(args["p_d"], args["v_d"], args["a_d"]),
+                         ControllerState(*(args[k] for k in STATE_ORDER)), control_gains(controller), L,
                          mode, time_constant, **ext)
     assert len(out) == 5
     return tuple(float(np.asarray(o).reshape(-1)[0]) for o in out)
@@ -317,13 +318,47 @@ def test_controller_law_broadcasts_over_a_trailing_batch_axis(Gbar, Ktsm, gamma,
                 zv=y - 2e-5, za=np.array([[0.01, -0.02, 0.0]]), a1=np.array([[0.5, -1.0, 2.0]]))
     ext = dict(v_hat=np.array([[0.01, 0.02, -0.01]]), a_hat=np.array([[1.0, 0.0, -3.0]])) \
         if mode == "external" else {}
-    order = ("p_d", "v_d", "a_d") + STATE_ORDER
-    outb = controller_law(y, *(rest[k] for k in order), gb, L, mode, np.array(tc), **ext)
+    ref = Reference(rest["p_d"], rest["v_d"], rest["a_d"])
+    state = ControllerState(*(rest[k] for k in STATE_ORDER))
+    outb = controller_law(y, ref, state, gb, L, mode, np.array(tc), **ext)
     assert all(np.shape(o) == (1, B) for o in outb)
     for i in range(B):
         gi = ControlGains(Gbar=Gbar[i], Kd=20.0, Kp=100.0, Ktsm=Ktsm[i], gamma=gamma[i], lam=50.0,
                           Kaw=[0.0, 1.0, 3.0][i], tdc_antiwindup=aw[i], central=central)
-        outi = controller_law(y[:, i], *(rest[k][:, i] for k in order), gi, L, mode, tc[i],
+        outi = controller_law(y[:, i], Reference(*(r[:, i] for r in ref)),
+                              ControllerState(*(x[:, i] for x in state)), gi, L, mode, tc[i],
                               **{k: v[:, i] for k, v in ext.items()})
         for ob, oi in zip(outb, outi):
             assert ob[0, i] == pytest.approx(np.asarray(oi).reshape(-1)[0], rel=1e-13, abs=1e-18)
+
+
+def test_state_names_are_the_fields_of_controller_state():
+    assert CONTROLLER_STATES == ControllerState._fields
+    names = mc.blocks.controller.CONTROLLER_STATE_NAMES
+    assert names.us1 == "us1" and names.integral == "integral" and tuple(names) == CONTROLLER_STATES
+
+
+def test_the_law_is_the_sum_of_its_named_terms():
+    # u = u_prev + Ḡ (TDC term + TSM term), with the integral updated with K_aw (readings 11, 12, 20):
+    # the named terms give the HAND numbers worked at the top, and the law is their composition to the bit.
+    from mrcontrol.blocks.controller import (
+        controller_estimates, integral_update, previous_command, sliding_variable, tdc_term, tsm_term,
+    )
+    g = control_gains(Controller(**{**HAND_CTRL, "tdc_antiwindup": True}))
+    h = {k: np.array([v]) for k, v in HAND.items()}
+    ref = Reference(h["p_d"], h["v_d"], h["a_d"])
+    state = ControllerState(*(h[k] for k in STATE_ORDER))
+    assert previous_command(h["u1"], h["us1"], g)[0] == 0.008
+    integral = integral_update(h["integral"], 2e-4, h["u1"], h["us1"], g, L)
+    assert integral[0] == pytest.approx(6.0e-5, rel=1e-10)
+    x = sliding_variable(2e-4, 0.03, integral, g)
+    assert x[0] == pytest.approx(0.04, rel=1e-10)
+    assert tsm_term(x, g)[0] == pytest.approx(24.0, rel=1e-10)
+    assert tdc_term(0.38, 5.0, 2e-4, 0.03, g) == pytest.approx(-4.0, rel=1e-12)
+    est = controller_estimates(h["y"], ref, state, g, L)
+    step = controller_law(h["y"], ref, state, g, L)
+    bracket = tdc_term(ref.a_d, est.acc, est.e, est.e_dot, g) + tsm_term(
+        sliding_variable(est.e, est.e_dot, est.integral, g), g)
+    assert step.u[0] == previous_command(state.u1, state.us1, g)[0] + g.Gbar * bracket[0]
+    assert step.u[0] == pytest.approx(0.028, rel=1e-10)
+    assert (step.integral, step.zv, step.za, step.a_now) == (est.integral, est.zv, est.za, est.a_now)

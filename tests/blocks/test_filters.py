@@ -7,11 +7,10 @@ from filterpy.common import Q_continuous_white_noise
 from hypothesis import given, strategies as st
 
 import mrcontrol as mc
-from mrcontrol.blocks.controller import filtered_derivative
 from mrcontrol.errors import ParameterError, UnknownKeyError
 from mrcontrol.blocks.filters import (
-    PLACEMENTS, Filter, kalman_block, kalman_design, kalman_initial_state, kalman_kernel, kalman_step,
-    lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
+    PLACEMENTS, Filter, filtered_derivative, kalman_block, kalman_design, kalman_initial_state, kalman_kernel,
+    kalman_step, lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
 )
 from mrcontrol.scenario import Scenario, load_scenario, scenario_from_dict
 from mrcontrol.blocks.sensor import Sensor, noise_table
@@ -587,3 +586,32 @@ def test_same_seed_same_result_different_seed_different_noise_simulate(placement
         np.testing.assert_array_equal(mc.signal(a.response, name), mc.signal(b.response, name))
         assert not np.array_equal(mc.signal(a.response, name), mc.signal(c.response, name))
     np.testing.assert_equal(a.metrics, b.metrics)
+
+
+def test_one_table_maps_each_placement_to_the_controllers_estimation_mode():
+    from mrcontrol.blocks import controller, filters
+    assert tuple(filters.PLACEMENT_ESTIMATES) == PLACEMENTS
+    assert filters.PLACEMENT_ESTIMATES == {"none": "difference", "feedback": "difference",
+                                           "command": "difference", "velocity": "velocity",
+                                           "acceleration": "acceleration", "kalman": "external"}
+    assert controller.ESTIMATION_MODES == tuple(dict.fromkeys(filters.PLACEMENT_ESTIMATES.values()))
+
+
+def test_filtered_derivative_lives_with_the_filters():
+    from mrcontrol.blocks import controller, filters
+    assert mc.filtered_derivative is filters.filtered_derivative is controller.filtered_derivative
+    assert filters.filtered_derivative.__module__ == "mrcontrol.blocks.filters"
+
+
+def test_state_label_constants_name_the_loops_states():
+    # The constants (and subsystem_labels) give the labels control.interconnect puts on the loop's states.
+    from mrcontrol.blocks import controller, filters, plant
+    from mrcontrol.blocks.kernel import subsystem_labels
+    loop = mc.build_loop(scenario_from_dict({"filter": {"placement": "kalman"}}))
+    labels = loop.state_labels
+    for system, base in [(controller.CONTROLLER_NAME, controller.CONTROLLER_STATE_NAMES.us1),
+                         (filters.KALMAN_NAME, filters.KALMAN_COVARIANCE[0]),
+                         (filters.KALMAN_NAME, filters.KALMAN_STATES[0]),
+                         (plant.PLANT_NAME, plant.PLANT_STATES[0])]:
+        assert subsystem_labels(system, base, 1)[0] in labels
+    assert labels.count(subsystem_labels(filters.KALMAN_NAME, "P00", 1)[0]) == 1

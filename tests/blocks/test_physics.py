@@ -154,3 +154,21 @@ def test_defaults_are_table_3_1():
 def test_bad_physical_parameters_rejected(cls, field, value, pattern):
     with pytest.raises(ParameterError, match=pattern):
         cls(**{field: value})
+
+
+def test_reynolds_number_is_not_on_the_model_path(monkeypatch):
+    # The drag uses √Re = reynolds_root √|Δv|, made once; reynolds_number is for reports only.
+    from mrcontrol.blocks import physics, plant
+
+    def refuse(*args, **kwargs):
+        raise RuntimeError("reynolds_number called on the model path")
+
+    monkeypatch.setattr(physics, "reynolds_number", refuse)
+    monkeypatch.setattr(mc, "reynolds_number", refuse)
+    drag_force(np.array([[0.1]]), R, RHO_F, ETA)
+    k = plant.plant_constants(Bead(), Blood(), [1.0])
+    plant.rk4_hold_step(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), np.full((1, 1), -0.1), 0.0,
+                        k, 0.002)
+    c = physics.drag_coefficients(R, RHO_F, ETA)
+    monkeypatch.undo()
+    assert c.reynolds_root**2 * 0.1 == pytest.approx(reynolds_number(0.1, R, RHO_F, ETA), rel=1e-14)

@@ -165,3 +165,27 @@ def test_rk4_hold_step_batch_over_u_only():
         assert vb[0, i] == pytest.approx(vs[0], rel=1e-14, abs=1e-20)
     # More lift gives a higher bead: the batch members really differ.
     assert np.all(np.diff(pb[0]) > 0)
+
+
+def test_the_plant_computes_the_magnetic_force_with_physics_magnetic_force(monkeypatch):
+    from mrcontrol.blocks import physics, plant
+    calls = []
+
+    def spy(*args):
+        calls.append(args)
+        return physics.magnetic_force(*args)
+
+    monkeypatch.setattr(plant, "magnetic_force", spy)
+    v, u = np.array([[0.01], [-0.02]]), np.array([[0.05], [0.03]])
+    vf, d = np.array([[0.0], [-0.05]]), np.array([[0.0], [1e-6]])
+    k = plant_constants(Bead(), Blood(), [0.0, 1.0])
+    k = k._replace(weight=k.weight[:, None])        # a column, as the blocks use it
+    a = plant_acceleration(v, u, vf, d, k)
+    assert calls
+    # Bit-identical to V M u written out: (V M u - W_a ẑ + d - F_d) / m.
+    expected = (k.force_gain * u - k.weight + d
+                - physics.drag_from_coefficients(v - vf, k.drag)) * (1.0 / k.mass)
+    np.testing.assert_array_equal(a, expected)
+    calls.clear()
+    sampled_plant(k, 2, L).dynamics(0.0, [0.0, 0.0, 0.0, 0.0], [0.05, 0.03, 0.0, 0.0, 0.0, 0.0])
+    assert len(calls) == 1                          # once per period: the held force

@@ -1,6 +1,7 @@
 """Linear analysis with more than one axis: per-axis and vessel-frame margins, the Ḡ limit checked by
 nonlinear runs displaced along and across the vessel, and the report built from the numbers."""
 
+import functools
 import json
 import warnings
 
@@ -195,7 +196,8 @@ def test_no_gain_crossover_is_said_in_words(report_45, tmp_path, monkeypatch, ca
              "phase_margin_at": None}
     none = {**r, "margins": {**r["margins"], "smallest": small}, "phase_margin": None}
     assert "there is no gain crossover and no phase margin" in an.analysis_markdown(none)
-    monkeypatch.setattr(an, "analyze", lambda *a, **k: none)
+    # wraps: the stand-in keeps analyze's signature, which the command line reads its defaults from
+    monkeypatch.setattr(an, "analyze", functools.wraps(an.analyze)(lambda *a, **k: none))
     assert main(["analyze", "--quiet", "--out", str(tmp_path)]) == 0
     line = capsys.readouterr().out
     assert "PM none (no gain crossover)" in line and "GM 3.496 (across, 417.2 rad/s)" in line

@@ -188,8 +188,8 @@ def test_seeds(seeds, expected):
     (True, r"seeds = True: must be a count N >= 1"),
     ("3", r"seeds = '3': must be a count N >= 1"),
     ({1, 2}, r"seeds = \{1, 2\}: must be a count N >= 1"),
-    (0, r"seeds = 0: a count must be >= 1 \(it means seeds 0 … N-1\)"),
-    (-1, r"seeds = -1: a count must be >= 1"),
+    (0, r"seeds = 0: must be >= 1 \(a count N means seeds 0 … N-1\)"),
+    (-1, r"seeds = -1: must be >= 1"),
 ])
 def test_bad_seeds(seeds, message):
     with pytest.raises(ParameterError, match=message):
