@@ -160,7 +160,7 @@ def test_forbidden_patterns_match_what_they_should():
         "the reported-results file": "see reported" + "-results.md",
         "an errata number": "(Err" + "ata 8)",
         "a sibling shared folder": "../" + "shared/thesis",
-        "the shared thesis folder": "/work/" + "shared/thesis/x",
+        "the shared thesis folder": "/elsewhere/" + "shared/thesis/x",
     }
     for what, pattern in FORBIDDEN:
         assert pattern.search(samples[what]), what
