@@ -3,6 +3,14 @@
 Each member's position must equal ``control.input_output_response``'s within 1e-9 m and its command
 within 1e-9 T/m. Noise figures run as a two-member batch (seeds 0 and 1) and member 1 is compared, so
 that batching members with different noise is covered too.
+
+What this proves, and what it does not: both engines call the same kernels and score them with the
+same metrics, so their agreement proves the scheduling, the signal routing and the adapters (the
+python-control side builds its blocks with the public factories, the batched side with
+``build_kernels``), not the physics, the law, the filters or the metrics themselves. Those are checked
+against hand calculations and independent computations in ``tests/blocks/`` and ``tests/studies/``;
+members that differ in every per-member parameter are ``tests/test_batch_members.py``, and the runner's
+general diagram branches are ``tests/test_batch_diagrams.py``.
 """
 
 import numpy as np
