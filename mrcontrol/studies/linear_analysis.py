@@ -43,6 +43,12 @@ __all__ = [
     "loop_margins", "multiaxis_margins", "frequency_margins", "noise_input_loop", "noise_path",
 ]
 
+#: The finite-difference step of ``control.linearize`` (its default 1e-6 is one-sided and the same for
+#: every state: in metres it is large, and ρ at Ḡ = 0.003 came out 0.982743 against 0.982872 from a
+#: central difference scaled per state, ``tests/studies/test_linear_analysis_independent.py``). 1e-9
+#: agrees with that reference to 2e-7.
+LINEARIZE_EPS = 1e-9
+
 
 class AnalysisError(MrcontrolError, ValueError):
     """The analysis cannot be done for this scenario (no operating point, an unstable loop, …)."""
@@ -287,7 +293,7 @@ def linearize_loop(scenario, start=None):
     """
     sc = _tdc_only(scenario)
     loop, xeq = operating_point(sc, start)
-    lin = control.linearize(loop, xeq, [])
+    lin = control.linearize(loop, xeq, [], eps=LINEARIZE_EPS)
     A, C = np.asarray(lin.A), np.asarray(lin.C)
     keep = _dead_states(A, C)
     ev = np.linalg.eigvals(A[np.ix_(keep, keep)])
@@ -492,7 +498,7 @@ def _open_loop_linear(scenario):
     sc = _tdc_only(scenario)
     _, xeq = operating_point(sc)
     # The open loop's states are the closed loop's, in the same subsystem order.
-    return control.linearize(open_loop(sc), xeq, trim_command(sc))
+    return control.linearize(open_loop(sc), xeq, trim_command(sc), eps=LINEARIZE_EPS)
 
 
 def margin_directions(scenario):
@@ -726,7 +732,7 @@ def noise_path(scenario):
     """
     sys, xeq = noise_input_loop(scenario)
     n = scenario.n_axes
-    lin = control.linearize(sys, xeq, np.zeros(n))
+    lin = control.linearize(sys, xeq, np.zeros(n), eps=LINEARIZE_EPS)
     to_u, to_e = _reduced(lin, 0, 0), _reduced(lin, n, 0)
     var = measurement_variance(scenario.sensor)
     return {"to_u": to_u, "to_e": to_e, "var_u": var * _h2(to_u), "var_e": var * _h2(to_e), "noise_variance": var}

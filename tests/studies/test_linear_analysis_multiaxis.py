@@ -179,7 +179,7 @@ def test_report_prose_follows_the_numbers(report_45):
     r, _ = report_45
     h = hover_scenario(scenario_from_dict(SCENARIOS["45deg"]))
     rho3 = spectral_radius(an._with(h, Gbar=0.003))
-    assert rho3 == pytest.approx(0.9827, abs=1e-4)
+    assert rho3 == pytest.approx(0.98287, abs=1e-4)
     md = an.analysis_markdown(r)
     assert f"Ḡ = 0.003 is stable (ρ = {rho3:.4g})" in md and "as the thesis found" in md
     # the same text from numbers where 0.003 is unstable says so
@@ -201,7 +201,7 @@ def test_no_gain_crossover_is_said_in_words(report_45, tmp_path, monkeypatch, ca
     assert main(["analyze", "--quiet", "--out", str(tmp_path)]) == 0
     line = capsys.readouterr().out
     assert "PM none (no gain crossover)" in line and "GM 3.496 (across, 417.2 rad/s)" in line
-    assert "spectral radius 0.986 (stable)" in line and "nan" not in line and "inf" not in line
+    assert "spectral radius 0.9861 (stable)" in line and "nan" not in line and "inf" not in line
 
 
 def test_analyze_rejects_an_unknown_placement():
