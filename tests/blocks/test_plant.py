@@ -134,6 +134,17 @@ def test_convergence_of_the_substeps_over_the_thesis_run(thesis_run):
     assert diff[1] > diff[DEFAULT_SUBSTEPS], msg
 
 
+def test_the_readme_substep_figures():
+    """The README's convergence figures, to their two digits: largest |p - p_32| over the 5 s thesis run
+    is 1.7e-8 m with 1 sub-step, 9.8e-10 with 2, 1.9e-10 with 3 and 5.9e-11 with 4 (batched runner)."""
+    p = {k: mc.simulate_batch([mc.Scenario().updated({"simulation.substeps": k})]).signals["p"][:, 0]
+         for k in (1, 2, 3, 4, 32)}
+    quoted = {1: 1.7e-8, 2: 9.8e-10, 3: 1.9e-10, 4: 5.9e-11}
+    for k, value in quoted.items():
+        assert float(np.max(np.abs(p[k] - p[32]))) == pytest.approx(value, rel=0.03), k
+    # 2 sub-steps meet 1e-9 m only just (98 % of it); 3, the default, meet it five times over.
+
+
 @given(u=st.lists(st.floats(-0.1, 0.1), min_size=4, max_size=4),
        vf=st.lists(st.floats(-0.1, 0.1), min_size=4, max_size=4),
        radius=st.lists(st.floats(100e-6, 500e-6), min_size=4, max_size=4))
