@@ -92,9 +92,10 @@ def _stack(values):
 
 
 def _structure(sc):
+    point, unit = sc.geometry
     return (sc.axes, sc.simulation.sample_time, sc.simulation.duration, sc.simulation.substeps,
             sc.trajectory, sc.flow.function, sc.controller.acceleration_estimate, sc.actuator.limit,
-            sc.filter.placement, sc.geometry[0].tolist(), sc.geometry[1].tolist())
+            sc.filter.placement, point.tolist(), unit.tolist())
 
 
 def _check_batch(scenarios):

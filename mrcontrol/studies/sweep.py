@@ -206,11 +206,11 @@ def _check_key(key, scenario, where):
 
 
 def _current(key, scenario):
-    """The key's value in ``scenario.to_dict()``, or None."""
-    node = scenario.to_dict()
-    for p in key.split("."):
-        node = node.get(p) if isinstance(node, dict) else None
-    return node
+    """The key's value in the scenario (:meth:`~mrcontrol.scenario.Scenario.value`), or None."""
+    try:
+        return scenario.value(key)
+    except UnknownKeyError:
+        return None
 
 
 def _probe(key, scenario):
