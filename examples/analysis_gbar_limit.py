@@ -37,11 +37,11 @@ def main(argv=None):
         h = replace(hover, controller=replace(hover.controller, acceleration_estimate=est))
         rho = [analysis.spectral_radius(replace(h, controller=replace(h.controller, Gbar=g))) for g in gbars]
         g_crit = analysis.gbar_critical(h)
-        ax.plot(gbars * 1e3, rho, color=color, label=f"{est} estimate: critical Ḡ = {g_crit:.5f}")
-        print(f"{est:>8}: critical Gbar (spectral radius 1) = {g_crit:.5f}")
+        ax.plot(gbars * 1e3, rho, color=color, label=f"{est} estimate: critical Ḡ = {g_crit:.4g}")
+        print(f"{est:>8}: critical Gbar (spectral radius 1) = {g_crit:#.4g}")
     g_lin = analysis.gbar_critical(hover)
     g_nl, _ = analysis.gbar_critical_nonlinear(hover, np.linspace(0.9, 1.1, 81) * g_lin)
-    print(f"nonlinear simulation limit (delayed) = {g_nl:.5f} ({(g_nl / g_lin - 1) * 100:+.2f} % from linear)")
+    print(f"nonlinear simulation limit (delayed) = {g_nl:#.4g} ({(g_nl / g_lin - 1) * 100:+.2f} % from linear)")
     for g in (0.003, 0.004):
         print(f"  Gbar = {g}: spectral radius "
               f"{analysis.spectral_radius(replace(hover, controller=replace(hover.controller, Gbar=g))):.4f}")

@@ -53,7 +53,13 @@ from .vessel import Vessel, centreline_distance, path_direction, vessel_geometry
 
 # Scenario, loop, metrics
 from .scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
+from .scenario_toml import default_scenario_toml, scenario_toml
 from .diagram import LOOP_OUTPUTS, build_blocks, build_kernels, build_loop, error_block, initial_state
+
+# Drawing a diagram: the connection listing, DOT, Mermaid and a picture of any interconnection.
+# (``mrcontrol.diagram`` is the function; the module that builds Fig. 3-1 stays importable as
+# ``from mrcontrol.diagram import build_loop``.)
+from .drawing import Connection, Connections, Diagram, connections, diagram, diagram_dot, diagram_mermaid, draw_diagram
 from .simulation import SimulationResult, signal, simulate
 from .batch import BatchResult, plan, run_kernels, simulate_batch
 from .studies.sweep import SweepTable, sweep
@@ -95,9 +101,13 @@ __all__ = [
     # vessel
     "Vessel", "centreline_distance", "path_direction", "vessel_geometry", "wall_clearance",
     # scenario, loop, metrics
-    "AXES", "Scenario", "Simulation", "load_scenario", "scenario_from_dict",
+    "AXES", "Scenario", "Simulation", "load_scenario", "scenario_from_dict", "scenario_toml",
+    "default_scenario_toml",
     "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_kernels", "build_loop", "error_block",
     "initial_state", "signal", "simulate",
+    # drawing
+    "Connection", "Connections", "Diagram", "connections", "diagram", "diagram_dot", "diagram_mermaid",
+    "draw_diagram",
     # batched runner
     "BatchResult", "plan", "run_kernels", "simulate_batch", "SweepTable", "sweep",
     "DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "finite_prefix", "tracking_error",

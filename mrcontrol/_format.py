@@ -37,3 +37,38 @@ def num(value, unit="", keep_zeros=False):
 def percent(fraction):
     """A fraction as a percentage to 4 significant digits: ``percent(0.026)`` is ``'2.6 %'``."""
     return num(100 * fraction, " %")
+
+
+def parse_number(text):
+    """A printed number back as a float; the typographic minus (U+2212) reads as ``-``.
+
+    Examples
+    --------
+    >>> parse_number("−0.33"), parse_number("1.768e-4")
+    (-0.33, 0.0001768)
+    """
+    return float(text.replace("−", "-"))
+
+
+def significant_digits(text):
+    """How many significant digits a printed number shows (an integer's trailing zeros do not count).
+
+    Examples
+    --------
+    >>> significant_digits("0.003570"), significant_digits("370"), significant_digits("−1.2e-3")
+    (4, 2, 2)
+    """
+    mantissa = text.replace("−", "").lstrip("+-").split("e")[0]
+    digits = mantissa.replace(".", "").lstrip("0")
+    return max(len(digits if "." in mantissa else digits.rstrip("0")), 1)
+
+
+def as_printed(value, text):
+    """``value`` rounded to the significant digits that ``text`` shows: what ``text`` should read.
+
+    Examples
+    --------
+    >>> as_printed(0.0035749, "0.00358"), as_printed(374.0, "370")
+    (0.00357, 370.0)
+    """
+    return float(f"{value:.{significant_digits(text)}g}")

@@ -205,17 +205,56 @@ def _cmd_compare_filters(args):
     return 0
 
 
+def _cmd_diagram(args):
+    from .diagram import build_loop
+    from .drawing import diagram
+
+    loop = build_loop(_load(args.scenario))
+    d = diagram(loop, out=args.out)
+    print(d.connections)
+    print(f"{len(loop.syslist)} blocks -> {', '.join(_shown(args, os.path.basename(p)) for p in d.files)}")
+    return 0
+
+
+def _cmd_defaults(args):
+    from .scenario_toml import default_scenario_toml
+
+    sys.stdout.write(default_scenario_toml())
+    return 0
+
+
 def _default(func, name):
     """The default of ``func``'s parameter ``name``: one home for each default, the function's own."""
     return inspect.signature(func).parameters[name].default
 
 
 def _parser():
+    from . import __version__
     p = _Parser(prog="mrcontrol", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"mrcontrol {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for add in (_add_simulate, _add_reproduce, _add_analyze, _add_sweep, _add_tune, _add_compare_filters):
+    for add in (_add_simulate, _add_reproduce, _add_analyze, _add_sweep, _add_tune, _add_compare_filters,
+                _add_diagram, _add_defaults):
         add(sub)
     return p
+
+
+def _add_diagram(sub):
+    g = sub.add_parser("diagram", help="draw the scenario's block diagram (Fig. 3-1): DOT, Mermaid, SVG",
+                       description="Print the connections of the scenario's closed loop and write diagram.dot, "
+                       "diagram.mmd (Mermaid) and diagram.svg, read from the live interconnection. The SVG is "
+                       "drawn by Graphviz's dot if it is on PATH, else with matplotlib.")
+    g.add_argument("scenario", nargs="?", help="scenario TOML file (default: the thesis's)")
+    g.add_argument("--out", default="mrcontrol-diagram", help="output directory (default: %(default)s)")
+    g.set_defaults(func=_cmd_diagram)
+
+
+def _add_defaults(sub):
+    d = sub.add_parser("defaults", help="print the complete default scenario as commented TOML",
+                       description="Print the complete default scenario (the thesis's Fig. 3-5b run) as TOML, "
+                       "each key with its meaning, unit and range; it loads back to the default exactly. "
+                       "Start a scenario file from it: mrcontrol defaults > my.toml")
+    d.set_defaults(func=_cmd_defaults)
 
 
 def _out_and_quiet(cmd, out):
@@ -231,7 +270,9 @@ def _add_simulate(sub):
 
 
 def _add_reproduce(sub):
-    r = sub.add_parser("reproduce", help="rebuild the thesis's figures and compare with its numbers")
+    from .studies.reproduce import figure_ids
+    r = sub.add_parser("reproduce", help="rebuild the thesis's figures and compare with its numbers",
+                       epilog=f"figure ids: {', '.join(figure_ids())}; a group is a prefix such as 3-10")
     r.add_argument("figures", nargs="*", metavar="FIGURE", help="figure ids or groups, e.g. 3-5b 3-10 (default all)")
     _out_and_quiet(r, "mrcontrol-results")
     r.add_argument("--strict", action="store_true", help="exit with status 1 when a verdict fails")
@@ -250,7 +291,9 @@ def _add_analyze(sub):
 
 def _add_sweep(sub):
     from .studies.sweep import write_sweep
-    w = sub.add_parser("sweep", help="run a grid of scenario values over seeds in batches")
+    from .metrics import METRIC_KEYS
+    w = sub.add_parser("sweep", help="run a grid of scenario values over seeds in batches",
+                       epilog=f"metrics (for --metric, and the columns of sweep.csv): {', '.join(METRIC_KEYS)}")
     w.add_argument("scenario", help="scenario TOML file")
     w.add_argument("--grid", action="append", default=[], metavar="KEY=START:STOP:NUM",
                    help="a dotted scenario key and its values (START:STOP:NUM or V1,V2,...); repeat for more keys")

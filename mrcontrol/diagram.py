@@ -1,11 +1,9 @@
 """The Fig. 3-1 closed loop: blocks wired by signal name with :func:`control.interconnect`.
 
-::
-
-    traj ─p_d,v_d,a_d─▶ ctrl ──u──▶ [ufilt] ──▶ sat ──u_sat──▶ plant ──p──▶ sensor ──y──▶ [yfilt | kf] ──▶ ctrl
-                         ▲  ▲                     │             ▲  ▲          ▲
-                         │  └──── u_sat ──────────┘    flow.v_f ┘  └ dist.d   noise.n
-                         └─ u_cmd (the command as sent on: ctrl.u itself, or ufilt.u_f)
+Its picture, ``docs/fig-3-1.svg``, is drawn from the live interconnection by :mod:`mrcontrol.drawing`
+(``mrcontrol diagram`` for any scenario): ``traj`` feeds ``ctrl``; ``ctrl → [ufilt] → sat → plant →
+sensor → [yfilt | kf] → ctrl``, with ``flow``, ``dist`` and ``noise`` entering the plant and the sensor, and
+``u_sat`` and the command as sent on (``u_cmd``) fed back to ``ctrl``.
 
 The loop runs at the controller period L: ``ctrl``, ``plant`` and the filters are discrete-time blocks
 with ``dt = L`` (the plant integrates each period with its inputs held); every other block is static
@@ -210,8 +208,8 @@ def build_blocks(scenario):
         signal, name = ("y", "yfilt") if f.placement == "feedback" else ("u", "ufilt")
         blocks.append(lowpass_block(f.time_constant, n, L, signal=signal, name=name))
     elif f.placement == "kalman":
-        kf = _kalman(sc)
-        blocks.append(kalman_block(n, L, kf.R[0, 0], f.process_noise, kf.P, name="kf"))
+        kf = _kalman(sc)                  # its P_0 enters through initial_state
+        blocks.append(kalman_block(n, L, kf.R[0, 0], f.process_noise, name="kf"))
     return {b.name: b for b in blocks}
 
 

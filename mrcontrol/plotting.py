@@ -2,16 +2,20 @@
 
 The functions take a :class:`~mrcontrol.simulation.SimulationResult` or a :class:`~mrcontrol.batch.BatchResult`
 (one member is drawn, and for a batch the 5–95 % envelope of the error over the members is shaded) and
-return a matplotlib ``Figure``; nothing is shown. :func:`save_figure` writes a PNG whole or not at all.
+return a matplotlib ``Figure``; nothing is shown. Each takes ``ax=``: the matplotlib Axes to draw into
+(a sequence, one per panel, for the figures of two or three panels), so a plot can go into a user's
+own figure. :func:`save_figure` writes a PNG whole or not at all.
 """
 
 from typing import NamedTuple
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 
 from ._io import atomic_path
 from ._format import num
+from .errors import ParameterError
 from .metrics import tracking_error
 
 __all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane",
@@ -50,6 +54,18 @@ def trace(result, member=0):
                  result.scenarios[member], band)
 
 
+def _axes(ax, n, figsize):
+    """The figure and the ``n`` panels to draw into: a new figure (``ax=None``) or the user's Axes."""
+    if ax is None:
+        fig, axes = plt.subplots(1, n, figsize=figsize, constrained_layout=True)
+        return fig, list(np.atleast_1d(axes))
+    axes = [ax] if isinstance(ax, Axes) else list(np.ravel(np.asarray(ax, dtype=object)))
+    if len(axes) != n or not all(isinstance(a, Axes) for a in axes):
+        raise ParameterError(f"ax = {ax!r}: must be {n} matplotlib Axes (one per panel){' in a sequence' if n > 1 else ''}, "
+                             "or None for a new figure")
+    return axes[0].figure, axes
+
+
 def _gradient_axis(ax, tr):
     u = tr.u_sat * 1e3
     for i, name in enumerate(tr.scenario.axes):
@@ -72,7 +88,7 @@ def _title(fig, title):
     return fig
 
 
-def plot_error_and_gradient(result, title=None, member=0):
+def plot_error_and_gradient(result, title=None, member=0, ax=None):
     """Left: position error e = p_d - p in mm, the wall (R - r, ±0.7 mm for the thesis) dotted. Right: ∇B in mT/m.
 
     Parameters
@@ -83,10 +99,12 @@ def plot_error_and_gradient(result, title=None, member=0):
         Figure title.
     member : int
         The batch member drawn (ignored for a single run).
+    ax : sequence of matplotlib Axes, optional
+        The 2 panels to draw into (default: a new figure).
     """
     tr = trace(result, member)
     one_axis = tr.scenario.n_axes == 1
-    fig, (ax_e, ax_u) = plt.subplots(1, 2, figsize=(11, 3.6), constrained_layout=True)
+    fig, (ax_e, ax_u) = _axes(ax, 2, (11, 3.6))
     e = tracking_error(tr.p_d, tr.p) * 1e3
     if tr.band is not None:
         ax_e.fill_between(tr.time, tr.band[0] * 1e3, tr.band[1] * 1e3, color="C0", alpha=0.25, lw=0,
@@ -108,7 +126,7 @@ def plot_error_and_gradient(result, title=None, member=0):
     return _title(fig, title)
 
 
-def plot_trajectory_and_gradient(result, title=None, member=0):
+def plot_trajectory_and_gradient(result, title=None, member=0, ax=None):
     """Left: desired (solid) and actual (dotted) position in mm. Right: ∇B in mT/m (Fig. 3-4 style).
 
     Parameters
@@ -119,9 +137,11 @@ def plot_trajectory_and_gradient(result, title=None, member=0):
         Figure title.
     member : int
         The batch member drawn (ignored for a single run).
+    ax : sequence of matplotlib Axes, optional
+        The 2 panels to draw into (default: a new figure).
     """
     tr = trace(result, member)
-    fig, (ax_p, ax_u) = plt.subplots(1, 2, figsize=(11, 3.6), constrained_layout=True)
+    fig, (ax_p, ax_u) = _axes(ax, 2, (11, 3.6))
     for i, name in enumerate(tr.scenario.axes):
         ax_p.plot(tr.time, tr.p_d[i] * 1e3, "k-", lw=1.0, label=f"desired {name}")
         ax_p.plot(tr.time, tr.p[i] * 1e3, ":", lw=1.6, color=f"C{i}", label=f"actual {name}")
@@ -133,7 +153,7 @@ def plot_trajectory_and_gradient(result, title=None, member=0):
     return _title(fig, title)
 
 
-def plot_plane(result, title=None, member=0):
+def plot_plane(result, title=None, member=0, ax=None):
     """Fig. 3-19 style for a 2-axis run: the path in the plane with the vessel walls and the bead drawn
     at its true radius where the error is largest; the error over time; both axes' field gradients.
 
@@ -145,13 +165,15 @@ def plot_plane(result, title=None, member=0):
         Figure title.
     member : int
         The batch member drawn (ignored for a single run).
+    ax : sequence of matplotlib Axes, optional
+        The 3 panels to draw into (default: a new figure).
     """
     tr = trace(result, member)
     sc = tr.scenario
     if sc.n_axes != 2:
         from .errors import ParameterError
         raise ParameterError(f"plot_plane: needs a 2-axis run, got axes {list(sc.axes)}")
-    fig, (ax_p, ax_e, ax_u) = plt.subplots(1, 3, figsize=(15, 4.2), constrained_layout=True)
+    fig, (ax_p, ax_e, ax_u) = _axes(ax, 3, (15, 4.2))
     pd_mm, p_mm = tr.p_d * 1e3, tr.p * 1e3
     ax_p.plot(pd_mm[0], pd_mm[1], "k-", lw=1.0, label="desired")
     ax_p.plot(p_mm[0], p_mm[1], ":", lw=1.6, color="C0", label="actual")
@@ -186,7 +208,7 @@ def plot_plane(result, title=None, member=0):
     return _title(fig, title)
 
 
-def plot_run(result, title=None, kind="error", member=0):
+def plot_run(result, title=None, kind="error", member=0, ax=None):
     """``kind="error"`` → :func:`plot_error_and_gradient`; ``"trajectory"`` → the Fig. 3-4 style;
     ``"plane"`` → :func:`plot_plane`.
 
@@ -200,12 +222,13 @@ def plot_run(result, title=None, kind="error", member=0):
         Which figure.
     member : int
         The batch member drawn (ignored for a single run).
+    ax : sequence of matplotlib Axes, optional
+        The panels to draw into: 2, or 3 for ``"plane"`` (default: a new figure).
     """
-    if kind == "trajectory":
-        return plot_trajectory_and_gradient(result, title, member)
-    if kind == "plane":
-        return plot_plane(result, title, member)
-    return plot_error_and_gradient(result, title, member)
+    kinds = {"error": plot_error_and_gradient, "trajectory": plot_trajectory_and_gradient, "plane": plot_plane}
+    if kind not in kinds:
+        raise ParameterError(f"kind = {kind!r}: must be one of {', '.join(map(repr, kinds))}")
+    return kinds[kind](result, title, member, ax)
 
 
 def save_figure(fig, path, dpi=120):

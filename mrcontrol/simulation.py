@@ -12,13 +12,14 @@ from typing import NamedTuple
 import control
 import numpy as np
 
+from ._format import num
 from .diagram import build_loop, initial_state, loop_outputs
 from .errors import ParameterError, UnknownKeyError
 from .metrics import compute_metrics
 from .scenario import Scenario
 from .vessel import wall_clearance
 
-__all__ = ["SimulationResult", "signal", "scenario_metrics", "simulate"]
+__all__ = ["SimulationResult", "run_summary", "signal", "scenario_metrics", "simulate"]
 
 
 class SimulationResult(NamedTuple):
@@ -27,6 +28,32 @@ class SimulationResult(NamedTuple):
     response: control.TimeResponseData  #: python-control's response; outputs named as :data:`LOOP_OUTPUTS`
     metrics: dict                       #: see :func:`mrcontrol.metrics.compute_metrics`
     scenario: Scenario
+
+    def __repr__(self):
+        return f"<SimulationResult {run_summary(self.metrics, self.scenario, len(self.response.time))}>"
+
+
+def run_summary(metrics, scenario, n_samples):
+    """One line on a run: its length, axes and headline metrics, numbers to 4 significant digits.
+
+    Parameters
+    ----------
+    metrics : dict
+        The run's metrics (:func:`mrcontrol.metrics.compute_metrics`), scalar values.
+    scenario : Scenario
+        The run's scenario.
+    n_samples : int
+        Samples of the run (fewer than the scenario's when a diverged run was cut).
+
+    Examples
+    --------
+    >>> m = {"peak_abs_error_mm": 0.28748, "max_abs_u": 0.0914, "wall_contact": False, "diverged": False}
+    >>> run_summary(m, Scenario(), 2501)
+    '5 s on z (2501 samples): peak |e| 0.2875 mm, max |u| 91.4 mT/m, wall contact False, diverged False'
+    """
+    return (f"{num(scenario.simulation.duration)} s on {', '.join(scenario.axes)} ({n_samples} samples): "
+            f"peak |e| {num(metrics['peak_abs_error_mm'])} mm, max |u| {num(metrics['max_abs_u'] * 1e3)} mT/m, "
+            f"wall contact {bool(metrics['wall_contact'])}, diverged {bool(metrics['diverged'])}")
 
 
 def signal(response, name):
@@ -102,6 +129,7 @@ def simulate(scenario=None):
     Returns
     -------
     SimulationResult
+        Its ``response`` is a ``control.TimeResponseData``; ``response.plot()`` draws every loop output.
 
     Raises
     ------
@@ -121,6 +149,7 @@ def simulate(scenario=None):
                                    signal(resp, "u_sat"))
     if not finite:
         metrics["diverged"] = metrics["wall_contact"] = True
+    resp.plot_inputs = False              # the closed loop has no inputs: resp.plot() draws the outputs
     return SimulationResult(resp, metrics, scenario)
 
 

@@ -121,3 +121,41 @@ def test_analyze_without_operating_point(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("mrcontrol: error: no operating point: holding the bead needs") and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_version(capsys):
+    import mrcontrol
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"mrcontrol {mrcontrol.__version__}"
+    assert mrcontrol.__version__ == "0.1.0"          # pyproject.toml's version, read from the install
+
+
+@pytest.mark.parametrize("command, listed", [
+    ("reproduce", lambda: __import__("mrcontrol.studies.reproduce", fromlist=["x"]).figure_ids()),
+    ("sweep", lambda: METRIC_KEYS),
+])
+def test_help_lists_the_choices(command, listed, capsys):
+    assert main([command, "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    names = list(listed())
+    assert len(names) >= 12
+    assert ", ".join(names) in text
+
+
+@pytest.mark.parametrize("changes, blocks", [({}, 9), ({"filter": {"placement": "kalman"}}, 10)])
+def test_diagram_writes_the_three_files(tmp_path, capsys, changes, blocks):
+    from mrcontrol.drawing import diagram_dot, embedded_dot_sha256
+    from mrcontrol.diagram import build_loop
+    from mrcontrol.scenario import scenario_from_dict
+    from mrcontrol.scenario_toml import scenario_toml
+    import hashlib
+    sc = scenario_from_dict(changes)
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_toml(sc))
+    assert main(["diagram", str(path), "--out", str(tmp_path / "d")]) == 0
+    out = capsys.readouterr().out
+    assert f"{blocks} blocks ->" in out and "ctrl.u[0]    -> ctrl.u_cmd[0]" in out
+    dot = (tmp_path / "d" / "diagram.dot").read_text()
+    assert dot == diagram_dot(build_loop(sc))
+    assert embedded_dot_sha256(tmp_path / "d" / "diagram.svg") == hashlib.sha256(dot.encode()).hexdigest()
+    assert (tmp_path / "d" / "diagram.mmd").read_text().startswith("flowchart LR")

@@ -202,8 +202,9 @@ class ControlGains(NamedTuple):
 
 
 def _gain(v):
-    # A per-axis gain becomes a column (n_axes, 1) that broadcasts against (n_axes, B).
-    return np.asarray(v, dtype=float)[:, None] if isinstance(v, tuple) else v
+    # A per-axis gain (a tuple of floats, from Controller) becomes a column (n_axes, 1) that broadcasts
+    # against (n_axes, B).
+    return np.asarray(v)[:, None] if isinstance(v, tuple) else v
 
 
 def control_gains(c):
@@ -462,6 +463,11 @@ def controller_estimates(y, reference, state, g, dt, mode="difference", time_con
     a_hat : array_like, optional
         External acceleration estimate (m/s²), ``external`` mode.
 
+    Raises
+    ------
+    ParameterError
+        For a mode that is not one of :data:`ESTIMATION_MODES`.
+
     Returns
     -------
     Estimates
@@ -476,6 +482,8 @@ def controller_estimates(y, reference, state, g, dt, mode="difference", time_con
     >>> round(float(est.e[0]), 12), round(float(est.e_dot[0]), 12), round(float(est.a_now[0]), 9)
     (-0.0001, -0.05, 25.0)
     """
+    if mode not in ESTIMATION_MODES:          # an unknown mode would silently act as "difference"
+        _v.choice("controller estimation mode", mode, ESTIMATION_MODES)
     e = reference.p_d - y
     v_est, a_now, zv, za = _rate_and_acceleration(y, state, dt, mode, time_constant, v_hat, a_hat)
     if mode in ("acceleration", "external"):

@@ -87,10 +87,11 @@ def _covariance(name, value):
         m = np.diag(m)
     if m is None or m.shape != (3, 3) or not np.all(np.isfinite(m)):
         raise ParameterError(f"{name} = {value!r}: must be 3 variances or a 3x3 matrix")
-    scale = np.max(np.abs(m))
     # Symmetry to rounding, relative to each entry (variances here span 1e-9 m² to 1e2 (m/s²)²).
     asym = np.abs(m - m.T) > 1e-12 * np.maximum(np.abs(m), np.abs(m.T)) + 1e-300
-    if asym.any() or scale == 0 or np.any(np.linalg.eigvalsh((m + m.T) / 2) <= 0):
+    # Positive definite: the eigenvalues of m + mᵀ (twice the symmetric part) are all > 0 (an all-zero
+    # matrix fails here too).
+    if asym.any() or np.any(np.linalg.eigvalsh(m + m.T) <= 0):
         raise ParameterError(f"{name} = {value!r}: must be symmetric positive definite")
     return tuple(map(tuple, m.tolist()))
 
@@ -254,12 +255,10 @@ def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
     def output(t, x, u):
         return alpha * u + (1.0 - alpha) * x
 
-    def update(t, x, u):
-        return output(t, x, u)
-
+    # The state is the previous output, so the update is the output itself.
     out = tuple(vector_labels(f"{signal}_f", n_axes))
     return Kernel(inputs=tuple(vector_labels(signal, n_axes)), outputs=out, states=out,
-                  output=output, update=update)
+                  output=output, update=output)
 
 
 def lowpass_block(time_constant, n_axes, dt, *, signal="y", name="lpf"):
@@ -368,8 +367,7 @@ def kalman_step(x, P, y, F, Q, R):
     5.30075e-05
     """
     x = np.einsum("ij,j...->i...", F, x)
-    P = np.einsum("ij,jk...,lk->il...", F, P, F) + (Q if np.ndim(Q) == 2 and np.ndim(P) == 2
-                                                       else _expand(Q, P.ndim))
+    P = np.einsum("ij,jk...,lk->il...", F, P, F) + _expand(Q, P.ndim)
     S = P[0, 0] + R
     K = P[:, 0] / S
     x = x + K * (y - x[0])
@@ -380,7 +378,8 @@ def kalman_step(x, P, y, F, Q, R):
 
 
 def _expand(Q, ndim):
-    Q = np.asarray(Q, dtype=float)
+    # Trailing unit axes, so that a (3, 3) Q (shared) or (3, 3, *batch) Q broadcasts against P.
+    Q = np.asarray(Q)
     return Q.reshape(Q.shape + (1,) * (ndim - Q.ndim))
 
 
@@ -405,11 +404,10 @@ def kalman_initial_state(p0, P0):
     >>> x0[:3].tolist(), x0[3:].tolist()
     ([0.001, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
     """
-    p0 = np.asarray(p0, dtype=float)
+    p0 = np.asarray(p0)
     n = p0.size
-    x = np.concatenate([p0, np.zeros(n), np.zeros(n)])
-    P = np.repeat(np.asarray(P0, dtype=float).reshape(9, 1), n, axis=1).reshape(-1)
-    return np.concatenate([x, P])
+    # Float because the zeros are; each of the 9 entries of P0 repeated once per axis.
+    return np.concatenate([p0, np.zeros(2 * n), np.repeat(np.reshape(P0, 9), n)])
 
 
 def kalman_kernel(F, Q, R, n_axes):
@@ -438,7 +436,7 @@ def kalman_kernel(F, Q, R, n_axes):
     (('p_hat[0]', 'v_hat[0]', 'a_hat[0]'), 12)
     """
     n = n_axes
-    Q = np.asarray(Q, dtype=float)
+    Q = np.asarray(Q)
     Qb = Q[:, :, None, :] if Q.ndim == 3 else Q[:, :, None, None]     # (3, 3, 1, B|1)
 
     def step(x, u):
@@ -460,7 +458,7 @@ def kalman_kernel(F, Q, R, n_axes):
                   states=tuple(x_labels + P_labels), output=output, update=update)
 
 
-def kalman_block(n_axes, dt, R, q, P0=None, *, name=KALMAN_NAME):
+def kalman_block(n_axes, dt, R, q, *, name=KALMAN_NAME):
     """Kalman estimator block: ``y[i]`` → ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]``.
 
     Parameters
@@ -473,8 +471,6 @@ def kalman_block(n_axes, dt, R, q, P0=None, *, name=KALMAN_NAME):
         Measurement variance, m² (> 0).
     q : float
         Process-noise spectral density (white jerk), m²/s⁵ (> 0).
-    P0 : array_like (3, 3), optional
-        Initial covariance (see :func:`kalman_design`).
     name : str
         System name.
 
@@ -487,7 +483,8 @@ def kalman_block(n_axes, dt, R, q, P0=None, *, name=KALMAN_NAME):
     -----
     States
         ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (posterior at k-1), then ``Pjk[i]`` the covariance.
-        See :func:`kalman_initial_state`.
+        The initial estimate and covariance P_0 are the block's initial state, not a parameter: give
+        them with :func:`kalman_initial_state` (``X0`` of ``control.input_output_response``).
     Equations
         Constant-acceleration Kalman filter; predict and Joseph-form update as in filterpy.
 
@@ -497,5 +494,5 @@ def kalman_block(n_axes, dt, R, q, P0=None, *, name=KALMAN_NAME):
     >>> blk.output_labels, blk.state_labels[3:5]
     (['p_hat[0]', 'v_hat[0]', 'a_hat[0]'], ['P00[0]', 'P01[0]'])
     """
-    kf = kalman_design(dt, R, q, P0)
+    kf = kalman_design(dt, R, q)
     return io_block(kalman_kernel(kf.F, kf.Q, kf.R[0, 0], n_axes), name=name, dt=dt)

@@ -313,5 +313,5 @@ def sampled_plant(constants, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name=PL
 
 def _column(constants):
     # The weight vector of an unbatched plant as a column, so it broadcasts against (n_axes, 1).
-    w = np.asarray(constants.weight, dtype=float)
+    w = np.asarray(constants.weight)
     return constants._replace(weight=w.reshape(-1, 1)) if w.ndim == 1 else constants

@@ -200,13 +200,11 @@ def evaluate_trajectory(traj, t):
     n_seg = coef.shape[0]
     if t.ndim == 0:                                  # fast path for the IO block
         i = min(max(int(np.searchsorted(bounds, t, side="right")) - 1, 0), n_seg - 1)
-        dur = bounds[i + 1] - bounds[i] if len(bounds) > 1 else 0.0
-        tau = min(max(float(t) - bounds[i], 0.0), dur)
+        tau = min(max(float(t), 0.0), bounds[-1]) - bounds[i]     # held before 0 and after the end
         c = coef[i]                                  # (6, n_axes)
     else:
         idx = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, n_seg - 1)
-        dur = np.diff(bounds)[idx] if len(bounds) > 1 else np.zeros_like(t)
-        tau = np.clip(t - bounds[idx], 0.0, dur)
+        tau = np.clip(t, 0.0, bounds[-1]) - bounds[idx]
         c = np.moveaxis(np.moveaxis(coef[idx], -1, 0), -1, 0)   # (6, n_axes, n_t)
     p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
     v = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))

@@ -358,21 +358,23 @@ def comparison_markdown(result):
     return "\n".join(lines)
 
 
-def plot_comparison(result):
+def plot_comparison(result, ax=None):
     """Tracking error against chattering: one point per placement (median, 5–95 % bars); a Figure.
 
     Parameters
     ----------
     result : dict
         A result of :func:`compare_filters`.
+    ax : matplotlib Axes, optional
+        The Axes to draw into (default: a new figure).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
+    from ..plotting import _axes
 
-    fig, ax = plt.subplots(figsize=(8.0, 6.8), constrained_layout=True)
+    fig, (ax,) = _axes(ax, 1, (8.0, 6.8))
     g = result["goal"]
     for i, (p, r) in enumerate(result["placements"].items()):
         tv, pk = r["u_total_variation"], r["peak_abs_error_mm"]

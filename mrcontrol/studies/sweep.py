@@ -94,10 +94,36 @@ class SweepTable:
         """The rows as plain dicts (JSON-ready)."""
         return [dict(r) for r in self.rows]
 
-    def to_pandas(self):  # pragma: no cover - optional dependency
-        """A ``pandas.DataFrame`` of the table (needs pandas)."""
-        import pandas as pd
-        return pd.DataFrame(self.rows, columns=self.columns)
+    def to_pandas(self):
+        """A ``pandas.DataFrame`` of the table, one row per member (``pip install 'mrcontrol[tables]'``).
+
+        Raises
+        ------
+        ImportError
+            Without pandas, naming the extra that installs it.
+        """
+        return _pandas().DataFrame(self.rows, columns=self.columns)
+
+    def __repr__(self):
+        keys = [c for c in self.columns if c != "seed" and c not in METRIC_KEYS]
+        return (f"<SweepTable {len(self.rows)} rows; grid {', '.join(keys) or '(none)'}; "
+                f"{sum(c in METRIC_KEYS for c in self.columns)} metrics>")
+
+    def _repr_html_(self):
+        # Jupyter's rich display: pandas's table where pandas is installed, else the text repr.
+        try:
+            return self.to_pandas()._repr_html_()
+        except ImportError:
+            return None
+
+
+def _pandas():
+    """pandas, or an ImportError that names the extra that installs it."""
+    try:
+        import pandas
+    except ImportError as exc:
+        raise ImportError("to_pandas() needs pandas: pip install 'mrcontrol[tables]'") from exc
+    return pandas
 
 
 def _number(key, text):
@@ -461,7 +487,7 @@ def _store(results, chunk, metrics):
         results[i] = {k: (bool(v[j]) if isinstance(v[j], bool) else float(v[j])) for k, v in metrics.items()}
 
 
-def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None):
+def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=None):
     """A heat map of the median of ``metric`` over seeds on the grid ``x`` × ``y``.
 
     Cells where any seed diverged are hatched and marked ``D``; cells with wall contact in any seed are
@@ -479,14 +505,16 @@ def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None):
         ``(x value, y value)`` marked with a star.
     title : str, optional
         The title (default names the metric and the marks).
+    ax : matplotlib Axes, optional
+        The Axes to draw into (default: a new figure).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
+    from ..plotting import _axes
     xs, ys, Z, div, wall = _cells(table, x, y, metric)
-    fig, ax = plt.subplots(figsize=(8, 6), constrained_layout=True)
+    fig, (ax,) = _axes(ax, 1, (8, 6))
     shown = np.where(div, np.nan, Z)
     finite = shown[np.isfinite(shown) & (shown > 0)]
     norm = None

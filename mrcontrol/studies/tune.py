@@ -14,10 +14,7 @@ The result is then judged, with the thesis's reference sets beside it, on a disj
 seeds (default 1000 … 1999) that the search never saw; those are the numbers the summary quotes.
 """
 
-import json
-import math
 import os
-import re
 
 import numpy as np
 from scipy.optimize import differential_evolution
@@ -31,6 +28,7 @@ from ..batch import simulate_batch
 from ..errors import ParameterError
 from ..presets import NOISE_CASE, REFERENCE_SETS
 from ..scenario import Scenario
+from ..scenario_toml import scenario_toml
 from ._seeds import seed_list
 from ._stats import percentiles
 
@@ -390,71 +388,6 @@ def tuning_markdown(r):
     return "\n".join(lines)
 
 
-_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _toml_key(k):
-    return k if _BARE_KEY.match(str(k)) else json.dumps(str(k), ensure_ascii=False)
-
-
-def _toml_value(v, key):
-    """One TOML value: bool, int, float (``repr``, full precision), string or (nested) array."""
-    if hasattr(v, "item") and not isinstance(v, (list, tuple, dict)):
-        v = v.item()
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)      # JSON's escapes are all valid TOML escapes
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x, key) for x in v) + "]"
-    raise ParameterError(f"{key} = {v!r}: cannot be written as TOML (a {type(v).__name__})")
-
-
-def _is_table_array(v):
-    return isinstance(v, (list, tuple)) and len(v) > 0 and all(isinstance(x, dict) for x in v)
-
-
-def _toml_table(path, table, header, lines):
-    if header:
-        lines += ["", header]
-    for k, v in table.items():
-        if v is not None and not isinstance(v, dict) and not _is_table_array(v):
-            lines.append(f"{_toml_key(k)} = {_toml_value(v, '.'.join(path + [str(k)]))}")
-    for k, v in table.items():
-        sub = path + [str(k)]
-        name = ".".join(_toml_key(p) for p in sub)
-        if isinstance(v, dict):
-            _toml_table(sub, v, f"[{name}]", lines)
-        elif _is_table_array(v):
-            for item in v:
-                _toml_table(sub, item, f"[[{name}]]", lines)
-
-
-def scenario_toml(scenario):
-    """A scenario (or its :meth:`~mrcontrol.Scenario.to_dict`) as TOML text that :func:`load_scenario` reads back.
-
-    Every section is written; None values are left out (they mean "the default"), floats use ``repr`` so
-    they round-trip exactly, and arrays of tables (``trajectory.segments``) use ``[[...]]``.
-
-    Parameters
-    ----------
-    scenario : Scenario or dict
-        A scenario or its :meth:`~mrcontrol.Scenario.to_dict`.
-
-    Returns
-    -------
-    str
-    """
-    data = scenario.to_dict() if isinstance(scenario, Scenario) else scenario
-    lines = ["# mrcontrol scenario (SI units), written by mrcontrol tune"]
-    _toml_table([], data, None, lines)
-    return "\n".join(lines).strip("\n") + "\n"
-
-
 def write_tuning(r, out):
     """Write ``tuning.json``, ``tuning.md`` and ``tuned.toml`` (the tuned scenario) into ``out``.
 
@@ -475,5 +408,5 @@ def write_tuning(r, out):
              "toml": os.path.join(out, "tuned.toml")}
     _io.write_json(paths["json"], r)
     _io.write_text(paths["md"], tuning_markdown(r))
-    _io.write_text(paths["toml"], scenario_toml(r["scenario"]))
+    _io.write_text(paths["toml"], scenario_toml(r["scenario"], header="mrcontrol scenario (SI units), written by mrcontrol tune"))
     return paths

@@ -181,6 +181,7 @@ def test_defaults_are_fig_3_5b():
     assert control_gains(dataclasses.replace(c, acceleration_estimate="central")).central is True
 
 
+@pytest.mark.slow
 def test_antiwindup_without_saturation_equals_the_plain_law(thesis_run):
     # No actuator.u_max: u* = u, so K_aw (u* - u) = 0 and the previous saturated command is the
     # unsaturated one. The whole 5 s run must be the same.
@@ -362,3 +363,114 @@ def test_the_law_is_the_sum_of_its_named_terms():
     assert step.u[0] == previous_command(state.u1, state.us1, g)[0] + g.Gbar * bracket[0]
     assert step.u[0] == pytest.approx(0.028, rel=1e-10)
     assert (step.integral, step.zv, step.za, step.a_now) == (est.integral, est.zv, est.za, est.a_now)
+
+
+# --------------------------------------------------------------------------------------------------
+# Settings become numbers; the kernel's checks, defaults, feedthrough and batch columns
+# --------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("field, value", [
+    ("Gbar", [1, 3]), ("Kd", [0, 20]), ("Kp", [100, 50]), ("Ktsm", [120, 0]), ("gamma", [0.25, 0.5]),
+    ("lam", [50, 8]), ("Kaw", [2, 0]),
+])
+def test_per_axis_gain_is_a_float_tuple_and_a_column_of_control_gains(field, value):
+    assert field in Controller.PER_AXIS
+    c = Controller(**{field: value})
+    stored = getattr(c, field)
+    assert stored == tuple(float(v) for v in value) and all(type(v) is float for v in stored)
+    column = getattr(control_gains(c), field)
+    assert column.shape == (2, 1) and column.dtype == np.float64
+    np.testing.assert_array_equal(column[:, 0], value)
+
+
+@pytest.mark.parametrize("field, value", [("Gbar", 1), ("Kd", 20), ("Kp", 100), ("lam", 50), ("Kaw", 2)])
+def test_integer_gain_is_stored_as_a_float(field, value):
+    stored = getattr(Controller(**{field: value}), field)
+    assert type(stored) is float and stored == value
+
+
+def test_per_axis_gains_give_each_axis_its_own_command():
+    # Two axes of the HAND numbers with Ḡ = (0.001, 0.002): u = 0.01 + Ḡ * 20 = 0.03, 0.05 (see the top).
+    c = Controller(**{**HAND_CTRL, "Gbar": [0.001, 0.002]})
+    h = {k: np.array([[v], [v]]) for k, v in HAND.items()}
+    step = controller_law(h["y"], Reference(h["p_d"], h["v_d"], h["a_d"]),
+                          ControllerState(*(h[k] for k in STATE_ORDER)), control_gains(c), L)
+    np.testing.assert_allclose(step.u[:, 0], [0.03, 0.05], rtol=1e-10)
+
+
+def test_initial_state_is_float_for_integer_positions():
+    x0 = controller_initial_state([0, 1])
+    assert x0.dtype == np.float64
+    np.testing.assert_array_equal(x0, [0.0, 1.0] * 3 + [0.0] * 6 + [0.0, 1.0] + [0.0] * 4)
+
+
+@pytest.mark.parametrize("kwargs, name", [({}, "ctrl"), ({"name": "ctrl2"}, "ctrl2")])
+def test_block_name(kwargs, name):
+    assert controller_block(Controller(), 1, L, **kwargs).name == name
+
+
+def test_kernel_default_mode_is_difference():
+    g = control_gains(Controller(**HAND_CTRL))
+    k, kd = controller_kernel(g, 1, L), controller_kernel(g, 1, L, mode="difference")
+    assert k.inputs == kd.inputs == ("y[0]", "p_d[0]", "v_d[0]", "a_d[0]", "u_sat[0]", "u_cmd[0]")
+    x = np.array(_hand_state())[:, None]
+    u = np.array([[HAND["y"]], [HAND["p_d"]], [HAND["v_d"]], [HAND["a_d"]], [0.0], [0.0]])
+    assert k.output(0.0, x, u)[0, 0] == pytest.approx(0.03, rel=1e-10)
+
+
+@pytest.mark.parametrize("mode, tc, pattern", [
+    ("velocity", None, r"controller estimation mode 'velocity': needs the filter's time_constant \(s\)"),
+    ("acceleration", None, r"controller estimation mode 'acceleration': needs the filter's time_constant"),
+    ("velocity", 0.0, r"filter\.time_constant = 0\.0: must be > 0"),
+    ("acceleration", 0.0, r"filter\.time_constant = 0\.0: must be > 0"),
+    ("velocity", -0.01, r"filter\.time_constant = -0\.01: must be > 0"),
+    ("acceleration", [0.01, 0.0], r"filter\.time_constant = \[0\.01, 0\.0\]: must be > 0"),   # one member
+])
+def test_kernel_rejects_a_missing_or_non_positive_time_constant(mode, tc, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        controller_kernel(control_gains(Controller()), 1, L, mode=mode, time_constant=tc)
+
+
+@pytest.mark.parametrize("mode, tc", [("velocity", 1e-9), ("acceleration", [0.01, 1e-9]),
+                                      ("difference", None), ("external", None), ("difference", 0.0)])
+def test_kernel_accepts_a_positive_time_constant_and_ignores_it_without_a_filter(mode, tc):
+    k = controller_kernel(control_gains(Controller()), 1, L, mode=mode, time_constant=tc)
+    assert k.outputs == ("u[0]",)
+
+
+@pytest.mark.parametrize("mode, direct", [
+    ("difference", ("y", "p_d", "v_d", "a_d")),
+    ("velocity", ("y", "p_d", "v_d", "a_d")),
+    ("external", ("y", "p_d", "v_d", "a_d", "v_hat", "a_hat")),
+])
+def test_kernel_feedthrough_excludes_the_fed_back_commands(mode, direct):
+    # u_sat and u_cmd only enter the state update, so the loop has no algebraic loop through them.
+    k = controller_kernel(control_gains(Controller()), 2, L, mode=mode, time_constant=TC)
+    assert [k.inputs[i] for i in k.direct_inputs()] == [f"{s}[{i}]" for s in direct for i in range(2)]
+
+
+@pytest.mark.parametrize("mode, ext", [("difference", []), ("external", [EXT["v_hat"], EXT["a_hat"]])])
+def test_kernel_on_batch_columns_equals_each_column_alone(mode, ext):
+    k = controller_kernel(control_gains(Controller(**HAND_CTRL)), 1, L, mode=mode)
+    x1 = np.array(_hand_state())
+    u1 = np.array([HAND["y"], HAND["p_d"], HAND["v_d"], HAND["a_d"], 0.025, 0.027] + ext)
+    shift = np.array([0.0, 1e-4, -2e-4])                 # three members: y (and y1) moved
+    x = x1[:, None] + np.outer(np.eye(x1.size)[0], shift)
+    u = u1[:, None] + np.outer(np.eye(u1.size)[0], shift)
+    out, nxt = k.output(0.0, x, u), k.update(0.0, x, u)
+    assert out.shape == (1, 3) and nxt.shape == (9, 3)
+    for b in range(3):
+        np.testing.assert_array_equal(out[:, b], k.output(0.0, x[:, b:b + 1], u[:, b:b + 1])[:, 0])
+        np.testing.assert_array_equal(nxt[:, b], k.update(0.0, x[:, b:b + 1], u[:, b:b + 1])[:, 0])
+    assert out[0, 0] == pytest.approx(0.03 if mode == "difference" else 0.03845, rel=1e-10)
+    assert len(set(out[0])) == 3
+
+
+@pytest.mark.parametrize("func", ["controller_law", "controller_estimates"])
+@pytest.mark.parametrize("mode", ["DIFFERENCE", "kalman", "", None])
+def test_an_unknown_estimation_mode_is_refused_not_run_as_difference(func, mode):
+    import mrcontrol.blocks.controller as c
+    x0 = c.ControllerState(*c.controller_initial_state([0.0]).reshape(len(c.CONTROLLER_STATES), 1))
+    g = c.control_gains(c.Controller())
+    with pytest.raises(ParameterError, match=r"controller estimation mode = .*: must be one of 'difference'"):
+        getattr(c, func)(np.array([1e-4]), c.Reference(0.0, 0.0, 0.0), x0, g, 0.002, mode=mode)

@@ -91,6 +91,17 @@ def test_lowpass_constant_input_converges_to_it(level):
     assert kern.output(0.0, np.full((1, 1), level), u)[0, 0] == pytest.approx(level, rel=1e-15)
 
 
+@pytest.mark.parametrize("kwargs, name, signal", [
+    ({}, "lpf", "y"),
+    ({"signal": "u", "name": "ufilt"}, "ufilt", "u"),
+])
+def test_lowpass_block_name_and_signal(kwargs, name, signal):
+    blk = lowpass_block(0.01, 2, L, **kwargs)
+    assert blk.name == name
+    assert blk.input_labels == [f"{signal}[0]", f"{signal}[1]"]
+    assert blk.output_labels == blk.state_labels == [f"{signal}_f[0]", f"{signal}_f[1]"]
+
+
 def test_lowpass_kernel_broadcasts_per_member_time_constants():
     tcs = np.array([0.005, 0.01, 0.1])
     kern = lowpass_kernel(tcs, 2, L)
@@ -150,6 +161,7 @@ def eq_2_37_runs():
     return {name: (i, rf, rs) for i, (name, _, _) in enumerate(EQ_2_37)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, changes, tc", EQ_2_37_HOLDS, ids=[c[0] for c in EQ_2_37_HOLDS])
 def test_eq_2_37_command_filter_equals_lower_gain(eq_2_37_runs, name, changes, tc):
     i, rf, rs = eq_2_37_runs[name]
@@ -345,6 +357,30 @@ def test_kalman_step_equals_filterpy_with_a_batch_axis(shape):
     assert np.unique(last[0, 0, :B]).size == B
 
 
+def test_kalman_step_with_one_q_shared_by_the_batch_equals_filterpy():
+    # Q of shape (3, 3) for all members, P (3, 3, B): Q broadcasts over the batch (per-member R only).
+    Rs = np.array([1e-8 / 3, 1e-10, 4e-9, 1e-12])
+    members = [kalman_design(L, R, 1e3) for R in Rs]
+    F, Q = members[0].F, members[0].Q
+    x, P = np.zeros((3, 4)), np.stack([f.P for f in members], axis=-1)
+    rng = np.random.default_rng(22)
+    ys = np.stack([_measurements(50, rng) for _ in range(4)], axis=-1)
+    for y in ys:
+        x, P = kalman_step(x, P, y, F, Q, Rs)
+        for b, f in enumerate(members):
+            f.predict()
+            f.update(y[b])
+    assert P.shape == (3, 3, 4)
+    _assert_close_to_scale(x.T, np.array([f.x[:, 0] for f in members]), 1e-12)
+    _assert_close_to_scale(np.moveaxis(P, -1, 0), np.array([f.P for f in members]), 1e-12)
+
+
+def test_kalman_design_stores_an_integer_p0_as_floats():
+    kf = kalman_design(L, 1e-8, 1e3, [[1, 0, 0], [0, 2, 0], [0, 0, 3]])
+    assert kf.P.dtype == np.float64
+    np.testing.assert_array_equal(kf.P, np.diag([1.0, 2.0, 3.0]))
+
+
 def test_kalman_state_lives_in_the_block_state():
     R, q = 1e-8 / 3, 1e3
     blk = kalman_block(1, L, R, q)
@@ -371,6 +407,20 @@ def test_kalman_state_lives_in_the_block_state():
         np.testing.assert_array_equal(getattr(lin1, m), getattr(lin2, m))
     # dp̂/dy is the Kalman gain's first entry, between 0 and 1.
     assert 0.0 < lin1.D[0, 0] < 1.0
+
+
+def test_kalman_initial_state_layout_and_dtype():
+    # Two axes, integer inputs: [p0[0], p0[1], 0, 0, 0, 0], then each P0 entry once per axis, as floats.
+    P0 = [[1, 2, 3], [2, 5, 6], [3, 6, 9]]
+    x0 = kalman_initial_state([0, 1], P0)
+    assert x0.dtype == np.float64
+    np.testing.assert_array_equal(x0, [0, 1, 0, 0, 0, 0, 1, 1, 2, 2, 3, 3, 2, 2, 5, 5, 6, 6, 3, 3, 6, 6, 9, 9])
+
+
+def test_kalman_initial_state_needs_the_full_3x3_covariance():
+    # Three variances (the short form Filter accepts) are not a P0 here: an error, not a 3-entry P block.
+    with pytest.raises(ValueError, match=r"cannot reshape array of size 3"):
+        kalman_initial_state([0.0], [1e-8, 1e-4, 1e2])
 
 
 def test_kalman_kernel_per_axis_states_are_independent():
@@ -478,7 +528,7 @@ BAD_FILTER_IDS = [
     'tc-zero', 'tc-int-zero', 'tc-negative', 'tc-string', 'tc-inf', 'placement-typo', 'placement-case',
     'placement-none', 'P0-indefinite', 'P0-negative-variance', 'P0-semidefinite', 'P0-not-symmetric',
     'P0-not-symmetric-small-scale', 'P0-two-variances', 'P0-2x2', 'P0-4x4', 'P0-nan', 'P0-ragged',
-    'P0-string', 'R-zero', 'R-negative', 'R-bool', 'q-zero', 'q-negative',
+    'P0-string', 'P0-booleans', 'P0-zero', 'R-zero', 'R-negative', 'R-bool', 'q-zero', 'q-negative',
 ]
 
 
@@ -507,6 +557,9 @@ BAD_FILTER_IDS = [
     ({"initial_covariance": [1, float("nan"), 1]}, r"filter\.initial_covariance = .*: " + SHAPE),
     ({"initial_covariance": [[1, 0, 0], [0, 1], [0, 0, 1]]}, r"filter\.initial_covariance = .*: " + SHAPE),
     ({"initial_covariance": "big"}, r"filter\.initial_covariance = 'big': " + SHAPE),
+    ({"initial_covariance": [True, True, True]},
+     r"filter\.initial_covariance = \[True, True, True\]: " + SHAPE),
+    ({"initial_covariance": np.zeros((3, 3))}, r"(?s)filter\.initial_covariance = array.*: " + SPD),
     ({"measurement_variance": 0.0}, r"filter\.measurement_variance = 0\.0: must be > 0"),
     ({"measurement_variance": -1e-8}, r"filter\.measurement_variance = -1e-08: must be > 0"),
     ({"measurement_variance": True}, r"filter\.measurement_variance = True: must be a real number"),
@@ -543,6 +596,37 @@ def test_bad_filter_section_rejected(data, exc, pattern, tmp_path):
     path.write_text(f"[filter]\n{key} = {value!r}\n".replace("'", '"'))
     with pytest.raises(exc, match=pattern.replace("'", "[\"']")):
         load_scenario(path)
+
+
+# Entries 0-1 and 1-0 differ by exactly 1e-12 times the larger (found by search: the difference of the two
+# floats equals the rounded product 1e-12 * a), the largest asymmetry that counts as rounding.
+ASYM_A, ASYM_B = 1.000088900582341, 1.000088900581341
+
+
+def test_covariance_asymmetry_at_exactly_the_tolerance_is_accepted_and_one_ulp_more_is_not():
+    assert ASYM_A - ASYM_B == 1e-12 * ASYM_A
+    m = [[4.0, ASYM_A, 0.0], [ASYM_B, 4.0, 0.0], [0.0, 0.0, 1.0]]
+    assert Filter(initial_covariance=m).initial_covariance == tuple(map(tuple, m))
+    m[1][0] = float(np.nextafter(ASYM_B, 0.0))
+    with pytest.raises(ParameterError, match=r"filter\.initial_covariance = .*: " + SPD):
+        Filter(initial_covariance=m)
+
+
+@pytest.mark.parametrize("value, expected", [
+    ([1, 2, 3], ((1.0, 0.0, 0.0), (0.0, 2.0, 0.0), (0.0, 0.0, 3.0))),
+    ([[2, 1, 0], [1, 2, 0], [0, 0, 1]], ((2.0, 1.0, 0.0), (1.0, 2.0, 0.0), (0.0, 0.0, 1.0))),
+])
+def test_integer_covariance_is_stored_as_floats(value, expected):
+    stored = Filter(initial_covariance=value).initial_covariance
+    assert stored == expected and all(type(v) is float for row in stored for v in row)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("time_constant", 1), ("measurement_variance", 2), ("process_noise", 3),
+])
+def test_integer_filter_settings_are_stored_as_floats(field, value):
+    stored = getattr(Filter(**{field: value}), field)
+    assert type(stored) is float and stored == value
 
 
 def test_filter_defaults():

@@ -9,7 +9,8 @@ from hypothesis import given, strategies as st
 import mrcontrol as mc
 from mrcontrol.errors import ParameterError
 from mrcontrol.blocks.physics import (
-    Bead, Blood, apparent_weight, bead_mass, bead_volume, drag_force, magnetic_force, reynolds_number,
+    Bead, Blood, apparent_weight, bead_mass, bead_volume, drag_coefficients, drag_force, magnetic_force,
+    reynolds_number,
 )
 
 R, RHO_R, RHO_F, ETA, M = 300e-6, 8000.0, 1060.0, 5e-3, 1.95e6
@@ -56,6 +57,32 @@ def test_drag_hand_calculation():
     cd = 24 / re + 6 / (1 + math.sqrt(re)) + 0.4
     assert drag_force([dv], R, RHO_F, ETA)[0] == pytest.approx(0.5 * 1060 * math.pi * 9e-8 * cd * dv**2,
                                                                 rel=1e-12)
+
+
+@pytest.mark.parametrize("scale", [None, 1.0, 1.2])
+def test_drag_coefficients_hand_values(scale):
+    # stokes = 6π η r, form = 6 · ½ ρ_f π r², newton = 0.4 · ½ ρ_f π r², all times the scale (default 1);
+    # reynolds_root = √(2 ρ_f r / η) = √(2·1060·3e-4/5e-3) = √127.2, whatever the scale.
+    c = drag_coefficients(R, RHO_F, ETA) if scale is None else drag_coefficients(R, RHO_F, ETA, scale)
+    s = 1.0 if scale is None else scale
+    half_rho_area = 0.5 * 1060 * math.pi * 9e-8
+    assert c.stokes == pytest.approx(s * 6 * math.pi * 5e-3 * 3e-4, rel=1e-12)
+    assert c.form == pytest.approx(s * 6 * half_rho_area, rel=1e-12)
+    assert c.newton == pytest.approx(s * 0.4 * half_rho_area, rel=1e-12)
+    assert c.reynolds_root == pytest.approx(math.sqrt(127.2), rel=1e-12)
+
+
+def test_1d_drag_is_finite_where_the_squared_speed_overflows():
+    # One axis: the speed is |Δv|, never √(Δv²). At 1e155 m/s, Δv² overflows to inf, the force does not:
+    # Δv (6π η r + Δv (6 · ½ ρ_f π r² / (1 + √Re) + 0.4 · ½ ρ_f π r²)) ≈ 5.99e305 N.
+    dv = 1e155
+    half_rho_area = 0.5 * 1060 * math.pi * 9e-8
+    root_re = math.sqrt(127.2) * math.sqrt(dv)
+    stokes, form, newton = 6 * math.pi * 5e-3 * 3e-4, 6 * half_rho_area, 0.4 * half_rho_area
+    expected = dv * (stokes + dv * (form / (1 + root_re) + newton))
+    f = drag_force([dv], R, RHO_F, ETA)[0]
+    assert np.isfinite(f)
+    assert f == pytest.approx(expected, rel=1e-12)
 
 
 def test_drag_is_finite_and_stokes_like_at_zero_relative_speed():
@@ -113,6 +140,33 @@ def test_2d_drag_is_not_per_axis_drag():
     assert f[0, 0] > drag_force([0.03], R, RHO_F, ETA)[0] * 1.01
 
 
+def test_2d_drag_takes_the_norm_per_batch_member():
+    # Three 2-D members with speeds 0.05, 0.1 and 0.1 m/s: each column is its own drag, along its own dv.
+    dv = np.array([[0.03, 0.0, -0.06], [0.04, 0.1, 0.08]])
+    f = drag_force(dv, R, RHO_F, ETA)
+    assert f.shape == (2, 3)
+    for j, speed in enumerate([0.05, 0.1, 0.1]):
+        coef = drag_force([speed], R, RHO_F, ETA)[0] / speed
+        assert f[:, j] == pytest.approx(coef * dv[:, j], rel=1e-12)
+
+
+def test_single_precision_inputs_are_computed_in_double():
+    # float32 inputs are converted to float64 first: the results equal those of the same values as doubles.
+    r32, u32 = np.float32(3e-4), np.float32(0.0635)
+    dv32 = np.array([[0.1], [-0.07]], dtype=np.float32)
+    r, u, dv = float(r32), float(u32), dv32.astype(float)
+    v = bead_volume(r32)
+    assert v.dtype == np.float64
+    assert v == pytest.approx(4.0 / 3.0 * math.pi * r**3, rel=1e-15)
+    fm = magnetic_force(u32, 2.0, 1.0)
+    assert fm.dtype == np.float64
+    assert fm == pytest.approx(2.0 * u, rel=1e-15)
+    for rows in (slice(0, 1), slice(0, 2)):      # the 1-axis and the 2-axis path
+        f = drag_force(dv32[rows], R, RHO_F, ETA)
+        assert f.dtype == np.float64
+        np.testing.assert_allclose(f, drag_force(dv[rows], R, RHO_F, ETA), rtol=1e-15, atol=0)
+
+
 def test_drag_broadcasts_over_batched_parameters():
     dv = np.array([[0.01, 0.05, 0.1]])                 # (n_axes=1, batch=3)
     radius = np.array([100e-6, 300e-6, 500e-6])
@@ -137,6 +191,18 @@ def test_defaults_are_table_3_1():
     b, bl = Bead(), Blood()
     assert (b.radius, b.density, b.magnetization) == (300e-6, 8000.0, 1.95e6)
     assert (bl.viscosity, bl.density, bl.drag_scale) == (5e-3, 1060.0, 1.0)
+
+
+@pytest.mark.parametrize("cls, kwargs, text", [
+    (Bead, dict(radius=1, density=8000, magnetization=2_000_000),
+     "Bead(radius=1.0, density=8000.0, magnetization=2000000.0)"),
+    (Blood, dict(viscosity=1, density=1000, drag_scale=2),
+     "Blood(viscosity=1.0, density=1000.0, drag_scale=2.0)"),
+])
+def test_parameters_are_stored_as_floats(cls, kwargs, text):
+    obj = cls(**kwargs)
+    assert repr(obj) == text
+    assert [type(getattr(obj, name)) for name in kwargs] == [float] * 3
 
 
 @pytest.mark.parametrize("cls, field, value, pattern", [

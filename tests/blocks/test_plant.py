@@ -9,8 +9,8 @@ from scipy.integrate import solve_ivp
 import mrcontrol as mc
 from mrcontrol.blocks.physics import Bead, Blood, apparent_weight, drag_force
 from mrcontrol.blocks.plant import (
-    DEFAULT_SUBSTEPS, PlantConstants, continuous_plant, plant_acceleration, plant_constants,
-    rk4_hold_step, sampled_plant,
+    DEFAULT_SUBSTEPS, PLANT_NAME, PlantConstants, continuous_plant, plant_acceleration, plant_constants,
+    plant_kernel, rk4_hold_step, sampled_plant,
 )
 
 L = 0.002
@@ -25,6 +25,23 @@ def test_plant_constants_of_the_thesis():
     assert (K.radius, K.fluid_density, K.viscosity, K.drag_scale) == (300e-6, 1060.0, 5e-3, 1.0)
     k2 = plant_constants(Bead(), Blood(), [0.0, 1.0])
     np.testing.assert_array_equal(k2.weight, [0.0, K.weight[0]])
+
+
+@pytest.mark.parametrize("g, up", [
+    (None, [1.0]),
+    (9.81 / 2, [0.0, 1.0]),
+    (None, np.array([0.0, 1.0], dtype=np.float32)),            # a float32 up is used in double precision
+])
+def test_plant_constants_hand_values(g, up):
+    # m = 8000 · 4/3 π r³ = 9.0478e-7 kg, V M = 1.1310e-10 · 1.95e6 = 2.2054e-4 N/(T/m),
+    # W_a = V (8000 - 1060) g along up; made here, not at import, so that every call is checked.
+    k = plant_constants(Bead(), Blood(), up) if g is None else plant_constants(Bead(), Blood(), up, g)
+    volume = 4.0 / 3.0 * np.pi * 300e-6**3
+    assert k.mass == pytest.approx(8000.0 * volume, rel=1e-12)
+    assert k.force_gain == pytest.approx(volume * 1.95e6, rel=1e-12)
+    w = volume * 6940.0 * (9.81 if g is None else g)
+    assert k.weight.dtype == np.float64
+    np.testing.assert_allclose(k.weight, w * np.asarray(up, dtype=float), rtol=1e-14, atol=0)
 
 
 def test_acceleration_hand_calculation():
@@ -101,6 +118,39 @@ def test_plant_block_signals():
         assert blk.input_labels == ["u[0]", "u[1]", "v_f[0]", "v_f[1]", "d[0]", "d[1]"]
 
 
+@pytest.mark.parametrize("make, default", [(continuous_plant, PLANT_NAME), (sampled_plant, "plant")])
+def test_plant_block_names(make, default):
+    args = (K, 1) if make is continuous_plant else (K, 1, L)
+    assert make(*args).name == default
+    assert make(*args, name="bead").name == "bead"
+
+
+@pytest.mark.parametrize("dt", [None, L])
+def test_plant_has_no_feedthrough(dt):
+    # The output is the state: no input reaches it directly (the batched runner orders blocks by this).
+    kern = plant_kernel(K, 1, dt)
+    assert kern.direct == ()
+    assert kern.direct_inputs() == []
+
+
+def test_plant_blocks_keep_batched_constants():
+    # A batch of 3 beads (weight of shape (n_axes, B) = (1, 3)): the blocks' kernels step all members,
+    # as rk4_hold_step and plant_acceleration do.
+    ks = [plant_constants(Bead(radius=r), Blood(), [1.0]) for r in (100e-6, 300e-6, 500e-6)]
+    kb = PlantConstants(
+        mass=np.array([k.mass for k in ks]), force_gain=np.array([k.force_gain for k in ks]),
+        radius=np.array([100e-6, 300e-6, 500e-6]), fluid_density=1060.0, viscosity=5e-3, drag_scale=1.0,
+        weight=np.stack([k.weight for k in ks], axis=-1))
+    x = np.array([[0.0, 0.001, 0.002], [0.01, 0.0, -0.01]])
+    u = np.array([[0.05, 0.06, 0.07], [-0.1, 0.0, 0.02], [0.0, 1e-6, -1e-6]])
+    p, v = rk4_hold_step(x[:1], x[1:], u[:1], u[1:2], u[2:], kb, L)
+    np.testing.assert_array_equal(sampled_plant(kb, 1, L).kernel.update(0.0, x, u), np.concatenate([p, v]))
+    a = plant_acceleration(x[1:], u[:1], u[1:2], u[2:], kb)
+    np.testing.assert_array_equal(continuous_plant(kb, 1).kernel.update(0.0, x, u),
+                                  np.concatenate([x[1:], a]))
+    assert np.all(np.diff(a[0]) != 0)                 # the members really differ
+
+
 def test_sampled_plant_runs_rk4_hold_step():
     k2 = plant_constants(Bead(), Blood(), [0.0, 1.0])
     blk = sampled_plant(k2, 2, L, n_substeps=3)
@@ -117,6 +167,7 @@ def test_continuous_plant_dynamics_is_eq_3_1():
     np.testing.assert_allclose(cont.dynamics(0.0, x, u), [0.01, a[0]], rtol=1e-15)
 
 
+@pytest.mark.slow
 def test_convergence_of_the_substeps_over_the_thesis_run(thesis_run):
     """THE CONVERGENCE TEST: DEFAULT_SUBSTEPS is within 1e-9 m of a 32-sub-step reference over 5 s."""
     assert mc.Scenario().simulation.substeps == DEFAULT_SUBSTEPS   # thesis_run uses the default
@@ -134,6 +185,7 @@ def test_convergence_of_the_substeps_over_the_thesis_run(thesis_run):
     assert diff[1] > diff[DEFAULT_SUBSTEPS], msg
 
 
+@pytest.mark.slow
 def test_the_readme_substep_figures():
     """The README's convergence figures, to their two digits: largest |p - p_32| over the 5 s thesis run
     is 1.7e-8 m with 1 sub-step, 9.8e-10 with 2, 1.9e-10 with 3 and 5.9e-11 with 4 (batched runner)."""

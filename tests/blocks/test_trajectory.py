@@ -1,6 +1,7 @@
 """Desired trajectory: quintic segments (eqs. 3-6 to 3-13, reading 5) and the source block."""
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -156,6 +157,38 @@ def test_quintic_meets_nonzero_boundary_conditions(p0, pf, tf, v0, vf, a0, af):
         assert a == pytest.approx(at, abs=1e-11 * scale * max(1, tf))
 
 
+def test_quintic_of_single_precision_inputs_is_computed_in_double():
+    # float32 ends are converted to float64 first: the same coefficients as for the same values as doubles.
+    p0, pf = np.float32(0.002), np.float32(0.01)
+    c = quintic_coefficients(p0, pf, 1.5, np.float32(0.003))
+    assert c.dtype == np.float64
+    np.testing.assert_allclose(c, quintic_coefficients(float(p0), float(pf), 1.5, float(np.float32(0.003))),
+                               rtol=1e-15, atol=0)
+
+
+def test_evaluation_uses_all_six_coefficients():
+    # Trajectory segments are rest-to-rest (a_1 = a_2 = 0); give one a general quintic (v0, a0 != 0)
+    # and the evaluation must still be p, v, a of all six terms, written out independently by poly().
+    traj = Trajectory((0.001,), (Segment((0.01,), 1.2),))
+    c = quintic_coefficients(0.001, 0.01, 1.2, v0=0.02, vf=-0.01, a0=0.3, af=-0.2)
+    traj.__dict__["_coef"] = c[None, :, None]                     # the cached (n_seg, 6, n_axes)
+    for tau in (0.0, 0.4, 1.2):
+        expected = poly(c, tau)
+        np.testing.assert_allclose(np.ravel(traj(tau)), expected, rtol=1e-13, atol=1e-17)
+        np.testing.assert_allclose(np.ravel(traj(np.array([tau]))), expected, rtol=1e-13, atol=1e-17)
+    # At the ends: the boundary conditions themselves.
+    np.testing.assert_allclose(np.ravel(traj(0.0)), [0.001, 0.02, 0.3], rtol=1e-12)
+    np.testing.assert_allclose(np.ravel(traj(1.2)), [0.01, -0.01, -0.2], rtol=1e-12)
+
+
+@pytest.mark.parametrize("t", [0.75, Fraction(3, 4), [Fraction(3, 4)], np.float32(0.75), [0.75]])
+def test_any_real_time_gives_float_results(t):
+    # Half way through the first thesis segment: 5 mm, 12.5 mm/s, 0 m/s², in float64 whatever t's type.
+    p, v, a = trajectory_preset("thesis-1d")(t)
+    assert p.dtype == v.dtype == a.dtype == np.float64
+    np.testing.assert_allclose(np.ravel([p, v, a]), [0.005, 0.0125, 0.0], rtol=1e-12, atol=1e-15)
+
+
 def test_velocity_and_acceleration_agree_with_finite_differences():
     traj = Trajectory((0.0, 0.002), (Segment((0.01, -0.003), 1.5), Segment((0.004, 0.006), 0.8)))
     t = np.linspace(0.01, 2.29, 97)
@@ -181,10 +214,11 @@ def test_scalar_and_array_time_agree():
 
 def test_source_block_outputs_and_time_base():
     traj = Trajectory((0.0, 0.0), (Segment((0.01, -0.004), 1.5),))
-    blk = trajectory_source(traj, name="traj")
+    blk = trajectory_source(traj, name="desired")
     assert blk.dt is None
     assert blk.ninputs == 0 and blk.nstates == 0
-    assert blk.name == "traj"
+    assert blk.name == "desired"
+    assert trajectory_source(traj).name == "traj"                 # the default name
     assert blk.output_labels == ["p_d[0]", "p_d[1]", "v_d[0]", "v_d[1]", "a_d[0]", "a_d[1]"]
     for t in (0.0, 0.3, 1.1, 2.0):
         p, v, a = evaluate_trajectory(traj, t)
@@ -197,9 +231,23 @@ def test_source_block_outputs_and_time_base():
 def test_trajectory_without_segments_holds_its_start():
     traj = Trajectory((0.001, -0.002), ())
     p, v, a = traj(np.array([0.0, 1.0, 10.0]))
+    assert p.dtype == v.dtype == a.dtype == np.float64
     np.testing.assert_array_equal(p, [[0.001] * 3, [-0.002] * 3])
     np.testing.assert_array_equal(v, 0.0)
     np.testing.assert_array_equal(a, 0.0)
+    for t in (-1.0, 0.0, 10.0):                                   # the scalar path too
+        p, v, a = traj(t)
+        np.testing.assert_array_equal(np.concatenate([p, v, a]), [0.001, -0.002, 0.0, 0.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("build, text", [
+    (lambda: Segment([1], 2), "Segment(to=(1.0,), duration=2.0)"),
+    (lambda: Trajectory([0], [{"to": [1], "duration": 2}]),
+     "Trajectory(start=(0.0,), segments=(Segment(to=(1.0,), duration=2.0),))"),
+])
+def test_fields_are_stored_as_float_tuples_and_segments(build, text):
+    # Lists and ints become tuples of floats; a segment given as a dict becomes a Segment.
+    assert repr(build()) == text
 
 
 @pytest.mark.parametrize("build, pattern", [

@@ -1,5 +1,6 @@
 """Linear analysis: desired dynamics, operating point, linearisation, the Ḡ limit, margins, noise paths."""
 
+import math
 from dataclasses import replace
 
 import control
@@ -47,12 +48,23 @@ def test_sliding_manifold():
     np.testing.assert_allclose(control.poles(sm), [0.0], atol=1e-12)
 
 
+def _hand_trim(v_flow=0.045, r=300e-6, rho_bead=8000.0, rho_blood=1060.0, eta=5e-3, M=1.95e6, g=9.81):
+    """V M u = W_a + F_d at hover in a flow of v_flow down the vessel, from Table 3-1 and eqs. 3-1 to 3-5
+    written out with the math module (no mrcontrol function): W_a = (ρ_b − ρ_f) V g, and F_d =
+    ½ ρ_f C_d π r² v² with C_d = 24/Re + 6/(1 + √Re) + 0.4 and Re = 2 ρ_f r v / η."""
+    V = 4.0 / 3.0 * math.pi * r**3
+    weight = (rho_bead - rho_blood) * V * g                      # 7.6998e-6 N
+    Re = 2.0 * rho_blood * r * v_flow / eta
+    Cd = 24.0 / Re + 6.0 / (1.0 + math.sqrt(Re)) + 0.4
+    drag = 0.5 * rho_blood * Cd * math.pi * r**2 * v_flow**2
+    return (weight + drag) / (V * M)
+
+
 def test_trim_is_the_hand_force_balance():
     h = tdc(0.003)
     k = mr.plant_constants(h.bead, h.blood, h.up)
-    drag = mr.drag_force(np.array([0.045]), h.bead.radius, h.blood.density, h.blood.viscosity)
-    hand = (7.6998e-6 + drag[0]) / (mr.bead_volume(300e-6) * 1.95e6)      # W_a + F_d(45 mm/s) = V M u
-    assert trim_command(h)[0] == pytest.approx(hand, rel=1e-4)
+    assert _hand_trim() == pytest.approx(0.043667, rel=1e-4)     # the README's 43.667 mT/m
+    assert trim_command(h)[0] == pytest.approx(_hand_trim(), rel=1e-11)
     loop, xeq = operating_point(h)
     found = dict(zip(loop.state_labels, xeq))
     assert found["ctrl_us1[0]"] == pytest.approx(trim_command(h)[0], rel=1e-9)

@@ -6,7 +6,7 @@ import pytest
 
 from mrcontrol.errors import ParameterError
 from mrcontrol.studies.reproduce import (
-    _expand, evaluate_check, figure_ids, figure_scenario, reproduce, thesis_figures,
+    _expand, evaluate_check, figure_ids, figure_scenario, thesis_figures,
 )
 
 ISSUE_FIGURES = ["3-4a", "3-4b", "3-4c", "3-5a", "3-5b", "3-5c", "3-6a", "3-6b", "3-6c",
@@ -21,13 +21,6 @@ NOISE_VERDICTS = {
     "3-14a": "pass", "3-14b": "pass", "3-15a": "pass", "3-15b": "pass", "3-16a": "pass", "3-16b": "pass",
     "3-17a": "FAIL", "3-17b": "FAIL", "3-18a": "pass", "3-18b": "pass", "3-18c": "FAIL",
 }
-
-
-@pytest.fixture(scope="module")
-def reproduced(tmp_path_factory):
-    out = tmp_path_factory.mktemp("repro")
-    table = reproduce(out=out, progress=False)
-    return out, table
 
 
 def test_table_covers_the_figures():

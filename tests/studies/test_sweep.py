@@ -330,3 +330,30 @@ def test_cli_one_worker_runs_in_process(tmp_path, monkeypatch):
     f.write_text("[simulation]\nduration = 0.1\n")
     assert main(["sweep", str(f), "--grid", "controller.Gbar=0.001", "--workers", "1", "--quiet",
                  "--out", str(tmp_path / "o")]) == 0
+
+
+@pytest.fixture(scope="module")
+def small_table():
+    sc = mr.Scenario().updated({"simulation.duration": 0.2})
+    return mr.sweep(sc, {"controller.Gbar": [5e-4, 1e-3]}, seeds=2, progress=False)
+
+
+def test_to_pandas_is_the_table(small_table):
+    df = small_table.to_pandas()
+    assert list(df.columns) == small_table.columns and len(df) == 4
+    for c in small_table.columns:
+        np.testing.assert_array_equal(df[c].to_numpy(), small_table.column(c), err_msg=c)   # NaN == NaN here
+
+
+def test_reprs(small_table):
+    assert repr(small_table) == f"<SweepTable 4 rows; grid controller.Gbar; {len(METRIC_KEYS)} metrics>"
+    html = small_table._repr_html_()
+    assert html.count("<tr") == 5 and "controller.Gbar" in html
+
+
+def test_without_pandas_the_extra_is_named(small_table, monkeypatch):
+    import sys
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(ImportError, match=r"pip install 'mrcontrol\[tables\]'"):
+        small_table.to_pandas()
+    assert small_table._repr_html_() is None            # Jupyter falls back to the text repr

@@ -1,0 +1,181 @@
+"""Mutation testing of the blocks and the engine with mutmut, each module against its own unit tests.
+
+:data:`MODULES` lists the modules (``physics``, ``plant``, ``controller``, ``filters``, ``trajectory``,
+``metrics``, ``batch``) and the unit tests of each; the tests marked ``slow`` are deselected. For each
+module the script copies ``mrcontrol/``, ``tests/`` and ``pyproject.toml`` into a temporary folder, adds a
+``[tool.mutmut]`` table for that module (mutmut writes its ``mutants/`` tree beside them), runs ``mutmut
+run`` there, and reads every verdict back. mutmut runs each mutant only against those of the module's
+tests that called the mutated function.
+
+It prints, per module, the mutants, the killed, the equivalent and the survivors, then the diff of each
+surviving mutant that is not listed in :data:`EQUIVALENT`, and the score: killed / (all − equivalent). A
+timeout counts as killed (the mutant hangs the loop); "no tests" (a function no unit test calls) counts
+as a survivor. It exits 1 below :data:`GOAL`. Not part of CI: it takes tens of minutes on 2 cores.
+
+Run from the repository root (``pip install mutmut``)::
+
+    python benchmarks/mutation_testing.py
+    python benchmarks/mutation_testing.py --only physics --keep mut   # keep the copy for ``mutmut show``
+"""
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+GOAL = 0.95
+#: module → its unit tests; each module's mutants run against these only.
+MODULES = {
+    "physics": ("mrcontrol/blocks/physics.py", ["tests/blocks/test_physics.py"]),
+    "plant": ("mrcontrol/blocks/plant.py", ["tests/blocks/test_plant.py"]),
+    "controller": ("mrcontrol/blocks/controller.py",
+                   ["tests/blocks/test_controller.py", "tests/blocks/test_controller_hand.py"]),
+    "filters": ("mrcontrol/blocks/filters.py", ["tests/blocks/test_filters.py"]),
+    "trajectory": ("mrcontrol/blocks/trajectory.py", ["tests/blocks/test_trajectory.py"]),
+    "metrics": ("mrcontrol/metrics.py", ["tests/test_metrics.py"]),
+    "batch": ("mrcontrol/batch.py",
+              ["tests/test_batch.py", "tests/test_batch_members.py", "tests/test_batch_diagrams.py"]),
+}
+PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow"]
+
+#: Mutants that no test can kill because they do not change behaviour, with the reason. Each entry is
+#: (module, function, removed text, added text, reason): a survivor is equivalent when its diff removes
+#: a line containing the removed text and adds one containing the added text, in that function.
+EQUIVALENT = [
+    ("plant", "_column", "w.reshape(-1, 1)", "w.reshape(-2, 1)",
+     "numpy reads any negative reshape size as the unknown one: reshape(-2, 1) == reshape(-1, 1)"),
+    ("controller", "controller_kernel", "n, -1)", "n, -2)", "the same: reshape(n, -2) == reshape(n, -1)"),
+    ("filters", "kalman_kernel", "-1)", "-2)", "the same: a reshape size of -2 is the inferred one"),
+    ("controller", "controller_kernel", "np.asarray(time_constant, dtype=float)", "np.asarray(time_constant, ",
+     "the time constant is only compared with 0 and passed on as a float or an array of floats; without "
+     "dtype=float an int array compares the same"),
+    ("filters", "lowpass_alpha", "dtype=float", "np.asarray(time_constant, ",
+     "dt / (T_c + dt) with a float dt is float whatever the dtype of T_c"),
+    ("filters", "_covariance", '"iuf"', '"XXiufXX"',
+     "a membership test of one dtype-kind character; X is no numpy kind, so i, u and f stay the allowed ones"),
+    ("filters", "kalman_step", 'einsum("ij', 'einsum("IJ', "einsum labels are names: upper case is the same contraction"),
+]
+
+
+def _mutmut(args, cwd, **kw):
+    return subprocess.run([sys.executable, "-m", "mutmut", *args], cwd=cwd, text=True, **kw)
+
+
+def _copy(dest, module):
+    for part in ("mrcontrol", "tests"):
+        shutil.copytree(ROOT / part, dest / part, ignore=shutil.ignore_patterns("__pycache__"))
+    path, tests = MODULES[module]
+    config = (f"\n[tool.mutmut]\nsource_paths = [\"mrcontrol\"]\nonly_mutate = [{path!r}]\n"
+              f"pytest_add_cli_args_test_selection = {tests!r}\npytest_add_cli_args = {PYTEST_ARGS!r}\n")
+    text = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    (dest / "pyproject.toml").write_text(text + config.replace("'", '"'), encoding="utf-8")
+
+
+def _verdicts(cwd):
+    """mutant name → status, for every mutant of the run."""
+    out = _mutmut(["results", "--all", "true"], cwd, capture_output=True, check=True).stdout
+    return dict(re.findall(r"^\s*(\S+__mutmut_\d+): (.+?)\s*$", out, re.M))
+
+
+def _diff(cwd, name):
+    out = _mutmut(["show", name], cwd, capture_output=True).stdout
+    lines = out.splitlines()
+    removed = [ln[1:] for ln in lines if ln.startswith("-") and not ln.startswith("---")]
+    added = [ln[1:] for ln in lines if ln.startswith("+") and not ln.startswith("+++")]
+    return removed, added, out
+
+
+def _where(name):
+    # "mrcontrol.blocks.physics.x_drag_force__mutmut_3" → ("physics", "drag_force"); methods keep their class.
+    head = name.rsplit("__mutmut_", 1)[0]
+    parts = head.split(".")
+    func = parts[-1]
+    module = parts[-2] if not parts[-2][:1].isupper() else parts[-3]
+    func = re.sub(r"^x[ǁ_]", "", func).replace("ǁ", ".")
+    return module, func
+
+
+def _equivalent(name, removed, added):
+    module, func = _where(name)
+    for mod, fn, old, new, reason in EQUIVALENT:
+        if mod == module and fn in func and any(old in r for r in removed) and any(new in a for a in added):
+            return reason
+    return None
+
+
+def _report(cwd, verdicts):
+    rows, survivors, equivalents = Counter(), [], []
+    for name, status in sorted(verdicts.items()):
+        module = _where(name)[0]
+        rows[module, "all"] += 1
+        if status in ("killed", "timeout", "caught by type check"):
+            rows[module, "killed"] += 1
+            continue
+        removed, added, text = _diff(cwd, name)
+        reason = _equivalent(name, removed, added)
+        if reason:
+            rows[module, "equivalent"] += 1
+            equivalents.append((name, reason))
+        else:
+            rows[module, "survived"] += 1
+            survivors.append((name, status, text))
+    return rows, survivors, equivalents
+
+
+def _print(rows, survivors, equivalents):
+    for name, status, text in survivors:
+        print(f"\n## {name}: {status}\n{text.strip()}")
+    if equivalents:
+        print("\nEquivalent mutants (not counted):")
+        for name, reason in equivalents:
+            print(f"  {name}: {reason}")
+    modules = sorted({m for m, _ in rows})
+    print(f"\n{'module':<12} {'mutants':>8} {'killed':>7} {'equiv.':>7} {'survived':>9} {'score':>7}")
+    for m in modules + ["all"]:
+        pick = modules if m == "all" else [m]
+        n, k, e, s = (sum(rows[x, c] for x in pick) for c in ("all", "killed", "equivalent", "survived"))
+        score = k / (n - e) if n > e else 1.0
+        print(f"{m:<12} {n:>8} {k:>7} {e:>7} {s:>9} {100 * score:>6.1f}%")
+    n, e = sum(rows[x, "all"] for x in modules), sum(rows[x, "equivalent"] for x in modules)
+    return sum(rows[x, "killed"] for x in modules) / max(n - e, 1)
+
+
+def _run_module(module, work, children):
+    if not (work / "mutants").is_dir():
+        work.mkdir(parents=True, exist_ok=True)
+        _copy(work, module)
+    t0 = time.perf_counter()
+    _mutmut(["run", "--max-children", str(children)], work, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL)
+    print(f"{module}: mutmut run {time.perf_counter() - t0:.0f} s on {children} processes", flush=True)
+    return _report(work, _verdicts(work))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="+", choices=list(MODULES), help="these modules only")
+    ap.add_argument("--max-children", type=int, default=os.cpu_count(), help="parallel mutants")
+    ap.add_argument("--keep", type=Path, help="work in DIR/<module> and keep it (default: temporary)")
+    args = ap.parse_args(argv)
+    rows, survivors, equivalents = Counter(), [], []
+    for module in args.only or MODULES:
+        with tempfile.TemporaryDirectory() as tmp:
+            work = (args.keep.resolve() / module) if args.keep else Path(tmp)
+            r, s, e = _run_module(module, work, args.max_children)
+        rows.update(r)
+        survivors += s
+        equivalents += e
+    score = _print(rows, survivors, equivalents)
+    print(f"mutation score {100 * score:.1f}% of non-equivalent mutants killed (goal {100 * GOAL:.0f}%)")
+    return 0 if score >= GOAL else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""Apply each of issue 11's nine named mutations to a copy of the package and run its module's unit tests.
+
+Each mutation is one textual patch of one source file; the script copies ``mrcontrol/``, ``tests/`` and
+``pyproject.toml`` into a temporary folder, applies the patch there (the working tree is never touched),
+and runs only the unit tests of the mutated module (the batched runner's tests for the batch rows). A
+mutation is *killed* when those tests fail. The script prints one row per mutation and exits 1 if any
+survives, or if a patch no longer applies (the code moved: update the patch, don't drop it).
+
+Run from the repository root::
+
+    python benchmarks/named_mutations.py            # all nine, about 2 minutes on 2 cores
+    python benchmarks/named_mutations.py --only tsm
+"""
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BATCH_TESTS = ("tests/test_batch.py", "tests/test_batch_members.py", "tests/test_batch_diagrams.py")
+
+#: name → (what it breaks, file, original text, mutated text, the tests that must catch it)
+MUTATIONS = {
+    "kalman-q": ("every member gets the first member's Kalman Q", "mrcontrol/diagram.py",
+                 "np.stack([d.Q for d in designs], axis=-1)",
+                 "np.stack([designs[0].Q for d in designs], axis=-1)", BATCH_TESTS),
+    "flow-mean": ("every member gets the first member's flow mean", "mrcontrol/diagram.py",
+                  "col(lambda s: s.flow.mean)", "col(lambda s: sc0.flow.mean)", BATCH_TESTS),
+    "bead": ("every member gets the first member's bead", "mrcontrol/diagram.py",
+             "plant_constants(s.bead, s.blood, s.up)", "plant_constants(sc0.bead, s.blood, s.up)",
+             BATCH_TESTS),
+    "gains": ("connection gains other than 1 dropped", "mrcontrol/batch.py",
+              "return Z[gather[0]] * gather[1]", "return Z[gather[0]]", BATCH_TESTS),
+    "sum": ("an input summed from several sources reads only the first", "mrcontrol/batch.py",
+            "        return matrix @ Z", "        return Z[np.argmax(matrix != 0, axis=1)]", BATCH_TESTS),
+    "output-map": ("the general output-map path zeroed", "mrcontrol/batch.py",
+                   "out[:, :, k] = omap @ np.concatenate([Y, U])",
+                   "out[:, :, k] = 0.0 * (omap @ np.concatenate([Y, U]))", BATCH_TESTS),
+    "tsm": ("the TSM term as |x|^(1-gamma)", "mrcontrol/blocks/controller.py",
+            "np.abs(x) ** g.gamma", "np.abs(x) ** (1.0 - g.gamma)",
+            ("tests/blocks/test_controller.py", "tests/blocks/test_controller_hand.py")),
+    "lowpass-dc": ("a low-pass filter with DC gain 0.99", "mrcontrol/blocks/filters.py",
+                   "return alpha * u + (1.0 - alpha) * x", "return 0.99 * alpha * u + (1.0 - alpha) * x",
+                   ("tests/blocks/test_filters.py",)),
+    "saturated-2pc": ("samples within 2 % of the limit counted as saturated", "mrcontrol/metrics.py",
+                      "np.any(np.abs(u_sat) >= lim * (1 - 1e-12), axis=0)",
+                      "np.any(np.abs(u_sat) >= lim * 0.98, axis=0)", ("tests/test_metrics.py",)),
+}
+
+
+def _copy(dest):
+    for part in ("mrcontrol", "tests"):
+        shutil.copytree(ROOT / part, dest / part, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy2(ROOT / "pyproject.toml", dest / "pyproject.toml")
+
+
+def _patch(dest, path, old, new):
+    file = dest / path
+    text = file.read_text(encoding="utf-8")
+    if text.count(old) != 1:
+        return False
+    file.write_text(text.replace(old, new), encoding="utf-8")
+    return True
+
+
+def _run_tests(dest, tests):
+    env = {**os.environ, "PYTHONPATH": str(dest), "MPLBACKEND": "Agg"}
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    proc = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True)
+    last = (proc.stdout.strip().splitlines() or [""])[-1]
+    return proc.returncode, last
+
+
+def _check_copy_is_imported(dest):
+    env = {**os.environ, "PYTHONPATH": str(dest)}
+    out = subprocess.run([sys.executable, "-c", "import mrcontrol; print(mrcontrol.__file__)"], cwd=dest,
+                         env=env, capture_output=True, text=True).stdout.strip()
+    if not Path(out).resolve().is_relative_to(dest.resolve()):
+        sys.exit(f"the copy is not what Python imports (got {out}); uninstall the editable install?")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", nargs="+", choices=sorted(MUTATIONS), help="run only these mutations")
+    args = ap.parse_args(argv)
+    names = args.only or list(MUTATIONS)
+    failed = 0
+    print(f"{'mutation':<15} {'verdict':<9} {'time':>6}  tests run, and their last line")
+    for name in names:
+        what, path, old, new, tests = MUTATIONS[name]
+        with tempfile.TemporaryDirectory() as tmp:
+            dest = Path(tmp)
+            _copy(dest)
+            _check_copy_is_imported(dest)
+            t0 = time.perf_counter()
+            if not _patch(dest, path, old, new):
+                verdict, last = "NO PATCH", f"{old!r} not found exactly once in {path}"
+            else:
+                rc, last = _run_tests(dest, tests)
+                verdict = "killed" if rc == 1 else ("SURVIVED" if rc == 0 else f"ERROR {rc}")
+        failed += verdict != "killed"
+        print(f"{name:<15} {verdict:<9} {time.perf_counter() - t0:5.1f}s  {' '.join(tests)}: {last}")
+        print(f"{'':<15} {what}")
+    print(f"{len(names) - failed} of {len(names)} named mutations killed by their module's unit tests")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

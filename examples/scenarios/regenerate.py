@@ -1,0 +1,47 @@
+"""Write the scenario files of this folder: complete TOML files, each built from the package's presets.
+
+Run ``python examples/scenarios/regenerate.py`` after a preset changes; ``tests/test_scenario_files.py``
+checks that every file still loads to the scenario :data:`SCENARIOS` builds, and runs each with
+``mrcontrol simulate``.
+"""
+
+from pathlib import Path
+
+import mrcontrol as mr
+from mrcontrol.presets import NOISE_SCENARIO, TUNED_SETTINGS
+from mrcontrol.scenario_toml import scenario_toml
+from mrcontrol.studies.reproduce import figure_scenario
+
+HERE = Path(__file__).resolve().parent
+
+
+def _kalman():
+    keys = {k: v for k, v in TUNED_SETTINGS["kalman"].items() if k != "source"}
+    return NOISE_SCENARIO.updated(keys)
+
+
+#: file name → (what it is, a function that builds its scenario)
+SCENARIOS = {
+    "fig-3-5b.toml": ("Fig. 3-5b: TDC + TSM, noise-free (Gbar = 0.001, Ktsm = 120, gamma = 0.6); the default",
+                      lambda: figure_scenario("3-5b")),
+    "fig-3-12b.toml": ("Fig. 3-12b: the thesis's noise case (uniform +-0.1 mm, u_max = 70 mT/m) with its best "
+                       "gains (Gbar = 0.0002, Ktsm = 370)", lambda: NOISE_SCENARIO),
+    "kalman.toml": ("The Fig. 3-12b noise case with the Kalman estimator and its tuned settings "
+                    "(docs/filter-tuning.md)", _kalman),
+    "inclined-2d.toml": ("Fig. 3-19 nominal: two axes, a 45-degree vessel, 10 mm up it in 1.5 s, "
+                         "u_max = 70 mT/m per axis", lambda: figure_scenario("3-19-nominal")),
+    "heavy-bead.toml": ("Fig. 3-5b with a heavier bead: r = 400 um (2.37 times the mass; 0.6 mm of room to "
+                        "the wall), same gains", lambda: figure_scenario("3-5b").updated({"bead.radius": 4e-4})),
+}
+
+
+def main():
+    for name, (what, build) in SCENARIOS.items():
+        text = scenario_toml(build(), header=f"{what}\nmrcontrol scenario (SI units): mrcontrol simulate "
+                                              f"examples/scenarios/{name} --out DIR")
+        (HERE / name).write_text(text, encoding="utf-8")
+        print(f"wrote {name}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,174 @@
+"""Scenarios as TOML text: :func:`scenario_toml` writes one that :func:`~mrcontrol.load_scenario` reads back.
+
+With ``comments=True`` every key is preceded by its description, taken from the numpydoc ``Parameters``
+section of its section's dataclass (the one home of each key's meaning, unit and range), and a key whose
+default is "absent" is written commented out, so the text lists the whole schema. ``mrcontrol defaults``
+prints :func:`default_scenario_toml`.
+"""
+
+import inspect
+import json
+import math
+import re
+import textwrap
+
+from .errors import ParameterError
+from .scenario import _SECTIONS, Scenario
+from .blocks.environment import FlowProfile
+from .blocks.trajectory import TRAJECTORY_PRESETS, Segment
+
+__all__ = ["scenario_toml", "default_scenario_toml", "key_descriptions"]
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+_WIDTH = 100
+
+
+def _toml_key(k):
+    return k if _BARE_KEY.match(str(k)) else json.dumps(str(k), ensure_ascii=False)
+
+
+def _toml_value(v, key):
+    """One TOML value: bool, int, float (``repr``, full precision), string or (nested) array."""
+    if hasattr(v, "item") and not isinstance(v, (list, tuple, dict)):
+        v = v.item()
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)      # JSON's escapes are all valid TOML escapes
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x, key) for x in v) + "]"
+    raise ParameterError(f"{key} = {v!r}: cannot be written as TOML (a {type(v).__name__})")
+
+
+def _is_table_array(v):
+    return isinstance(v, (list, tuple)) and len(v) > 0 and all(isinstance(x, dict) for x in v)
+
+
+def key_descriptions():
+    """Dotted scenario key → its description, from the section dataclasses' numpydoc ``Parameters``.
+
+    Returns
+    -------
+    dict
+        ``{"controller.Gbar": "float: TDC gain Ḡ, …", …}``, one entry per documented field.
+
+    Examples
+    --------
+    >>> key_descriptions()["bead.radius"].split(":")[0]
+    'float'
+    """
+    classes = {**_SECTIONS, "blood.flow": FlowProfile, "trajectory.segments": Segment}
+    out = {}
+    for section, cls in classes.items():
+        for names, kind, text in _parameters(inspect.getdoc(cls) or ""):
+            for name in names.split(", "):
+                if kind.startswith("callable"):
+                    continue                      # a Python function has no TOML form
+                out[f"{section}.{name}"] = f"{kind}: {text}" if kind else text
+    out["trajectory.preset"] = (f"{{{', '.join(map(json.dumps, TRAJECTORY_PRESETS))}}}: a named trajectory, "
+                                "instead of start and segments")
+    return out
+
+
+def _parameters(doc):
+    # (name, type, one-paragraph description) of each entry of a numpydoc "Parameters" section.
+    m = re.search(r"^Parameters\n-+\n(.*?)(?=^\S[^\n]*\n-+\n|\Z)", doc, re.S | re.M)
+    if not m:
+        return []
+    entries = re.findall(r"^(\w+(?:, \w+)*) : ([^\n]*)\n((?:(?:    [^\n]*)?\n)*)", m.group(1) + "\n", re.M)
+    return [(names, kind.strip(), _plain(" ".join(body.split()))) for names, kind, body in entries]
+
+
+def _plain(text):
+    # reST roles and literals as plain text: :data:`~a.B` -> B, ``x`` -> x.
+    text = re.sub(r":\w+:`~?(?:[\w.]+\.)?([^`]+)`", r"\1", text)
+    return text.replace("``", "")
+
+
+def _comment(text):
+    return textwrap.wrap(text, _WIDTH - 2, initial_indent="# ", subsequent_indent="#   ", break_on_hyphens=False,
+                         break_long_words=False)
+
+
+def _toml_table(path, table, header, lines, notes, absent):
+    if header:
+        lines += ["", header]
+    prefix = ".".join(path)
+    for k, v in table.items():
+        if isinstance(v, dict) or _is_table_array(v):
+            continue
+        key = f"{prefix}.{k}"
+        if notes is not None and key in notes:
+            lines += _comment(notes[key])
+        if v is None:
+            if notes is not None:
+                lines.append(f"# {_toml_key(k)} = (absent: the default)")
+        else:
+            lines.append(f"{_toml_key(k)} = {_toml_value(v, key)}")
+    for k in absent.get(prefix, ()):
+        if notes is not None and k not in table:
+            lines += _comment(notes.get(f"{prefix}.{k}", "")) + [f"# {_toml_key(k)} = (absent: the default)"]
+    for k, v in table.items():
+        sub = path + [str(k)]
+        name = ".".join(_toml_key(p) for p in sub)
+        if isinstance(v, dict):
+            _toml_table(sub, v, f"[{name}]", lines, notes, absent)
+        elif _is_table_array(v):
+            for i, item in enumerate(v):
+                if notes is not None and i == 0 and f"{prefix}.{k}" in notes:
+                    lines += [""] + _comment(notes[f"{prefix}.{k}"])
+                _toml_table(sub, item, f"[[{name}]]", lines, notes if i == 0 else None, {})
+
+
+def scenario_toml(scenario, header="mrcontrol scenario (SI units)", comments=False):
+    """A scenario (or its :meth:`~mrcontrol.Scenario.to_dict`) as TOML text that :func:`load_scenario` reads back.
+
+    Every section is written; None values are left out (they mean "the default"), floats use ``repr`` so
+    they round-trip exactly, and arrays of tables (``trajectory.segments``) use ``[[...]]``.
+
+    Parameters
+    ----------
+    scenario : Scenario or dict
+        A scenario or its :meth:`~mrcontrol.Scenario.to_dict`.
+    header : str
+        First comment line(s); each line gets a ``# ``.
+    comments : bool
+        Precede each key by its description (:func:`key_descriptions`) and list the keys left at an
+        absent default as comments. Default False.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> print(scenario_toml(Scenario()).splitlines()[2:4])
+    ['[simulation]', 'duration = 5.0']
+    """
+    data = scenario.to_dict() if isinstance(scenario, Scenario) else scenario
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    absent = {}
+    if comments:
+        for key in key_descriptions():
+            section, _, name = key.rpartition(".")
+            absent.setdefault(section, []).append(name)
+    _toml_table([], data, None, lines, key_descriptions() if comments else None, absent)
+    return "\n".join(lines).strip("\n") + "\n"
+
+
+def default_scenario_toml():
+    """The complete default scenario, ``Scenario()``, as commented TOML (``mrcontrol defaults``).
+
+    Returns
+    -------
+    str
+        Text that :func:`~mrcontrol.load_scenario` reads back to ``Scenario()`` exactly.
+    """
+    return scenario_toml(Scenario(), comments=True, header=(
+        "The complete default scenario of mrcontrol: the thesis's Fig. 3-5b run (Table 3-1, SI units).\n"
+        "Every key is optional; a file names only what it changes. Keys shown commented out default to\n"
+        "being absent."))
