@@ -51,8 +51,8 @@ PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow"]
 EQUIVALENT = [
     ("plant", "_column", "w.reshape(-1, 1)", "w.reshape(-2, 1)",
      "numpy reads any negative reshape size as the unknown one: reshape(-2, 1) == reshape(-1, 1)"),
-    ("controller", "controller_kernel", "n, -1)", "n, -2)", "the same: reshape(n, -2) == reshape(n, -1)"),
-    ("filters", "kalman_kernel", "-1)", "-2)", "the same: a reshape size of -2 is the inferred one"),
+    ("controller", "controller_kernel", "reshape(", ", -2)", "the same: reshape(n, -2) == reshape(n, -1)"),
+    ("filters", "kalman_kernel", "reshape(", ", -2)", "the same: a reshape size of -2 is the inferred one"),
     ("controller", "controller_kernel", "np.asarray(time_constant, dtype=float)", "np.asarray(time_constant, ",
      "the time constant is only compared with 0 and passed on as a float or an array of floats; without "
      "dtype=float an int array compares the same"),
@@ -61,6 +61,12 @@ EQUIVALENT = [
     ("filters", "_covariance", '"iuf"', '"XXiufXX"',
      "a membership test of one dtype-kind character; X is no numpy kind, so i, u and f stay the allowed ones"),
     ("filters", "kalman_step", 'einsum("ij', 'einsum("IJ', "einsum labels are names: upper case is the same contraction"),
+    ("metrics", "compute_metrics", "t = np.asarray(t, dtype=float)", "t = np.asarray(t, ",
+     "the times are only compared with float64 bounds, which int or float32 times widen to exactly"),
+    ("metrics", "compute_metrics", 'warnings.simplefilter("ignore", RuntimeWarning)', 'warnings.simplefilter("ignore", )',
+     "the block emits only RuntimeWarnings (all-NaN or empty slices): ignoring every category ignores the same"),
+    ("batch", "plan", "owner = np.empty(i_out, dtype=int)", "owner = np.empty(i_out, ",
+     "owner holds block indices read back through int(); a float array holds them exactly"),
 ]
 
 
@@ -152,10 +158,17 @@ def _run_module(module, work, children):
         work.mkdir(parents=True, exist_ok=True)
         _copy(work, module)
     t0 = time.perf_counter()
-    _mutmut(["run", "--max-children", str(children)], work, stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL)
+    run = _mutmut(["run", "--max-children", str(children)], work, stdout=subprocess.DEVNULL,
+                  stderr=subprocess.PIPE)
     print(f"{module}: mutmut run {time.perf_counter() - t0:.0f} s on {children} processes", flush=True)
-    return _report(work, _verdicts(work))
+    verdicts = _verdicts(work)
+    unchecked = sum(v == "not checked" for v in verdicts.values())
+    if run.returncode or unchecked:
+        # a failing clean run (a red test, say) stops mutmut before any mutant: no score to report
+        tail = "\n".join(run.stderr.strip().splitlines()[-15:])
+        sys.exit(f"{module}: mutmut exited {run.returncode} with {unchecked} mutants not checked; "
+                 f"its last lines:\n{tail}")
+    return _report(work, verdicts)
 
 
 def main(argv=None):

@@ -62,7 +62,7 @@ def plan(loop, kernels=None):
     if loop.ninputs:
         raise ParameterError(f"loop has {loop.ninputs} external input(s); the batched runner takes closed diagrams")
     kernels = dict(kernels or {})
-    cm = np.asarray(loop.connect_map, dtype=float)
+    cm = np.asarray(loop.connect_map)                 # python-control's maps are float arrays
     recs = []
     i_in = i_out = i_x = 0
     for sys in loop.syslist:
@@ -87,14 +87,14 @@ def plan(loop, kernels=None):
         deps.append({int(owner[c]) for c in np.nonzero(np.any(rows != 0, axis=0))[0]})
     order, done = [], set()
     while len(order) < len(recs):
-        ready = [j for j in range(len(recs)) if j not in done and deps[j] <= done | {j} and j not in deps[j]]
+        ready = [j for j in range(len(recs)) if j not in done and deps[j] <= done]   # a self-loop never is
         if not ready:
             cycle = sorted(recs[j].name for j in range(len(recs)) if j not in done)
             raise AlgebraicLoopError(f"algebraic loop through direct-feedthrough blocks: {', '.join(cycle)}")
         for j in ready:
             order.append(j)
             done.add(j)
-    return Plan(tuple(recs[j] for j in order), cm, np.asarray(loop.output_map, dtype=float),
+    return Plan(tuple(recs[j] for j in order), cm, np.asarray(loop.output_map),
                 i_out, i_in, i_x, tuple(loop.output_labels))
 
 

@@ -71,18 +71,18 @@ def finite_prefix(p, u_sat):
 
 
 def _windows(t, bounds):
-    # The transient (first segment) and hold (second segment) masks over the sample times.
+    # The transient (first segment) and hold (second segment) masks over the sample times. Without a
+    # first segment the transient is the whole run; without a second the hold is empty (lo > hi).
     bounds = np.asarray(bounds, dtype=float)
     tol = 1e-9
-    first = (t <= bounds[1] + tol) if bounds.size > 1 else np.ones_like(t, bool)
-    hold = ((t >= bounds[1] - tol) & (t <= bounds[2] + tol)) if bounds.size > 2 else np.zeros_like(t, bool)
-    return first, hold
+    lo = bounds[1] if bounds.size > 1 else np.inf
+    hi = bounds[2] if bounds.size > 2 else -np.inf
+    return t <= lo + tol, (t >= lo - tol) & (t <= hi + tol)
 
 
 def _saturated(u_sat, u_max, norm_limit):
-    # Samples at the limit (any axis, or the norm), shape u_sat.shape[1:].
-    if u_max is None:
-        return np.zeros(u_sat.shape[1:], bool)
+    # Samples at the limit (any axis, or the norm), shape u_sat.shape[1:]. No limit (None, for the run
+    # or a member) reads as NaN, which no sample reaches.
     lim = np.asarray(u_max, dtype=float)[..., None]
     if norm_limit:
         return np.sqrt(np.sum(u_sat * u_sat, axis=0)) >= lim * (1 - 1e-12)
@@ -126,7 +126,7 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clea
     valid = finite_prefix(p, u_sat)                        # (*batch, n_t)
     u_sat = np.where(valid, np.asarray(u_sat, dtype=float), np.nan)
     e = np.where(valid, tracking_error(p_d, p) * 1e3, np.nan)       # mm, (*batch, n_t)
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window is NaN, as documented
         abs_e = np.abs(e)
         first, hold = _windows(t, bounds)
@@ -145,7 +145,7 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clea
             "peak_abs_error_mm": peak,
             "max_abs_u": np.nanmax(np.abs(u_sat), axis=(0, -1)),
             "rms_u": np.sqrt(np.nanmean(np.sum(u_sat * u_sat, axis=0), axis=-1)),
-            "u_total_variation": np.nansum(np.abs(np.diff(u_sat, axis=-1)), axis=(0, -1)),
+            "u_total_variation": np.nansum(np.abs(np.diff(u_sat)), axis=(0, -1)),
             "saturated_fraction": np.sum(sat, axis=-1) / np.maximum(np.sum(valid, axis=-1), 1),
             "min_wall_clearance_mm": min_clear_mm,
             "wall_contact": ~(min_clear_mm > 0) | ~valid[..., -1],   # a blow-up cannot claim to stay clear

@@ -1,5 +1,7 @@
 """The batched runner: plan() over an interconnection, run_kernels, simulate_batch against simulate()."""
 
+import warnings
+
 import control
 import numpy as np
 import pytest
@@ -67,6 +69,7 @@ def agreement_runs():
     return out
 
 
+@pytest.mark.slow
 def test_agreement_table_batches_several_members_together(agreement_runs):
     # The five placement-"none" 1-D scenarios ran as one batch of five.
     assert agreement_runs["default"][1] is agreement_runs["tdc-gbar-0.004"][1]
@@ -216,6 +219,40 @@ def test_a_single_scenario_is_a_batch_of_one():
     assert r.metrics["peak_abs_error_mm"].shape == (1,)
 
 
+@pytest.mark.parametrize("scenarios, pattern", [
+    ("run.toml", r"^scenarios = 'run\.toml': must be a Scenario or a list of them$"),
+    (b"run.toml", r"^scenarios = b'run\.toml': must be a Scenario or a list of them$"),
+    (None, r"^scenarios = None: must be a Scenario or a list of them$"),
+    (3, r"^scenarios = 3: must be a Scenario or a list of them$"),
+    ([_dur(0.02), "run.toml"], r"^scenarios\[1\] = 'run\.toml': must be a Scenario \(read a TOML file with "
+                               r"mrcontrol\.load_scenario first\)$"),
+    ([{"simulation": {"duration": 0.02}}], r"^scenarios\[0\] = \{'simulation': .*\}: must be a Scenario"),
+], ids=["str", "bytes", "none", "number", "path-in-list", "dict-in-list"])
+def test_scenarios_that_are_not_scenarios_are_refused(scenarios, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        simulate_batch(scenarios)
+
+
+@pytest.mark.parametrize("record, pattern", [
+    ("p", r"^record = 'p': must be a list of signal names, e\.g\. \['p'\]$"),
+    (None, r"^record = None: must be a list of signal names, e\.g\. \[None\]$"),
+    (["p", 3], r"^record = \['p', 3\]: must be a list of signal names \(strings\)$"),
+    ((s for s in ["y", None]), r"^record = \['y', None\]: must be a list of signal names \(strings\)$"),
+], ids=["str", "none", "number-in-list", "none-in-generator"])
+def test_record_that_is_not_a_list_of_names_is_refused(record, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        simulate_batch(_dur(0.02), record=record)
+
+
+def test_scenarios_and_record_may_be_any_iterable():
+    # A generator of scenarios and a generator of names are read once, in order.
+    scs = [_dur(0.02), _dur(0.02).updated({"controller.Gbar": 0.002})]
+    r = simulate_batch((s for s in scs), record=(n for n in ["y", "e"]))
+    assert r.scenarios == scs
+    assert list(r.signals) == ["y", "e", "p", "p_d", "u_sat"]
+    assert r.signals["y"].shape == (1, 2, 11)
+
+
 # --------------------------------------------------------------------------------------------------
 # plan()
 # --------------------------------------------------------------------------------------------------
@@ -290,6 +327,13 @@ def test_a_delay_breaks_the_loop_and_the_runner_steps_it():
     np.testing.assert_array_equal(resp.outputs[1], out["gy"][0, 0])
 
 
+def test_integer_initial_states_are_read_as_floats():
+    # f: y = x / 2, g: unit delay; from s_0 = 1 and 3 (ints): g.y = 2^-k and 3 * 2^-k, not truncated.
+    f, g = io_block(_gain_kernel(0.5), name="f", dt=None), io_block(_delay_kernel(), name="g", dt=L)
+    out = run_kernels(plan(_ring(f, g, inplist=[])), np.array([[1, 3]]), np.arange(5) * L)
+    np.testing.assert_array_equal(out["gy"][0], [0.5 ** np.arange(5), 3 * 0.5 ** np.arange(5)])
+
+
 def test_a_diagram_with_external_inputs_is_rejected():
     f, g = io_block(_gain_kernel(2.0), name="f", dt=None), io_block(_delay_kernel(), name="g", dt=L)
     loop = control.interconnect([f, g], connections=[["g.x", "f.y"]], inplist=["f.x"], outlist=["g.y"])
@@ -348,7 +392,9 @@ def test_a_diverging_member_does_not_affect_its_neighbours():
            Scenario().updated({**base, "controller.Gbar": 0.0005}),
            Scenario().updated({**base, "controller.law": "tdc", "controller.Gbar": 0.1}),     # to inf/NaN
            Scenario().updated({**base, "controller.law": "tdc", "controller.Gbar": 0.002})]
-    batch = simulate_batch(scs, record=("p", "u_sat", "u"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")        # overflow to inf/NaN is expected, not warned about
+        batch = simulate_batch(scs, record=("p", "u_sat", "u"))
     np.testing.assert_array_equal(batch.metrics["diverged"], [False, True, False, True, False])
     # Member 4 (plain TDC, Ḡ = 0.002) touches the wall (peak 1.84 mm) without diverging.
     np.testing.assert_array_equal(batch.metrics["wall_contact"], [False, True, False, True, True])

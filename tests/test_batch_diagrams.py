@@ -18,7 +18,7 @@ import control
 import numpy as np
 import pytest
 
-from mrcontrol.batch import plan, run_kernels
+from mrcontrol.batch import _gather, plan, run_kernels
 from mrcontrol.blocks.kernel import Kernel, io_block
 
 DT = 0.01
@@ -209,7 +209,8 @@ def _runner_output_path(sys):
     ([("s", "v", -2.5)], ["sv"], True),                               # a subsystem input with a gain
     ([("a", "y", 3.0), "s.z"], ["ay", "sz"], False),                  # an output with a gain
     ([["a.y", ("b", "y", -0.6)]], ["ab"], True),                      # a loop output summing two
-], ids=["input", "mixed", "input-gain", "output-gain", "output-sum"])
+    ([["a.y", "s.v"]], ["as"], True),                                 # an output plus an input
+], ids=["input", "mixed", "input-gain", "output-gain", "output-sum", "output-plus-input"])
 def test_loop_outputs_from_inputs_gains_and_sums(outlist, outputs, general, request):
     x0 = X0_SUM
     sys = _output_diagram(outlist, outputs)
@@ -219,7 +220,7 @@ def test_loop_outputs_from_inputs_gains_and_sums(outlist, outputs, general, requ
     base = _check_equal(_output_diagram(["a.y", "b.y", "s.z", "s.v", "b.w"], ["ay", "by", "sz", "sv", "bw"]), x0)
     ay, by, sz, sv, bw = base
     expected = {"input": [sv], "mixed": [ay, sv, bw], "input-gain": [-2.5 * sv],
-                "output-gain": [3.0 * ay, sz], "output-sum": [ay - 0.6 * by]}
+                "output-gain": [3.0 * ay, sz], "output-sum": [ay - 0.6 * by], "output-plus-input": [ay + sv]}
     key = request.node.callspec.id
     np.testing.assert_allclose(ref, np.array(expected[key]), rtol=0, atol=TOL)
     # A zeroed (or ungained) output path would be caught: each output moves by far more than TOL,
@@ -231,6 +232,8 @@ def test_loop_outputs_from_inputs_gains_and_sums(outlist, outputs, general, requ
         assert _differ(ref[0], ay) > MOVES
     if key == "output-sum":
         assert _differ(ref[0], ay) > MOVES and _differ(ref[0], -0.6 * by) > MOVES
+    if key == "output-plus-input":
+        assert _differ(ref[0], ay) > MOVES and _differ(ref[0], sv) > MOVES
 
 
 # --------------------------------------------------------------------------------------------------
@@ -251,3 +254,73 @@ def test_a_batch_of_three_members_each_equals_its_own_run():
     # The members really differ from each other (a runner that broadcast one column would fail).
     assert _differ(refs[0], refs[1]) > MOVES and _differ(refs[1], refs[2]) > MOVES
     assert _differ(refs[0], refs[2]) > MOVES
+
+
+# --------------------------------------------------------------------------------------------------
+# How a map's rows are read (_gather), and what the reading guarantees
+# --------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("rows, want", [
+    ([[1, 0, 0], [0, 1, 0]], slice(0, 2)),                      # contiguous, gain 1: a slice (a view)
+    ([[0, 0, 1, 0], [0, 0, 0, 1]], slice(2, 4)),
+    ([[0, 0, 0, 1]], slice(3, 4)),
+    ([[0, 0, 1], [0, 1, 0]], [2, 1]),                           # permuted: an index array
+    ([[0, 1, 0, 0], [0, 0, 0, 1]], [1, 3]),                     # increasing with a gap
+    ([[0, 1, 0], [0, 1, 0]], [1, 1]),                           # one source read twice
+    ([[0, 2.5, 0], [0, 0, 1]], ([1, 2], [[2.5], [1.0]])),       # a gain: rows and gains
+    ([[0, 0, -1.0]], ([2], [[-1.0]])),
+    ([[1, 1, 0]], None),                                        # a sum: the general product
+    ([[1, 0, 0], [0, 0, 0]], None),                             # an unconnected input
+    (np.zeros((0, 3)), None),                                   # a block without inputs
+])
+def test_gather_reads_rows_by_slice_index_or_gain(rows, want):
+    got = _gather(np.asarray(rows, dtype=float))
+    if want is None or isinstance(want, slice):
+        assert got == want
+    elif isinstance(want, tuple):
+        assert isinstance(got, tuple)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+    else:
+        assert isinstance(got, np.ndarray) and got.tolist() == want
+
+
+def _hold3():
+    """Discrete block without inputs that holds its three states as its outputs."""
+    k = Kernel(inputs=(), outputs=("y[0]", "y[1]", "y[2]"), states=("x0", "x1", "x2"),
+               output=lambda t, x, u: x, update=lambda t, x, u: x, direct=())
+    return io_block(k, name="a", dt=DT)
+
+
+def _double():
+    k = Kernel(inputs=("v[0]", "v[1]"), outputs=("z[0]", "z[1]"), output=lambda t, x, u: 2.0 * u)
+    return io_block(k, name="s", dt=None)
+
+
+@pytest.mark.parametrize("connections, gather, v", [
+    ([["s.v[0]", "a.y[1]"], ["s.v[1]", "a.y[2]"]], slice, [0.5, -0.25]),
+    ([["s.v[0]", "a.y[2]"], ["s.v[1]", "a.y[1]"]], np.ndarray, [-0.25, 0.5]),
+    ([["s.v[0]", ("a", "y[1]", 2.5)], ["s.v[1]", "a.y[2]"]], tuple, [1.25, -0.25]),
+], ids=["slice", "index", "gain"])
+def test_an_inf_output_reaches_only_what_is_wired_to_it(connections, gather, v):
+    # a.y[0] = inf is read by no input (only by its own loop output): the inputs and the other loop
+    # outputs, read by index, stay exact (a product with the 0/1 map would make them 0 * inf = NaN).
+    sys = control.interconnect([_hold3(), _double()], connections=connections, inplist=[],
+                               outlist=["s.z", "a.y[1]", "a.y[0]"], outputs=["sz[0]", "sz[1]", "ay1", "ay0"])
+    p = plan(sys)
+    assert isinstance(next(r for r in p.blocks if r.name == "s").gather, gather)
+    out = run_kernels(p, np.array([[np.inf], [0.5], [-0.25]]), T)
+    np.testing.assert_array_equal(out["sz"][:, 0], np.repeat(2.0 * np.array(v)[:, None], len(T), axis=1))
+    np.testing.assert_array_equal(out["ay1"][0, 0], np.full(len(T), 0.5))
+    np.testing.assert_array_equal(out["ay0"][0, 0], np.full(len(T), np.inf))
+
+
+def test_the_update_gets_the_sample_time():
+    # s_{k+1} = s_k + t_k from s_0 = 0: s_k = DT k (k - 1) / 2, as input_output_response gives.
+    k = Kernel(inputs=(), outputs=("y[0]",), states=("s",), output=lambda t, x, u: x,
+               update=lambda t, x, u: x + t, direct=())
+    sys = control.interconnect([io_block(k, name="clock", dt=DT)], inplist=[], outlist=["clock.y"],
+                               outputs=["cy"])
+    n = np.arange(len(T))
+    ref = _check_equal(sys, [0.0])
+    np.testing.assert_allclose(ref[0], DT * n * (n - 1) / 2, rtol=1e-12, atol=1e-15)

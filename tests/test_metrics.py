@@ -1,11 +1,15 @@
 """Run metrics on hand-made arrays with known answers (reading 14 for the 2-D error)."""
 
+import json
 import math
+import warnings
 
 import numpy as np
 import pytest
 
-from mrcontrol.metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, tracking_error
+from mrcontrol._io import to_json
+from mrcontrol.metrics import (DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, finite_prefix,
+                               tracking_error)
 
 # Seven samples; segments [0, 1], [1, 2], [2, 3] s.
 T = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
@@ -154,6 +158,9 @@ def test_batch_2d():
     np.testing.assert_allclose(m["peak_abs_error_mm"], [5.0, 1.0, 10.0], rtol=1e-12)
     assert m["wall_contact"].tolist() == [True, True, True]
     assert m["diverged"].tolist() == [False, False, False]
+    # No hold segment: one NaN per member, not a single NaN.
+    assert m["hold_min_mm"].shape == m["hold_max_mm"].shape == (3,)
+    assert np.all(np.isnan(m["hold_min_mm"])) and np.all(np.isnan(m["hold_max_mm"]))
 
 
 def test_saturated_fraction_in_norm_mode():
@@ -166,3 +173,185 @@ def test_saturated_fraction_in_norm_mode():
     norm = mm.compute_metrics(t, p, p, u, [0.0, 0.004, 0.006], u_max=0.07, norm_limit=True)
     assert per_axis["saturated_fraction"] == 0.0
     assert norm["saturated_fraction"] == 0.5
+
+
+# --------------------------------------------------------------------------------------------------
+# Windows: how many segments, and the 1 ns tolerance at each edge
+# --------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("bounds, transient, hold_min, hold_max", [
+    ([0.0], 0.6, math.nan, math.nan),             # no segment: the transient is the whole run, no hold
+    ([0.0, 1.0], 0.3, math.nan, math.nan),        # one segment: the transient is t <= 1, no hold
+    ([0.0, 1.0, 2.0], 0.3, -0.2, 0.1),            # two: the hold is t in [1, 2]
+    ([0.0, 0.5, 2.5], 0.3, -0.2, 0.4),            # transient |0, 0.3|; hold 0.3 -0.2 0.1 -0.05 0.4
+    ([0.0, 1.0, 2.0, 3.0], 0.3, -0.2, 0.1),
+])
+def test_windows_for_each_number_of_segments(bounds, transient, hold_min, hold_max):
+    m = compute_metrics(T, P_D, P, U, bounds)
+    assert m["transient_peak_mm"] == pytest.approx(transient, rel=1e-9)
+    assert m["hold_min_mm"] == pytest.approx(hold_min, rel=1e-9, nan_ok=True)
+    assert m["hold_max_mm"] == pytest.approx(hold_max, rel=1e-9, nan_ok=True)
+
+
+UP, DOWN = math.inf, -math.inf
+
+
+@pytest.mark.parametrize("t_edge, in_transient, in_hold", [
+    (1.0 + 1e-9, True, True),                                 # within the tolerance of the 1 s bound
+    (np.nextafter(1.0 + 1e-9, UP), False, True),
+    (1.0 - 1e-9, True, True),
+    (np.nextafter(1.0 - 1e-9, DOWN), True, False),
+    (2.0 + 1e-9, False, True),                                # the end of the hold, 2 s
+    (np.nextafter(2.0 + 1e-9, UP), False, False),
+])
+@pytest.mark.parametrize("dtype", [float, np.float32], ids=["float64-bounds", "float32-bounds"])
+def test_window_edges_have_a_1_ns_tolerance(t_edge, in_transient, in_hold, dtype):
+    # Two samples: e = 0.1 mm at t = 0 (always in the transient), e = 0.5 mm at the edge. The
+    # tolerance is applied in double precision even to single-precision bounds (exactly 0, 1, 2, 3).
+    t = np.array([0.0, t_edge])
+    e = np.array([0.1, 0.5])
+    z = np.zeros((1, 2))
+    m = compute_metrics(t, z, -e[None] * 1e-3, z, np.array(BOUNDS, dtype=dtype))
+    assert m["transient_peak_mm"] == pytest.approx(0.5 if in_transient else 0.1, rel=1e-12)
+    assert m["hold_max_mm"] == pytest.approx(0.5 if in_hold else math.nan, rel=1e-12, nan_ok=True)
+
+
+# --------------------------------------------------------------------------------------------------
+# The saturation limit: its 1e-12 tolerance, per member, and None
+# --------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("norm_limit", [False, True])
+def test_saturation_tolerance_is_1e_12_relative(norm_limit):
+    # A sample at u_max (1 - 1e-12) counts as saturated, the next float below it does not; in norm mode
+    # a command (a, 0) has norm a exactly.
+    edge = 0.07 * (1 - 1e-12)
+    below = np.nextafter(edge, 0.0)
+    u = np.array([[edge, below, 0.07, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    z = np.zeros((2, 4))
+    m = compute_metrics(np.arange(4) * 0.5, z, z, u, [0.0, 1.0, 2.0], 0.07, norm_limit=norm_limit)
+    assert m["saturated_fraction"] == pytest.approx(2 / 4, rel=1e-12)       # edge and 0.07 itself
+
+
+def test_u_max_per_member_with_none_for_no_limit():
+    # Batch limits as an object array, as np.array([s.actuator.u_max for s in scenarios]) gives: None is
+    # "no limit" for that member only.
+    u = np.stack([U, U, U], axis=1)                 # (1, 3, 7)
+    p_d = np.stack([P_D, P_D, P_D], axis=1)
+    p = np.stack([P, P, P], axis=1)
+    m = compute_metrics(T, p_d, p, u, BOUNDS, np.array([0.05, None, 0.03], dtype=object))
+    np.testing.assert_allclose(m["saturated_fraction"], [2 / 7, 0.0, 3 / 7], rtol=1e-12)
+    assert compute_metrics(T, P_D, P, U, BOUNDS, None)["saturated_fraction"] == 0.0
+
+
+# --------------------------------------------------------------------------------------------------
+# Non-finite runs: the finite prefix, the last sample, a blow-up from the start
+# --------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("where, axis", [("p", 0), ("p", 1), ("u", 0), ("u", 1)])
+def test_finite_prefix_per_sample_over_all_axes(where, axis):
+    # A NaN on any one axis ends the prefix at that sample; the other members and samples are not touched.
+    p, u = np.zeros((2, 2, 5)), np.zeros((2, 2, 5))
+    (p if where == "p" else u)[axis, 1, 2] = np.nan
+    np.testing.assert_array_equal(finite_prefix(p, u), [[True] * 5, [True, True, False, False, False]])
+
+
+@pytest.mark.parametrize("k, fraction", [(1, 1 / 1), (3, 2 / 3), (6, 3 / 6), (None, 4 / 7)])
+def test_saturated_fraction_counts_the_finite_samples_only(k, fraction):
+    # u_max = 0.03 is reached at samples 0, 2, 5 and 6; the run blows up (p = NaN) at sample k.
+    u = U.copy()
+    u[0, 0] = 0.03
+    p = P.copy()
+    if k is not None:
+        p[0, k] = np.nan
+    m = compute_metrics(T, P_D, p, u, BOUNDS, 0.03)
+    assert m["saturated_fraction"] == pytest.approx(fraction, rel=1e-12)
+    assert m["diverged"] is (k is not None)
+
+
+@pytest.mark.parametrize("k, peak", [(4, 0.3), (6, 0.4)])
+@pytest.mark.parametrize("where", ["p", "u"])
+def test_a_blow_up_is_scored_on_the_samples_before_it(where, k, peak):
+    # Non-finite from sample k on (k = 6: only the last sample); peak over E_MM[:k].
+    p, u = P.copy(), U.copy()
+    (p if where == "p" else u)[0, k:] = np.nan
+    m = compute_metrics(T, P_D, p, u, BOUNDS)
+    assert m["peak_abs_error_mm"] == pytest.approx(peak, rel=1e-9)
+    assert m["diverged"] is True
+    assert m["wall_contact"] is True       # a blow-up cannot claim to have stayed clear of the wall
+
+
+def test_a_run_non_finite_from_the_first_sample_is_scored_without_warnings():
+    p = np.full((1, 7), np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = compute_metrics(T, P_D, p, U, BOUNDS, 0.07)
+    for key in ("error_min_mm", "error_max_mm", "transient_peak_mm", "hold_min_mm", "hold_max_mm",
+                "peak_abs_error_mm", "max_abs_u", "rms_u", "min_wall_clearance_mm"):
+        assert math.isnan(m[key]), key
+    assert m["u_total_variation"] == 0.0 and m["saturated_fraction"] == 0.0
+    assert m["diverged"] is True and m["wall_contact"] is True
+
+
+def test_a_run_read_back_from_json_scores_the_same():
+    # The project writes NaN and inf as null; lists with None must score like the NaN arrays.
+    p, u = P.copy(), U.copy()
+    p[0, 4], p[0, 5:] = np.inf, np.nan
+    u[0, 5:] = np.nan
+    clear = WALL_LIMIT - np.abs(P_D - p)[0]
+    arrays = dict(t=T, p_d=P_D, p=p, u_sat=u, bounds=BOUNDS, clearance=clear)
+    loaded = json.loads(to_json({k: np.asarray(v).tolist() for k, v in arrays.items()}))
+    assert loaded["p"][0][4] is None and loaded["u_sat"][0][6] is None and loaded["clearance"][5] is None
+    want = compute_metrics(**arrays, u_max=0.03)
+    got = compute_metrics(**loaded, u_max=0.03)
+    assert got == pytest.approx(want, rel=1e-15, nan_ok=True)
+    assert got["peak_abs_error_mm"] == pytest.approx(0.3, rel=1e-9) and got["saturated_fraction"] == 0.25
+
+
+@pytest.mark.parametrize("p_d, p, want", [
+    ([[0.001, None]], [[0.0, 0.0]], [0.001, math.nan]),
+    ([[0.001, 0.0]], [[0.0, None]], [0.001, math.nan]),
+    ([[0.003, None], [0.004, 0.0]], [[0.0, 0.0], [0.0, 0.0]], [0.005, math.nan]),
+    ([[0.003, 0.0], [0.004, 0.0]], [[0.0, 0.0], [0.0, None]], [0.005, math.nan]),
+])
+def test_tracking_error_reads_none_as_nan(p_d, p, want):
+    np.testing.assert_allclose(tracking_error(p_d, p), want, rtol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------------
+# A given wall clearance, and single-precision records
+# --------------------------------------------------------------------------------------------------
+
+CLEAR_MM = np.array([0.5, 0.4, 0.3, 0.2, 0.35, 0.45, 0.1])
+
+
+@pytest.mark.parametrize("low, contact", [(0.1, False), (1e-9, False), (0.0, True), (-0.05, True)])
+def test_given_clearance_is_its_minimum_in_mm(low, contact):
+    c = CLEAR_MM.copy()
+    c[6] = low
+    m = compute_metrics(T, P_D, P, U, BOUNDS, clearance=c * 1e-3)
+    assert m["min_wall_clearance_mm"] == pytest.approx(low, rel=1e-12)
+    assert m["wall_contact"] is contact
+
+
+def test_given_clearance_per_member_over_the_finite_samples():
+    # Member 1 blows up at sample 5: its clearance there (-1 mm) and after (0.15 mm) is not counted.
+    c = np.stack([CLEAR_MM, CLEAR_MM + 0.05]) * 1e-3
+    c[1, 5] = -1e-3
+    p = np.stack([P, P], axis=1)
+    p[0, 1, 5:] = np.nan
+    m = compute_metrics(T, np.stack([P_D, P_D], axis=1), p, np.stack([U, U], axis=1), BOUNDS, clearance=c)
+    np.testing.assert_allclose(m["min_wall_clearance_mm"], [0.1, 0.25], rtol=1e-12)
+    assert m["wall_contact"].tolist() == [False, True]
+
+
+def test_single_precision_records_are_scored_in_double_precision():
+    # float32 signals give the metrics of the same values widened to float64, not float32 arithmetic.
+    rng = np.random.default_rng(1)
+    p = (P + rng.uniform(-1e-4, 1e-4, P.shape)).astype(np.float32)
+    u = (U + rng.uniform(-1e-3, 1e-3, U.shape)).astype(np.float32)
+    c = (CLEAR_MM * 1e-3 + rng.uniform(0, 1e-5, 7)).astype(np.float32)
+    single = compute_metrics(T, P_D.astype(np.float32), p, u, BOUNDS, 0.07, clearance=c)
+    double = compute_metrics(T, P_D.astype(np.float32).astype(float), p.astype(float), u.astype(float),
+                             BOUNDS, 0.07, clearance=c.astype(float))
+    for key in METRIC_KEYS:
+        assert single[key] == pytest.approx(double[key], rel=1e-15, abs=0.0), key

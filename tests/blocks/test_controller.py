@@ -1,6 +1,7 @@
 """The sampled TDC / TDC+TSM law (eqs. 2-15, 2-28 to 2-33, 3-18, readings 4, 6, 7, 9, 11, 12) and its block."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -472,5 +473,6 @@ def test_an_unknown_estimation_mode_is_refused_not_run_as_difference(func, mode)
     import mrcontrol.blocks.controller as c
     x0 = c.ControllerState(*c.controller_initial_state([0.0]).reshape(len(c.CONTROLLER_STATES), 1))
     g = c.control_gains(c.Controller())
-    with pytest.raises(ParameterError, match=r"controller estimation mode = .*: must be one of 'difference'"):
+    with pytest.raises(ParameterError, match=rf"controller estimation mode = {re.escape(repr(mode))}: must be one of "
+                                             r"'difference'"):
         getattr(c, func)(np.array([1e-4]), c.Reference(0.0, 0.0, 0.0), x0, g, 0.002, mode=mode)
