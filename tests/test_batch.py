@@ -237,9 +237,11 @@ def test_scenarios_that_are_not_scenarios_are_refused(scenarios, pattern):
     ("p", r"^record = 'p': must be a list of signal names, e\.g\. \['p'\]$"),
     (None, r"^record = None: must be a list of signal names, e\.g\. \[None\]$"),
     (["p", 3], r"^record = \['p', 3\]: must be a list of signal names \(strings\)$"),
-    ((s for s in ["y", None]), r"^record = \['y', None\]: must be a list of signal names \(strings\)$"),
+    ("generator", r"^record = \['y', None\]: must be a list of signal names \(strings\)$"),
 ], ids=["str", "none", "number-in-list", "none-in-generator"])
 def test_record_that_is_not_a_list_of_names_is_refused(record, pattern):
+    if record == "generator":               # made per run: a generator in the table is used up by the first
+        record = (s for s in ["y", None])
     with pytest.raises(ParameterError, match=pattern):
         simulate_batch(_dur(0.02), record=record)
 

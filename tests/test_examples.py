@@ -245,3 +245,30 @@ def test_three_axis_loop_scenario():
     point, unit = sc.geometry
     assert np.allclose(unit, np.array([1.0, 1.0, 2.0]) / np.sqrt(6.0))   # the vessel along (1, 1, 2)
     assert tuple(sc.controller.Ktsm) == (120.0, 120.0, 150.0)           # a larger K_tsm on z
+
+
+NOTEBOOK = EXAMPLES_DIR / "quickstart.ipynb"
+
+
+def test_quickstart_notebook_is_committed_without_outputs():
+    import nbformat
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert len(code) >= 6
+    assert all(c.outputs == [] and c.execution_count is None for c in code)
+
+
+def test_quickstart_notebook_runs_and_shows_the_thesis_numbers():
+    import nbclient
+    import nbformat
+    nb = nbformat.read(NOTEBOOK, as_version=4)
+    nbclient.NotebookClient(nb, timeout=600, kernel_name="python3").execute()
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
+    assert not [o for o in outputs if o.output_type == "error"]
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream" and o.name == "stdout")
+    assert "ctrl.u[0]    -> ctrl.u_cmd[0]" in text                       # the diagram's connections
+    assert re.search(r"transient_peak_mm\s+0\.2875", text)               # Fig. 3-5b
+    assert "<SweepTable 27 rows; grid controller.Gbar, controller.Ktsm" in text
+    assert "critical Gbar 0.00357" in text                               # Fig. 3-4's limit
+    images = [o for o in outputs if "image/png" in o.get("data", {})]
+    assert len(images) >= 4                  # the diagram, resp.plot(), the thesis figure, the heat map
