@@ -61,8 +61,8 @@ def _axes(ax, n, figsize):
         return fig, list(np.atleast_1d(axes))
     axes = [ax] if isinstance(ax, Axes) else list(np.ravel(np.asarray(ax, dtype=object)))
     if len(axes) != n or not all(isinstance(a, Axes) for a in axes):
-        raise ParameterError(f"ax = {ax!r}: must be {n} matplotlib Axes (one per panel){' in a sequence' if n > 1 else ''}, "
-                             "or None for a new figure")
+        seq = " in a sequence" if n > 1 else ""
+        raise ParameterError(f"ax = {ax!r}: must be {n} matplotlib Axes (one per panel){seq}, or None for a new figure")
     return axes[0].figure, axes
 
 

@@ -94,7 +94,7 @@ def _comment(text):
                          break_long_words=False)
 
 
-def _toml_table(path, table, header, lines, notes, absent):
+def _toml_table(path, table, header, lines, notes):
     if header:
         lines += ["", header]
     prefix = ".".join(path)
@@ -109,19 +109,19 @@ def _toml_table(path, table, header, lines, notes, absent):
                 lines.append(f"# {_toml_key(k)} = (absent: the default)")
         else:
             lines.append(f"{_toml_key(k)} = {_toml_value(v, key)}")
-    for k in absent.get(prefix, ()):
-        if notes is not None and k not in table:
-            lines += _comment(notes.get(f"{prefix}.{k}", "")) + [f"# {_toml_key(k)} = (absent: the default)"]
+    for section, _, k in (key.rpartition(".") for key in notes or ()):
+        if section == prefix and k not in table:          # documented, absent by default: shown commented
+            lines += _comment(notes[f"{prefix}.{k}"]) + [f"# {_toml_key(k)} = (absent: the default)"]
     for k, v in table.items():
         sub = path + [str(k)]
         name = ".".join(_toml_key(p) for p in sub)
         if isinstance(v, dict):
-            _toml_table(sub, v, f"[{name}]", lines, notes, absent)
+            _toml_table(sub, v, f"[{name}]", lines, notes)
         elif _is_table_array(v):
             for i, item in enumerate(v):
                 if notes is not None and i == 0 and f"{prefix}.{k}" in notes:
                     lines += [""] + _comment(notes[f"{prefix}.{k}"])
-                _toml_table(sub, item, f"[[{name}]]", lines, notes if i == 0 else None, {})
+                _toml_table(sub, item, f"[[{name}]]", lines, notes if i == 0 else None)
 
 
 def scenario_toml(scenario, header="mrcontrol scenario (SI units)", comments=False):
@@ -151,12 +151,7 @@ def scenario_toml(scenario, header="mrcontrol scenario (SI units)", comments=Fal
     """
     data = scenario.to_dict() if isinstance(scenario, Scenario) else scenario
     lines = [f"# {line}" if line else "#" for line in header.splitlines()]
-    absent = {}
-    if comments:
-        for key in key_descriptions():
-            section, _, name = key.rpartition(".")
-            absent.setdefault(section, []).append(name)
-    _toml_table([], data, None, lines, key_descriptions() if comments else None, absent)
+    _toml_table([], data, None, lines, key_descriptions() if comments else None)
     return "\n".join(lines).strip("\n") + "\n"
 
 

@@ -482,8 +482,7 @@ def controller_estimates(y, reference, state, g, dt, mode="difference", time_con
     >>> round(float(est.e[0]), 12), round(float(est.e_dot[0]), 12), round(float(est.a_now[0]), 9)
     (-0.0001, -0.05, 25.0)
     """
-    if mode not in ESTIMATION_MODES:          # an unknown mode would silently act as "difference"
-        _v.choice("controller estimation mode", mode, ESTIMATION_MODES)
+    _v.choice("controller estimation mode", mode, ESTIMATION_MODES)     # else it would act as "difference"
     e = reference.p_d - y
     v_est, a_now, zv, za = _rate_and_acceleration(y, state, dt, mode, time_constant, v_hat, a_hat)
     if mode in ("acceleration", "external"):
