@@ -1,15 +1,20 @@
-"""Apply each of issue 11's nine named mutations to a copy of the package and run its module's unit tests.
+"""Apply each named mutation (issue 11's nine, and two of the parameter mechanism) to a copy of the package
+and run its module's unit tests.
 
 Each mutation is one textual patch of one source file; the script copies ``mrcontrol/``, ``tests/`` and
 ``pyproject.toml`` into a temporary folder, applies the patch there (the working tree is never touched),
-and runs only the unit tests of the mutated module (the batched runner's tests for the batch rows). A
-mutation is *killed* when those tests fail. The script prints one row per mutation and exits 1 if any
-survives, or if a patch no longer applies (the code moved: update the patch, don't drop it).
+and runs only the unit tests of the mutated module (the batched runner's tests for the batch rows, which
+include the blocks' ``prepare`` of each member's parameter values). A mutation is *killed* when those
+tests fail. Each set of tests is first run once on the unmutated copy: a set that fails there would
+"kill" every mutation, so the script reports it and does not count its mutations. The script prints one
+row per mutation and exits 1 if any survives, if a baseline fails, or if a patch no longer applies (the
+code moved: update the patch, don't drop it).
 
 Run from the repository root::
 
-    python benchmarks/named_mutations.py            # all nine, about 2 minutes on 2 cores
+    python benchmarks/named_mutations.py            # all eleven, about 5 minutes on 2 cores
     python benchmarks/named_mutations.py --only tsm
+    python benchmarks/named_mutations.py --only bead --no-baseline
 """
 
 import argparse
@@ -26,14 +31,26 @@ BATCH_TESTS = ("tests/test_batch.py", "tests/test_batch_members.py", "tests/test
 
 #: name → (what it breaks, file, original text, mutated text, the tests that must catch it)
 MUTATIONS = {
-    "kalman-q": ("every member gets the first member's Kalman Q", "mrcontrol/diagram.py",
-                 "np.stack([d.Q for d in designs], axis=-1)",
-                 "np.stack([designs[0].Q for d in designs], axis=-1)", BATCH_TESTS),
-    "flow-mean": ("every member gets the first member's flow mean", "mrcontrol/diagram.py",
-                  "col(lambda s: s.flow.mean)", "col(lambda s: sc0.flow.mean)", BATCH_TESTS),
-    "bead": ("every member gets the first member's bead", "mrcontrol/diagram.py",
-             "plant_constants(s.bead, s.blood, s.up)", "plant_constants(sc0.bead, s.blood, s.up)",
-             BATCH_TESTS),
+    # The parameter mechanism: each batch member's values are prepared by the block's own ``prepare``
+    # (blocks/*.py), memoised per distinct values (batch._prepared) and stacked (kernel.stack_members).
+    "kalman-q": ("every member gets member 0's Kalman Q (the prepare ignores filter.process_noise)",
+                 "mrcontrol/blocks/filters.py",
+                 "kalman_noise(dt, filt.process_noise)", "kalman_noise(dt, q)", BATCH_TESTS),
+    "flow-mean": ("every member gets member 0's flow mean (the prepare ignores blood.flow.mean)",
+                  "mrcontrol/blocks/environment.py",
+                  "return f.mean, f.amplitude, f.frequency", "return profile.mean, f.amplitude, f.frequency",
+                  BATCH_TESTS),
+    "bead": ("every member gets member 0's bead (the plant's prepare ignores bead.*)",
+             "mrcontrol/blocks/plant.py",
+             'plant_constants(section_from_params(Bead, "bead", values, BEAD_PARAMS),',
+             "plant_constants(bead,", BATCH_TESTS),
+    "stack-first": ("stacking numbers keeps member 0's value for every member", "mrcontrol/blocks/kernel.py",
+                    "return np.asarray(values, dtype=float)",
+                    "return np.asarray(values[:1] * len(values), dtype=float)", BATCH_TESTS),
+    "memo-key": ("members that agree in a block's first parameter share one prepared value",
+                 "mrcontrol/batch.py",
+                 "key = values if hash(values) is not None else None",
+                 "key = values[:1] if hash(values) is not None else None", BATCH_TESTS),
     "gains": ("connection gains other than 1 dropped", "mrcontrol/batch.py",
               "return Z[gather[0]] * gather[1]", "return Z[gather[0]]", BATCH_TESTS),
     "sum": ("an input summed from several sources reads only the first", "mrcontrol/batch.py",
@@ -45,7 +62,7 @@ MUTATIONS = {
             "np.abs(x) ** g.gamma", "np.abs(x) ** (1.0 - g.gamma)",
             ("tests/blocks/test_controller.py", "tests/blocks/test_controller_hand.py")),
     "lowpass-dc": ("a low-pass filter with DC gain 0.99", "mrcontrol/blocks/filters.py",
-                   "return alpha * u + (1.0 - alpha) * x", "return 0.99 * alpha * u + (1.0 - alpha) * x",
+                   "return p * u + (1.0 - p) * x", "return 0.99 * p * u + (1.0 - p) * x",
                    ("tests/blocks/test_filters.py",)),
     "saturated-2pc": ("samples within 2 % of the limit counted as saturated", "mrcontrol/metrics.py",
                       "np.any(np.abs(u_sat) >= lim * (1 - 1e-12), axis=0)",
@@ -84,30 +101,48 @@ def _check_copy_is_imported(dest):
         sys.exit(f"the copy is not what Python imports (got {out}); uninstall the editable install?")
 
 
+def _trial(tests, patch=None):
+    """Copy the package, apply ``patch`` = (path, old, new) if given, run ``tests``: (verdict, last line)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        dest = Path(tmp)
+        _copy(dest)
+        _check_copy_is_imported(dest)
+        if patch and not _patch(dest, *patch):
+            return "NO PATCH", f"{patch[1]!r} not found exactly once in {patch[0]}"
+        rc, last = _run_tests(dest, tests)
+    if patch is None:
+        return ("passes" if rc == 0 else f"FAILS {rc}"), last
+    return ("killed" if rc == 1 else ("SURVIVED" if rc == 0 else f"ERROR {rc}")), last
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", choices=sorted(MUTATIONS), help="run only these mutations")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated run of each test set")
     args = ap.parse_args(argv)
     names = args.only or list(MUTATIONS)
     failed = 0
     print(f"{'mutation':<15} {'verdict':<9} {'time':>6}  tests run, and their last line")
+    broken = set()
+    if not args.no_baseline:
+        for tests in dict.fromkeys(MUTATIONS[n][4] for n in names):
+            t0 = time.perf_counter()
+            verdict, last = _trial(tests)
+            print(f"{'(unmutated)':<15} {verdict:<9} {time.perf_counter() - t0:5.1f}s  {' '.join(tests)}: {last}")
+            if verdict != "passes":
+                broken.add(tests)
     for name in names:
         what, path, old, new, tests = MUTATIONS[name]
-        with tempfile.TemporaryDirectory() as tmp:
-            dest = Path(tmp)
-            _copy(dest)
-            _check_copy_is_imported(dest)
-            t0 = time.perf_counter()
-            if not _patch(dest, path, old, new):
-                verdict, last = "NO PATCH", f"{old!r} not found exactly once in {path}"
-            else:
-                rc, last = _run_tests(dest, tests)
-                verdict = "killed" if rc == 1 else ("SURVIVED" if rc == 0 else f"ERROR {rc}")
+        t0 = time.perf_counter()
+        if tests in broken:
+            verdict, last = "NO BASE", "these tests fail unmutated: the verdict would mean nothing"
+        else:
+            verdict, last = _trial(tests, (path, old, new))
         failed += verdict != "killed"
         print(f"{name:<15} {verdict:<9} {time.perf_counter() - t0:5.1f}s  {' '.join(tests)}: {last}")
         print(f"{'':<15} {what}")
     print(f"{len(names) - failed} of {len(names)} named mutations killed by their module's unit tests")
-    return 1 if failed else 0
+    return 1 if failed or broken else 0
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ def main(argv=None):
         mr.sensor_block(n, name="sensor"),
         mr.controller_block(sc.controller, n, L, name="ctrl"),
         mr.saturation_block(sc.actuator, n, name="sat"),
-        mr.sampled_plant(mr.plant_constants(sc.bead, sc.blood, sc.up), n, L, n_substeps=sim.substeps, name="plant"),
+        mr.sampled_plant(sc.bead, sc.blood, sc.up, n, L, n_substeps=sim.substeps, name="plant"),
         mr.error_block(n, name="err"),
     ]
     connections = [

@@ -112,3 +112,12 @@ def to_json(obj):
 def write_json(path, obj):
     """Write ``obj`` as JSON to ``path`` whole or not at all."""
     return write_text(path, to_json(obj))
+
+
+def pandas_module():
+    """pandas, or an ImportError that names the extra that installs it (``mrcontrol[tables]``)."""
+    try:
+        import pandas
+    except ImportError as exc:
+        raise ImportError("to_pandas() needs pandas: pip install 'mrcontrol[tables]'") from exc
+    return pandas

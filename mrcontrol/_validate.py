@@ -7,6 +7,10 @@ from .errors import ParameterError
 
 __all__ = []
 
+#: The largest noise seed (``simulation.seed``): numpy's generators take any non-negative int; this is
+#: the largest a TOML integer holds.
+MAX_SEED = 2**63 - 1
+
 
 def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
     """Return ``value`` as a float, or raise :class:`ParameterError` naming ``name``.

@@ -2,22 +2,36 @@
 
 :func:`control.input_output_response` steps an ``InterconnectedSystem`` one Python call per block and
 iteration, hundreds of microseconds per sample. The batched runner reads the same interconnection —
-its subsystems and its connection, input and output maps — orders the blocks by direct feedthrough
-once (rejecting a real algebraic loop), and then calls every block's own kernel
+its subsystems, its connection, input and output maps and its ``params`` — orders the blocks by direct
+feedthrough once (rejecting a real algebraic loop), and then calls every block's own kernel
 (:mod:`mrcontrol.blocks`) on arrays whose last axis is the member. There is no second copy of any
 block's math: the python-control blocks are adapters around the same kernels.
+
+Each member may have its own parameter values. They resolve as python-control resolves them: a block's
+own ``params``, then the loop's ``params``, then the member's values. Each block prepares every distinct
+set of values once (:meth:`~mrcontrol.blocks.Kernel.prepared`) and the members are stacked
+(:func:`~mrcontrol.blocks.kernel.stack_members`).
+
+* :func:`batch_response` runs any closed diagram of kernel-backed blocks (a user's too), from initial
+  states, with per-member parameters: the batched ``control.input_output_response``.
+* :func:`simulate_batch` runs structurally equal scenarios; each member equals :func:`mrcontrol.simulate`.
 """
 
+import difflib
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import numpy as np
 
-from .errors import AlgebraicLoopError, ParameterError
-from .diagram import build_kernels, build_loop, initial_state
+from . import _io
+from ._format import num
+from .blocks.kernel import stack_members
+from .errors import AlgebraicLoopError, ParameterError, UnknownKeyError
+from .diagram import build_loop, initial_state, scenario_params
 from .simulation import scenario_metrics
 from .scenario import Scenario
 
-__all__ = ["Plan", "plan", "run_kernels", "BatchResult", "simulate_batch"]
+__all__ = ["Plan", "plan", "run_kernels", "BatchResult", "batch_response", "simulate_batch", "check_params"]
 
 
 class _Block(NamedTuple):
@@ -27,6 +41,7 @@ class _Block(NamedTuple):
     out: slice      # rows of its outputs in the output list
     state: slice    # rows of its states in the state vector
     gather: object  # (source rows, gains) when each input has one source, else None
+    params: dict    # its parameters' values in this loop: the block's, then the loop's params
 
 
 class Plan(NamedTuple):
@@ -39,6 +54,16 @@ class Plan(NamedTuple):
     n_inputs: int
     n_states: int
     output_labels: tuple
+    params: dict = {}    #: every parameter of the loop with its value (``loop.params`` resolved)
+    name: str = "loop"
+    dt: object = None
+
+
+def _no_kernel(sys):
+    return ParameterError(
+        f"block {sys.name!r} ({type(sys).__name__}) has no kernel, so the batched runner cannot step it: "
+        "build it from its output and update functions with mrcontrol.Kernel and mrcontrol.io_block (see "
+        "examples/coil_lag.py), or run the loop with control.input_output_response")
 
 
 def plan(loop, kernels=None):
@@ -49,8 +74,8 @@ def plan(loop, kernels=None):
     loop : control.InterconnectedSystem
         A diagram without external inputs whose subsystems are kernel-backed blocks.
     kernels : dict, optional
-        Subsystem name → :class:`~mrcontrol.blocks.Kernel` to run instead of the attached ones (for
-        per-member parameters). Default: each subsystem's own ``sys.kernel``.
+        Subsystem name → :class:`~mrcontrol.blocks.Kernel` to run instead of the attached one.
+        Default: each subsystem's own ``sys.kernel``.
 
     Raises
     ------
@@ -63,22 +88,29 @@ def plan(loop, kernels=None):
         raise ParameterError(f"loop has {loop.ninputs} external input(s); the batched runner takes closed diagrams")
     kernels = dict(kernels or {})
     cm = np.asarray(loop.connect_map)                 # python-control's maps are float arrays
-    recs = []
+    recs, resolved = [], {}
     i_in = i_out = i_x = 0
     for sys in loop.syslist:
         k = kernels.get(sys.name, getattr(sys, "kernel", None))
         if k is None:
-            raise ParameterError(f"subsystem {sys.name!r} has no kernel; build it with mrcontrol.blocks.io_block")
+            raise _no_kernel(sys)
         if (len(k.inputs), len(k.outputs), len(k.states)) != (sys.ninputs, sys.noutputs, sys.nstates):
             raise ParameterError(f"kernel of {sys.name!r} does not match the subsystem's signal counts")
         inp = slice(i_in, i_in + sys.ninputs)
-        gather = _gather(cm[inp])
+        values = {**k.params, **getattr(sys, "params", {}), **loop.params}       # python-control's order
+        own = {n: values[n] for n in k.params}
+        resolved.update(own)
         recs.append(_Block(sys.name, k, inp, slice(i_out, i_out + sys.noutputs),
-                           slice(i_x, i_x + sys.nstates), gather))
+                           slice(i_x, i_x + sys.nstates), _gather(cm[inp]), own))
         i_in, i_out, i_x = i_in + sys.ninputs, i_out + sys.noutputs, i_x + sys.nstates
+    order = _feedthrough_order(recs, cm, i_out)
+    return Plan(tuple(recs[j] for j in order), cm, np.asarray(loop.output_map), i_out, i_in, i_x,
+                tuple(loop.output_labels), {**resolved, **loop.params}, loop.name, loop.dt)
 
-    # Order by direct feedthrough: block b depends on a if a direct input of b reads an output of a.
-    owner = np.empty(i_out, dtype=int)
+
+def _feedthrough_order(recs, cm, n_out):
+    # Block b depends on a if a direct input of b reads an output of a.
+    owner = np.empty(n_out, dtype=int)
     for j, r in enumerate(recs):
         owner[r.out] = j
     deps = []
@@ -94,8 +126,7 @@ def plan(loop, kernels=None):
         for j in ready:
             order.append(j)
             done.add(j)
-    return Plan(tuple(recs[j] for j in order), cm, np.asarray(loop.output_map),
-                i_out, i_in, i_x, tuple(loop.output_labels))
+    return order
 
 
 def _gather(rows):
@@ -124,7 +155,87 @@ def _inputs(rec, Y, plan_):
     return _read(rec.gather, plan_.connect_map[rec.inp], Y)
 
 
-def run_kernels(plan_, x0, times, record=None):
+def check_params(known, params, where="params"):
+    """Refuse parameter names a loop does not have (python-control would ignore them silently).
+
+    Parameters
+    ----------
+    known : mapping or iterable of str
+        The loop's parameter names (``loop.params``).
+    params : mapping
+        The names given.
+    where : str
+        The argument's name, for the message.
+
+    Raises
+    ------
+    UnknownKeyError
+        Naming the first unknown parameter, the closest known names and where the list is.
+
+    Examples
+    --------
+    >>> check_params({"controller.Gbar": 0.001}, {"controller.Gbr": 0.002})  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    mrcontrol.errors.UnknownKeyError: params: unknown parameter 'controller.Gbr' (did you mean 'controller.Gbar'?)...
+    """
+    known = list(known)
+    for name in params:
+        if name not in known:
+            close = difflib.get_close_matches(str(name), known, n=2)
+            hint = f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+            raise UnknownKeyError(f"{where}: unknown parameter {name!r}{hint}; the loop's parameters are in "
+                                  "loop.params")
+
+
+def _members(params, n_members, known):
+    """One dict of values per member from ``params``: a dict (a sequence value is per member, any other
+    value shared) or a list of dicts. Returns (list or None, B)."""
+    if params is None:
+        return None, n_members or 1
+    if isinstance(params, Mapping):
+        check_params(known, params)
+        per = {k: list(v) for k, v in params.items() if isinstance(v, (list, tuple, np.ndarray))}
+        sizes = {len(v) for v in per.values()} | ({n_members} if n_members else set())
+        if len(sizes) > 1:
+            raise ParameterError(f"params: per-member lists of different lengths, {sorted(sizes)} (with the "
+                                 "initial states' columns); give one value per member, or a single value")
+        B = sizes.pop() if sizes else 1
+        return [{k: (per[k][i] if k in per else v) for k, v in params.items()} for i in range(B)], B
+    if isinstance(params, (str, bytes)) or not hasattr(params, "__iter__"):
+        raise ParameterError(f"params = {params!r}: must be a dict or a list of dicts, one per member")
+    members = list(params)
+    for i, m in enumerate(members):
+        if not isinstance(m, Mapping):
+            raise ParameterError(f"params[{i}] = {m!r}: must be a dict of parameter values")
+        check_params(known, m, f"params[{i}]")
+    if not members or (n_members and len(members) != n_members):
+        raise ParameterError(f"params: {len(members)} members, but the initial states have {n_members} columns")
+    return members, len(members)
+
+
+def _prepared(rec, members):
+    """The block's ``p`` for the batch: each distinct set of values prepared once, members stacked."""
+    if members is None or not rec.params:
+        return rec.kernel.prepared(rec.params)
+    names, memo, ps = tuple(rec.params), {}, []
+    for m in members:
+        values = tuple(m.get(n, rec.params[n]) for n in names)
+        try:
+            key = values if hash(values) is not None else None
+        except TypeError:                      # a list value: no memo
+            key = None
+        if key is None or key not in memo:
+            p = rec.kernel.prepared(dict(zip(names, values)))
+            if key is None:
+                ps.append(p)
+                continue
+            memo[key] = p
+        ps.append(memo[key])
+    return stack_members(ps, f"parameters of block {rec.name!r}")
+
+
+def run_kernels(plan_, x0, times, record=None, params=None):
     """Step a :class:`Plan` over ``times`` for every member.
 
     Parameters
@@ -136,6 +247,8 @@ def run_kernels(plan_, x0, times, record=None):
         Sample times (s), spaced by the loop's period.
     record : sequence of str, optional
         Base names of loop outputs to keep (default all).
+    params : list of dict, optional
+        One dict of parameter values per member (B of them); names not given keep the loop's values.
 
     Returns
     -------
@@ -144,6 +257,8 @@ def run_kernels(plan_, x0, times, record=None):
     """
     x = np.array(x0, dtype=float)
     B = x.shape[1]
+    if params is not None and len(params) != B:
+        raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
     labels = plan_.output_labels
     bases = [lab.split("[")[0] for lab in labels]
     keep = sorted(set(bases)) if record is None else list(record)
@@ -157,11 +272,13 @@ def run_kernels(plan_, x0, times, record=None):
     out = np.empty((len(sel), B, len(times)))
     Y = np.zeros((plan_.n_outputs, B))
     U = np.zeros((plan_.n_inputs, B))
-    stateful = [rec for rec in plan_.blocks if rec.kernel.update is not None]
+    ps = [_prepared(rec, params) for rec in plan_.blocks]
+    blocks = list(zip(plan_.blocks, ps))
+    stateful = [(rec, p) for rec, p in blocks if rec.kernel.update is not None]
     with np.errstate(all="ignore"):
         for k, t in enumerate(times):
-            for rec in plan_.blocks:
-                Y[rec.out] = rec.kernel.output(t, x[rec.state], _inputs(rec, Y, plan_))
+            for rec, p in blocks:
+                Y[rec.out] = rec.kernel.output(t, x[rec.state], _inputs(rec, Y, plan_), p)
             if from_y is not None:
                 out[:, :, k] = _read(from_y, None, Y)
             else:
@@ -169,8 +286,8 @@ def run_kernels(plan_, x0, times, record=None):
                     U[rec.inp] = _inputs(rec, Y, plan_)
                 out[:, :, k] = omap @ np.concatenate([Y, U])
             x_new = np.empty_like(x)
-            for rec in stateful:
-                x_new[rec.state] = rec.kernel.update(t, x[rec.state], _inputs(rec, Y, plan_))
+            for rec, p in stateful:
+                x_new[rec.state] = rec.kernel.update(t, x[rec.state], _inputs(rec, Y, plan_), p)
             x = x_new
     result, i = {}, 0
     for b in keep:
@@ -181,15 +298,153 @@ def run_kernels(plan_, x0, times, record=None):
 
 
 class BatchResult(NamedTuple):
-    """What :func:`simulate_batch` returns."""
+    """What :func:`simulate_batch` and :func:`batch_response` return."""
 
     time: np.ndarray      #: sample times, s, shape (n_t,)
     signals: dict         #: output base name → array (n_axes, B, n_t)
-    metrics: dict         #: metric name → array (B,), as ``metrics.json`` per member
-    scenarios: list
+    metrics: dict         #: metric name → array (B,), as ``metrics.json`` per member (empty for batch_response)
+    scenarios: list       #: the members' scenarios (None for batch_response)
+    params: list = None   #: each member's parameter values (None: the loop's own for every member)
+
+    @property
+    def n_members(self):
+        """B, the number of members."""
+        return next(iter(self.signals.values())).shape[1]
+
+    def varying(self):
+        """The parameters whose values differ between members: name → list of B values."""
+        if not self.params:
+            return {}
+        names = list(dict.fromkeys(k for m in self.params for k in m))
+        cols = {k: [m.get(k) for m in self.params] for k in names}
+        return {k: v for k, v in cols.items() if any(repr(x) != repr(v[0]) for x in v[1:])}
+
+    def to_records(self):
+        """One dict per member: its varying parameters, then its metrics."""
+        vary = self.varying()
+        return [{**{k: v[i] for k, v in vary.items()}, **{k: _scalar(m[i]) for k, m in self.metrics.items()}}
+                for i in range(self.n_members)]
+
+    def to_pandas(self):
+        """A ``pandas.DataFrame``, one row per member: varying parameters and metrics
+        (``pip install 'mrcontrol[tables]'``).
+
+        Raises
+        ------
+        ImportError
+            Without pandas, naming the extra that installs it.
+        """
+        return _io.pandas_module().DataFrame(self.to_records())
+
+    def __repr__(self):
+        t = self.time
+        span = f"{num(t[0])}–{num(t[-1])} s" if len(t) else "no samples"
+        vary = ", ".join(self.varying()) or "none"
+        return (f"<BatchResult {self.n_members} members × {len(t)} samples ({span}); signals "
+                f"{', '.join(self.signals)}; {len(self.metrics)} metrics; varying: {vary}>")
+
+    def _repr_html_(self):
+        # Jupyter's rich display: pandas's table where pandas is installed, else the text repr.
+        try:
+            return self.to_pandas()._repr_html_()
+        except ImportError:
+            return None
 
 
-def _members(scenarios):
+def _scalar(v):
+    v = np.asarray(v)
+    return v.item() if v.ndim == 0 else v.tolist()
+
+
+def _times(plan_, timepts):
+    t = np.asarray(timepts, dtype=float)
+    dt = plan_.dt
+    if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
+        raise ParameterError(f"timepts: must be a non-empty 1-D array of finite times, got shape {t.shape}")
+    if dt in (None, 0) or dt is True:
+        raise ParameterError(f"loop.dt = {dt!r}: the batched runner steps discrete-time loops (dt = the "
+                             "controller period); build the plant with mrcontrol.sampled_plant")
+    if t.size > 1 and not np.allclose(np.diff(t), dt, rtol=1e-9, atol=0):
+        raise ParameterError(f"timepts: must be spaced by the loop's period dt = {dt!r} s")
+    return t
+
+
+def batch_response(loop, timepts, initial_state, params=None, record=None):
+    """The batched ``control.input_output_response`` of a closed diagram, one column per member.
+
+    Each member equals ``control.input_output_response(loop, timepts, 0, x0, params=member_params)``
+    (``tests/test_batch_response.py``), many times faster.
+
+    Parameters
+    ----------
+    loop : control.InterconnectedSystem
+        A closed discrete-time diagram of kernel-backed blocks (:func:`~mrcontrol.blocks.io_block`):
+        :func:`~mrcontrol.build_loop`, one changed with :func:`~mrcontrol.compose.insert_block` or
+        :func:`~mrcontrol.compose.replace_block`, or one wired by hand with ``control.interconnect``.
+    timepts : array_like, shape (n_t,)
+        Sample times, s, spaced by ``loop.dt``.
+    initial_state : array_like, shape (n_states,) or (n_states, B)
+        One initial state for every member, or one column per member.
+    params : dict or list of dict, optional
+        Per-member parameter values: a dict whose list values give one value per member (other values
+        are shared), or a list of B dicts. Names must be in ``loop.params``.
+    record : sequence of str, optional
+        Base names of loop outputs to keep (default all).
+
+    Returns
+    -------
+    BatchResult
+        ``signals`` and ``params``; no metrics (they need a scenario: :func:`simulate_batch`).
+
+    Raises
+    ------
+    UnknownKeyError
+        For a parameter name the loop does not have.
+    ParameterError
+        For a block without a kernel, an open loop, times not spaced by ``dt``, or sizes that disagree.
+
+    Examples
+    --------
+    >>> import mrcontrol as mr
+    >>> sc = mr.Scenario().updated({"simulation.duration": 0.1})
+    >>> loop = mr.build_loop(sc)
+    >>> res = batch_response(loop, sc.simulation.times, mr.initial_state(sc, loop),
+    ...                      params={"controller.Gbar": [0.0006, 0.001]}, record=["p"])
+    >>> res.signals["p"].shape, res.varying()
+    ((1, 2, 51), {'controller.Gbar': [0.0006, 0.001]})
+    """
+    plan_ = plan(loop)
+    x0 = np.asarray(initial_state, dtype=float)
+    if x0.ndim not in (1, 2) or x0.shape[0] != plan_.n_states:
+        raise ParameterError(f"initial_state of shape {x0.shape}: must be ({plan_.n_states},) or "
+                             f"({plan_.n_states}, B), the loop's states")
+    members, B = _members(params, x0.shape[1] if x0.ndim == 2 else 0, plan_.params)
+    x0 = np.broadcast_to(x0.reshape(plan_.n_states, -1), (plan_.n_states, B))
+    t = _times(plan_, timepts)
+    return BatchResult(t, run_kernels(plan_, x0, t, None if record is None else _record(record), members),
+                       {}, None, members)
+
+
+def _structure(sc):
+    point, unit = sc.geometry
+    return (sc.axes, sc.simulation.sample_time, sc.simulation.duration, sc.simulation.substeps,
+            sc.trajectory, sc.flow.function, sc.controller.acceleration_estimate, sc.actuator.limit,
+            sc.filter.placement, point.tolist(), unit.tolist())
+
+
+def _check_batch(scenarios):
+    if not scenarios:
+        raise ParameterError("scenarios = []: need at least one scenario")
+    first = _structure(scenarios[0])
+    for i, sc in enumerate(scenarios[1:], 1):
+        if _structure(sc) != first:
+            raise ParameterError(
+                f"scenarios[{i}]: differs from scenarios[0] in structure (axes, sample time, duration, "
+                "sub-steps, trajectory, flow function, acceleration estimate, actuator limit mode, "
+                "filter placement or vessel axis); batch only members that differ in parameter values")
+
+
+def _scenarios(scenarios):
     # One Scenario, or a non-empty sequence of them; anything else is refused by name.
     if isinstance(scenarios, Scenario):
         return [scenarios]
@@ -200,6 +455,7 @@ def _members(scenarios):
         if not isinstance(s, Scenario):
             raise ParameterError(f"scenarios[{i}] = {s!r}: must be a Scenario (read a TOML file with "
                                  "mrcontrol.load_scenario first)")
+    _check_batch(members)
     return members
 
 
@@ -216,6 +472,9 @@ def _record(record):
 
 def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):
     """Simulate structurally equal scenarios at once; each member equals :func:`mrcontrol.simulate`.
+
+    The loop is built once, from the first scenario; each member's parameter values are its scenario's
+    (:func:`~mrcontrol.diagram.scenario_params` of ``loop.params``), and its initial state is its own.
 
     Parameters
     ----------
@@ -234,15 +493,16 @@ def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):
     ParameterError
         If ``scenarios`` holds anything but Scenarios, or ``record`` is not a list of output names.
     """
-    scenarios = _members(scenarios)
+    scenarios = _scenarios(scenarios)
     record = _record(record)
-    kernels = build_kernels(scenarios)
     sc0 = scenarios[0]
     loop = build_loop(sc0)
+    plan_ = plan(loop)
+    members = [scenario_params(s, plan_.params) for s in scenarios]
     x0 = np.stack([initial_state(s, loop) for s in scenarios], axis=1)
     keep = list(dict.fromkeys(list(record) + ["p", "p_d", "u_sat"]))
     t = sc0.simulation.times
-    sig = run_kernels(plan(loop, kernels), x0, t, keep)
+    sig = run_kernels(plan_, x0, t, keep, members)
     with np.errstate(all="ignore"):
         metrics = scenario_metrics(scenarios, t, sig["p_d"], sig["p"], sig["u_sat"])
-    return BatchResult(t, sig, metrics, scenarios)
+    return BatchResult(t, sig, metrics, scenarios, members)

@@ -10,32 +10,34 @@ with ``dt = L`` (the plant integrates each period with its inputs held); every o
 with ``dt=None``. python-control refuses to connect a ``dt=0`` system to a ``dt>0`` one, which is why
 the plant in the loop is :func:`~mrcontrol.blocks.plant.sampled_plant`.
 
-The blocks are built from their kernels (:mod:`mrcontrol.blocks`): :func:`build_kernels` makes them for
-one scenario or a batch of scenarios, :func:`build_blocks` wraps one scenario's kernels as python-control
-systems, and the batched runner of :mod:`mrcontrol.batch` steps the same kernels over many members.
+Each block declares its parameters through python-control's ``params`` under the scenario's dotted keys
+(``controller.Gbar``, ``blood.viscosity``, ``filter.time_constant``, …), with the scenario's values as
+defaults, so ``loop.params`` lists them all and ``params={...}`` given to ``control.input_output_response``,
+``control.linearize`` or ``control.find_operating_point`` changes them without rebuilding the loop.
+Structure (axes, sample time, run length, trajectory, filter placement, the form of the acceleration
+estimate and of the limit, the vessel's orientation) is not a parameter: it shapes the diagram.
+:func:`scenario_params` reads a scenario's values for those names; the batched runner of
+:mod:`mrcontrol.batch` steps the same kernels over many members, each with its own values.
 """
 
 import control
 import numpy as np
 
-from .blocks.actuator import saturation_block, saturation_kernel
-from .blocks.controller import (
-    ControlGains, control_gains, controller_block, controller_initial_state, controller_kernel,
-)
-from .blocks.environment import disturbance_kernel, disturbance_source, flow_kernel, flow_source, flow_speed
+from .blocks.actuator import saturation_block
+from .blocks.controller import controller_block, controller_initial_state
+from .blocks.environment import disturbance_source, flow_source
 from .blocks.filters import (
-    PLACEMENT_ESTIMATES, kalman_block, kalman_design, kalman_initial_state, kalman_kernel, lowpass_block,
-    lowpass_kernel, measurement_variance,
+    PLACEMENT_ESTIMATES, kalman_block, kalman_design, kalman_initial_state, lowpass_block, measurement_variance,
 )
 from .blocks.kernel import Kernel, io_block, vector_labels
-from .blocks.plant import PlantConstants, plant_constants, plant_kernel, sampled_plant
-from .blocks.sensor import noise_kernel, noise_source, noise_table, sensor_block, sensor_kernel
-from .blocks.trajectory import trajectory_kernel, trajectory_source
-from .errors import ParameterError
+from .blocks.plant import sampled_plant
+from .blocks.sensor import sensor_block, sensor_noise_source
+from .blocks.trajectory import trajectory_source
+from .errors import ParameterError, UnknownKeyError
 from .scenario import Scenario
 
-__all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "build_kernels", "build_blocks", "build_loop", "error_block",
-           "error_kernel", "initial_state", "loop_outputs"]
+__all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "build_blocks", "build_loop", "error_block", "error_kernel",
+           "initial_state", "loop_outputs", "scenario_params"]
 
 #: Output signals of the closed loop, each a vector over the axes (``p[0]``, …).
 LOOP_OUTPUTS = ("p", "v", "p_d", "e", "u", "u_sat", "y")
@@ -51,7 +53,7 @@ def error_kernel(n_axes):
     n_axes : int
         Number of modelled axes.
     """
-    def output(t, x, u):
+    def output(t, x, u, p=None):
         return u[:n_axes] - u[n_axes:]
 
     return Kernel(inputs=tuple(vector_labels("p_d", n_axes) + vector_labels("p", n_axes)),
@@ -77,95 +79,38 @@ def error_block(n_axes, *, name="err"):
     return io_block(error_kernel(n_axes), name=name, dt=None)
 
 
-def _stack(values):
-    """One member's value when all agree, else the batch: shape (B,), or (n_axes, B) for per-axis
-    values (columns of shape (n_axes, 1))."""
-    if all(np.array_equal(v, values[0]) for v in values[1:]):
-        v = values[0]
-        return v if isinstance(v, np.ndarray) else float(v)
-    if any(np.ndim(v) == 2 for v in values):
-        n = max(np.shape(v)[0] for v in values if np.ndim(v) == 2)
-        return np.concatenate([np.broadcast_to(np.asarray(v, dtype=float), (n, 1)) for v in values], axis=1)
-    return np.asarray(values, dtype=float)
-
-
-def _structure(sc):
-    point, unit = sc.geometry
-    return (sc.axes, sc.simulation.sample_time, sc.simulation.duration, sc.simulation.substeps,
-            sc.trajectory, sc.flow.function, sc.controller.acceleration_estimate, sc.actuator.limit,
-            sc.filter.placement, point.tolist(), unit.tolist())
-
-
-def _check_batch(scenarios):
-    if not scenarios:
-        raise ParameterError("scenarios = []: need at least one scenario")
-    first = _structure(scenarios[0])
-    for i, sc in enumerate(scenarios[1:], 1):
-        if _structure(sc) != first:
-            raise ParameterError(
-                f"scenarios[{i}]: differs from scenarios[0] in structure (axes, sample time, duration, "
-                "sub-steps, trajectory, flow function, acceleration estimate, actuator limit mode, "
-                "filter placement or vessel axis); batch only members that differ in parameter values")
-
-
-def build_kernels(scenarios):
-    """The kernels of Fig. 3-1 for one scenario or a batch of structurally equal scenarios.
+def scenario_params(scenario, names):
+    """The values a scenario gives to the named loop parameters (the dotted keys of its TOML file).
 
     Parameters
     ----------
-    scenarios : Scenario or sequence of Scenario
-        Members may differ in any parameter value (gains, bead, blood, flow, u_max, disturbance,
-        noise seed, filter time constant and Kalman settings); not in structure (see the error).
+    scenario : Scenario
+    names : iterable of str
+        Parameter names, e.g. ``loop.params`` of :func:`build_loop`.
 
     Returns
     -------
     dict
-        Block name → :class:`~mrcontrol.blocks.Kernel`, parameters stacked as batch arrays.
+        Name → value, as :meth:`Scenario.value` reads it (None for an optional value left unset).
+
+    Raises
+    ------
+    UnknownKeyError
+        For a name that is not a key of the scenario.
+
+    Examples
+    --------
+    >>> scenario_params(Scenario(), ["controller.Gbar", "blood.flow.mean", "actuator.u_max"])
+    {'controller.Gbar': 0.001, 'blood.flow.mean': 0.045, 'actuator.u_max': None}
     """
-    scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
-    _check_batch(scenarios)
-    sc0 = scenarios[0]
-    sim = sc0.simulation
-    n, L = sc0.n_axes, sim.sample_time
-    col = lambda f: _stack([f(s) for s in scenarios])          # noqa: E731
-
-    tables = [noise_table(s.sensor, sim.n_steps + 1, n, np.random.default_rng(s.simulation.seed))
-              for s in scenarios]
-    consts = [plant_constants(s.bead, s.blood, s.up) for s in scenarios]
-    k = PlantConstants(*(_stack([c[i] for c in consts]) for i in range(6)),
-                       weight=np.stack([c.weight for c in consts], axis=-1))
-    gains = [control_gains(s.controller) for s in scenarios]
-    g = ControlGains(*(_stack([gg[i] for gg in gains]) for i in range(8)), central=gains[0].central)
-
-    if sc0.flow.function is not None:
-        speed = sc0.flow
-    else:
-        mean, amp, freq = col(lambda s: s.flow.mean), col(lambda s: s.flow.amplitude), col(lambda s: s.flow.frequency)
-        speed = lambda t: flow_speed(t, mean, amp, freq)        # noqa: E731
-
-    placement = sc0.filter.placement
-    kernels = {
-        "traj": trajectory_kernel(sc0.trajectory),
-        "flow": flow_kernel(speed, sc0.flow_direction),
-        "dist": disturbance_kernel(col(lambda s: s.disturbance.force), col(lambda s: s.disturbance.start), sc0.up),
-        "noise": noise_kernel(np.stack(tables, axis=1), L),
-        "sensor": sensor_kernel(n),
-        "ctrl": controller_kernel(g, n, L, PLACEMENT_ESTIMATES[placement],
-                                  col(lambda s: s.filter.time_constant)),
-        "sat": saturation_kernel(col(lambda s: s.actuator.limit_value), n,
-                                 sc0.actuator.limit == "norm"),
-        "plant": plant_kernel(k, n, L, sim.substeps),
-        "err": error_kernel(n),
-    }
-    if placement == "feedback":
-        kernels["yfilt"] = lowpass_kernel(col(lambda s: s.filter.time_constant), n, L, signal="y")
-    elif placement == "command":
-        kernels["ufilt"] = lowpass_kernel(col(lambda s: s.filter.time_constant), n, L, signal="u")
-    elif placement == "kalman":
-        designs = [_kalman(s) for s in scenarios]
-        Q = np.stack([d.Q for d in designs], axis=-1)
-        kernels["kf"] = kalman_kernel(designs[0].F, Q, _stack([d.R[0, 0] for d in designs]), n)
-    return kernels
+    out = {}
+    for name in names:
+        section, _, field = str(name).rpartition(".")
+        obj = scenario.flow if section == "blood.flow" else getattr(scenario, section, None)
+        if obj is None or field not in getattr(type(obj), "__dataclass_fields__", {}):
+            raise UnknownKeyError(f"parameter {name!r}: not a key of the scenario")
+        out[name] = getattr(obj, field)
+    return out
 
 
 def _kalman(sc):
@@ -179,9 +124,9 @@ def build_blocks(scenario):
 
     Each block comes from its public factory (:func:`~mrcontrol.blocks.controller.controller_block`,
     :func:`~mrcontrol.blocks.plant.sampled_plant`, …), as a user composing the diagram by hand would
-    build it; the batched runner steps the same kernels (:func:`build_kernels`, equal to the last bit:
-    ``tests/test_agreement.py``). The noise table is drawn here from
-    ``numpy.random.default_rng(scenario.simulation.seed)``.
+    build it; the batched runner steps the same kernels (equal to the last bit:
+    ``tests/test_agreement.py``). The noise source draws its table from
+    ``numpy.random.default_rng(simulation.seed)``, and the seed is one of its parameters.
 
     Parameters
     ----------
@@ -195,21 +140,20 @@ def build_blocks(scenario):
     """
     sc, sim = scenario, scenario.simulation
     n, L, f = sc.n_axes, sim.sample_time, sc.filter
-    table = noise_table(sc.sensor, sim.n_steps + 1, n, np.random.default_rng(sim.seed))
     blocks = [
         trajectory_source(sc.trajectory), flow_source(sc.flow, sc.flow_direction),
-        disturbance_source(sc.disturbance, sc.up), noise_source(table, L), sensor_block(n),
+        disturbance_source(sc.disturbance, sc.up),
+        sensor_noise_source(sc.sensor, sim.n_steps + 1, n, L, seed=sim.seed), sensor_block(n),
         controller_block(sc.controller, n, L, mode=PLACEMENT_ESTIMATES[f.placement], time_constant=f.time_constant),
         saturation_block(sc.actuator, n),
-        sampled_plant(plant_constants(sc.bead, sc.blood, sc.up), n, L, n_substeps=sim.substeps),
+        sampled_plant(sc.bead, sc.blood, sc.up, n, L, n_substeps=sim.substeps),
         error_block(n),
     ]
     if f.placement in ("feedback", "command"):
         signal, name = ("y", "yfilt") if f.placement == "feedback" else ("u", "ufilt")
         blocks.append(lowpass_block(f.time_constant, n, L, signal=signal, name=name))
-    elif f.placement == "kalman":
-        kf = _kalman(sc)                  # its P_0 enters through initial_state
-        blocks.append(kalman_block(n, L, kf.R[0, 0], f.process_noise, name="kf"))
+    elif f.placement == "kalman":                # its P_0 enters through initial_state
+        blocks.append(kalman_block(n, L, f.measurement_variance, f.process_noise, sensor=sc.sensor, name="kf"))
     return {b.name: b for b in blocks}
 
 
@@ -289,7 +233,7 @@ def _initial_parts(scenario):
     return parts
 
 
-def initial_state(scenario, loop):
+def initial_state(scenario, loop, extra=None):
     """The loop's initial state: at rest at the trajectory's start (shape (loop.nstates,)).
 
     The plant is at ``trajectory.start`` with zero velocity; the controller's delayed measurements equal
@@ -301,11 +245,25 @@ def initial_state(scenario, loop):
     ----------
     scenario : Scenario
     loop : control.InterconnectedSystem
-        The scenario's loop, as :func:`build_loop` names its blocks.
+        The scenario's loop, as :func:`build_loop` names its blocks, or one with blocks of one's own
+        (:func:`~mrcontrol.compose.insert_block`, :func:`~mrcontrol.compose.replace_block`).
+    extra : dict, optional
+        Block name → its initial state, for blocks :func:`build_loop` does not make (or to override
+        one it does).
+
+    Raises
+    ------
+    ParameterError
+        For a block with states whose initial state is not known, or an ``extra`` of the wrong length.
     """
-    parts = _initial_parts(scenario)
+    parts = {**_initial_parts(scenario), **{k: np.asarray(v, dtype=float).reshape(-1)
+                                            for k, v in (extra or {}).items()}}
     unknown = [sys.name for sys in loop.syslist if sys.nstates and sys.name not in parts]
     if unknown:
-        raise ParameterError(f"initial_state: no initial state known for subsystem(s) {', '.join(unknown)}; "
-                             "name the blocks as build_loop() does")
+        raise ParameterError(f"initial_state: no initial state known for block(s) {', '.join(unknown)}; "
+                             "give it as extra={name: state}, or name the blocks as build_loop() does")
+    for sys in loop.syslist:
+        if sys.nstates and parts[sys.name].size != sys.nstates:
+            raise ParameterError(f"initial_state: block {sys.name!r} has {sys.nstates} states, its initial "
+                                 f"state {parts[sys.name].size} values")
     return np.concatenate([parts[sys.name] for sys in loop.syslist if sys.nstates])

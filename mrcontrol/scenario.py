@@ -75,7 +75,7 @@ class Simulation:
                 f"periods" + (", and at least one" if n < 1 else ""))
         object.__setattr__(self, "duration", d)
         object.__setattr__(self, "sample_time", L)
-        _v.integer("simulation.seed", self.seed, ge=0, le=2**63 - 1)
+        _v.integer("simulation.seed", self.seed, ge=0, le=_v.MAX_SEED)
         _v.integer("simulation.substeps", self.substeps, ge=1, le=MAX_SUBSTEPS)
         if self.axes is not None:
             axes = self.axes

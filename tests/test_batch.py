@@ -288,12 +288,12 @@ def test_plan_orders_blocks_by_feedthrough(placement, before):
 
 
 def _gain_kernel(k):
-    return Kernel(inputs=("x[0]",), outputs=("y[0]",), output=lambda t, x, u: k * u)
+    return Kernel(inputs=("x[0]",), outputs=("y[0]",), output=lambda t, x, u, p: k * u)
 
 
 def _delay_kernel():
     return Kernel(inputs=("x[0]",), outputs=("y[0]",), states=("s[0]",),
-                  output=lambda t, x, u: x, update=lambda t, x, u: u, direct=())
+                  output=lambda t, x, u, p: x, update=lambda t, x, u, p: u, direct=())
 
 
 def _ring(f, g, **kw):
@@ -349,14 +349,16 @@ def test_a_subsystem_without_kernel_is_rejected():
     g = io_block(_delay_kernel(), name="g", dt=L)
     loop = control.interconnect([raw, g], connections=[["raw.x", "g.y"], ["g.x", "raw.y"]], inplist=[],
                                 outlist=["g.y"])
-    with pytest.raises(ParameterError, match=r"subsystem 'raw' has no kernel"):
+    with pytest.raises(ParameterError, match=r"block 'raw' \(NonlinearIOSystem\) has no kernel, so the batched "
+                       r"runner cannot step it: build it from its output and update functions with "
+                       r"mrcontrol.Kernel and mrcontrol.io_block"):
         plan(loop)
 
 
 def test_a_kernel_override_must_match_the_subsystem():
     f, g = io_block(_gain_kernel(2.0), name="f", dt=None), io_block(_delay_kernel(), name="g", dt=L)
     loop = _ring(f, g, inplist=[])
-    wrong = Kernel(inputs=("x[0]", "x[1]"), outputs=("y[0]",), output=lambda t, x, u: u[:1])
+    wrong = Kernel(inputs=("x[0]", "x[1]"), outputs=("y[0]",), output=lambda t, x, u, p: u[:1])
     with pytest.raises(ParameterError, match=r"kernel of 'f' does not match the subsystem's signal counts"):
         plan(loop, {"f": wrong})
     # A matching override is used instead of the attached kernel: gain 3 gives 3^k.

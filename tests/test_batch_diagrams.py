@@ -32,10 +32,10 @@ def _dyn(name, r, theta, b, c=(1.0, 0.5), inp="w", out="y"):
     driven by ``b * w`` on x0; output ``c0 x0 + c1 x1``."""
     ca, sa = r * np.cos(theta), r * np.sin(theta)
 
-    def output(t, x, u):
+    def output(t, x, u, p=None):
         return c[0] * x[0:1] + c[1] * x[1:2]
 
-    def update(t, x, u):
+    def update(t, x, u, p=None):
         return np.concatenate([ca * x[0:1] - sa * x[1:2] + b * u[0:1], sa * x[0:1] + ca * x[1:2]])
 
     k = Kernel(inputs=(f"{inp}[0]",), outputs=(f"{out}[0]",), states=("x0", "x1"),
@@ -45,7 +45,7 @@ def _dyn(name, r, theta, b, c=(1.0, 0.5), inp="w", out="y"):
 
 def _static(name, f, inp="v", out="z"):
     """Static block (``dt=None``) ``z = f(v)``, direct feedthrough."""
-    k = Kernel(inputs=(f"{inp}[0]",), outputs=(f"{out}[0]",), output=lambda t, x, u: f(u))
+    k = Kernel(inputs=(f"{inp}[0]",), outputs=(f"{out}[0]",), output=lambda t, x, u, p: f(u))
     return io_block(k, name=name, dt=None)
 
 
@@ -121,10 +121,10 @@ def test_gains_on_permuted_vector_connections():
     # A two-axis static block whose inputs read a two-output block crosswise, one row with a gain and
     # one without, and a second block reading them permuted with gain 1 (the index-array branch).
     def dyn2(name):
-        def output(t, x, u):
+        def output(t, x, u, p=None):
             return np.concatenate([x[0:1] + 0.3 * x[1:2], x[1:2] - 0.2 * x[0:1]])
 
-        def update(t, x, u):
+        def update(t, x, u, p=None):
             return np.concatenate([0.9 * x[0:1] - 0.3 * x[1:2] + 0.1 * u[0:1],
                                    0.3 * x[0:1] + 0.9 * x[1:2] + 0.2 * u[1:2]])
 
@@ -133,7 +133,7 @@ def test_gains_on_permuted_vector_connections():
 
     def static2(name):
         return io_block(Kernel(inputs=("v[0]", "v[1]"), outputs=("z[0]", "z[1]"),
-                               output=lambda t, x, u: np.concatenate([_sat(u[0:1]), u[1:2] - 0.5 * u[0:1]])),
+                               output=lambda t, x, u, p: np.concatenate([_sat(u[0:1]), u[1:2] - 0.5 * u[0:1]])),
                         name=name, dt=None)
 
     def build(g):
@@ -288,12 +288,12 @@ def test_gather_reads_rows_by_slice_index_or_gain(rows, want):
 def _hold3():
     """Discrete block without inputs that holds its three states as its outputs."""
     k = Kernel(inputs=(), outputs=("y[0]", "y[1]", "y[2]"), states=("x0", "x1", "x2"),
-               output=lambda t, x, u: x, update=lambda t, x, u: x, direct=())
+               output=lambda t, x, u, p: x, update=lambda t, x, u, p: x, direct=())
     return io_block(k, name="a", dt=DT)
 
 
 def _double():
-    k = Kernel(inputs=("v[0]", "v[1]"), outputs=("z[0]", "z[1]"), output=lambda t, x, u: 2.0 * u)
+    k = Kernel(inputs=("v[0]", "v[1]"), outputs=("z[0]", "z[1]"), output=lambda t, x, u, p: 2.0 * u)
     return io_block(k, name="s", dt=None)
 
 
@@ -317,8 +317,8 @@ def test_an_inf_output_reaches_only_what_is_wired_to_it(connections, gather, v):
 
 def test_the_update_gets_the_sample_time():
     # s_{k+1} = s_k + t_k from s_0 = 0: s_k = DT k (k - 1) / 2, as input_output_response gives.
-    k = Kernel(inputs=(), outputs=("y[0]",), states=("s",), output=lambda t, x, u: x,
-               update=lambda t, x, u: x + t, direct=())
+    k = Kernel(inputs=(), outputs=("y[0]",), states=("s",), output=lambda t, x, u, p: x,
+               update=lambda t, x, u, p: x + t, direct=())
     sys = control.interconnect([io_block(k, name="clock", dt=DT)], inplist=[], outlist=["clock.y"],
                                outputs=["cy"])
     n = np.arange(len(T))

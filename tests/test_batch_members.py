@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import mrcontrol
-from mrcontrol.diagram import _structure
+from mrcontrol.batch import _structure
 from mrcontrol.errors import ParameterError
 
 #: Keys that may be absent from ``Scenario().to_dict()`` but can be set (None when unset).

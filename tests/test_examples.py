@@ -272,3 +272,17 @@ def test_quickstart_notebook_runs_and_shows_the_thesis_numbers():
     assert "critical Gbar 0.00357" in text                               # Fig. 3-4's limit
     images = [o for o in outputs if "image/png" in o.get("data", {})]
     assert len(images) >= 4                  # the diagram, resp.plot(), the thesis figure, the heat map
+
+
+def test_coil_lag_numbers_are_the_readmes(run_example):
+    out = _stdout(run_example, "coil_lag")
+    free, = _printed(r"transient peak \|e\| without the lag: (" + NUM + ") mm", out)
+    lag, = _printed(r"with the coil lag \(tau = 5 ms\): (" + NUM + ") mm", out)
+    lo, hi = _printed(r"hold band with the lag: (" + NUM + r") \.\.\. (" + NUM + ") mm", out)
+    r_free, r_lag, r_lo, r_hi = _readme(r"transient peak grows from (" + NUM + ") mm to (" + NUM + r") mm, and "
+                                        r"the error does not settle: over the hold it swings between (" + NUM +
+                                        ") and (" + NUM + ") mm")
+    _agree([("peak without the lag", free, r_free), ("peak with the lag", lag, r_lag),
+            ("hold band low", lo, r_lo), ("hold band high", hi, r_hi)])
+    assert "max |p_input_output_response - p_batch| at tau = 5 ms = 0.000 m" in out
+

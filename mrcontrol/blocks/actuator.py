@@ -9,11 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
-from .kernel import Kernel, io_block, vector_labels
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = ["Actuator", "saturate", "saturation_kernel", "saturation_block"]
 
 LIMITS = ("per-axis", "norm")
+#: The actuator's fields that are parameters (``actuator.u_max``); the limit mode is structure.
+_PARAMS = ("u_max",)
 
 
 @dataclass(frozen=True)
@@ -83,32 +85,37 @@ def saturate(u, u_max, norm=False):
     return np.clip(u, -u_max, u_max)
 
 
-def saturation_kernel(u_max, n_axes, norm=False):
-    """Kernel of :func:`saturation_block`.
+def saturation_kernel(actuator, n_axes):
+    """Kernel of :func:`saturation_block`; its parameter is ``actuator.u_max``.
 
     Parameters
     ----------
-    u_max : float or array_like, shape batch
-        Limit, T/m; ``inf`` for no limit (:attr:`Actuator.limit_value`).
+    actuator : Actuator
+        The limit (the parameter's default) and whether it is per axis or on the norm (structure).
     n_axes : int
         Number of modelled axes.
-    norm : bool
-        Limit the vector's norm instead of each axis.
 
     Returns
     -------
     Kernel
+        ``p`` is the limit in T/m, ``inf`` for none (:attr:`Actuator.limit_value`).
 
     Examples
     --------
-    >>> saturation_kernel(0.07, 1).output(0.0, None, np.array([[0.1]])).tolist()
-    [[0.07]]
+    >>> k = saturation_kernel(Actuator(u_max=0.07), 1)
+    >>> k.params, k.output(0.0, None, np.array([[0.1]])).tolist()
+    ({'actuator.u_max': 0.07}, [[0.07]])
     """
-    def output(t, x, u):
-        return saturate(u, u_max, norm)
+    norm, mode = actuator.limit == "norm", actuator.limit
+
+    def prepare(values):
+        return section_from_params(Actuator, "actuator", values, _PARAMS, limit=mode).limit_value
+
+    def output(t, x, u, p=actuator.limit_value):
+        return saturate(u, p, norm)
 
     return Kernel(inputs=tuple(vector_labels("u", n_axes)), outputs=tuple(vector_labels("u_sat", n_axes)),
-                  output=output)
+                  output=output, params=section_params("actuator", actuator, _PARAMS), prepare=prepare)
 
 
 def saturation_block(actuator, n_axes, *, name="sat"):
@@ -135,5 +142,4 @@ def saturation_block(actuator, n_axes, *, name="sat"):
     >>> sat.input_labels, sat.output_labels, sat.output(0.0, [], [-0.1]).tolist()
     (['u[0]'], ['u_sat[0]'], [-0.07])
     """
-    kernel = saturation_kernel(actuator.limit_value, n_axes, actuator.limit == "norm")
-    return io_block(kernel, name=name, dt=None)
+    return io_block(saturation_kernel(actuator, n_axes), name=name, dt=None)

@@ -32,7 +32,7 @@ import numpy as np
 from .. import _validate as _v
 from ..errors import ParameterError
 from .filters import PLACEMENT_ESTIMATES, filtered_derivative
-from .kernel import Kernel, io_block, vector_labels
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = [
     "Controller",
@@ -58,6 +58,7 @@ __all__ = [
     "controller_kernel",
     "controller_block",
     "ESTIMATION_MODES",
+    "CONTROLLER_PARAMS",
 ]
 
 LAWS = ("tdc", "tdc-tsm")
@@ -185,6 +186,11 @@ class Controller:
         object.__setattr__(self, "lam", rv("controller.lam", self.lam, gt=0))
         _v.boolean("controller.tdc_antiwindup", self.tdc_antiwindup)
         _v.choice("controller.acceleration_estimate", self.acceleration_estimate, ACCELERATION_ESTIMATES)
+
+
+#: The controller's fields that are parameters of its block (``controller.Gbar``, …); the form of the
+#: acceleration estimate is structure.
+CONTROLLER_PARAMS = ("law", "Gbar", "Kd", "Kp", "Ktsm", "gamma", "lam", "Kaw", "tdc_antiwindup")
 
 
 class ControlGains(NamedTuple):
@@ -522,42 +528,63 @@ def controller_initial_state(p0):
     return np.concatenate(ControllerState(y1=p0, y2=p0, y3=p0, u1=z, us1=z, integral=z, zv=p0, za=z, a1=z))
 
 
-def controller_kernel(gains, n_axes, dt, mode="difference", time_constant=None):
+def _time_constant(mode, time_constant):
+    # T_c of the filtered differentiator, checked; None when the mode has none.
+    if mode not in ("velocity", "acceleration"):
+        return None
+    if time_constant is None:
+        raise ParameterError(f"controller estimation mode {mode!r}: needs the filter's time_constant (s)")
+    if np.any(np.asarray(time_constant, dtype=float) <= 0):
+        raise ParameterError(f"filter.time_constant = {time_constant!r}: must be > 0")
+    return time_constant
+
+
+def controller_kernel(controller, n_axes, dt, mode="difference", time_constant=None):
     """Kernel of :func:`controller_block`.
+
+    Its parameters are the controller's gains and switches (``controller.Gbar``, ``controller.Kd``, …,
+    ``controller.law``, ``controller.tdc_antiwindup``; :data:`CONTROLLER_PARAMS`) and, in the
+    ``velocity`` and ``acceleration`` modes, ``filter.time_constant``. The acceleration estimate's form
+    is structure.
 
     Parameters
     ----------
-    gains : ControlGains
-        The gains; fields may be batch arrays.
+    controller : Controller
+        The settings (the parameters' defaults).
     n_axes : int
         Number of modelled axes.
     dt : float
         Period L, s.
     mode : str
         Estimation mode, one of :data:`ESTIMATION_MODES`.
-    time_constant : float or array_like, optional
+    time_constant : float, optional
         T_c (s) of the ``velocity`` and ``acceleration`` modes (> 0).
 
     Returns
     -------
     Kernel
+        ``p`` is ``(ControlGains, T_c)``.
 
     Examples
     --------
-    >>> k = controller_kernel(control_gains(Controller()), 1, 0.002)
-    >>> k.inputs, k.outputs
-    (('y[0]', 'p_d[0]', 'v_d[0]', 'a_d[0]', 'u_sat[0]', 'u_cmd[0]'), ('u[0]',))
+    >>> k = controller_kernel(Controller(), 1, 0.002)
+    >>> k.inputs, k.outputs, k.params["controller.Gbar"]
+    (('y[0]', 'p_d[0]', 'v_d[0]', 'a_d[0]', 'u_sat[0]', 'u_cmd[0]'), ('u[0]',), 0.001)
     """
     n = n_axes
     _v.choice("controller estimation mode", mode, ESTIMATION_MODES)
-    if mode in ("velocity", "acceleration"):
-        if time_constant is None:
-            raise ParameterError(f"controller estimation mode {mode!r}: needs the filter's time_constant (s)")
-        if np.any(np.asarray(time_constant, dtype=float) <= 0):
-            raise ParameterError(f"filter.time_constant = {time_constant!r}: must be > 0")
+    tc = _time_constant(mode, time_constant)
+    params = section_params("controller", controller, CONTROLLER_PARAMS)
+    if tc is not None:
+        params["filter.time_constant"] = tc
+    structure = {"acceleration_estimate": controller.acceleration_estimate}
+
+    def prepare(values):
+        c = section_from_params(Controller, "controller", values, CONTROLLER_PARAMS, **structure)
+        return control_gains(c), _time_constant(mode, values.get("filter.time_constant"))
+
     names = CONTROLLER_INPUTS + (ESTIMATE_INPUTS if mode == "external" else ())
-    n_in = len(names)
-    n_x = len(CONTROLLER_STATES)
+    n_in, n_x = len(names), len(CONTROLLER_STATES)
 
     def split(x, u):
         state = ControllerState(*x.reshape(n_x, n, -1))
@@ -566,14 +593,16 @@ def controller_kernel(gains, n_axes, dt, mode="difference", time_constant=None):
         ext = {s: us[s] for s in ESTIMATE_INPUTS if s in us}
         return state, us, ref, ext
 
-    def output(t, x, u):
-        state, us, ref, ext = split(x, u)
-        return controller_law(us["y"], ref, state, gains, dt, mode, time_constant, **ext).u
+    p0 = (control_gains(controller), tc)
 
-    def update(t, x, u):
+    def output(t, x, u, p=p0):
+        state, us, ref, ext = split(x, u)
+        return controller_law(us["y"], ref, state, p[0], dt, mode, p[1], **ext).u
+
+    def update(t, x, u, p=p0):
         # The state update needs the estimates, not the command: the TSM term is not computed again.
         state, us, ref, ext = split(x, u)
-        est = controller_estimates(us["y"], ref, state, gains, dt, mode, time_constant, **ext)
+        est = controller_estimates(us["y"], ref, state, p[0], dt, mode, p[1], **ext)
         y = us["y"]
         return np.concatenate(ControllerState(
             y1=y, y2=state.y1, y3=state.y2, u1=us["u_cmd"], us1=us["u_sat"], integral=est.integral,
@@ -582,8 +611,8 @@ def controller_kernel(gains, n_axes, dt, mode="difference", time_constant=None):
     return Kernel(inputs=tuple(lab for s in names for lab in vector_labels(s, n)),
                   outputs=tuple(vector_labels("u", n)),
                   states=tuple(lab for s in CONTROLLER_STATES for lab in vector_labels(s, n)),
-                  output=output, update=update,
-                  direct=("y",) + Reference._fields + ESTIMATE_INPUTS)
+                  output=output, update=update, direct=("y",) + Reference._fields + ESTIMATE_INPUTS,
+                  params=params, prepare=prepare)
 
 
 def controller_block(controller, n_axes, dt, *, name=CONTROLLER_NAME, mode="difference",
@@ -633,5 +662,4 @@ def controller_block(controller, n_axes, dt, *, name=CONTROLLER_NAME, mode="diff
     >>> blk.output_labels, round(float(u[0]), 12)
     (['u[0]'], 0.0005)
     """
-    kernel = controller_kernel(control_gains(controller), n_axes, dt, mode, time_constant)
-    return io_block(kernel, name=name, dt=dt)
+    return io_block(controller_kernel(controller, n_axes, dt, mode, time_constant), name=name, dt=dt)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
-from .kernel import Kernel, io_block, vector_labels
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from ..errors import ParameterError
 
 __all__ = [
@@ -24,6 +24,10 @@ __all__ = [
 ]
 
 _TIME_EPS = 1e-12
+#: The flow profile's fields that are parameters (``blood.flow.mean``, …); a custom function is structure.
+FLOW_PARAMS = ("mean", "amplitude", "frequency")
+#: The disturbance's fields that are parameters (``disturbance.force``, ``disturbance.start``).
+DISTURBANCE_PARAMS = ("force", "start")
 
 
 @dataclass(frozen=True)
@@ -146,61 +150,81 @@ def _unit(direction, name):
     return d / norm
 
 
-def flow_kernel(speed, direction):
-    """Kernel of :func:`flow_source`.
+def flow_kernel(profile, direction):
+    """Kernel of :func:`flow_source`; its parameters are ``blood.flow.mean``, ``amplitude``, ``frequency``.
 
     Parameters
     ----------
-    speed : callable
-        ``speed(t)`` returns the speed at t (s), a float or a batch array (m/s).
+    profile : FlowProfile or callable
+        The sine profile (its three numbers are the parameters), or a profile with a ``function`` or
+        any callable ``profile(t)`` in m/s (no parameters: the function is structure).
     direction : array_like, shape (n_axes,)
         Direction the blood flows in (normalised here).
 
     Returns
     -------
     Kernel
+        ``p`` is ``(mean, amplitude, frequency)`` for the sine, else None.
 
     Examples
     --------
     >>> k = flow_kernel(FlowProfile(), [0.0, -2.0])
     >>> k.outputs, k.output(0.0, None, None).tolist()
     (('v_f[0]', 'v_f[1]'), [[0.0], [-0.045]])
+    >>> k.output(0.0, None, None, (0.03, 0.0, 1.0)).tolist()
+    [[0.0], [-0.03]]
     """
-    unit = _unit(direction, "flow direction")
+    unit = _unit(direction, "flow direction")[:, None]
+    outputs = tuple(vector_labels("v_f", unit.size))
+    if not isinstance(profile, FlowProfile) or profile.function is not None:
+        def output(t, x, u, p=None):
+            return unit * np.atleast_1d(profile(t))[None, :]
 
-    def output(t, x, u):
-        return unit[:, None] * np.atleast_1d(speed(t))[None, :]
+        return Kernel(inputs=(), outputs=outputs, output=output)
 
-    return Kernel(inputs=(), outputs=tuple(vector_labels("v_f", unit.size)), output=output)
+    def prepare(values):
+        f = section_from_params(FlowProfile, "blood.flow", values, FLOW_PARAMS)
+        return f.mean, f.amplitude, f.frequency
+
+    def output(t, x, u, p=(profile.mean, profile.amplitude, profile.frequency)):
+        return unit * np.atleast_1d(flow_speed(t, *p))[None, :]
+
+    return Kernel(inputs=(), outputs=outputs, output=output,
+                  params=section_params("blood.flow", profile, FLOW_PARAMS), prepare=prepare)
 
 
-def disturbance_kernel(force, start, up):
-    """Kernel of :func:`disturbance_source`.
+def disturbance_kernel(disturbance, up):
+    """Kernel of :func:`disturbance_source`; its parameters are ``disturbance.force`` and ``start``.
 
     Parameters
     ----------
-    force : float or array_like, shape batch
-        Step value, N along +z.
-    start : float or array_like, shape batch
-        Step time, s.
+    disturbance : Disturbance
+        The step (the parameters' defaults).
     up : array_like, shape (n_axes,)
         The +z unit vector in the model's axes.
 
     Returns
     -------
     Kernel
+        ``p`` is ``(force, start)``.
 
     Examples
     --------
-    >>> disturbance_kernel(-2.5e-6, 1.0, [1.0]).output(2.0, None, None).tolist()
-    [[-2.5e-06]]
+    >>> k = disturbance_kernel(Disturbance(force=-2.5e-6), [1.0])
+    >>> k.output(2.0, None, None).tolist(), k.output(2.0, None, None, (1e-6, 3.0)).tolist()
+    ([[-2.5e-06]], [[0.0]])
     """
-    up = np.asarray(up, dtype=float)
+    up = np.asarray(up, dtype=float)[:, None]
 
-    def output(t, x, u):
-        return up[:, None] * np.atleast_1d(disturbance_force(t, force, start))[None, :]
+    def prepare(values):
+        d = section_from_params(Disturbance, "disturbance", values, DISTURBANCE_PARAMS)
+        return d.force, d.start
 
-    return Kernel(inputs=(), outputs=tuple(vector_labels("d", up.size)), output=output)
+    def output(t, x, u, p=(disturbance.force, disturbance.start)):
+        return up * np.atleast_1d(disturbance_force(t, *p))[None, :]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("d", up.size)), output=output,
+                  params=section_params("disturbance", disturbance, DISTURBANCE_PARAMS), prepare=prepare)
 
 
 def flow_source(profile, direction, *, name="flow"):
@@ -252,4 +276,4 @@ def disturbance_source(disturbance, up, *, name="dist"):
     >>> blk.output(0.0, [], []).tolist(), blk.output(1.0, [], []).tolist()
     ([0.0], [-2.5e-06])
     """
-    return io_block(disturbance_kernel(disturbance.force, disturbance.start, up), name=name, dt=None)
+    return io_block(disturbance_kernel(disturbance, up), name=name, dt=None)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
-from .kernel import Kernel, io_block, vector_labels
+from .kernel import Kernel, io_block, section_from_params, vector_labels
 from ..errors import ParameterError
 
 __all__ = [
@@ -48,6 +48,7 @@ __all__ = [
     "kalman_design",
     "kalman_step",
     "kalman_initial_state",
+    "kalman_noise",
     "kalman_kernel",
     "kalman_block",
     "measurement_variance",
@@ -227,12 +228,12 @@ def lowpass_alpha(time_constant, dt):
 
 
 def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
-    """Kernel of :func:`lowpass_block`.
+    """Kernel of :func:`lowpass_block`; its parameter is ``filter.time_constant``.
 
     Parameters
     ----------
-    time_constant : float or array_like, shape batch
-        T_c, s.
+    time_constant : float
+        T_c, s (> 0): the parameter's default.
     n_axes : int
         Number of modelled axes.
     dt : float
@@ -243,6 +244,7 @@ def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
     Returns
     -------
     Kernel
+        ``p`` is the gain α of :func:`lowpass_alpha`.
 
     Examples
     --------
@@ -250,15 +252,17 @@ def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
     >>> k.states, round(float(k.output(0.0, np.zeros((1, 1)), np.ones((1, 1)))[0, 0]), 12)
     (('u_f[0]',), 0.2)
     """
-    alpha = lowpass_alpha(time_constant, dt)
+    def prepare(values):
+        return lowpass_alpha(_v.real("filter.time_constant", values["filter.time_constant"], gt=0), dt)
 
-    def output(t, x, u):
-        return alpha * u + (1.0 - alpha) * x
+    def output(t, x, u, p=lowpass_alpha(time_constant, dt)):
+        return p * u + (1.0 - p) * x
 
     # The state is the previous output, so the update is the output itself.
     out = tuple(vector_labels(f"{signal}_f", n_axes))
     return Kernel(inputs=tuple(vector_labels(signal, n_axes)), outputs=out, states=out,
-                  output=output, update=output)
+                  output=output, update=output, params={"filter.time_constant": time_constant},
+                  prepare=prepare)
 
 
 def lowpass_block(time_constant, n_axes, dt, *, signal="y", name="lpf"):
@@ -324,14 +328,13 @@ def kalman_design(dt, R, q, P0=None):
     >>> kf.F[0].tolist(), kf.P.diagonal().tolist()
     ([1.0, 0.002, 2e-06], [3e-09, 0.0001, 100.0])
     """
-    from filterpy.common import Q_continuous_white_noise
     from filterpy.kalman import KalmanFilter
 
     kf = KalmanFilter(dim_x=3, dim_z=1)
     kf.F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
     kf.H = np.array([[1.0, 0.0, 0.0]])
     kf.R = np.array([[float(R)]])
-    kf.Q = Q_continuous_white_noise(dim=3, dt=dt, spectral_density=float(q))
+    kf.Q = kalman_noise(dt, q)
     kf.P = np.diag([float(R), 1e-4, 1e2]) if P0 is None else np.array(P0, dtype=float)
     return kf
 
@@ -410,55 +413,99 @@ def kalman_initial_state(p0, P0):
     return np.concatenate([p0, np.zeros(2 * n), np.repeat(np.reshape(P0, 9), n)])
 
 
-def kalman_kernel(F, Q, R, n_axes):
-    """Kernel of :func:`kalman_block`.
+def kalman_noise(dt, q):
+    """The process-noise covariance Q of one axis: white jerk of spectral density ``q`` at period ``dt``.
 
     Parameters
     ----------
-    F : ndarray, shape (3, 3)
-        State transition.
-    Q : ndarray, shape (3, 3) or (3, 3, B)
-        Process-noise covariance.
-    R : float or ndarray, shape (B,)
-        Measurement variance, m².
+    dt : float
+        Period L, s.
+    q : float
+        Spectral density, m²/s⁵.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        The Q of :func:`kalman_design` (filterpy's ``Q_continuous_white_noise``).
+
+    Examples
+    --------
+    >>> Q = kalman_noise(0.002, 3e5)          # q times [[L⁵/20, L⁴/8, L³/6], …, [L³/6, L²/2, L]]
+    >>> round(float(Q[2, 2]), 9), round(float(Q[0, 2] / Q[2, 2]), 12)     # q L, and L²/6
+    (600.0, 6.66667e-07)
+    """
+    from filterpy.common import Q_continuous_white_noise
+
+    return Q_continuous_white_noise(dim=3, dt=dt, spectral_density=float(q))
+
+
+def kalman_kernel(n_axes, dt, R, q, sensor=None):
+    """Kernel of :func:`kalman_block`.
+
+    Its parameters are ``filter.measurement_variance`` (R) and ``filter.process_noise`` (q), and with a
+    ``sensor`` also ``sensor.noise`` and ``sensor.amplitude``, from which R comes when it is None
+    (:func:`measurement_variance`).
+
+    Parameters
+    ----------
     n_axes : int
         Number of modelled axes.
+    dt : float
+        Period L, s.
+    R : float or None
+        Measurement variance, m² (> 0); None takes it from ``sensor``.
+    q : float
+        Process-noise spectral density, m²/s⁵ (> 0).
+    sensor : Sensor, optional
+        The sensor whose noise sets R when ``R`` is None.
 
     Returns
     -------
     Kernel
+        ``p`` is ``(Q, R)``: Q of shape (3, 3, 1), R in m².
 
     Examples
     --------
-    >>> kf = kalman_design(0.002, 1e-8, 3e5)
-    >>> k = kalman_kernel(kf.F, kf.Q, 1e-8, 1)
-    >>> k.outputs, len(k.states)
-    (('p_hat[0]', 'v_hat[0]', 'a_hat[0]'), 12)
+    >>> k = kalman_kernel(1, 0.002, 1e-8, 3e5)
+    >>> k.outputs, len(k.states), k.params
+    (('p_hat[0]', 'v_hat[0]', 'a_hat[0]'), 12, {'filter.measurement_variance': 1e-08, 'filter.process_noise': 300000.0})
     """
     n = n_axes
-    Q = np.asarray(Q)
-    Qb = Q[:, :, None, :] if Q.ndim == 3 else Q[:, :, None, None]     # (3, 3, 1, B|1)
+    F = kalman_design(dt, 1.0, 1.0).F
+    params = {"filter.measurement_variance": R, "filter.process_noise": q}
+    if sensor is not None:
+        params.update({"sensor.noise": sensor.noise, "sensor.amplitude": sensor.amplitude})
+    elif R is None:
+        raise ParameterError("kalman_kernel: R = None needs the sensor whose noise sets it")
 
-    def step(x, u):
+    def prepare(values):
+        filt = section_from_params(Filter, "filter", values, ("measurement_variance", "process_noise"))
+        s = sensor and section_from_params(type(sensor), "sensor", values, ("noise", "amplitude"))
+        return kalman_noise(dt, filt.process_noise)[:, :, None], measurement_variance(s, filt)
+
+    def step(x, u, p):
         xs = x[:3 * n].reshape(3, n, -1)
         P = x[3 * n:].reshape(3, 3, n, -1)
-        return kalman_step(xs, P, u.reshape(n, -1), F, Qb, R)
+        return kalman_step(xs, P, u.reshape(n, -1), F, p[0][:, :, None, :], p[1])
 
-    def output(t, x, u):
-        xs, _ = step(x, u)
+    p0 = prepare(params)
+
+    def output(t, x, u, p=p0):
+        xs, _ = step(x, u, p)
         return xs.reshape(3 * n, -1)
 
-    def update(t, x, u):
-        xs, P = step(x, u)
+    def update(t, x, u, p=p0):
+        xs, P = step(x, u, p)
         return np.concatenate([xs.reshape(3 * n, -1), P.reshape(9 * n, -1)])
 
     P_labels = [lab for s in KALMAN_COVARIANCE for lab in vector_labels(s, n)]
     x_labels = [lab for s in KALMAN_STATES for lab in vector_labels(s, n)]
     return Kernel(inputs=tuple(vector_labels("y", n)), outputs=tuple(x_labels),
-                  states=tuple(x_labels + P_labels), output=output, update=update)
+                  states=tuple(x_labels + P_labels), output=output, update=update, params=params,
+                  prepare=prepare)
 
 
-def kalman_block(n_axes, dt, R, q, *, name=KALMAN_NAME):
+def kalman_block(n_axes, dt, R, q, *, sensor=None, name=KALMAN_NAME):
     """Kalman estimator block: ``y[i]`` → ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]``.
 
     Parameters
@@ -467,10 +514,13 @@ def kalman_block(n_axes, dt, R, q, *, name=KALMAN_NAME):
         Number of modelled axes.
     dt : float
         Period L, s.
-    R : float
-        Measurement variance, m² (> 0).
+    R : float or None
+        Measurement variance, m² (> 0); None takes it from ``sensor`` (:func:`measurement_variance`).
     q : float
         Process-noise spectral density (white jerk), m²/s⁵ (> 0).
+    sensor : Sensor, optional
+        The sensor whose noise sets R when ``R`` is None; its ``sensor.noise`` and ``sensor.amplitude``
+        then become parameters of the block too.
     name : str
         System name.
 
@@ -494,5 +544,4 @@ def kalman_block(n_axes, dt, R, q, *, name=KALMAN_NAME):
     >>> blk.output_labels, blk.state_labels[3:5]
     (['p_hat[0]', 'v_hat[0]', 'a_hat[0]'], ['P00[0]', 'P01[0]'])
     """
-    kf = kalman_design(dt, R, q)
-    return io_block(kalman_kernel(kf.F, kf.Q, kf.R[0, 0], n_axes), name=name, dt=dt)
+    return io_block(kalman_kernel(n_axes, dt, R, q, sensor), name=name, dt=dt)

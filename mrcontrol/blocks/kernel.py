@@ -1,19 +1,35 @@
 """One copy of each block's math: a :class:`Kernel`, and the adapter that makes it a python-control block.
 
-A kernel holds a block's pure numpy output and update functions. They take and return 2-D arrays whose
-**last axis is the batch**: states ``(n_states, B)``, inputs ``(n_inputs, B)``, outputs
-``(n_outputs, B)``; the kernel's parameters are floats or arrays that broadcast against it. The
-python-control block made by :func:`io_block` calls the very same functions on a single column, and the
-batched runner (:mod:`mrcontrol.batch`) calls them on all members at once, so the two paths cannot
-drift apart.
+A kernel holds a block's pure numpy ``output`` and ``update`` functions and the parameters they read.
+The functions take ``(t, x, u, p)`` and work on 2-D arrays whose **last axis is the batch**: states
+``(n_states, B)``, inputs ``(n_inputs, B)``, outputs ``(n_outputs, B)``. ``p`` is what the kernel's
+``prepare`` made of its parameter values (by default the dict of them); its numbers broadcast against
+those arrays.
+
+Parameters are python-control's: a kernel declares them in ``params`` (dotted names such as
+``"controller.Gbar"`` with their defaults), :func:`io_block` gives them to the ``NonlinearIOSystem`` it
+makes, and ``control.interconnect`` collects them in ``loop.params``. A value passed as
+``params={...}`` to ``control.input_output_response``, ``control.linearize`` or
+``control.find_operating_point`` reaches ``prepare`` once per new dict, not once per step. The batched
+runner (:mod:`mrcontrol.batch`) prepares each member's values and stacks them (:func:`stack_members`),
+so the python-control path and the batched path call the very same functions.
+
+A block of one's own needs nothing more: write ``output`` (and ``update`` for a block with state) on
+``(n, B)`` arrays reading its parameters from ``p``, make a :class:`Kernel`, and wrap it with
+:func:`io_block`. The block then runs in ``control.input_output_response`` and in
+:func:`mrcontrol.batch_response` alike.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from numbers import Number
 
 import control
 import numpy as np
 
-__all__ = ["Kernel", "io_block", "vector_labels", "subsystem_labels"]
+from ..errors import ParameterError
+
+__all__ = ["Kernel", "io_block", "vector_labels", "subsystem_labels", "stack_members", "section_params",
+           "section_from_params"]
 
 
 def vector_labels(base, n):
@@ -75,12 +91,29 @@ class Kernel:
     inputs, outputs, states : tuple of str
         Signal and state labels (``"u[0]"``, …).
     output : callable
-        ``output(t, x, u) -> y`` with ``x`` of shape (n_states, B), ``u`` of shape (n_inputs, B);
+        ``output(t, x, u, p) -> y`` with ``x`` of shape (n_states, B), ``u`` of shape (n_inputs, B);
         returns (n_outputs, B) or (n_outputs, 1) (broadcast to B).
     update : callable or None
-        ``update(t, x, u) -> x_next``, same shapes; None for a static block.
+        ``update(t, x, u, p) -> x_next`` (or the derivative for ``dt=0``), same shapes; None for a
+        static block.
     direct : tuple of str or None
         Base names of the inputs the output depends on directly (feedthrough); None means all.
+    params : dict
+        Parameter name → default value: the names python-control's ``params`` use for this block.
+    prepare : callable or None
+        ``prepare(values) -> p``: turns one member's values (a dict with every name of ``params``)
+        into what ``output`` and ``update`` read, validating them. Its numbers are floats, or arrays
+        whose last axis has length 1 (the member), so that members stack along it. None: ``p`` is the
+        dict of values itself.
+
+    Examples
+    --------
+    A gain block of one's own, ``y = k u``, with its gain a parameter:
+
+    >>> k = Kernel(inputs=("u[0]",), outputs=("y[0]",), params={"gain.k": 2.0},
+    ...            output=lambda t, x, u, p: p["gain.k"] * u)
+    >>> k.output(0.0, None, np.array([[1.5]]), k.prepared()).tolist()
+    [[3.0]]
     """
 
     inputs: tuple
@@ -89,12 +122,63 @@ class Kernel:
     output: object = None
     update: object = None
     direct: object = None
+    params: dict = field(default_factory=dict)
+    prepare: object = None
 
     def direct_inputs(self):
         """Indices of the inputs with direct feedthrough to the outputs."""
         if self.direct is None:
             return list(range(len(self.inputs)))
         return [i for i, lab in enumerate(self.inputs) if lab.split("[")[0] in self.direct]
+
+    def prepared(self, values=None):
+        """``p`` for one member: :attr:`prepare` of the defaults updated with ``values``.
+
+        Parameters
+        ----------
+        values : mapping, optional
+            Parameter name → value; names the kernel does not declare are ignored (python-control
+            hands every block the whole loop's parameters).
+        """
+        merged = dict(self.params)
+        if values:
+            merged.update((k, values[k]) for k in self.params if k in values)
+        return merged if self.prepare is None else self.prepare(merged)
+
+
+def _same(a, b):
+    """Whether two parameter values are equal (numbers, strings, None, tuples or arrays)."""
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.shape(a) == np.shape(b) and bool(np.all(np.asarray(a) == np.asarray(b)))
+    if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    return type(a) is type(b) and bool(a == b)
+
+
+class _Prepared:
+    """``p`` for the params dict python-control passes: prepared again only when a value changed.
+
+    python-control makes a new dict each time parameters are updated (``_update_params``) and passes
+    the same one at every step of a run, so the common case costs one identity test.
+    """
+
+    def __init__(self, kernel):
+        self.kernel, self.names = kernel, tuple(kernel.params)
+        self.source, self.values, self.p = None, tuple(kernel.params.values()), kernel.prepared()
+
+    def __call__(self, params):
+        if params is self.source:
+            return self.p
+        values = tuple(params[n] if n in params else self.kernel.params[n] for n in self.names)
+        if not _same(values, self.values):
+            self.p = self.kernel.prepared(dict(zip(self.names, values)))
+            self.values = values
+        self.source = params
+        return self.p
 
 
 def io_block(kernel, *, name, dt):
@@ -107,34 +191,146 @@ def io_block(kernel, *, name, dt):
     name : str
         System name (the prefix of its signals in ``control.interconnect``).
     dt : float or None
-        ``None`` for a static block, the controller period L for a discrete-time one.
+        ``None`` for a static block, the controller period L for a discrete-time one, 0 for a
+        continuous-time one.
 
     Returns
     -------
     control.NonlinearIOSystem
-        With the kernel attached as ``sys.kernel``, for the batched runner.
+        Its ``params`` are the kernel's; the kernel is attached as ``sys.kernel``, for the batched runner.
 
     Examples
     --------
-    >>> k = Kernel(inputs=("u[0]",), outputs=("y[0]",), output=lambda t, x, u: 2.0 * u)
+    >>> k = Kernel(inputs=("u[0]",), outputs=("y[0]",), params={"gain.k": 2.0},
+    ...            output=lambda t, x, u, p: p["gain.k"] * u)
     >>> sys = io_block(k, name="gain", dt=None)
-    >>> sys.output(0.0, [], [1.5]).tolist(), sys.kernel is k
-    ([3.0], True)
+    >>> sys.params, sys.output(0.0, [], [1.5]).tolist(), sys.output(0.0, [], [1.5], {"gain.k": 3.0}).tolist()
+    ({'gain.k': 2.0}, [3.0], [4.5])
     """
+    prepared = _Prepared(kernel)
+
     def outfcn(t, x, u, params):
         x = np.asarray(x, dtype=float).reshape(-1, 1)
         u = np.asarray(u, dtype=float).reshape(-1, 1)
-        y = np.asarray(kernel.output(t, x, u), dtype=float)
+        p = prepared.p if params is prepared.source else prepared(params)     # the same dict: no call
+        y = np.asarray(kernel.output(t, x, u, p), dtype=float)
         return y.reshape(len(kernel.outputs), -1)[:, 0]
 
     def updfcn(t, x, u, params):
         x = np.asarray(x, dtype=float).reshape(-1, 1)
         u = np.asarray(u, dtype=float).reshape(-1, 1)
-        return np.asarray(kernel.update(t, x, u), dtype=float)[:, 0]
+        p = prepared.p if params is prepared.source else prepared(params)
+        return np.asarray(kernel.update(t, x, u, p), dtype=float)[:, 0]
 
-    kwargs = dict(inputs=list(kernel.inputs), outputs=list(kernel.outputs), dt=dt, name=name)
+    kwargs = dict(inputs=list(kernel.inputs), outputs=list(kernel.outputs), dt=dt, name=name,
+                  params=dict(kernel.params))
     if kernel.states:
         kwargs["states"] = list(kernel.states)
     sys = control.NonlinearIOSystem(None if kernel.update is None else updfcn, outfcn, **kwargs)
     sys.kernel = kernel
     return sys
+
+
+def _stack_leaf(values, where):
+    if all(isinstance(v, Number) and not isinstance(v, bool) for v in values) or \
+            all(isinstance(v, (bool, np.bool_)) for v in values):
+        return np.asarray(values, dtype=float)
+    if all(isinstance(v, (Number, np.ndarray)) for v in values):
+        arrays = [np.asarray(v, dtype=float) for v in values]
+        shape = np.broadcast_shapes(*(a.shape for a in arrays))
+        if shape and shape[-1] == 1:
+            return np.concatenate([np.broadcast_to(a, shape) for a in arrays], axis=-1)
+        raise ParameterError(f"{where}: members differ in an array of shape {shape}; a prepared array must "
+                             "end in an axis of length 1 (the member) to be batched")
+    kinds = sorted({type(v).__name__ for v in values})
+    raise ParameterError(f"{where}: members differ in a value of type {', '.join(kinds)}; prepare must turn "
+                         "parameters that differ between members into numbers")
+
+
+def stack_members(values, where="parameters"):
+    """Stack the prepared parameters of B members into one ``p`` for the batched runner.
+
+    Values equal in every member stay as they are. Numbers become arrays of shape (B,); arrays whose
+    last axis has length 1 are concatenated along it; tuples, named tuples and dicts are stacked field
+    by field.
+
+    Parameters
+    ----------
+    values : sequence
+        One prepared ``p`` per member (:meth:`Kernel.prepared`).
+    where : str
+        What the values are, for error messages.
+
+    Returns
+    -------
+    object
+        The batch's ``p``.
+
+    Raises
+    ------
+    ParameterError
+        If members differ in a value that cannot be batched (a string, or an array without a
+        trailing member axis).
+
+    Examples
+    --------
+    >>> stack_members([{"k": 1.0, "n": 3}, {"k": 2.0, "n": 3}])
+    {'k': array([1., 2.]), 'n': 3}
+    >>> stack_members([np.ones((2, 1)), np.zeros((2, 1))]).shape
+    (2, 2)
+    """
+    first = values[0]
+    if all(_same(v, first) for v in values[1:]):
+        return first
+    if isinstance(first, tuple) and all(isinstance(v, tuple) and len(v) == len(first) for v in values):
+        fields = [stack_members([v[i] for v in values], f"{where}[{i}]") for i in range(len(first))]
+        return type(first)(*fields) if hasattr(first, "_fields") else tuple(fields)
+    if isinstance(first, dict) and all(isinstance(v, dict) and v.keys() == first.keys() for v in values):
+        return {k: stack_members([v[k] for v in values], f"{where}[{k!r}]") for k in first}
+    return _stack_leaf(values, where)
+
+
+def section_params(section, obj, names):
+    """Parameters named by a scenario section: ``{"section.name": obj.name, …}``.
+
+    Parameters
+    ----------
+    section : str
+        The dotted section key (``"controller"``, ``"blood.flow"``, …).
+    obj : object
+        The section's dataclass.
+    names : sequence of str
+        Its fields that are parameters.
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.actuator import Actuator
+    >>> section_params("actuator", Actuator(u_max=0.07), ["u_max"])
+    {'actuator.u_max': 0.07}
+    """
+    return {f"{section}.{n}": getattr(obj, n) for n in names}
+
+
+def section_from_params(cls, section, values, names, **fixed):
+    """The section dataclass made from parameter values, which validates them.
+
+    Parameters
+    ----------
+    cls : type
+        The section's dataclass.
+    section : str
+        Its dotted key.
+    values : mapping
+        Parameter values by dotted name.
+    names : sequence of str
+        The fields to take from ``values``.
+    **fixed
+        Fields that are structure, not parameters.
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.actuator import Actuator
+    >>> section_from_params(Actuator, "actuator", {"actuator.u_max": 0.05}, ["u_max"], limit="norm")
+    Actuator(u_max=0.05, limit='norm')
+    """
+    return cls(**{n: values[f"{section}.{n}"] for n in names}, **fixed)

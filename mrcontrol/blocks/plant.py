@@ -14,16 +14,22 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .kernel import Kernel, io_block, vector_labels
-from .physics import GRAVITY, apparent_weight, drag_coefficients, drag_from_coefficients, magnetic_force
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
+from .physics import (
+    GRAVITY, Bead, Blood, apparent_weight, drag_coefficients, drag_from_coefficients, magnetic_force,
+)
 
 __all__ = [
     "DEFAULT_SUBSTEPS",
     "PLANT_NAME",
     "PLANT_STATES",
     "PLANT_INPUTS",
+    "BEAD_PARAMS",
+    "BLOOD_PARAMS",
     "PlantConstants",
+    "PlantParameters",
     "plant_constants",
+    "plant_parameters",
     "plant_acceleration",
     "rk4_hold_step",
     "plant_kernel",
@@ -43,6 +49,9 @@ PLANT_NAME = "plant"
 PLANT_STATES = ("p", "v")
 #: The plant's per-axis inputs: field gradient u (T/m), flow velocity v_f (m/s), force d (N).
 PLANT_INPUTS = ("u", "v_f", "d")
+#: The bead's and the blood's fields that are parameters of the plant (``bead.radius``, ``blood.viscosity``, …).
+BEAD_PARAMS = ("radius", "density", "magnetization")
+BLOOD_PARAMS = ("viscosity", "density", "drag_scale")
 
 
 class PlantConstants(NamedTuple):
@@ -190,13 +199,52 @@ def _rk4(p, v, u, v_f, d, force_gain, weight, drag, inv_mass, dt, n_substeps):
     return p, v
 
 
-def plant_kernel(constants, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
-    """Kernel of the plant blocks (eq. 3-1).
+class PlantParameters(NamedTuple):
+    """What the plant kernel reads (its ``p``): the constants and what is made of them once."""
+
+    constants: PlantConstants  #: with ``weight`` a column (n_axes, 1) (batched: (n_axes, B))
+    drag: object               #: their :class:`~mrcontrol.blocks.physics.DragCoefficients`
+    inv_mass: object           #: 1 / m, 1/kg
+
+
+def plant_parameters(constants):
+    """The plant kernel's ``p`` for some :class:`PlantConstants` (one member, or stacked ones).
 
     Parameters
     ----------
     constants : PlantConstants
-        May hold batch arrays; ``weight`` of shape (n_axes, 1) or (n_axes, B).
+        From :func:`plant_constants`; a ``weight`` of shape (n_axes,) becomes a column.
+
+    Returns
+    -------
+    PlantParameters
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.physics import Bead, Blood
+    >>> p = plant_parameters(plant_constants(Bead(), Blood(), [1.0]))
+    >>> p.constants.weight.shape, round(float(p.inv_mass) * 1e-6, 4)
+    ((1, 1), 1.1052)
+    """
+    k = _column(constants)
+    return PlantParameters(k, k.drag, 1.0 / k.mass)
+
+
+def plant_kernel(bead, blood, up, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
+    """Kernel of the plant blocks (eq. 3-1); its parameters are the bead's and the blood's fields.
+
+    ``bead.radius``, ``bead.density``, ``bead.magnetization``, ``blood.viscosity``, ``blood.density`` and
+    ``blood.drag_scale`` (:data:`BEAD_PARAMS`, :data:`BLOOD_PARAMS`); the vessel's orientation ``up`` is
+    structure.
+
+    Parameters
+    ----------
+    bead : Bead
+        The bead (:class:`~mrcontrol.blocks.physics.Bead`): the parameters' defaults.
+    blood : Blood
+        The blood (:class:`~mrcontrol.blocks.physics.Blood`).
+    up : array_like, shape (n_axes,)
+        The +z unit vector in the model's axes (the weight acts along -up).
     n_axes : int
         Number of modelled axes.
     dt : float or None
@@ -208,47 +256,58 @@ def plant_kernel(constants, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
     Returns
     -------
     Kernel
+        ``p`` is a :class:`PlantParameters` (:func:`plant_parameters`).
 
     Examples
     --------
     >>> from mrcontrol.blocks.physics import Bead, Blood
-    >>> k = plant_kernel(plant_constants(Bead(), Blood(), [1.0]), 1, 0.002)
-    >>> k.inputs, k.states
-    (('u[0]', 'v_f[0]', 'd[0]'), ('p[0]', 'v[0]'))
+    >>> k = plant_kernel(Bead(), Blood(), [1.0], 1, 0.002)
+    >>> k.inputs, k.states, k.params["bead.radius"]
+    (('u[0]', 'v_f[0]', 'd[0]'), ('p[0]', 'v[0]'), 0.0003)
     """
     n = n_axes
+    up = tuple(np.asarray(up, dtype=float).tolist())
+
+    def prepare(values):
+        return plant_parameters(plant_constants(section_from_params(Bead, "bead", values, BEAD_PARAMS),
+                                                section_from_params(Blood, "blood", values, BLOOD_PARAMS), up))
 
     def split(x, u):
         return x[:n], x[n:], u[:n], u[n:2 * n], u[2 * n:]
 
-    k = constants
-    drag, inv_mass = k.drag, 1.0 / k.mass          # made once per kernel, not per step
-
+    params = {**section_params("bead", bead, BEAD_PARAMS), **section_params("blood", blood, BLOOD_PARAMS)}
+    p0 = prepare(params)
     if dt is None:
-        def update(t, x, u):
-            p, v, uu, vf, d = split(x, u)
-            held = _held_force(uu, d, k.force_gain, k.weight)
-            return np.concatenate([v, _acceleration(v, held, vf, drag, inv_mass)])
+        def update(t, x, u, p=p0):
+            pos, v, uu, vf, d = split(x, u)
+            held = _held_force(uu, d, p.constants.force_gain, p.constants.weight)
+            return np.concatenate([v, _acceleration(v, held, vf, p.drag, p.inv_mass)])
     else:
-        def update(t, x, u):
-            p, v, uu, vf, d = split(x, u)
-            return np.concatenate(_rk4(p, v, uu, vf, d, k.force_gain, k.weight, drag, inv_mass, dt, n_substeps))
+        def update(t, x, u, p=p0):
+            pos, v, uu, vf, d = split(x, u)
+            k = p.constants
+            return np.concatenate(_rk4(pos, v, uu, vf, d, k.force_gain, k.weight, p.drag, p.inv_mass, dt, n_substeps))
 
-    def output(t, x, u):
+    def output(t, x, u, p=None):
         return x
 
     states = tuple(lab for s in PLANT_STATES for lab in vector_labels(s, n))
     return Kernel(inputs=tuple(lab for s in PLANT_INPUTS for lab in vector_labels(s, n)),
-                  outputs=states, states=states, output=output, update=update, direct=())
+                  outputs=states, states=states, output=output, update=update, direct=(),
+                  params=params, prepare=prepare)
 
 
-def continuous_plant(constants, n_axes, *, name=PLANT_NAME):
+def continuous_plant(bead, blood, up, n_axes, *, name=PLANT_NAME):
     """Continuous-time bead model (``dt=0``), for analysis.
 
     Parameters
     ----------
-    constants : PlantConstants
-        From :func:`plant_constants` (float fields; ``weight`` of shape (n_axes,)).
+    bead : Bead
+        The bead (:class:`~mrcontrol.blocks.physics.Bead`).
+    blood : Blood
+        The blood (:class:`~mrcontrol.blocks.physics.Blood`).
+    up : array_like, shape (n_axes,)
+        The +z unit vector in the model's axes.
     n_axes : int
         Number of modelled axes.
     name : str
@@ -257,6 +316,7 @@ def continuous_plant(constants, n_axes, *, name=PLANT_NAME):
     Returns
     -------
     control.NonlinearIOSystem
+        With the parameters of :func:`plant_kernel`.
 
     Notes
     -----
@@ -272,20 +332,26 @@ def continuous_plant(constants, n_axes, *, name=PLANT_NAME):
     Examples
     --------
     >>> from mrcontrol.blocks.physics import Bead, Blood
-    >>> sys = continuous_plant(plant_constants(Bead(), Blood(), [1.0]), 1)
+    >>> sys = continuous_plant(Bead(), Blood(), [1.0], 1)   # at rest in still blood: -g (1 - ρ_f / ρ_r)
     >>> [round(float(x), 4) for x in sys.dynamics(0.0, [0.0, 0.0], [0.0, 0.0, 0.0])]
     [0.0, -8.5102]
+    >>> [round(float(x), 4) for x in sys.dynamics(0.0, [0.0, 0.0], [0.0, 0.0, 0.0], {"bead.density": 4000.0})]
+    [0.0, -7.2104]
     """
-    return io_block(plant_kernel(_column(constants), n_axes), name=name, dt=0)
+    return io_block(plant_kernel(bead, blood, up, n_axes), name=name, dt=0)
 
 
-def sampled_plant(constants, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name=PLANT_NAME):
+def sampled_plant(bead, blood, up, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name=PLANT_NAME):
     """Sampled bead model at the controller period ``dt``, inputs held over each period.
 
     Parameters
     ----------
-    constants : PlantConstants
-        From :func:`plant_constants`.
+    bead : Bead
+        The bead (:class:`~mrcontrol.blocks.physics.Bead`).
+    blood : Blood
+        The blood (:class:`~mrcontrol.blocks.physics.Blood`).
+    up : array_like, shape (n_axes,)
+        The +z unit vector in the model's axes.
     n_axes : int
         Number of modelled axes.
     dt : float
@@ -298,17 +364,17 @@ def sampled_plant(constants, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name=PL
     Returns
     -------
     control.NonlinearIOSystem
-        Discrete-time, with the signals of :func:`continuous_plant`. The state update is
+        Discrete-time, with the signals and parameters of :func:`continuous_plant`. The state update is
         :func:`rk4_hold_step`; the output is the state (no feedthrough).
 
     Examples
     --------
     >>> from mrcontrol.blocks.physics import Bead, Blood
-    >>> sys = sampled_plant(plant_constants(Bead(), Blood(), [1.0]), 1, 0.002)
+    >>> sys = sampled_plant(Bead(), Blood(), [1.0], 1, 0.002)
     >>> sys.dt, sys.state_labels
     (0.002, ['p[0]', 'v[0]'])
     """
-    return io_block(plant_kernel(_column(constants), n_axes, dt, n_substeps), name=name, dt=dt)
+    return io_block(plant_kernel(bead, blood, up, n_axes, dt, n_substeps), name=name, dt=dt)
 
 
 def _column(constants):

@@ -10,11 +10,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
-from .kernel import Kernel, io_block, vector_labels
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
-__all__ = ["Sensor", "noise_table", "noise_kernel", "sensor_kernel", "noise_source", "sensor_block"]
+__all__ = ["Sensor", "SENSOR_PARAMS", "noise_table", "noise_kernel", "sensor_noise_kernel", "sensor_kernel",
+           "noise_source", "sensor_noise_source", "sensor_block"]
 
 NOISE_KINDS = ("none", "uniform", "gaussian")
+#: The sensor's fields that are parameters (``sensor.noise``, ``sensor.amplitude``).
+SENSOR_PARAMS = ("noise", "amplitude")
 
 
 @dataclass(frozen=True)
@@ -69,34 +72,73 @@ def noise_table(sensor, n_samples, n_axes, rng):
 
 
 def noise_kernel(table, dt):
-    """Kernel of :func:`noise_source`.
+    """Kernel of :func:`noise_source`: a table played back, without parameters.
 
     Parameters
     ----------
-    table : array_like
-        Noise, m: shape (n_axes, n_samples) or, batched, (n_axes, B, n_samples).
+    table : array_like, shape (n_axes, n_samples)
+        Noise, m.
     dt : float
         Sample period, s.
 
     Returns
     -------
     Kernel
+        ``p`` is the table with a member axis, shape (n_axes, n_samples, 1) (batched: B).
 
     Examples
     --------
     >>> noise_kernel([[1e-5, 2e-5]], 0.002).output(0.002, None, None).tolist()
     [[2e-05]]
     """
-    table = np.array(table, dtype=float)
+    table = np.array(table, dtype=float)[:, :, None]
     table.setflags(write=False)
-    n_axes, n_samples = table.shape[0], table.shape[-1]
-    batched = table.ndim == 3
+    return _playback(table, dt, {}, lambda values: table)
 
-    def output(t, x, u):
-        k = min(max(int(round(t / dt)), 0), n_samples - 1)
-        return table[..., k] if batched else table[:, k:k + 1]
 
-    return Kernel(inputs=(), outputs=tuple(vector_labels("n", n_axes)), output=output)
+def _playback(table, dt, params, prepare):
+    n_axes, n_samples = table.shape[:2]
+
+    def output(t, x, u, p=table):
+        return p[:, min(max(int(round(t / dt)), 0), n_samples - 1)]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("n", n_axes)), output=output,
+                  params=params, prepare=prepare)
+
+
+def sensor_noise_kernel(sensor, n_samples, n_axes, dt, seed=0):
+    """Kernel of :func:`sensor_noise_source`; its parameters are ``sensor.noise``, ``sensor.amplitude`` and
+    ``simulation.seed``.
+
+    Parameters
+    ----------
+    sensor : Sensor
+        The noise kind and amplitude (the parameters' defaults).
+    n_samples, n_axes : int
+        Table size (structure: the run's length and axes).
+    dt : float
+        Sample period, s.
+    seed : int
+        Seed of ``numpy.random.default_rng`` that draws the table.
+
+    Returns
+    -------
+    Kernel
+        ``p`` is the table drawn by :func:`noise_table`, shape (n_axes, n_samples, 1).
+
+    Examples
+    --------
+    >>> k = sensor_noise_kernel(Sensor("uniform", 1e-4), 10, 1, 0.002, seed=3)
+    >>> sorted(k.params), k.prepared().shape
+    (['sensor.amplitude', 'sensor.noise', 'simulation.seed'], (1, 10, 1))
+    """
+    def prepare(values):
+        s = section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)
+        rng = np.random.default_rng(_v.integer("simulation.seed", values["simulation.seed"], ge=0, le=_v.MAX_SEED))
+        return noise_table(s, n_samples, n_axes, rng)[:, :, None]
+
+    params = {**section_params("sensor", sensor, SENSOR_PARAMS), "simulation.seed": seed}
+    return _playback(prepare(params), dt, params, prepare)
 
 
 def sensor_kernel(n_axes):
@@ -116,7 +158,7 @@ def sensor_kernel(n_axes):
     >>> sensor_kernel(1).output(0.0, None, np.array([[1e-3], [1e-4]])).round(12).tolist()
     [[0.0011]]
     """
-    def output(t, x, u):
+    def output(t, x, u, p=None):
         return u[:n_axes] + u[n_axes:]
 
     return Kernel(inputs=tuple(vector_labels("p", n_axes) + vector_labels("n", n_axes)),
@@ -169,3 +211,35 @@ def sensor_block(n_axes, *, name="sensor"):
     ['p[0]', 'n[0]']
     """
     return io_block(sensor_kernel(n_axes), name=name, dt=None)
+
+
+def sensor_noise_source(sensor, n_samples, n_axes, dt, *, seed=0, name="noise"):
+    """Noise source block that draws its own table from ``sensor`` and ``seed`` (:func:`noise_table`).
+
+    Parameters
+    ----------
+    sensor : Sensor
+        The noise kind and amplitude.
+    n_samples, n_axes : int
+        Table size; past its end the last sample is held.
+    dt : float
+        Sample period, s.
+    seed : int
+        Seed of ``numpy.random.default_rng``.
+    name : str
+        System name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Static (``dt=None``), outputs ``n[i]`` (m); parameters ``sensor.noise``, ``sensor.amplitude``,
+        ``simulation.seed``, so ``params={"simulation.seed": 7}`` draws another table.
+
+    Examples
+    --------
+    >>> src = sensor_noise_source(Sensor("uniform", 1e-4), 10, 1, 0.002)
+    >>> a, b = src.output(0.0, [], []), src.output(0.0, [], [], params={"simulation.seed": 1})
+    >>> bool(a[0] != b[0]), bool(abs(b[0]) <= 1e-4)
+    (True, True)
+    """
+    return io_block(sensor_noise_kernel(sensor, n_samples, n_axes, dt, seed), name=name, dt=None)

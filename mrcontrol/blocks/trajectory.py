@@ -231,7 +231,7 @@ def trajectory_kernel(traj):
     """
     n = traj.n_axes
 
-    def output(t, x, u):
+    def output(t, x, u, p=None):
         return np.concatenate(evaluate_trajectory(traj, t))[:, None]
 
     return Kernel(inputs=(), outputs=tuple(vector_labels("p_d", n) + vector_labels("v_d", n)

@@ -31,7 +31,7 @@ from ..blocks.plant import PLANT_NAME, PLANT_STATES
 from ..batch import plan, run_kernels
 from ..errors import MrcontrolError
 from ..blocks.filters import kalman_step, measurement_variance
-from ..diagram import _connections, _kalman, build_blocks, build_kernels, build_loop, initial_state
+from ..diagram import _connections, _kalman, build_blocks, build_loop, initial_state, scenario_params
 from ..blocks.physics import drag_force
 from ..blocks.plant import plant_constants
 from ..blocks.trajectory import Trajectory
@@ -203,24 +203,29 @@ def operating_point(scenario, start=None):
         x0 = _steady_covariance(scenario, loop, x0)
     if start is not None:
         x0 = np.asarray(start, dtype=float)
-    residual, xeq, message = _search(loop, x0)
+    return loop, _find(loop, x0)
+
+
+def _find(loop, x0, params=None):
+    """The operating point of ``loop`` (with ``params``) searched from ``x0``, or :class:`AnalysisError`."""
+    residual, xeq, message = _search(loop, x0, params)
     for _ in range(2):                    # a search that stalls near the answer is restarted from there
         if residual <= 1e-8 or residual == float("inf"):
             break
-        residual, xeq, message = min((residual, xeq, message), _search(loop, xeq), key=lambda r: r[0])
+        residual, xeq, message = min((residual, xeq, message), _search(loop, xeq, params), key=lambda r: r[0])
     if residual > 1e-8:                   # judged by the state update itself, not the solver's flag
         raise AnalysisError(f"no operating point found for this scenario (the search stopped with a "
                             f"state update of {residual:.3g}: {message})")
-    return loop, xeq
+    return xeq
 
 
-def _search(loop, x0):
+def _search(loop, x0, params=None):
     """One ``find_operating_point`` from ``x0``: (largest state update there, the state, the message)."""
     with np.errstate(all="ignore"):
         try:
-            res = control.find_operating_point(loop, x0, [], return_result=True)
+            res = control.find_operating_point(loop, x0, [], params=params, return_result=True)
             xeq = np.asarray(res.states, dtype=float)
-            step = loop._rhs(0.0, xeq, np.zeros(0)) - xeq
+            step = loop._rhs(0.0, xeq, np.zeros(0)) - xeq       # at the params of the search
         except RuntimeError:               # python-control cannot step a NaN state ("algebraic loop")
             return float("inf"), x0, "the search reached a non-finite state"
     residual = float(np.max(np.abs(step))) if np.all(np.isfinite(step)) else float("inf")
@@ -293,11 +298,16 @@ def linearize_loop(scenario, start=None):
     """
     sc = _tdc_only(scenario)
     loop, xeq = operating_point(sc, start)
-    lin = control.linearize(loop, xeq, [], eps=LINEARIZE_EPS)
+    return _linear(loop, xeq)
+
+
+def _linear(loop, xeq, params=None):
+    """:class:`LinearLoop` of ``loop`` at ``xeq``, with ``params`` (python-control's)."""
+    lin = control.linearize(loop, xeq, [], params=params, eps=LINEARIZE_EPS)
     A, C = np.asarray(lin.A), np.asarray(lin.C)
     keep = _dead_states(A, C)
     ev = np.linalg.eigvals(A[np.ix_(keep, keep)])
-    L = sc.simulation.sample_time
+    L = loop.dt
     with np.errstate(divide="ignore"):
         cpoles = np.log(ev.astype(complex)) / L
     return LinearLoop(lin, xeq, [loop.state_labels[i] for i in keep], ev, float(np.max(np.abs(ev))), cpoles)
@@ -336,13 +346,14 @@ def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
     -------
     float
     """
-    # The hover state does not depend on Ḡ (the error is zero there), so every search starts from the
-    # one found with the scenario's own gains: far from it, at a large Ḡ, a search from rest may stall.
-    start = linearize_loop(scenario).xeq
+    # The loop is built once; each step changes Ḡ through python-control's params. The hover state
+    # does not depend on Ḡ (the error is zero there), so every search starts from the one found with
+    # the scenario's own gains: far from it, at a large Ḡ, a search from rest may stall.
+    loop, start = operating_point(_tdc_only(scenario))
 
     def rho(g):
-        sc = replace(scenario, controller=replace(scenario.controller, Gbar=g))
-        return linearize_loop(sc, start).spectral_radius
+        params = {"controller.Gbar": g}
+        return _linear(loop, _find(loop, start, params), params).spectral_radius
 
     if rho(lo) >= 1.0:
         raise AnalysisError(f"the loop is unstable already at Gbar = {lo:g}")
@@ -449,7 +460,9 @@ def run_from_operating_point(members, record, offset=0.0):
         raise AnalysisError(f"offset of shape {off.shape}: must be a float, ({len(rows)},) or "
                             f"({len(rows)}, {len(members)})")
     x0[rows] += off[:, None] if off.ndim == 1 else off
-    return run_kernels(plan(loop, build_kernels(members)), x0, members[0].simulation.times, record=record)
+    plan_ = plan(loop)
+    params = [scenario_params(m, plan_.params) for m in members]
+    return run_kernels(plan_, x0, members[0].simulation.times, record=record, params=params)
 
 
 # --- loop margins and noise paths ------------------------------------------------------------------

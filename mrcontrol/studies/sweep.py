@@ -102,7 +102,7 @@ class SweepTable:
         ImportError
             Without pandas, naming the extra that installs it.
         """
-        return _pandas().DataFrame(self.rows, columns=self.columns)
+        return _io.pandas_module().DataFrame(self.rows, columns=self.columns)
 
     def __repr__(self):
         keys = [c for c in self.columns if c != "seed" and c not in METRIC_KEYS]
@@ -115,15 +115,6 @@ class SweepTable:
             return self.to_pandas()._repr_html_()
         except ImportError:
             return None
-
-
-def _pandas():
-    """pandas, or an ImportError that names the extra that installs it."""
-    try:
-        import pandas
-    except ImportError as exc:
-        raise ImportError("to_pandas() needs pandas: pip install 'mrcontrol[tables]'") from exc
-    return pandas
 
 
 def _number(key, text):
@@ -391,7 +382,7 @@ def _check_options(executor, batch_size, progress):
 
 def _chunks(members, batch_size):
     """Batches of member indices; members of equal structure together (a structural key splits them)."""
-    from ..diagram import _structure
+    from ..batch import _structure
     groups = {}
     for i, (_, _, sc) in enumerate(members):
         groups.setdefault(repr(_structure(sc)), []).append(i)

@@ -222,7 +222,7 @@ def test_unknown_estimation_mode_rejected():
     assert ESTIMATION_MODES == ("difference", "velocity", "acceleration", "external")
     with pytest.raises(ParameterError, match=r"controller estimation mode = 'kalman': must be one of "
                                              r"'difference' \| 'velocity' \| 'acceleration' \| 'external'"):
-        controller_kernel(control_gains(Controller()), 1, L, mode="kalman")
+        controller_kernel(Controller(), 1, L, mode="kalman")
 
 
 @pytest.mark.parametrize("mode, inputs", [
@@ -411,8 +411,8 @@ def test_block_name(kwargs, name):
 
 
 def test_kernel_default_mode_is_difference():
-    g = control_gains(Controller(**HAND_CTRL))
-    k, kd = controller_kernel(g, 1, L), controller_kernel(g, 1, L, mode="difference")
+    c = Controller(**HAND_CTRL)
+    k, kd = controller_kernel(c, 1, L), controller_kernel(c, 1, L, mode="difference")
     assert k.inputs == kd.inputs == ("y[0]", "p_d[0]", "v_d[0]", "a_d[0]", "u_sat[0]", "u_cmd[0]")
     x = np.array(_hand_state())[:, None]
     u = np.array([[HAND["y"]], [HAND["p_d"]], [HAND["v_d"]], [HAND["a_d"]], [0.0], [0.0]])
@@ -429,13 +429,13 @@ def test_kernel_default_mode_is_difference():
 ])
 def test_kernel_rejects_a_missing_or_non_positive_time_constant(mode, tc, pattern):
     with pytest.raises(ParameterError, match=pattern):
-        controller_kernel(control_gains(Controller()), 1, L, mode=mode, time_constant=tc)
+        controller_kernel(Controller(), 1, L, mode=mode, time_constant=tc)
 
 
 @pytest.mark.parametrize("mode, tc", [("velocity", 1e-9), ("acceleration", [0.01, 1e-9]),
                                       ("difference", None), ("external", None), ("difference", 0.0)])
 def test_kernel_accepts_a_positive_time_constant_and_ignores_it_without_a_filter(mode, tc):
-    k = controller_kernel(control_gains(Controller()), 1, L, mode=mode, time_constant=tc)
+    k = controller_kernel(Controller(), 1, L, mode=mode, time_constant=tc)
     assert k.outputs == ("u[0]",)
 
 
@@ -446,13 +446,13 @@ def test_kernel_accepts_a_positive_time_constant_and_ignores_it_without_a_filter
 ])
 def test_kernel_feedthrough_excludes_the_fed_back_commands(mode, direct):
     # u_sat and u_cmd only enter the state update, so the loop has no algebraic loop through them.
-    k = controller_kernel(control_gains(Controller()), 2, L, mode=mode, time_constant=TC)
+    k = controller_kernel(Controller(), 2, L, mode=mode, time_constant=TC)
     assert [k.inputs[i] for i in k.direct_inputs()] == [f"{s}[{i}]" for s in direct for i in range(2)]
 
 
 @pytest.mark.parametrize("mode, ext", [("difference", []), ("external", [EXT["v_hat"], EXT["a_hat"]])])
 def test_kernel_on_batch_columns_equals_each_column_alone(mode, ext):
-    k = controller_kernel(control_gains(Controller(**HAND_CTRL)), 1, L, mode=mode)
+    k = controller_kernel(Controller(**HAND_CTRL), 1, L, mode=mode)
     x1 = np.array(_hand_state())
     u1 = np.array([HAND["y"], HAND["p_d"], HAND["v_d"], HAND["a_d"], 0.025, 0.027] + ext)
     shift = np.array([0.0, 1e-4, -2e-4])                 # three members: y (and y1) moved

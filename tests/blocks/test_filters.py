@@ -14,6 +14,7 @@ from mrcontrol.blocks.filters import (
 )
 from mrcontrol.scenario import Scenario, load_scenario, scenario_from_dict
 from mrcontrol.blocks.sensor import Sensor, noise_table
+from mrcontrol.blocks.kernel import stack_members
 
 L = 0.002
 THESIS_TC = (0.005, 0.01, 0.05, 0.1)      # the time constants of Figs. 3-14 to 3-18
@@ -104,13 +105,22 @@ def test_lowpass_block_name_and_signal(kwargs, name, signal):
 
 def test_lowpass_kernel_broadcasts_per_member_time_constants():
     tcs = np.array([0.005, 0.01, 0.1])
-    kern = lowpass_kernel(tcs, 2, L)
+    kern = lowpass_kernel(0.01, 2, L)
     assert kern.inputs == ("y[0]", "y[1]") and kern.outputs == kern.states == ("y_f[0]", "y_f[1]")
+    p = stack_members([kern.prepared({"filter.time_constant": tc}) for tc in tcs])
+    assert p.shape == (3,)
     x = np.zeros((2, 3))
     u = np.array([[1.0, 1.0, 1.0], [2.0, 2.0, 2.0]])
-    y = kern.output(0.0, x, u)
+    y = kern.output(0.0, x, u, p)
     np.testing.assert_allclose(y, u * (L / (tcs + L)), rtol=1e-14)
-    np.testing.assert_array_equal(kern.update(0.0, x, u), y)
+    np.testing.assert_array_equal(kern.update(0.0, x, u, p), y)
+
+
+@pytest.mark.parametrize("tc, pattern", [(0.0, r"filter\.time_constant = 0\.0: must be > 0"),
+                                         ("fast", r"filter\.time_constant = 'fast': must be a real number")])
+def test_lowpass_kernel_refuses_a_bad_time_constant_parameter(tc, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        lowpass_kernel(0.01, 1, L).prepared({"filter.time_constant": tc})
 
 
 # --------------------------------------------------------------------------------------------------
@@ -425,7 +435,7 @@ def test_kalman_initial_state_needs_the_full_3x3_covariance():
 
 def test_kalman_kernel_per_axis_states_are_independent():
     kf = kalman_design(L, 1e-8, 1e3)
-    kern = kalman_kernel(kf.F, kf.Q, 1e-8, 2)
+    kern = kalman_kernel(2, L, 1e-8, 1e3)
     x0 = kalman_initial_state([0.0, 0.001], kf.P).reshape(-1, 1)
     y = np.array([[1e-4], [0.0011]])
     out = kern.output(0.0, x0, y)

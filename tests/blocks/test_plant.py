@@ -10,11 +10,13 @@ import mrcontrol as mc
 from mrcontrol.blocks.physics import Bead, Blood, apparent_weight, drag_force
 from mrcontrol.blocks.plant import (
     DEFAULT_SUBSTEPS, PLANT_NAME, PlantConstants, continuous_plant, plant_acceleration, plant_constants,
-    plant_kernel, rk4_hold_step, sampled_plant,
+    plant_kernel, plant_parameters, rk4_hold_step, sampled_plant,
 )
 
 L = 0.002
 K = plant_constants(Bead(), Blood(), [1.0])
+#: The plant blocks' arguments for the default bead and blood, vertical vessel.
+BB = (Bead(), Blood(), [1.0])
 VM = Bead().volume * Bead().magnetization          # 2.2054e-4 N/(T/m)
 
 
@@ -86,14 +88,14 @@ CASES = [
 
 @pytest.mark.parametrize("x0, inputs, smooth", CASES)
 def test_sampled_plant_matches_continuous_plant_over_one_period(x0, inputs, smooth):
-    cont = continuous_plant(K, 1)
+    cont = continuous_plant(*BB, 1)
     assert cont.dt == 0
     sol = solve_ivp(lambda t, x: cont.dynamics(t, x, inputs), (0.0, L), x0, method="DOP853",
                     rtol=1e-13, atol=1e-18)
     exact = sol.y[:, -1]
     errors = {}
     for n in sorted({1, 2, 4, 32, DEFAULT_SUBSTEPS}):
-        samp = sampled_plant(K, 1, L, n_substeps=n)
+        samp = sampled_plant(*BB, 1, L, n_substeps=n)
         assert samp.dt == L
         errors[n] = np.abs(samp.dynamics(0.0, x0, inputs) - exact)
     # 32 sub-steps agree with the tight-tolerance integration to 3e-14 m and 1e-11 m/s.
@@ -107,12 +109,12 @@ def test_sampled_plant_matches_continuous_plant_over_one_period(x0, inputs, smoo
     assert lo < errors[1][1] / errors[2][1] < hi, errors
     assert lo < errors[2][1] / errors[4][1] < hi, errors
     # Output is the state, no feedthrough.
-    samp = sampled_plant(K, 1, L)
+    samp = sampled_plant(*BB, 1, L)
     np.testing.assert_array_equal(samp.output(0.0, x0, inputs), x0)
 
 
 def test_plant_block_signals():
-    for blk in (continuous_plant(K, 2), sampled_plant(plant_constants(Bead(), Blood(), [0, 1]), 2, L)):
+    for blk in (continuous_plant(Bead(), Blood(), [0, 1], 2), sampled_plant(Bead(), Blood(), [0, 1], 2, L)):
         assert blk.state_labels == ["p[0]", "p[1]", "v[0]", "v[1]"]
         assert blk.output_labels == ["p[0]", "p[1]", "v[0]", "v[1]"]
         assert blk.input_labels == ["u[0]", "u[1]", "v_f[0]", "v_f[1]", "d[0]", "d[1]"]
@@ -120,7 +122,7 @@ def test_plant_block_signals():
 
 @pytest.mark.parametrize("make, default", [(continuous_plant, PLANT_NAME), (sampled_plant, "plant")])
 def test_plant_block_names(make, default):
-    args = (K, 1) if make is continuous_plant else (K, 1, L)
+    args = (*BB, 1) if make is continuous_plant else (*BB, 1, L)
     assert make(*args).name == default
     assert make(*args, name="bead").name == "bead"
 
@@ -128,7 +130,7 @@ def test_plant_block_names(make, default):
 @pytest.mark.parametrize("dt", [None, L])
 def test_plant_has_no_feedthrough(dt):
     # The output is the state: no input reaches it directly (the batched runner orders blocks by this).
-    kern = plant_kernel(K, 1, dt)
+    kern = plant_kernel(*BB, 1, dt)
     assert kern.direct == ()
     assert kern.direct_inputs() == []
 
@@ -144,16 +146,17 @@ def test_plant_blocks_keep_batched_constants():
     x = np.array([[0.0, 0.001, 0.002], [0.01, 0.0, -0.01]])
     u = np.array([[0.05, 0.06, 0.07], [-0.1, 0.0, 0.02], [0.0, 1e-6, -1e-6]])
     p, v = rk4_hold_step(x[:1], x[1:], u[:1], u[1:2], u[2:], kb, L)
-    np.testing.assert_array_equal(sampled_plant(kb, 1, L).kernel.update(0.0, x, u), np.concatenate([p, v]))
+    pb = plant_parameters(kb)
+    np.testing.assert_array_equal(sampled_plant(*BB, 1, L).kernel.update(0.0, x, u, pb), np.concatenate([p, v]))
     a = plant_acceleration(x[1:], u[:1], u[1:2], u[2:], kb)
-    np.testing.assert_array_equal(continuous_plant(kb, 1).kernel.update(0.0, x, u),
+    np.testing.assert_array_equal(continuous_plant(*BB, 1).kernel.update(0.0, x, u, pb),
                                   np.concatenate([x[1:], a]))
     assert np.all(np.diff(a[0]) != 0)                 # the members really differ
 
 
 def test_sampled_plant_runs_rk4_hold_step():
     k2 = plant_constants(Bead(), Blood(), [0.0, 1.0])
-    blk = sampled_plant(k2, 2, L, n_substeps=3)
+    blk = sampled_plant(Bead(), Blood(), [0.0, 1.0], 2, L, n_substeps=3)
     x0 = np.array([0.001, 0.002, 0.003, -0.004])
     u = np.array([0.01, 0.06, 0.0, -0.08, 1e-6, -2e-6])
     p, v = rk4_hold_step(x0[:2], x0[2:], u[:2], u[2:4], u[4:], k2, L, 3)
@@ -161,7 +164,7 @@ def test_sampled_plant_runs_rk4_hold_step():
 
 
 def test_continuous_plant_dynamics_is_eq_3_1():
-    cont = continuous_plant(K, 1)
+    cont = continuous_plant(*BB, 1)
     x, u = [0.002, 0.01], [0.05, -0.02, -1e-6]
     a = plant_acceleration(np.array([0.01]), np.array([0.05]), np.array([-0.02]), np.array([-1e-6]), K)
     np.testing.assert_allclose(cont.dynamics(0.0, x, u), [0.01, a[0]], rtol=1e-15)
@@ -250,5 +253,5 @@ def test_the_plant_computes_the_magnetic_force_with_physics_magnetic_force(monke
                 - physics.drag_from_coefficients(v - vf, k.drag)) * (1.0 / k.mass)
     np.testing.assert_array_equal(a, expected)
     calls.clear()
-    sampled_plant(k, 2, L).dynamics(0.0, [0.0, 0.0, 0.0, 0.0], [0.05, 0.03, 0.0, 0.0, 0.0, 0.0])
+    sampled_plant(Bead(), Blood(), [0.0, 1.0], 2, L).dynamics(0.0, [0.0, 0.0, 0.0, 0.0], [0.05, 0.03, 0.0, 0.0, 0.0, 0.0])
     assert len(calls) == 1                          # once per period: the held force

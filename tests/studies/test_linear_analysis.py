@@ -77,7 +77,7 @@ def test_trim_is_the_hand_force_balance():
 def test_linearised_plant_matches_finite_difference_step():
     h = tdc(0.003)
     k = mr.plant_constants(h.bead, h.blood, h.up)
-    plant = mr.sampled_plant(k, 1, L)
+    plant = mr.sampled_plant(h.bead, h.blood, h.up, 1, L)
     x0, u0 = np.array([0.0, 0.0]), np.array([trim_command(h)[0], -0.045, 0.0])
     lin = control.linearize(plant, x0, u0)
     for i, dx in enumerate([np.array([1e-7, 0.0]), np.array([0.0, 1e-6])]):
@@ -87,7 +87,7 @@ def test_linearised_plant_matches_finite_difference_step():
     step = plant.dynamics(0.0, x0, u0 + du) - plant.dynamics(0.0, x0, u0)
     np.testing.assert_allclose(step, lin.B @ du, rtol=1e-5)
     # and the continuous plant's Jacobian matches the analytic one: dF/dv of the drag
-    cont = mr.continuous_plant(k, 1)
+    cont = mr.continuous_plant(h.bead, h.blood, h.up, 1)
     lc = control.linearize(cont, x0, u0)
     assert lc.A[0, 1] == 1.0 and lc.B[1, 0] == pytest.approx(k.force_gain / k.mass, rel=1e-6)
 

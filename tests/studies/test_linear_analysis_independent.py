@@ -30,7 +30,6 @@ from scipy.optimize import brentq
 
 import mrcontrol as mr
 from mrcontrol.batch import plan
-from mrcontrol.diagram import build_kernels
 from mrcontrol.studies import linear_analysis as la
 
 RTOL = 1e-4
@@ -63,7 +62,7 @@ class Map:
     def __init__(self, scenario):
         self.scenario = scenario
         self.loop = mr.build_loop(scenario)
-        self.plan = plan(self.loop, build_kernels(scenario))
+        self.plan = plan(self.loop)
         self.n = scenario.n_axes
         self.labels = list(self.loop.state_labels)
         self.scale = np.array([SCALES[lab.split("[")[0]] for lab in self.labels])

@@ -1,0 +1,155 @@
+"""The batched ``input_output_response`` of any closed diagram (``mrcontrol.batch_response``) and the
+:class:`~mrcontrol.batch.BatchResult` it and ``simulate_batch`` return: text and HTML reprs, records,
+pandas.
+
+Each member of ``batch_response`` is checked against ``control.input_output_response`` of the same loop
+with that member's ``params`` and initial state.
+"""
+
+import control
+import numpy as np
+import pytest
+
+import mrcontrol as mr
+from mrcontrol.blocks.kernel import Kernel, io_block
+from mrcontrol.errors import ParameterError
+
+DT = 0.05
+T = np.arange(80) * DT
+
+
+def _oscillator():
+    """A damped oscillator driven by ``w``, its damping and frequency parameters (discrete, no feedthrough)."""
+    def step(x, w, p):
+        r, th = p["osc.r"], p["osc.theta"]
+        c, s = r * np.cos(th), r * np.sin(th)
+        return np.concatenate([c * x[0:1] - s * x[1:2] + w, s * x[0:1] + c * x[1:2]])
+
+    k = Kernel(inputs=("w[0]",), outputs=("y[0]",), states=("x0", "x1"), direct=(),
+               output=lambda t, x, u, p: x[0:1] + 0.5 * x[1:2], update=lambda t, x, u, p: step(x, u, p),
+               params={"osc.r": 0.95, "osc.theta": 0.3})
+    return io_block(k, name="osc", dt=DT)
+
+
+def _feedback():
+    """Static ``w = -k tanh(y) + b``: a nonlinear feedback with two parameters."""
+    k = Kernel(inputs=("y[0]",), outputs=("w[0]",), output=lambda t, x, u, p: -p["fb.k"] * np.tanh(u) + p["fb.b"],
+               params={"fb.k": 0.4, "fb.b": 0.1})
+    return io_block(k, name="fb", dt=None)
+
+
+def _loop():
+    return control.interconnect([_oscillator(), _feedback()], connections=[["osc.w", "fb.w"], ["fb.y", "osc.y"]],
+                                inplist=[], outlist=["osc.y", "fb.w"], outputs=["y", "w"], name="ring")
+
+
+MEMBERS = [{}, {"osc.r": 0.8}, {"fb.k": 1.5, "osc.theta": 0.7}, {"fb.b": -0.3, "osc.r": 0.99}]
+X0 = np.array([[0.0, 1.0, -0.5, 0.2], [0.0, 0.0, 0.3, -0.1]])
+
+
+@pytest.mark.parametrize("form", ["list", "dict"])
+def test_each_member_equals_input_output_response(form):
+    loop = _loop()
+    if form == "list":
+        params = MEMBERS
+    else:                                             # the same members as a dict of per-member lists
+        keys = sorted({k for m in MEMBERS for k in m})
+        params = {k: [m.get(k, loop.params[k]) for m in MEMBERS] for k in keys}
+    res = mr.batch_response(loop, T, X0, params=params)
+    assert res.signals["y"].shape == (1, 4, len(T))
+    for i, m in enumerate(MEMBERS):
+        ref = control.input_output_response(loop, T, 0, X0[:, i], params=m)
+        np.testing.assert_allclose(res.signals["y"][0, i], ref.outputs[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.signals["w"][0, i], ref.outputs[1], rtol=0, atol=1e-12)
+    assert len({tuple(np.round(res.signals["y"][0, i, -5:], 9)) for i in range(4)}) == 4   # all differ
+
+
+def test_one_initial_state_and_a_shared_value_serve_every_member():
+    loop = _loop()
+    res = mr.batch_response(loop, T, [0.2, 0.0], params={"fb.k": [0.1, 0.2, 0.3], "osc.r": 0.9})
+    for i, k in enumerate([0.1, 0.2, 0.3]):
+        ref = control.input_output_response(loop, T, 0, [0.2, 0.0], params={"fb.k": k, "osc.r": 0.9})
+        np.testing.assert_allclose(res.signals["y"][0, i], ref.outputs[0], rtol=0, atol=1e-12)
+
+
+def test_the_loops_own_params_are_the_defaults():
+    # params given to interconnect win over the blocks' own, as python-control resolves them.
+    blocks = [_oscillator(), _feedback()]
+    loop = control.interconnect(blocks, connections=[["osc.w", "fb.w"], ["fb.y", "osc.y"]], inplist=[],
+                                outlist=["osc.y"], outputs=["y"], params={"fb.b": 0.5, "osc.r": 0.9,
+                                                                          "osc.theta": 0.3, "fb.k": 0.4})
+    res = mr.batch_response(loop, T, [0.0, 0.0])
+    ref = control.input_output_response(loop, T, 0, [0.0, 0.0])
+    np.testing.assert_allclose(res.signals["y"][0, 0], ref.outputs[0], rtol=0, atol=1e-12)
+    other = control.input_output_response(_loop(), T, 0, [0.0, 0.0])
+    assert np.max(np.abs(ref.outputs[0] - other.outputs[0])) > 0.1
+
+
+@pytest.mark.parametrize("kwargs, pattern", [
+    (dict(initial_state=np.zeros(3)), r"initial_state of shape \(3,\): must be \(2,\) or \(2, B\)"),
+    (dict(initial_state=np.zeros((2, 3)), params=[{}, {}]), r"params: 2 members, but the initial states have 3"),
+    (dict(params={"fb.k": [1.0, 2.0], "fb.b": [0.1, 0.2, 0.3]}), r"per-member lists of different lengths, \[2, 3\]"),
+    (dict(params=[{}, 3]), r"params\[1\] = 3: must be a dict of parameter values"),
+    (dict(params="fb.k=1"), r"params = 'fb.k=1': must be a dict or a list of dicts"),
+    (dict(params=[]), r"params: 0 members"),
+    (dict(timepts=np.arange(5) * 0.04), r"timepts: must be spaced by the loop's period dt = 0\.05 s"),
+    (dict(timepts=np.zeros((2, 2))), r"timepts: must be a non-empty 1-D array"),
+    (dict(record="y"), r"record = 'y': must be a list of signal names"),
+    (dict(record=["q"]), r"record: 'q' is not an output of the loop"),
+])
+def test_bad_arguments_are_refused(kwargs, pattern):
+    args = dict(loop=_loop(), timepts=T, initial_state=[0.0, 0.0])
+    args.update(kwargs)
+    with pytest.raises(ParameterError, match=pattern):
+        mr.batch_response(**args)
+
+
+def test_a_continuous_time_loop_is_refused_naming_the_fix():
+    sc = mr.Scenario()
+    plant = mr.continuous_plant(sc.bead, sc.blood, sc.up, 1)
+    loop = control.interconnect([plant], inplist=[], outlist=["plant.p"], outputs=["p"], check_unused=False)
+    with pytest.raises(ParameterError, match=r"loop\.dt = 0: the batched runner steps discrete-time loops"):
+        mr.batch_response(loop, T, [0.0, 0.0])
+
+
+def test_simulate_batch_result_repr_records_and_pandas():
+    pd = pytest.importorskip("pandas")
+    base = mr.Scenario().updated({"simulation.duration": 0.5})
+    res = mr.simulate_batch([base.updated({"controller.Gbar": g}) for g in (0.0006, 0.001, 0.002)])
+    assert res.n_members == 3
+    assert res.varying() == {"controller.Gbar": [0.0006, 0.001, 0.002]}
+    text = repr(res)
+    assert text.startswith("<BatchResult 3 members × 251 samples (0–0.5 s); signals ")
+    assert text.endswith(f"{len(mr.METRIC_KEYS)} metrics; varying: controller.Gbar>")
+    rec = res.to_records()
+    assert [r["controller.Gbar"] for r in rec] == [0.0006, 0.001, 0.002]
+    assert rec[1]["transient_peak_mm"] == pytest.approx(float(res.metrics["transient_peak_mm"][1]), rel=0)
+    df = res.to_pandas()
+    assert isinstance(df, pd.DataFrame) and list(df.columns) == ["controller.Gbar", *res.metrics]
+    assert df.shape == (3, 1 + len(res.metrics))
+    assert "<table" in res._repr_html_()
+
+
+def test_batch_response_result_has_no_metrics_and_says_so():
+    res = mr.batch_response(_loop(), T, [0.0, 0.0], params={"fb.k": [0.1, 0.2]})
+    assert res.metrics == {} and res.scenarios is None
+    assert repr(res) == ("<BatchResult 2 members × 80 samples (0–3.95 s); signals w, y; 0 metrics; "
+                         "varying: fb.k>")
+    assert res.to_records() == [{"fb.k": 0.1}, {"fb.k": 0.2}]
+
+
+def test_to_pandas_without_pandas_names_the_extra(monkeypatch):
+    import builtins
+
+    real = builtins.__import__
+
+    def no_pandas(name, *args, **kwargs):
+        if name == "pandas":
+            raise ImportError("no pandas here")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_pandas)
+    res = mr.batch_response(_loop(), T[:3], [0.0, 0.0])
+    with pytest.raises(ImportError, match=r"pip install 'mrcontrol\[tables\]'"):
+        res.to_pandas()
+    assert res._repr_html_() is None
