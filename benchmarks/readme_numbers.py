@@ -7,7 +7,8 @@ The claims too slow for CI (``tests/studies/test_readme_analysis.py`` checks the
   1000-1199 and 2000-2999);
 * the three-axis ``analyze`` row of "Beyond the thesis's cases";
 * the critical Ḡ across flow speeds (a table; the README quotes its two ends);
-* the wall times of the command table (each command run as the table shows it, in a temporary folder).
+* the wall times of the command table (each command run as the table shows it, in a temporary folder);
+* the disturbance observer's goal table (``benchmarks/observer_goals.py`` on its held-out seeds).
 
 "README says" is read out of README.md with regular expressions; a number agrees when the measured value,
 rounded to the digits the README prints, equals it, and a time when it lies within ``--time-factor`` of it.
@@ -42,7 +43,7 @@ from mrcontrol.studies.tune import evaluate_gains, tune
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
 NUM = r"([−+-]?\d+(?:\.\d+)?(?:e[−+-]?\d+)?)"
 FLOW_MEANS = (0.0, 0.025, 0.045, 0.075, 0.1)
-GROUPS = ("tune", "analyze-3d", "flow", "times")
+GROUPS = ("tune", "analyze-3d", "flow", "times", "observer")
 
 
 # --- reading the README -------------------------------------------------------------------------------
@@ -329,6 +330,37 @@ def check_times(c):
         c.seconds("time: tune (Sweeps section)", tn2, measured)
 
 
+def check_observer(c):
+    """Every cell of the observer's goal table, from ``benchmarks/observer_goals.py`` on seeds 5000-5999."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("observer_goals", Path(__file__).with_name("observer_goals.py"))
+    goals = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(goals)
+    text = README.split("### The input-aware disturbance observer", 1)[1].split("\n\n| case |", 1)[1]
+    table = text.split("\n\n", 1)[0].splitlines()[2:]            # the rows, up to the blank line after them
+    rows = [[cell.strip() for cell in line.strip("|").split("|")] for line in table]
+    measured = {(case.split(" (")[0], name): r for case, name, *r in
+                goals._rows(goals._cases(False), list(range(5000, 6000)), _Quiet())}
+    for case, name, p95, wall, tv, cut in rows:
+        key = (case.split(" (")[0], name)
+        if key not in measured:
+            c.same(f"observer table: row {case} / {name}", "a row", "no such row")
+            continue
+        m_p95, m_wall, m_tv, m_cut = measured[key]
+        c.number(f"observer {case} / {name}: p95", p95, m_p95, " mm")
+        c.same(f"observer {case} / {name}: wall", wall, f"{m_wall:.1%}")
+        c.number(f"observer {case} / {name}: median TV", tv, m_tv)
+        c.number(f"observer {case} / {name}: TV cut", cut.removesuffix("x"), m_cut)
+
+
+class _Quiet:
+    """A progress bar that shows nothing."""
+
+    def update(self, n=1):
+        return None
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="+", choices=GROUPS, default=list(GROUPS), help="claim groups (default: all)")
@@ -341,7 +373,8 @@ def main(argv=None):
           f"{os.cpu_count()} cores; groups: {', '.join(groups)}")
     c = Claims(args.time_factor)
     t0 = time.perf_counter()
-    checks = {"tune": check_tune, "analyze-3d": check_analyze_3d, "flow": check_flow, "times": check_times}
+    checks = {"tune": check_tune, "analyze-3d": check_analyze_3d, "flow": check_flow, "times": check_times,
+              "observer": check_observer}
     for group in groups:
         checks[group](c)
     print()

@@ -51,6 +51,8 @@ from .blocks.filters import (
     kalman_noise, kalman_step, lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
 )
 
+from .blocks.observer import observer_block, observer_initial_state, observer_kernel, observer_step
+
 # Vessel geometry
 from .vessel import Vessel, centreline_distance, path_direction, vessel_geometry, wall_clearance
 
@@ -103,6 +105,7 @@ __all__ = [
     # filters
     "PLACEMENTS", "Filter", "kalman_block", "kalman_design", "kalman_initial_state", "kalman_kernel",
     "kalman_noise", "kalman_step", "lowpass_alpha", "lowpass_block", "lowpass_kernel", "measurement_variance",
+    "observer_block", "observer_initial_state", "observer_kernel", "observer_step",
     # vessel
     "Vessel", "centreline_distance", "path_direction", "vessel_geometry", "wall_clearance",
     # scenario, loop, metrics

@@ -25,24 +25,28 @@ import numpy as np
 
 from .blocks.actuator import saturation_block
 from .blocks.controller import controller_block, controller_initial_state
-from .blocks.environment import disturbance_source, flow_source
+from .blocks.environment import disturbance_force, disturbance_source, flow_source
 from .blocks.filters import (
-    PLACEMENT_ESTIMATES, kalman_block, kalman_design, kalman_initial_state, lowpass_block, measurement_variance,
+    KALMAN_NAME, PLACEMENT_ESTIMATES, kalman_block, kalman_design, kalman_initial_state, lowpass_block,
+    measurement_variance,
 )
+from .blocks.observer import OBSERVER_NAME, OBSERVER_OUTPUTS, observer_block, observer_initial_state
 from .blocks.kernel import Kernel, io_block, vector_labels
-from .blocks.plant import sampled_plant
+from .blocks.plant import plant_acceleration, plant_constants, plant_parameters, sampled_plant
 from .blocks.sensor import sensor_block, sensor_noise_source
 from .blocks.trajectory import trajectory_source
 from .errors import ParameterError, UnknownKeyError
 from .scenario import Scenario
 
-__all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "build_blocks", "build_loop", "error_block", "error_kernel",
+__all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "ESTIMATORS", "rest_acceleration", "build_blocks", "build_loop", "error_block", "error_kernel",
            "initial_state", "loop_outputs", "scenario_params"]
 
 #: Output signals of the closed loop, each a vector over the axes (``p[0]``, …).
 LOOP_OUTPUTS = ("p", "v", "p_d", "e", "u", "u_sat", "y")
 #: Extra outputs of a loop with the Kalman estimator: its position, velocity and acceleration estimates.
 KALMAN_OUTPUTS = ("p_hat", "v_hat", "a_hat")
+#: The estimator placements: block name and the loop outputs it adds.
+ESTIMATORS = {"kalman": (KALMAN_NAME, KALMAN_OUTPUTS), "observer": (OBSERVER_NAME, OBSERVER_OUTPUTS)}
 
 
 def error_kernel(n_axes):
@@ -154,11 +158,13 @@ def build_blocks(scenario):
         blocks.append(lowpass_block(f.time_constant, n, L, signal=signal, name=name))
     elif f.placement == "kalman":                # its P_0 enters through initial_state
         blocks.append(kalman_block(n, L, f.measurement_variance, f.process_noise, sensor=sc.sensor, name="kf"))
+    elif f.placement == "observer":              # its P_0 and d̂_0 too
+        blocks.append(observer_block(n, L, f, sensor=sc.sensor, Gbar=sc.controller.Gbar, name=OBSERVER_NAME))
     return {b.name: b for b in blocks}
 
 
 def _connections(placement):
-    feed = {"feedback": "yfilt.y_f", "kalman": "kf.p_hat"}.get(placement, "sensor.y")
+    feed = {"feedback": "yfilt.y_f", "kalman": "kf.p_hat", "observer": "obs.p_hat"}.get(placement, "sensor.y")
     cmd = "ufilt.u_f" if placement == "command" else "ctrl.u"
     conns = [
         ["sensor.p", "plant.p"], ["sensor.n", "noise.n"],
@@ -171,8 +177,11 @@ def _connections(placement):
         conns.append(["yfilt.y", "sensor.y"])
     elif placement == "command":
         conns.append(["ufilt.u", "ctrl.u"])
-    elif placement == "kalman":
-        conns += [["kf.y", "sensor.y"], ["ctrl.v_hat", "kf.v_hat"], ["ctrl.a_hat", "kf.a_hat"]]
+    elif placement in ESTIMATORS:
+        est = ESTIMATORS[placement][0]
+        conns += [[f"{est}.y", "sensor.y"], ["ctrl.v_hat", f"{est}.v_hat"], ["ctrl.a_hat", f"{est}.a_hat"]]
+        if placement == "observer":
+            conns.append(["obs.u_sat", "sat.u_sat"])
     return conns
 
 
@@ -193,16 +202,17 @@ def build_loop(scenario=None):
     control.InterconnectedSystem
         Discrete-time (``dt = L``), no inputs, named ``"loop"``. Outputs ``p[i]``, ``v[i]``, ``p_d[i]``,
         ``e[i]``, ``u[i]``, ``u_sat[i]``, ``y[i]`` for each axis i (SI units), and with the Kalman
-        estimator also ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]``. Its subsystems are
-        ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``, ``sat``, ``plant`` and ``err``,
-        plus ``yfilt`` (feedback filter), ``ufilt`` (command filter) or ``kf`` (Kalman estimator)
-        by ``scenario.filter.placement``.
+        estimator also ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (the observer adds ``d_hat[i]``). Its
+        subsystems are ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``, ``sat``, ``plant``
+        and ``err``, plus ``yfilt`` (feedback filter), ``ufilt`` (command filter), ``kf`` (Kalman
+        estimator) or ``obs`` (disturbance observer) by ``scenario.filter.placement``.
     """
     scenario = Scenario() if scenario is None else scenario
     n = scenario.n_axes
     blocks = build_blocks(scenario)
     names = loop_outputs(scenario)
-    sources = {**_OUTPUT_SOURCES, **{s: f"kf.{s}" for s in KALMAN_OUTPUTS}}
+    est, outs = ESTIMATORS.get(scenario.filter.placement, ("", ()))
+    sources = {**_OUTPUT_SOURCES, **{s: f"{est}.{s}" for s in outs}}
     return control.interconnect(
         list(blocks.values()), connections=_connections(scenario.filter.placement), inplist=[],
         outlist=[sources[s] for s in names], outputs=[f"{s}[{i}]" for s in names for i in range(n)],
@@ -210,7 +220,7 @@ def build_loop(scenario=None):
 
 
 def loop_outputs(scenario):
-    """Base names of the loop's outputs, in order: :data:`LOOP_OUTPUTS`, and the Kalman estimates.
+    """Base names of the loop's outputs, in order: :data:`LOOP_OUTPUTS`, and an estimator's estimates.
 
     Parameters
     ----------
@@ -220,8 +230,10 @@ def loop_outputs(scenario):
     --------
     >>> loop_outputs(Scenario().updated({"filter.placement": "kalman"}))[-3:]
     ['p_hat', 'v_hat', 'a_hat']
+    >>> loop_outputs(Scenario().updated({"filter.placement": "observer"}))[-4:]
+    ['p_hat', 'v_hat', 'a_hat', 'd_hat']
     """
-    return list(LOOP_OUTPUTS) + (list(KALMAN_OUTPUTS) if scenario.filter.placement == "kalman" else [])
+    return list(LOOP_OUTPUTS) + list(ESTIMATORS.get(scenario.filter.placement, ("", ()))[1])
 
 
 def _initial_parts(scenario):
@@ -230,7 +242,33 @@ def _initial_parts(scenario):
              "yfilt": p0, "ufilt": np.zeros_like(p0)}
     if scenario.filter.placement == "kalman":
         parts["kf"] = kalman_initial_state(p0, _kalman(scenario).P)
+    elif scenario.filter.placement == "observer":
+        d0 = rest_acceleration(scenario) if scenario.filter.prior == "model" else 0.0
+        parts[OBSERVER_NAME] = observer_initial_state(p0, _kalman(scenario).P, d0)
     return parts
+
+
+def rest_acceleration(scenario):
+    """The bead's acceleration at rest at t = 0 with no command, m/s², shape (n_axes,) (eq. 3-1).
+
+    Its apparent weight, the drag of the flow at t = 0 and the disturbance then: the observer's prior
+    (``filter.prior = "model"``), a model assumption.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Examples
+    --------
+    >>> [round(float(a), 4) for a in rest_acceleration(Scenario().updated({"blood.flow.mean": 0.0}))]
+    [-8.5102]
+    """
+    sc = scenario
+    k = plant_parameters(plant_constants(sc.bead, sc.blood, sc.up)).constants
+    v_f = (np.asarray(sc.flow(0.0), dtype=float) * sc.flow_direction)[:, None]
+    d = (disturbance_force(0.0, sc.disturbance.force, sc.disturbance.start) * sc.up)[:, None]
+    zero = np.zeros_like(v_f)
+    return plant_acceleration(zero, zero, v_f, d, k)[:, 0]
 
 
 def initial_state(scenario, loop, extra=None):

@@ -128,9 +128,31 @@ TUNED_SETTINGS = {
     },
 }
 
+#: The disturbance observer's settings (``filter.placement = "observer"``): a grid over q, K_d, K_p and
+#: K_tsm on tuning seeds 1000-1039, the choice made on seeds 2000-2199, and the result judged on held-out
+#: seeds by ``benchmarks/observer_goals.py``. Ḡ is the bead's ρ_r / M = 0.0041 (T/m)/(m/s²), so the
+#: observer's b̄ = 1/Ḡ is its V M / m, and the TDC term cancels the last command; with TDC anti-windup the
+#: law builds on the saturated command the observer sees.
+OBSERVER_SETTINGS = {
+    "observer": {
+        "source": "tuned (grid on seeds 1000-1039, chosen on 2000-2199): observer, model-free start",
+        "filter.placement": "observer", "filter.prior": "none", "filter.process_noise": 0.1,
+        "controller.acceleration_estimate": "central", "controller.tdc_antiwindup": True,
+        "controller.Gbar": 0.0041, "controller.Kd": 30.0, "controller.Kp": 3200.0, "controller.Ktsm": 50.0,
+    },
+    "observer-prior": {
+        "source": "tuned (grid on seeds 1000-1039, chosen on 2000-2199): observer, d̂ from the model at rest",
+        "filter.placement": "observer", "filter.prior": "model", "filter.process_noise": 0.1,
+        "controller.acceleration_estimate": "central", "controller.tdc_antiwindup": True,
+        "controller.Gbar": 0.0041, "controller.Kd": 30.0, "controller.Kp": 3200.0, "controller.Ktsm": 20.0,
+    },
+}
+
 #: The ``tuned`` preset: placement → dotted scenario keys, plus ``source``. The thesis's set where it
-#: gives one; the Kalman estimator's is tuned (``TUNED_SETTINGS["kalman"]``).
-PLACEMENT_SETTINGS = {**THESIS_SETTINGS, "kalman": TUNED_SETTINGS["kalman"]}
+#: gives one; the Kalman estimator's and the observer's are tuned (:data:`TUNED_SETTINGS`,
+#: :data:`OBSERVER_SETTINGS`; the observer's model-free one).
+PLACEMENT_SETTINGS = {**THESIS_SETTINGS, "kalman": TUNED_SETTINGS["kalman"],
+                      "observer": OBSERVER_SETTINGS["observer"]}
 
 #: The named settings of ``compare-filters``: preset → placement → dotted scenario keys. A placement a
 #: preset does not name runs the scenario's own settings.

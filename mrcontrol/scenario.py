@@ -334,8 +334,7 @@ class Scenario:
         data["blood"]["flow"] = plain(self.flow)
         if self.simulation.axes is not None:
             data["simulation"]["axes"] = list(self.simulation.axes)
-        for section, key in (("actuator", "u_max"), ("filter", "measurement_variance"),
-                             ("filter", "initial_covariance"), ("vessel", "direction"), ("vessel", "point")):
+        for section, key in _OPTIONAL:
             if data[section][key] is None:
                 del data[section][key]
         return data
@@ -371,10 +370,14 @@ def _flatten(changes, prefix=""):
     return out
 
 
+#: Keys whose value may be None (unset): to_dict() leaves them out, and they are valid to set.
+_OPTIONAL = (("actuator", "u_max"), ("filter", "measurement_variance"), ("filter", "initial_covariance"),
+             ("filter", "input_gain"), ("vessel", "direction"), ("vessel", "point"))
+
+
 def _known_optional(parts):
     # Keys that may be absent from to_dict() but are valid to set.
-    return tuple(parts) in {("actuator", "u_max"), ("filter", "measurement_variance"),
-                            ("filter", "initial_covariance"), ("vessel", "direction"), ("vessel", "point")}
+    return tuple(parts) in _OPTIONAL
 
 
 def _fields(cls, exclude=()):

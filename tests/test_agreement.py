@@ -6,8 +6,8 @@ that batching members with different noise is covered too.
 
 What this proves, and what it does not: both engines call the same kernels and score them with the
 same metrics, so their agreement proves the scheduling, the signal routing and the adapters (the
-python-control side builds its blocks with the public factories, the batched side with
-``build_kernels``), not the physics, the law, the filters or the metrics themselves. Those are checked
+python-control side runs the blocks of the public factories, the batched side the same kernels with each
+member's parameter values prepared and stacked), not the physics, the law, the filters or the metrics themselves. Those are checked
 against hand calculations and independent computations in ``tests/blocks/`` and ``tests/studies/``;
 members that differ in every per-member parameter are ``tests/test_batch_members.py``, and the runner's
 general diagram branches are ``tests/test_batch_diagrams.py``.

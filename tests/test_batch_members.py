@@ -2,20 +2,21 @@
 
 The keys are not written out by hand: :func:`member_keys` flattens ``Scenario().to_dict()`` into dotted
 keys, adds the optional keys that ``to_dict`` leaves out when unset, and removes the structural ones
-(those ``mrcontrol.diagram._structure`` reads, which a batch refuses to mix). A key added to the scenario
+(those ``mrcontrol.batch._structure`` reads, which a batch refuses to mix). A key added to the scenario
 later therefore lands in the parametrisation by itself; if it has a numeric non-zero default it is tested
 with the generic rule (default x 0.8, x 1, x 1.25 on the default base), otherwise
 ``test_every_member_key_has_a_rule`` fails and names it until a rule is added to ``RULES``.
 
-Which string / bool choices are structural was read from ``diagram._structure`` and ``build_kernels``:
+Which string / bool choices are structural was read from ``batch._structure`` and the blocks' parameters
+(``loop.params``):
 
-* ``controller.law`` is per member: ``control_gains`` turns it into ``Ktsm = 0`` for ``tdc``, and
-  ``build_kernels`` stacks Ktsm per member; ``_structure`` does not read it.
+* ``controller.law`` is per member: ``control_gains`` turns it into ``Ktsm = 0`` for ``tdc``, and the
+  controller's prepared gains are stacked per member; ``_structure`` does not read it.
 * ``controller.tdc_antiwindup`` is per member: it becomes the 0.0 / 1.0 number ``g.tdc_antiwindup``,
   stacked per member.
-* ``sensor.noise`` is per member: ``build_kernels`` draws each member's noise table from its own sensor.
+* ``sensor.noise`` is per member: the noise source draws each member's table from its own sensor and seed.
 * ``controller.acceleration_estimate``, ``actuator.limit`` and ``filter.placement`` are structural
-  (``_structure`` reads them; ``build_kernels`` takes them from member 0): excluded, and
+  (``_structure`` reads them; the loop is built from member 0): excluded, and
   ``test_structural_keys_are_refused`` checks that a batch refuses to mix them.
 """
 
@@ -28,7 +29,7 @@ from mrcontrol.errors import ParameterError
 
 #: Keys that may be absent from ``Scenario().to_dict()`` but can be set (None when unset).
 OPTIONAL_KEYS = ("actuator.u_max", "filter.measurement_variance", "filter.initial_covariance",
-                 "vessel.direction", "vessel.point")
+                 "filter.input_gain", "vessel.direction", "vessel.point")
 
 #: Keys read by ``mrcontrol.diagram._structure`` (directly, or through ``sc.axes`` / ``sc.geometry``):
 #: a batch's members must agree in them. ``trajectory`` is the whole section (start, segments, preset);
@@ -45,6 +46,7 @@ EARLY = 0.02            # s: the disturbance start used when a base needs the di
 U_MAX = 0.06            # T/m: binds in the start-up of the default run (|u| reaches 0.0914 T/m by 0.1 s)
 NOISE = {"sensor.noise": "uniform", "sensor.amplitude": 1e-4, "simulation.seed": 3}
 KALMAN = {**NOISE, "filter.placement": "kalman"}
+OBSERVER = {**NOISE, "filter.placement": "observer"}
 SATURATING = {"actuator.u_max": U_MAX}
 DISTURBED = {"disturbance.force": -2.5e-6, "disturbance.start": EARLY}
 
@@ -92,6 +94,9 @@ RULES = {
     "filter.measurement_variance": (KALMAN, _scaled(R_UNIFORM)),
     "filter.process_noise": (KALMAN, _scaled(3e5)),
     "filter.initial_covariance": (KALMAN, [[R_UNIFORM * f, 1e-4 * f, 1e2 * f] for f in (0.8, 1.0, 1.25)]),
+    # the observer's input gain (None: 1/Gbar = 1000) and where its d starts
+    "filter.input_gain": (OBSERVER, [None, 800.0, 1250.0]),
+    "filter.prior": (OBSERVER, ["none", "model", "none"]),
     # vessel.radius enters no block, only the wall clearance: judged on that metric (METRIC_ONLY)
     "vessel.radius": ({}, _scaled(1e-3)),
 }
@@ -217,6 +222,7 @@ OPTIONAL_MIXES = {
     "filter.measurement_variance": (KALMAN, [R_UNIFORM * 0.8, None, R_UNIFORM * 1.25]),
     "filter.initial_covariance": (KALMAN, [[0.5 * R_UNIFORM, 2e-4, 50.0], None,   # None: diag(R, 1e-4, 1e2)
                                            [[2 * R_UNIFORM, 0.0, 0.0], [0.0, 1e-3, 1e-3], [0.0, 1e-3, 10.0]]]),
+    "filter.input_gain": (OBSERVER, [800.0, None, 1250.0]),                          # None: 1/Gbar
 }
 OPTIONAL_MEMBER_KEYS = [k for k in OPTIONAL_KEYS if k in MEMBER_KEYS]
 

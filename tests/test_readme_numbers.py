@@ -273,7 +273,8 @@ FILTERS = _section("Filter placements under noise")
 N_SEEDS = int(_find(r"With `--settings tuned`, seeds 0–(\d+):", FILTERS).group(1)) + 1
 TUNED_TABLE = _table(_between(FILTERS, "| placement |", "With the default"))
 PLACEMENT_ROWS = {"none": "none", "feedback (location 1)": "feedback", "command (location 2)": "command",
-                  "velocity": "velocity", "acceleration": "acceleration", "kalman": "kalman"}
+                  "velocity": "velocity", "acceleration": "acceleration", "kalman": "kalman",
+                  "observer": "observer"}
 
 
 @pytest.fixture(scope="module")
@@ -293,7 +294,7 @@ def _bare(cell):
 @pytest.mark.parametrize("name", list(PLACEMENT_ROWS))
 def test_tuned_table(tuned, name):
     cells, r = _row(TUNED_TABLE, name), tuned["placements"][PLACEMENT_ROWS[name]]
-    assert r["source"].startswith(cells["settings"]), (cells["settings"], r["source"])
+    assert r["source"].startswith(cells["settings"].removesuffix(")")), (cells["settings"], r["source"])
     assert cells["wall contact"].replace("**", "").endswith(" %")
     _check([(f"{name} p95 peak", _bare(cells["p95 peak (mm)"]), r["peak_abs_error_mm"]["p95"]),
             (f"{name} median TV", _bare(cells["median TV (T/m)"]), r["u_total_variation"]["median"]),
@@ -301,10 +302,10 @@ def test_tuned_table(tuned, name):
             (f"{name} wall contact %", _bare(cells["wall contact"]), 100 * r["wall_contact_rate"])])
 
 
-@pytest.mark.parametrize("placement", ["feedback", "command", "velocity", "acceleration", "kalman"])
+@pytest.mark.parametrize("placement", ["feedback", "command", "velocity", "acceleration", "kalman", "observer"])
 def test_default_settings_sentence(default, placement):
     text = _find(r"With the default \(every placement on the Fig\. 3-12b gains\) the p95 peak and median TV "
-                 r"are: (.*?)\. No placement meets the goal either way", FILTERS).group(1)
+                 r"are: (.*?)\. No placement meets the goal on those gains", FILTERS).group(1)
     m = _find(rf"\b{placement} ({NUM}) mm, ({NUM}) T/m", text)
     r = default["placements"][placement]
     _check([(f"{placement} p95 peak", m.group(1), r["peak_abs_error_mm"]["p95"]),
@@ -338,11 +339,11 @@ def test_low_chatter_sentence():
 
 
 def test_kalman_sentence_on_the_tuned_run(tuned):
-    m = _find(rf"The Kalman estimator is the only placement that keeps every seed off the wall, and it cuts the "
-              rf"chattering ({NUM})×", FILTERS)
+    m = _find(rf"Of the thesis's placements and the Kalman estimator, the Kalman estimator keeps every seed off "
+              rf"the wall and cuts the chattering ({NUM})×", FILTERS)
     rates = {p: r["wall_contact_rate"] for p, r in tuned["placements"].items()}
-    assert [p for p, rate in rates.items() if rate == 0.0] == ["kalman"]
-    assert tuned["goal"]["met_by"] == []                         # "The goal ... is not met."
+    assert [p for p, rate in rates.items() if rate == 0.0] == ["kalman", "observer"]
+    assert tuned["goal"]["met_by"] == ["observer"]               # "is met only by the disturbance observer"
     _check([("kalman TV ratio", m.group(1), tuned["placements"]["kalman"]["goal"]["tv_ratio"])])
 
 

@@ -8,16 +8,15 @@ checks that every file still loads to the scenario :data:`SCENARIOS` builds, and
 from pathlib import Path
 
 import mrcontrol as mr
-from mrcontrol.presets import NOISE_SCENARIO, TUNED_SETTINGS
+from mrcontrol.presets import NOISE_SCENARIO, OBSERVER_SETTINGS, TUNED_SETTINGS
 from mrcontrol.scenario_toml import scenario_toml
 from mrcontrol.studies.reproduce import figure_scenario
 
 HERE = Path(__file__).resolve().parent
 
 
-def _kalman():
-    keys = {k: v for k, v in TUNED_SETTINGS["kalman"].items() if k != "source"}
-    return NOISE_SCENARIO.updated(keys)
+def _noise_case(settings):
+    return lambda: NOISE_SCENARIO.updated({k: v for k, v in settings.items() if k != "source"})
 
 
 #: file name → (what it is, a function that builds its scenario)
@@ -27,7 +26,12 @@ SCENARIOS = {
     "fig-3-12b.toml": ("Fig. 3-12b: the thesis's noise case (uniform +-0.1 mm, u_max = 70 mT/m) with its best "
                        "gains (Gbar = 0.0002, Ktsm = 370)", lambda: NOISE_SCENARIO),
     "kalman.toml": ("The Fig. 3-12b noise case with the Kalman estimator and its tuned settings "
-                    "(docs/filter-tuning.md)", _kalman),
+                    "(docs/filter-tuning.md)", _noise_case(TUNED_SETTINGS["kalman"])),
+    "observer.toml": ("The Fig. 3-12b noise case with the input-aware disturbance observer, model-free start "
+                      "(benchmarks/observer_goals.py)", _noise_case(OBSERVER_SETTINGS["observer"])),
+    "observer-prior.toml": ("The Fig. 3-12b noise case with the disturbance observer started at the bead's "
+                            "acceleration at rest, a model assumption (benchmarks/observer_goals.py)",
+                            _noise_case(OBSERVER_SETTINGS["observer-prior"])),
     "inclined-2d.toml": ("Fig. 3-19 nominal: two axes, a 45-degree vessel, 10 mm up it in 1.5 s, "
                          "u_max = 70 mT/m per axis", lambda: figure_scenario("3-19-nominal")),
     "heavy-bead.toml": ("Fig. 3-5b with a heavier bead: r = 400 um (2.37 times the mass; 0.6 mm of room to "

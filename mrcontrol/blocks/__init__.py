@@ -13,7 +13,8 @@ wraps the kernel as a ``control.NonlinearIOSystem``:
 - :mod:`~mrcontrol.blocks.actuator`: the gradient coil's limit ``sat`` (eq. 2-31);
 - :mod:`~mrcontrol.blocks.sensor`: the noise source ``noise`` and the sensor ``sensor``;
 - :mod:`~mrcontrol.blocks.filters`: the low-pass filters ``yfilt``/``ufilt`` (eq. 2-36), the filtered
-  differentiator of eq. 3-18, the placement table and the Kalman estimator ``kf``.
+  differentiator of eq. 3-18, the placement table and the Kalman estimator ``kf``;
+- :mod:`~mrcontrol.blocks.observer`: the input-aware disturbance observer ``obs``.
 
 The diagram that wires them is :mod:`mrcontrol.diagram`.
 """

@@ -40,6 +40,7 @@ __all__ = [
     "KALMAN_NAME",
     "KALMAN_STATES",
     "KALMAN_COVARIANCE",
+    "PRIORS",
     "filtered_derivative",
     "Filter",
     "lowpass_alpha",
@@ -65,9 +66,12 @@ PLACEMENT_ESTIMATES = {
     "velocity": "velocity",
     "acceleration": "acceleration",
     "kalman": "external",
+    "observer": "external",
 }
 #: Where a filter can sit.
 PLACEMENTS = tuple(PLACEMENT_ESTIMATES)
+#: Where the observer's disturbance estimate starts (``filter.prior``): at 0, or from the model.
+PRIORS = ("none", "model")
 
 #: The Kalman block's name in the loop.
 KALMAN_NAME = "kf"
@@ -103,19 +107,28 @@ class Filter:
 
     Parameters
     ----------
-    placement : {"none", "feedback", "command", "velocity", "acceleration", "kalman"}
-        Default "none".
+    placement : {"none", "feedback", "command", "velocity", "acceleration", "kalman", "observer"}
+        Default "none". ``observer`` is the input-aware disturbance observer of
+        :mod:`mrcontrol.blocks.observer`.
     time_constant : float
         T_c of the low-pass filter or the filtered differentiator, s (> 0). Default 0.01 (§3.4).
     measurement_variance : float or None
-        Kalman R, m² (> 0). None (default) takes it from the sensor's noise spec.
+        Kalman (and observer) R, m² (> 0). None (default) takes it from the sensor's noise spec.
     process_noise : float
-        Kalman q, the spectral density of the white jerk, m²/s⁵ (> 0). Default 3e5: with the default
+        Kalman q, the spectral density of the white jerk, m²/s⁵ (> 0); for the observer, of the white
+        rate of change of its disturbance d (the same units). Default 3e5: with the default
         (Fig. 3-5b) gains under ±0.1 mm noise and 70 mT/m it keeps the 95th-percentile peak error over
         seeds 0-49 at 0.56 mm (q = 1e3 lags: 1.72 mm).
     initial_covariance : 3 variances, a 3x3 matrix, or None
-        Kalman P_0 for (p, v, a) in m², (m/s)², (m/s²)²; must be symmetric positive definite.
-        None (default) is diag(R, 1e-4, 1e2).
+        Kalman P_0 for (p, v, a) in m², (m/s)², (m/s²)² (the observer's for (p, v, d)); must be
+        symmetric positive definite. None (default) is diag(R, 1e-4, 1e2).
+    input_gain : float or None
+        The observer's b̄ in p̈ = b̄ u* + d, (m/s²)/(T/m) (> 0). None (default) is 1/Ḡ, the controller's
+        own input gain.
+    prior : {"none", "model"}
+        Where the observer's d̂ starts: ``none`` (default) at 0, model-free; ``model`` at the bead's
+        acceleration at rest with no command (weight, the flow's drag at t = 0, the disturbance): a model
+        assumption.
     """
 
     placement: str = "none"
@@ -123,6 +136,8 @@ class Filter:
     measurement_variance: object = None
     process_noise: float = 3e5
     initial_covariance: object = None
+    input_gain: object = None
+    prior: str = "none"
 
     def __post_init__(self):
         _v.choice("filter.placement", self.placement, PLACEMENTS)
@@ -134,6 +149,9 @@ class Filter:
         if self.initial_covariance is not None:
             object.__setattr__(self, "initial_covariance",
                                _covariance("filter.initial_covariance", self.initial_covariance))
+        if self.input_gain is not None:
+            object.__setattr__(self, "input_gain", _v.real("filter.input_gain", self.input_gain, gt=0))
+        _v.choice("filter.prior", self.prior, PRIORS)
 
 
 def measurement_variance(sensor, filt=None, floor=1e-12):
@@ -339,7 +357,7 @@ def kalman_design(dt, R, q, P0=None):
     return kf
 
 
-def kalman_step(x, P, y, F, Q, R):
+def kalman_step(x, P, y, F, Q, R, drive=None):
     """Predict and update, vectorised: the equations of filterpy's ``predict()`` then ``update(y)``.
 
     Parameters
@@ -356,6 +374,8 @@ def kalman_step(x, P, y, F, Q, R):
         Process-noise covariance.
     R : float or ndarray, shape batch
         Measurement variance, m².
+    drive : ndarray, shape (3, *batch), optional
+        A known input term added to the prediction, ``x = F x + drive`` (the observer's command).
 
     Returns
     -------
@@ -370,6 +390,8 @@ def kalman_step(x, P, y, F, Q, R):
     5.30075e-05
     """
     x = np.einsum("ij,j...->i...", F, x)
+    if drive is not None:
+        x = x + drive
     P = np.einsum("ij,jk...,lk->il...", F, P, F) + _expand(Q, P.ndim)
     S = P[0, 0] + R
     K = P[:, 0] / S

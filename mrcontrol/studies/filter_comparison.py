@@ -302,10 +302,10 @@ def _settings_lines(result):
     lines += ["", f"The scenario's own settings: {own}.", ""]
     n = len(result["seeds"])
     if any(r["source"].startswith("tuned") for r in result["placements"].values()):
-        lines += ["Tuned settings were found on the tuning seeds 1000–1249, "
+        lines += ["Tuned settings were found on seeds from 1000 up (each row's settings name them), "
                   + (f"not on the report seeds 0–{n - 1}" if n <= 1000 else
                      f"which the report seeds 0–{n - 1} include: these numbers are partly fitted")
-                  + "; see docs/filter-tuning.md for the search.", ""]
+                  + "; see docs/filter-tuning.md for the searches.", ""]
     return lines
 
 

@@ -26,6 +26,7 @@ import control
 import numpy as np
 
 from ..blocks.filters import KALMAN_COVARIANCE, KALMAN_NAME
+from ..blocks.observer import OBSERVER_COVARIANCE, OBSERVER_NAME
 from ..blocks.kernel import subsystem_labels
 from ..blocks.plant import PLANT_NAME, PLANT_STATES
 from ..batch import plan, run_kernels
@@ -199,7 +200,7 @@ def operating_point(scenario, start=None):
                 f"and the disturbance)")
     loop = build_loop(scenario)
     x0 = initial_state(scenario, loop)
-    if scenario.filter.placement == "kalman":
+    if scenario.filter.placement in _COVARIANCE:
         x0 = _steady_covariance(scenario, loop, x0)
     if start is not None:
         x0 = np.asarray(start, dtype=float)
@@ -232,8 +233,12 @@ def _search(loop, x0, params=None):
     return residual, xeq, res.result.message.strip()
 
 
+#: The estimator placements: their block and the label of their first covariance state.
+_COVARIANCE = {"kalman": (KALMAN_NAME, KALMAN_COVARIANCE[0]), "observer": (OBSERVER_NAME, OBSERVER_COVARIANCE[0])}
+
+
 def _steady_covariance(scenario, loop, x0):
-    """Start the search with the Kalman covariance at its steady state.
+    """Start the search with the Kalman (or the observer's) covariance at its steady state.
 
     The covariance entries span 1e-9 m² to 1e2 (m/s²)², far below the root finder's tolerance at the
     small end, so the search alone would accept a covariance that has not converged; the Riccati
@@ -250,7 +255,8 @@ def _steady_covariance(scenario, loop, x0):
         P = P_next
     x0 = x0.copy()
     n = scenario.n_axes
-    start = loop.state_labels.index(subsystem_labels(KALMAN_NAME, KALMAN_COVARIANCE[0], 1)[0])
+    block, first = _COVARIANCE[scenario.filter.placement]
+    start = loop.state_labels.index(subsystem_labels(block, first, 1)[0])
     x0[start:start + 9 * n] = np.repeat(P.reshape(9, 1), n, axis=1).reshape(-1)
     return x0
 

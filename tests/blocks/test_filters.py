@@ -641,9 +641,9 @@ def test_integer_filter_settings_are_stored_as_floats(field, value):
 
 def test_filter_defaults():
     f = Filter()
-    assert (f.placement, f.time_constant, f.measurement_variance, f.process_noise, f.initial_covariance) == \
-        ("none", 0.01, None, 3e5, None)
-    assert PLACEMENTS == ("none", "feedback", "command", "velocity", "acceleration", "kalman")
+    assert (f.placement, f.time_constant, f.measurement_variance, f.process_noise, f.initial_covariance,
+            f.input_gain, f.prior) == ("none", 0.01, None, 3e5, None, None, "none")
+    assert PLACEMENTS == ("none", "feedback", "command", "velocity", "acceleration", "kalman", "observer")
     assert Filter(initial_covariance=[1e-8, 1e-4, 1e2]).initial_covariance == \
         ((1e-8, 0.0, 0.0), (0.0, 1e-4, 0.0), (0.0, 0.0, 1e2))
 
