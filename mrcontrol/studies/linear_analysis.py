@@ -23,6 +23,7 @@ from dataclasses import replace
 from typing import NamedTuple
 
 import control
+import scipy.linalg
 import numpy as np
 
 from ..blocks.filters import KALMAN_COVARIANCE, KALMAN_NAME
@@ -241,13 +242,17 @@ def _steady_covariance(scenario, loop, x0):
     """Start the search with the Kalman (or the observer's) covariance at its steady state.
 
     The covariance entries span 1e-9 m² to 1e2 (m/s²)², far below the root finder's tolerance at the
-    small end, so the search alone would accept a covariance that has not converged; the Riccati
-    recursion does not depend on the measurements, so its fixed point is found here by iterating it. The
-    design is the diagram's own (``mrcontrol.diagram._kalman``), so the search starts from the filter
-    that runs.
+    small end, so the search alone would accept a covariance that has not converged (or move to a
+    spurious root with a negative variance); the Riccati recursion does not depend on the measurements,
+    so its fixed point is found here: the prior's from the discrete algebraic Riccati equation
+    (``scipy.linalg.solve_discrete_are``), its measurement update, then the recursion iterated from there
+    to rounding. The design is the diagram's own (``mrcontrol.diagram._kalman``), so the search starts
+    from the filter that runs.
     """
     kf = _kalman(scenario)
-    P = kf.P.copy()
+    prior = scipy.linalg.solve_discrete_are(kf.F.T, kf.H.T, kf.Q, kf.R)
+    gain = prior[:, :1] / (prior[0, 0] + kf.R[0, 0])
+    P = prior - gain @ prior[:1, :]
     for _ in range(20000):
         _, P_next = kalman_step(np.zeros(3), P, 0.0, kf.F, kf.Q, kf.R[0, 0])
         if np.allclose(P_next, P, rtol=1e-13, atol=0):

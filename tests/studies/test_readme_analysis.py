@@ -184,6 +184,14 @@ def test_noise_prediction_matches_monte_carlo_with_the_tsm_off(report):
         f"README.md says within {pct} %; {worst} is off by {off[worst] * 100:+.3g} %")
 
 
+def test_the_observer_is_the_quietest_and_the_furthest_off(report):
+    std, off = quote(r"the observer is the quietest,\s+" + NUM + r" mT/m, and the furthest off, " + NUM + " %")
+    d = report["noise_paths"]["observer"]
+    assert report["noise_ranking_predicted"][0] == "observer"
+    assert_printed(d["predicted_std_u"] * 1e3, std, "observer's predicted std of u, mT/m")
+    assert_printed(100 * (d["monte_carlo_tdc_std_u"] / d["predicted_std_u"] - 1), off, "observer's offset, %")
+
+
 def test_noise_prediction_ranks_the_placements_as_monte_carlo(report):
     quote(NOISE + r" and ranks the placements identically")
     assert report["noise_ranking_predicted"] == report["noise_ranking_monte_carlo_tdc"]
