@@ -181,10 +181,48 @@ def _cmd_tune(args):
     return 0
 
 
+_FRONTIER_OPTIONS = {"tuning_seeds": "--tuning-seeds", "held_out_seeds": "--held-out-seeds", "budget": "--budget"}
+
+
+def _cmd_frontier(args):
+    from .studies.frontier import frontier, frontier_seeds, write_frontier
+    from .scenario import load_scenario
+
+    if args.kalman_low_chatter:
+        raise ParameterError("--kalman-low-chatter does not apply to --frontier (every placement is tuned)")
+    opts = {k: getattr(args, k) if getattr(args, k) is not None else _default(frontier, k) for k in _FRONTIER_OPTIONS}
+    if opts["budget"] < 1:
+        raise ParameterError(f"--budget = {opts['budget']}: must be >= 1")
+    opts["tuning_seeds"], opts["held_out_seeds"] = frontier_seeds(
+        opts["tuning_seeds"], opts["held_out_seeds"], names=("--tuning-seeds", "--held-out-seeds"))
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    label = os.path.basename(args.scenario) if args.scenario else None
+    r = frontier(scenario, progress=not args.quiet, label=label, **opts)
+    write_frontier(r, args.out)
+    b, source = r["baseline"], next(p["source"] for p in r["points"] if p["kind"] == "baseline")
+    print(f"baseline {source}: p95 peak "
+          f"{num(b['p95_peak_abs_error_mm'])} mm, median TV {num(b['median_u_total_variation'])} T/m, wall contact "
+          f"{percent(b['wall_contact_fraction'])} on {len(r['held_out_seeds'])} held-out seeds")
+    for p in r["points"]:
+        if p["pareto"]:
+            print(f"Pareto: {p['label']:<34} p95 peak {num(p['p95_peak_mm'])} mm, median TV {num(p['median_tv'])} "
+                  f"T/m (TV cut {num(p['tv_cut'])}x vs the baseline), "
+                  f"wall contact {percent(p['wall_contact_fraction'])}")
+    print(f"{len(r['points'])} points in {num(r['runtime_s'])} s -> {_shown(args, 'frontier.md')}, "
+          f"{_shown(args, 'frontier.csv')}, {_shown(args, 'frontier.png')}")
+    return 0
+
+
 def _cmd_compare_filters(args):
     from .presets import SETTINGS_PRESETS, TUNED_SETTINGS
     from .studies.filter_comparison import compare_filters, write_comparison
     from .scenario import load_scenario
+
+    if args.frontier:
+        return _cmd_frontier(args)
+    given = [flag for k, flag in _FRONTIER_OPTIONS.items() if getattr(args, k) is not None]
+    if given:
+        raise ParameterError(f"{', '.join(given)}: only with --frontier")
 
     scenario = load_scenario(args.scenario) if args.scenario else None
     label = os.path.basename(args.scenario) if args.scenario else None
@@ -346,6 +384,19 @@ def _add_compare_filters(sub):
     c.add_argument("--kalman-low-chatter", action="store_true",
                    help="run the Kalman estimator with the tuned set that cuts the chattering 3x below Fig. 3-12b "
                    "(p95 peak ~0.77 mm), with any --settings")
+    from .studies.frontier import MIN_HELD_OUT, frontier
+    c.add_argument("--frontier", action="store_true",
+                   help="tune every placement's gains and filter knob per p95-peak cap on the tuning seeds, then "
+                   "judge them, the thesis's sets and the baseline on disjoint held-out seeds: the Pareto frontier "
+                   "of median TV against p95 peak (frontier.md, .csv, .json, .png)")
+    c.add_argument("--tuning-seeds", type=int, default=None, metavar="N",
+                   help=f"with --frontier: tuning seeds 0..N-1 (default: {_default(frontier, 'tuning_seeds')})")
+    c.add_argument("--held-out-seeds", type=int, default=None, metavar="N",
+                   help=f"with --frontier: held-out seeds 1000..999+N, N >= {MIN_HELD_OUT} "
+                   f"(default: {_default(frontier, 'held_out_seeds')})")
+    c.add_argument("--budget", type=int, default=None, metavar="N",
+                   help=f"with --frontier: candidate sets per placement and cap "
+                   f"(default: {_default(frontier, 'budget')})")
     _out_and_quiet(c, "mrcontrol-compare")
     c.set_defaults(func=_cmd_compare_filters)
 

@@ -402,7 +402,7 @@ def test_filter_round_trip_through_to_dict(tmp_path):
     assert scenario_from_dict(d) == s
     # Unset optional values are left out (TOML has no null).
     d0 = Scenario().to_dict()["filter"]
-    assert d0 == {"placement": "none", "time_constant": 0.01, "process_noise": 3e5}
+    assert d0 == {"placement": "none", "time_constant": 0.01, "process_noise": 3e5, "prior": "none"}
 
 
 @pytest.mark.parametrize("changes, check", [
@@ -434,7 +434,7 @@ BAD_FILTER = [
      r"filter\.initial_covariance = \[1, 1, 1, 1\]: must be 3 variances or a 3x3 matrix"),
     ({"filter": {"tau": 0.01}}, UnknownKeyError,
      r"unknown key filter\.tau: allowed keys are placement, time_constant, measurement_variance, "
-     r"process_noise, initial_covariance$"),
+     r"process_noise, initial_covariance, input_gain, prior$"),
     ({"filter": 0.01}, ParameterError, r"\[filter\] = 0\.01: must be a table"),
     ({"filters": {"placement": "kalman"}}, UnknownKeyError, r"unknown section \[filters\]"),
 ]

@@ -148,8 +148,10 @@ def observer_kernel(n_axes, dt, filt, sensor=None, Gbar=None):
     Examples
     --------
     >>> k = observer_kernel(1, 0.002, Filter(measurement_variance=1e-8), Gbar=0.001)
-    >>> k.inputs, k.outputs, sorted(k.params)
-    (('y[0]', 'u_sat[0]'), ('p_hat[0]', 'v_hat[0]', 'a_hat[0]', 'd_hat[0]'), ['controller.Gbar', 'filter.input_gain', 'filter.measurement_variance', 'filter.process_noise'])
+    >>> k.inputs, k.outputs
+    (('y[0]', 'u_sat[0]'), ('p_hat[0]', 'v_hat[0]', 'a_hat[0]', 'd_hat[0]'))
+    >>> sorted(k.params)
+    ['controller.Gbar', 'filter.input_gain', 'filter.measurement_variance', 'filter.process_noise']
     """
     n = n_axes
     if filt.input_gain is None and Gbar is None:
@@ -209,8 +211,8 @@ def observer_block(n_axes, dt, filt, *, sensor=None, Gbar=None, name=OBSERVER_NA
     dt : float
         Period L, s.
     filt : Filter
-        ``process_noise`` q (m²/s⁷... the spectral density of the white rate of d), ``measurement_variance``
-        R (m²), ``input_gain`` b̄ ((m/s²)/(T/m)).
+        ``process_noise`` q (the spectral density of the white rate of change of d, in the units of the
+        Kalman block's white jerk), ``measurement_variance`` R (m²), ``input_gain`` b̄ ((m/s²)/(T/m)).
     sensor : Sensor, optional
         Sets R when ``filt.measurement_variance`` is None.
     Gbar : float or tuple, optional

@@ -23,7 +23,7 @@ from .. import _io
 from .. import _validate as _v
 from .._format import num
 from .linear_analysis import (
-    desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop,
+    AnalysisError, desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop,
     multiaxis_margins, noise_path, operating_point, run_from_operating_point, sliding_manifold,
     spectral_radius, trim_command,
 )
@@ -151,17 +151,30 @@ def _operating(sc, r):
 
 
 def _limits(sc, r, flow_speeds):
-    """The Ḡ limit: linear for both estimates and every flow speed, nonlinear for the delayed one."""
+    """The Ḡ limit: linear for both estimates and every flow speed, nonlinear for the delayed one.
+
+    It is the limit of the TDC law with its finite-difference estimates. A scenario with the disturbance
+    observer gets the limit of the same loop without it (placement ``none``): the observer feeds its
+    own estimates, and its b̄ = 1/Ḡ moves with Ḡ. The report says so.
+    """
+    if sc.filter.placement == "observer":
+        sc = replace(sc, filter=replace(sc.filter, placement="none"))
+        r["gbar_limit_note"] = ("The Ḡ limit below is that of the same loop without the disturbance observer "
+                                "(placement none, the TDC's finite-difference estimates): the observer feeds "
+                                "its own estimates, and its b̄ = 1/Ḡ moves with Ḡ. The margins and noise paths "
+                                "are those of the observer's loop.")
     hover = hover_scenario(sc)
-    lim = {est: gbar_critical(_with(hover, acceleration_estimate=est)) for est in ("delayed", "central")}
+    critical = lambda h: _critical(h, r)                                     # noqa: E731
+    lim = {est: critical(_with(hover, acceleration_estimate=est)) for est in ("delayed", "central")}
     speeds = sorted({float(v) for v in flow_speeds} | {float(hover.flow.mean)})
     by_flow = []
     for v in speeds:
         h = _with(hover_scenario(sc, flow_speed=v), acceleration_estimate="delayed")
-        row = {"flow_speed": v, "delayed": lim["delayed"] if v == hover.flow.mean else gbar_critical(h),
+        row = {"flow_speed": v, "delayed": lim["delayed"] if v == hover.flow.mean else critical(h),
                "central": lim["central"] if v == hover.flow.mean else
-               gbar_critical(_with(h, acceleration_estimate="central"))}
-        row["delayed_nonlinear"] = gbar_critical_nonlinear(h, _NONLINEAR_GRID * row["delayed"])[0]
+               critical(_with(h, acceleration_estimate="central"))}
+        row["delayed_nonlinear"] = (gbar_critical_nonlinear(h, _NONLINEAR_GRID * row["delayed"])[0]
+                                    if np.isfinite(row["delayed"]) else float("nan"))
         by_flow.append(row)
     mean = next(row for row in by_flow if row["flow_speed"] == hover.flow.mean)
     delayed = _with(hover, acceleration_estimate="delayed")
@@ -169,6 +182,18 @@ def _limits(sc, r, flow_speeds):
     r.update({"gbar_critical": lim, "gbar_critical_nonlinear": {"delayed": mean["delayed_nonlinear"]},
               "gbar_critical_by_flow": by_flow, "thesis_gbar_checks": checks,
               "true_tdc_gain": sc.bead.tdc_gain, "classical_tdc_limit": 2 * sc.bead.tdc_gain})
+
+
+def _critical(hover, r):
+    """:func:`gbar_critical`, or NaN with the reason kept in ``r["gbar_limit_note"]`` when the loop has no
+    limit in the bracket (unstable already at its low end)."""
+    try:
+        return gbar_critical(hover)
+    except AnalysisError as exc:
+        note = r.get("gbar_limit_note", "")
+        if str(exc) not in note:
+            r["gbar_limit_note"] = f"{note} No Ḡ limit where the table says none: {exc}.".strip()
+        return float("nan")
 
 
 def _margins(sc, r, systems):
@@ -181,7 +206,7 @@ def _margins(sc, r, systems):
     Lsys = m["_systems"][key]
     gbar = float(np.mean(np.atleast_1d(hover.controller.Gbar)))
     est = hover.controller.acceleration_estimate
-    crit = r["gbar_critical"].get(est, gbar_critical(hover))
+    crit = r["gbar_critical"].get(est) if est in r["gbar_critical"] else _critical(hover, r)
     gm = small["gain_margin"]
     r.update({"margins": {k: v for k, v in m.items() if not k.startswith("_")},
               "gain_margin": gm, "phase_margin": small["phase_margin_deg"],
@@ -389,10 +414,11 @@ def _md_limit(r):
     g, nl, gt = r["gbar_critical"], r["gbar_critical_nonlinear"]["delayed"], r["true_tdc_gain"]
     op = r["operating_point"]
     lines = [
-        "## The Ḡ stability limit", "",
+        "## The Ḡ stability limit", "", *([r["gbar_limit_note"], ""] if "gbar_limit_note" in r else []),
         f"Critical Ḡ where the spectral radius reaches 1, at {op['flow_speed']:.4g} m/s: **{num(g['delayed'])}** "
-        f"with the delayed acceleration estimate (nonlinear simulation, the bead displaced along and across "
-        f"the vessel: {num(nl)}, {_pct(nl, g['delayed'])}), **{num(g['central'])}** with the central one. "
+        f"with the delayed acceleration estimate" + (f" (nonlinear simulation, the bead displaced along and across "
+        f"the vessel: {num(nl)}, {_pct(nl, g['delayed'])})" if np.isfinite(g["delayed"]) else "") +
+        f", **{num(g['central'])}** with the central one. "
         f"The true gain m/(V M) is {gt:.4g} and the classical TDC condition is 0 < Ḡ < 2 m/(V M) = "
         f"{r['classical_tdc_limit']:.4g}.", "",
         "| flow speed (m/s) | delayed, linear | delayed, nonlinear | central, linear |", "|---|---|---|---|",
@@ -412,11 +438,11 @@ def _limit_prose(r):
            "and the loop has the desired dynamics; the classical condition 0 < Ḡ < 2 m/(V M) holds for an "
            f"estimate without delay. The delayed estimate ({_delayed_estimate(r)}) adds one more period of "
            "delay to the TDC's inner loop, u_k = u_{k-1} + Ḡ(... - p̈_{k-1}), and here its limit "
-           f"is {g['delayed'] / gt:.4g} m/(V M).",
+           f"is {num(g['delayed'] / gt)} m/(V M).",
            f"In this scenario, with the delayed estimate, {verdict}: "
            + ("as the thesis found (Fig. 3-4)." if as_thesis else
               "not the thesis's 1-D verdict (0.003 stable, 0.004 not, Fig. 3-4).") +
-           f" With the central estimate (one period less delay) the limit is {g['central'] / gt:.4g} m/(V M), "
+           f" With the central estimate (one period less delay) the limit is {num(g['central'] / gt)} m/(V M), "
            "against the classical 2."]
     rows = r["gbar_critical_by_flow"]
     if len(rows) > 1:
@@ -456,12 +482,14 @@ def _md_margins(r):
     else:
         prod, crit = chk["gbar_times_gain_margin"], chk["gbar_critical"]
         agree = abs(prod / crit - 1) <= 0.01 if np.isfinite(crit) else False
+        versus = ("there is no critical Ḡ of the spectral radius to compare it with" if not np.isfinite(crit) else
+                  f"against the critical Ḡ {num(crit)} of the spectral radius ({chk['acceleration_estimate']} "
+                  "estimate): " + (f"equal within {abs(prod / crit - 1) * 100:.2g} %" if agree else
+                                   f"they differ by {_pct(prod, crit)}, so the instability does not cross at the "
+                                   "command alone"))
         gm = (f"the smallest gain margin is {num(s['gain_margin'])} ({s['gain_margin_at']}, at "
               f"{num(s['phase_crossover_rad_s'])} rad/s); Ḡ = {chk['gbar']:.4g} times it is {num(prod)}, "
-              f"against the critical Ḡ {num(crit)} of the spectral radius ({chk['acceleration_estimate']} "
-              "estimate): " + (f"equal within {abs(prod / crit - 1) * 100:.2g} %" if agree else
-                               f"they differ by {_pct(prod, crit)}, so the instability does not cross at the "
-                               "command alone"))
+              + versus)
     return head + ["", f"At Ḡ = {chk['gbar']:.4g}, {gm}; {pm}. See `bode.png` and `stability.png` (|S|, |T| of "
                    f"the break with the smallest gain margin)."]
 

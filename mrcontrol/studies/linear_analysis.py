@@ -27,7 +27,8 @@ import scipy.linalg
 import numpy as np
 
 from ..blocks.filters import KALMAN_COVARIANCE, KALMAN_NAME
-from ..blocks.observer import OBSERVER_COVARIANCE, OBSERVER_NAME
+from ..blocks.controller import CONTROLLER_NAME
+from ..blocks.observer import OBSERVER_COVARIANCE, OBSERVER_NAME, observer_input_gain
 from ..blocks.kernel import subsystem_labels
 from ..blocks.plant import PLANT_NAME, PLANT_STATES
 from ..batch import plan, run_kernels
@@ -179,7 +180,9 @@ def operating_point(scenario, start=None):
     """``control.find_operating_point`` of the sampled closed loop of a hover scenario.
 
     The search starts from the loop's rest state (command 0), not from the answer, or from ``start``
-    (a state of the same loop, e.g. the operating point found with other gains). Returns
+    (a state of the same loop, e.g. the operating point found with other gains). A search from rest that
+    stalls is tried once more from the hand-computed trim (:func:`trim_command`; the observer's d̂ at
+    -b̄ u), and the answer is judged by the state update either way. Returns
     ``(loop, xeq)`` and raises :class:`AnalysisError` when there is no operating point: a trim beyond
     the actuator limit, or a search that does not converge.
 
@@ -204,8 +207,29 @@ def operating_point(scenario, start=None):
     if scenario.filter.placement in _COVARIANCE:
         x0 = _steady_covariance(scenario, loop, x0)
     if start is not None:
-        x0 = np.asarray(start, dtype=float)
-    return loop, _find(loop, x0)
+        return loop, _find(loop, np.asarray(start, dtype=float))
+    try:
+        return loop, _find(loop, x0)
+    except AnalysisError:                 # from rest it can stall (the observer's d̂ far from its value):
+        return loop, _find(loop, _at_trim(scenario, loop, x0, u))    # again from the hand-computed trim
+
+
+def _at_trim(scenario, loop, x0, u):
+    """``x0`` with the commands at the trim ``u`` (T/m, per axis), and the observer's d̂ at -b̄ u."""
+    x = x0.copy()
+    n = scenario.n_axes
+    names = [(CONTROLLER_NAME, "u1"), (CONTROLLER_NAME, "us1"), (OBSERVER_NAME, "u_prev")]
+    for block, base in names:
+        labels = subsystem_labels(block, base, n)
+        if labels[0] in loop.state_labels:
+            i = loop.state_labels.index(labels[0])
+            x[i:i + n] = u
+    labels = subsystem_labels(OBSERVER_NAME, "d_obs", n)
+    if labels[0] in loop.state_labels:
+        f, gbar = scenario.filter, scenario.controller.Gbar
+        i = loop.state_labels.index(labels[0])
+        x[i:i + n] = -np.reshape(observer_input_gain(f.input_gain, gbar), -1) * u
+    return x
 
 
 def _find(loop, x0, params=None):
@@ -347,7 +371,8 @@ def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
     Parameters
     ----------
     scenario : Scenario
-        A hover scenario (see :func:`hover_scenario`). Its ``controller.Gbar`` is replaced.
+        A hover scenario (see :func:`hover_scenario`). Its ``controller.Gbar`` is replaced; an
+        observer's default b̄ = 1/Ḡ stays at the scenario's Ḡ.
     lo, hi : float
         The bisection bracket of Ḡ.
     tol : float
@@ -360,11 +385,14 @@ def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
     # The loop is built once; each step changes Ḡ through python-control's params. The hover state
     # does not depend on Ḡ (the error is zero there), so every search starts from the one found with
     # the scenario's own gains: far from it, at a large Ḡ, a search from rest may stall.
-    loop, start = operating_point(_tdc_only(scenario))
+    sc = _observer_gain_held(_tdc_only(scenario))
+    loop, start = operating_point(sc)
+    trim = trim_command(sc)
 
     def rho(g):
         params = {"controller.Gbar": g}
-        return _linear(loop, _find(loop, start, params), params).spectral_radius
+        x0 = _at_trim(replace(sc, controller=replace(sc.controller, Gbar=g)), loop, start, trim)
+        return _linear(loop, _find(loop, x0, params), params).spectral_radius
 
     if rho(lo) >= 1.0:
         raise AnalysisError(f"the loop is unstable already at Gbar = {lo:g}")
@@ -374,6 +402,15 @@ def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if rho(mid) < 1.0 else (lo, mid)
     return 0.5 * (lo + hi)
+
+
+def _observer_gain_held(sc):
+    """An observer's default b̄ = 1/Ḡ fixed at the scenario's Ḡ, so that a Ḡ limit moves the law only
+    (the observer's model stays what it was designed with)."""
+    f, g = sc.filter, sc.controller.Gbar
+    if f.placement != "observer" or f.input_gain is not None or isinstance(g, tuple):
+        return sc
+    return replace(sc, filter=replace(f, input_gain=1.0 / g))
 
 
 def perturbation_directions(scenario):

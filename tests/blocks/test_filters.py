@@ -687,7 +687,8 @@ def test_one_table_maps_each_placement_to_the_controllers_estimation_mode():
     assert tuple(filters.PLACEMENT_ESTIMATES) == PLACEMENTS
     assert filters.PLACEMENT_ESTIMATES == {"none": "difference", "feedback": "difference",
                                            "command": "difference", "velocity": "velocity",
-                                           "acceleration": "acceleration", "kalman": "external"}
+                                           "acceleration": "acceleration", "kalman": "external",
+                                           "observer": "external"}
     assert controller.ESTIMATION_MODES == tuple(dict.fromkeys(filters.PLACEMENT_ESTIMATES.values()))
 
 

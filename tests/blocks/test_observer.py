@@ -155,3 +155,15 @@ def test_the_kernel_refuses_to_guess_its_gain_or_its_variance():
         observer_kernel(1, L, Filter(measurement_variance=1e-8))
     with pytest.raises(ParameterError, match=r"filter\.measurement_variance = None: the observer needs the sensor"):
         observer_kernel(1, L, Filter(input_gain=250.0))
+
+
+def test_analyze_reports_the_observer_loop_and_says_where_its_gbar_limit_comes_from():
+    import mrcontrol.studies.analysis_report as an
+    sc = mr.load_scenario(str(__import__("pathlib").Path(__file__).resolve().parents[2]
+                              / "examples" / "scenarios" / "observer.toml"))
+    r = an.analyze(sc, progress=False, seeds=2, flow_speeds=[0.045], placements=["observer"])
+    assert r["closed_loop_spectral_radius"] < 1.0
+    assert r["gain_margin"] > 1.0 and 0.0 < r["phase_margin"] < 180.0
+    assert r["gbar_limit_note"].startswith("The Ḡ limit below is that of the same loop without the "
+                                           "disturbance observer")
+    assert r["noise_ranking_predicted"] == ["observer"]

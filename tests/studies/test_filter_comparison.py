@@ -284,13 +284,15 @@ def test_markdown_shows_the_verdict_and_source_of_every_row(result, tuned):
     for p, r in tuned["placements"].items():
         assert next(line for line in md.splitlines() if line.startswith(f"| {p} | {r['source']} |"))
     assert "- **command** (thesis Fig. 3-15b): `controller.Gbar` = 0.0005, `controller.Ktsm` = 100.0" in md
-    assert "seeds 1000–1249, not on the report seeds 0–3" in md
+    assert "Tuned settings were found on seeds from 1000 up (each row's settings name them), not on the report " \
+           "seeds 0–3" in md
 
 
 def test_settings_table():
     assert set(PLACEMENT_SETTINGS) == set(mc.PLACEMENTS)
     for p, s in PLACEMENT_SETTINGS.items():
-        assert s["source"].startswith(("thesis Fig. ", "tuned (seeds 1000-1249): ")), (p, s["source"])
+        assert s["source"].startswith(("thesis Fig. ", "tuned (seeds 1000-1249): ",
+                                       "tuned (grid on seeds 1000-1039, chosen on 2000-2199): ")), (p, s["source"])
         sc = NOISE_SCENARIO.updated({k: v for k, v in s.items() if k != "source"})
         assert sc.filter.placement == p
     t = THESIS_SETTINGS
@@ -396,7 +398,7 @@ def test_cli_writes_all_three_files_atomically(tmp_path, capsys, monkeypatch):
     assert data["seeds"] == [0, 1] and list(data["placements"]) == list(mc.PLACEMENTS)
     assert data["scenario"]["simulation"]["duration"] == pytest.approx(0.3)
     text = capsys.readouterr()
-    assert "2 seeds x 6 placements" in text.out and text.err == ""
+    assert f"2 seeds x {len(mc.PLACEMENTS)} placements" in text.out and text.err == ""
     for p in mc.PLACEMENTS:
         assert p in text.out
 
