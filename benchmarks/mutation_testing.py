@@ -1,11 +1,11 @@
 """Mutation testing of the blocks and the engine with mutmut, each module against its own unit tests.
 
 :data:`MODULES` lists the modules (``physics``, ``plant``, ``controller``, ``filters``, ``trajectory``,
-``metrics``, ``batch``) and the unit tests of each; the tests marked ``slow`` are deselected. For each
-module the script copies ``mrcontrol/``, ``tests/`` and ``pyproject.toml`` into a temporary folder, adds a
-``[tool.mutmut]`` table for that module (mutmut writes its ``mutants/`` tree beside them), runs ``mutmut
-run`` there, and reads every verdict back. mutmut runs each mutant only against those of the module's
-tests that called the mutated function.
+``metrics``, ``batch``, ``kernel``, ``compose``) and the unit tests of each; the tests marked ``slow`` are
+deselected. For each module the script copies ``mrcontrol/``, ``tests/`` and ``pyproject.toml`` into a
+temporary folder, adds a ``[tool.mutmut]`` table for that module (mutmut writes its ``mutants/`` tree
+beside them), runs ``mutmut run`` there, and reads every verdict back. mutmut runs each mutant only
+against those of the module's tests that called the mutated function.
 
 It prints, per module, the mutants, the killed, the equivalent and the survivors, then the diff of each
 surviving mutant that is not listed in :data:`EQUIVALENT`, and the score: killed / (all − equivalent). A
@@ -41,7 +41,10 @@ MODULES = {
     "trajectory": ("mrcontrol/blocks/trajectory.py", ["tests/blocks/test_trajectory.py"]),
     "metrics": ("mrcontrol/metrics.py", ["tests/test_metrics.py"]),
     "batch": ("mrcontrol/batch.py",
-              ["tests/test_batch.py", "tests/test_batch_members.py", "tests/test_batch_diagrams.py"]),
+              ["tests/test_batch.py", "tests/test_batch_members.py", "tests/test_batch_diagrams.py",
+               "tests/test_batch_response.py"]),
+    "kernel": ("mrcontrol/blocks/kernel.py", ["tests/blocks/test_kernel.py", "tests/test_batch_response.py"]),
+    "compose": ("mrcontrol/compose.py", ["tests/test_compose.py"]),
 }
 PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow"]
 
@@ -53,11 +56,21 @@ EQUIVALENT = [
      "numpy reads any negative reshape size as the unknown one: reshape(-2, 1) == reshape(-1, 1)"),
     ("controller", "controller_kernel", "reshape(", ", -2)", "the same: reshape(n, -2) == reshape(n, -1)"),
     ("filters", "kalman_kernel", "reshape(", ", -2)", "the same: a reshape size of -2 is the inferred one"),
-    ("controller", "controller_kernel", "np.asarray(time_constant, dtype=float)", "np.asarray(time_constant, ",
-     "the time constant is only compared with 0 and passed on as a float or an array of floats; without "
-     "dtype=float an int array compares the same"),
+    ("controller", "_time_constant", "np.asarray(time_constant, dtype=float)", "np.asarray(time_constant, ",
+     "the time constant is only compared with 0 here (and returned as given); without dtype=float an int or "
+     "float array compares the same"),
     ("filters", "lowpass_alpha", "dtype=float", "np.asarray(time_constant, ",
      "dt / (T_c + dt) with a float dt is float whatever the dtype of T_c"),
+    ("plant", "plant_kernel", "up = tuple(np.asarray(up, dtype=float)", "up = tuple(np.asarray(up, ",
+     "up only reaches plant_constants, which converts it with np.asarray(up, dtype=float) itself"),
+    ("filters", "kalman_kernel", "kalman_design(dt, 1.0, 1.0).F", "kalman_design(dt, 2.0, 1.0).F",
+     "F, the transition matrix, is a function of dt alone: R and q do not enter it"),
+    ("filters", "kalman_kernel", "kalman_design(dt, 1.0, 1.0).F", "kalman_design(dt, 1.0, 2.0).F",
+     "the same: q does not enter F"),
+    ("filters", "lowpass_block", '_v.real("filter.time_constant", time_constant, gt=0)',
+     '_v.real("filter.time_constant", time_constant, ',
+     "io_block prepares the kernel's defaults at once, and its prepare makes the same gt=0 check with the same "
+     "message"),
     ("filters", "_covariance", '"iuf"', '"XXiufXX"',
      "a membership test of one dtype-kind character; X is no numpy kind, so i, u and f stay the allowed ones"),
     ("filters", "kalman_step", 'einsum("ij', 'einsum("IJ', "einsum labels are names: upper case is the same contraction"),
@@ -65,8 +78,38 @@ EQUIVALENT = [
      "the times are only compared with float64 bounds, which int or float32 times widen to exactly"),
     ("metrics", "compute_metrics", 'warnings.simplefilter("ignore", RuntimeWarning)', 'warnings.simplefilter("ignore", )',
      "the block emits only RuntimeWarnings (all-NaN or empty slices): ignoring every category ignores the same"),
-    ("batch", "plan", "owner = np.empty(i_out, dtype=int)", "owner = np.empty(i_out, ",
+    ("batch", "plan", "owner = np.empty(n_out, dtype=int)", "owner = np.empty(n_out, ",
      "owner holds block indices read back through int(); a float array holds them exactly"),
+    ("kernel", "io_block", ".reshape(-1, 1)", ".reshape(-2, 1)", "a reshape size of -2 is the inferred one"),
+    ("kernel", "io_block", "len(kernel.outputs), -1)", "len(kernel.outputs), -2)",
+     "the same: a reshape size of -2 is the inferred one"),
+    ("kernel", "io_block", "len(kernel.outputs), -1)", "len(kernel.outputs), +1)",
+     "io_block runs one member: a kernel's (n_outputs, 1) or (n_outputs,) output reshapes to (n_outputs, 1) "
+     "either way"),
+    ("kernel", "io_block", "if params is prepared.source else", "(params is prepared.source) and False",
+     "a shortcut only: prepared(params) makes the same identity test first and returns the same p"),
+    ("kernel", "_Prepared.__call__", "self.source = params", "self.source = None",
+     "a shortcut only: the next call with that dict compares its values again, finds them equal and returns "
+     "the same p (python-control never changes a params dict in place)"),
+    ("compose", "_rebuild", "params=None, dt=dt,", "outputs=list(outputs), dt=dt,",
+     "params=None is interconnect's default"),
+    ("compose", "_rebuild", "check_unused=False,", "check_unused=None,",
+     "interconnect tests check_unused for truth only (no ignore_inputs or ignore_outputs given): None is False"),
+    ("compose", "_rebuild", "patched = False", "patched = None", "patched is only tested for truth: None is False"),
+    ("compose", "_rebuild", "patched = False", "patched = True",
+     "interconnect made the LinearICSystem with the same call on the same maps: rebuilt unpatched, its A, B, C, "
+     "D are the same"),
+    ("compose", "_rebuild", "col] += c.gain", "col] = c.gain",
+     "a probe's column of output_map is 0 after interconnect (probes are not in its outlist), and each "
+     "(output, column) pair has one record"),
+    ("compose", "_rebuild", "LinearICSystem(loop, None, connection_type", "LinearICSystem(loop, connection_type",
+     "None is LinearICSystem's default ss_sys"),
+    ("compose", "insert_block", "ins[k], 1.0)", "ins[k], None)",
+     "interconnect reads a gain of None in a (system, signal, gain) spec as 1"),
+    ("compose", "insert_block", "ins[k], 1.0)", "ins[k], )", "1.0 is Connection's default gain"),
+    ("compose", "replace_block", "enumerate(loop.syslist) if j != i}", "enumerate(loop.syslist) if j == i}",
+     "every other block's syslist name is in others (its first occurrence keeps it) or is the old block's own "
+     "name, which the check lets the new block reuse"),
 ]
 
 

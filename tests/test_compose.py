@@ -194,7 +194,9 @@ def test_gain_two_block_changes_the_response():
 def test_inserted_block_keeps_the_gain_of_the_wire():
     loop = _hand_loop()
     neg = ct.nlsys(None, lambda t, x, u, p: u, inputs=["a[0]", "b[0]"], outputs=["c[0]"], name="F")
-    new = insert_block(loop, neg, "P.y", "C.e", input="a")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                         # F.b is left unconnected: no warning
+        new = insert_block(loop, neg, "P.y", "C.e", input="a")
     expected = ct.interconnect(
         [loop.syslist[0], neg, loop.syslist[1]],
         connections=[["P.u[0]", "C.u[0]"], ["F.a[0]", "P.y[0]"], ["C.e[0]", "-F.c[0]"]],
@@ -252,25 +254,48 @@ def _two_in(name="coil"):
     return ct.nlsys(None, lambda t, x, u, p: u[:1], inputs=["a[0]", "b[0]"], outputs=["c[0]"], name=name, dt=None)
 
 
+def _two_out(name="coil"):
+    return ct.nlsys(None, lambda t, x, u, p: np.concatenate([u, 3.0 * u]), inputs=["u[0]"],
+                    outputs=["c[0]", "d[0]"], name=name, dt=None)
+
+
 @pytest.mark.parametrize("args, kwargs, match", [
     (("ctrl", _gain_block(1.0, "sat"), "sat.u_sat", "plant.u"), {}, r"loop = str: expected"),
-    ((None, "coil", "sat.u_sat", "plant.u"), {}, r"block = str: expected a control\.InputOutputSystem"),
-    ((None, _gain_block(1.0, "sat"), "sat.u_sat", "plant.u"), {}, r"block\.name = 'sat': the loop already"),
+    ((None, "coil", "sat.u_sat", "plant.u"), {}, r"^block = str: expected a control\.InputOutputSystem \(a "
+                                                 r"control\.NonlinearIOSystem, say, made with control\.nlsys\)$"),
+    ((None, _gain_block(1.0, "sat"), "sat.u_sat", "plant.u"), {},
+     r"^block\.name = 'sat': the loop already has a block of that name; rename it \(e\.g\. "
+     r"block\.copy\(name=\.\.\.\)\) to one not in traj, flow, dist, noise, sensor, ctrl, sat, plant, err$"),
     ((None, _gain_block(1.0), "sat.u_sat", "sensor.p"), {},
-     r"sink = sensor\.p\[0\]: it does not read sat\.u_sat\[0\] in the loop 'loop' \(it reads plant\.p\[0\]\)"),
+     r"^sink = sensor\.p\[0\]: it does not read sat\.u_sat\[0\] in the loop 'loop' \(it reads plant\.p\[0\]\); "
+     r"insert the block on a wire the loop has \(see mrcontrol\.connections\)$"),
     ((None, _gain_block(1.0), "ctrl.u", "plant.u"), {}, r"sink = plant\.u\[0\]: it does not read ctrl\.u\[0\]"),
     ((None, _gain_block(1.0), "sat.nope", "plant.u"), {}, r"source = 'sat\.nope': block 'sat' \(outputs\) has no"),
     ((None, _gain_block(1.0), "satu", "plant.u"), {}, r"source = 'satu': expected 'block\.signal'"),
+    ((None, _gain_block(1.0), "sat.", "plant.u"), {},
+     r"^source = 'sat\.': expected 'block\.signal', e\.g\. 'sat\.u_sat' or 'plant\.u\[0\]'$"),
+    ((None, _gain_block(1.0), ".u_sat", "plant.u"), {}, r"^source = '\.u_sat': expected 'block\.signal'"),
+    ((None, _gain_block(1.0), "sat.u_sat", "plant."), {}, r"^sink = 'plant\.': expected 'block\.signal'"),
     ((None, _gain_block(1.0), "motor.u", "plant.u"), {}, r"source block = 'motor': .*blocks are traj, flow"),
     ((None, _gain_block(1.0), "sat.u_sat", "pump.u"), {}, r"sink block = 'pump'"),
     ((None, _gain_block(1.0), "sat.u_sat", "plant.w"), {},
-     r"sink = 'plant\.w': block 'plant' has no such signal; it has u, v_f, d"),
+     r"^sink = 'plant\.w': block 'plant' has no such signal; it has u, v_f, d \(u\[0\], v_f\[0\], d\[0\]\)$"),
+    ((None, _gain_block(1.0), "sat.u_sat", "traj.u"), {},                       # traj has no inputs
+     r"^sink = 'traj\.u': block 'traj' has no such signal; it has none \(no labels\)$"),
     ((None, _two_in(), "sat.u_sat", "plant.u"), {},
      r"input = None: block 'coil' has the inputs a, b; name the one to use, e\.g\. input='a'"),
     ((None, _two_in(), "sat.u_sat", "plant.u"), {"input": "z"}, r"input = 'z': block 'coil' has no"),
     ((None, ct.nlsys(None, lambda t, x, u, p: u, inputs=["u[0]"], outputs=["c[0]", "c[1]"], name="coil", dt=None),
       "sat.u_sat", "plant.u"), {}, r"output = 'c': block 'coil' has 2 .* has 1; the widths must agree"),
-    ((None, _gain_block(1.0), "sat.u_sat", []), {}, r"sink = \[\]: name at least one input that reads 'sat\.u_sat'"),
+    ((None, ct.nlsys(None, lambda t, x, u, p: u[:1], inputs=["u[0]", "u[1]"], outputs=["c[0]"], name="coil",
+                     dt=None), "sat.u_sat", "plant.u"), {},
+     r"^input = 'u': block 'coil' has 2 such signal\(s\), the source 'sat\.u_sat' has 1; the widths must agree$"),
+    ((None, _two_out(), "sat.u_sat", "plant.u"), {},
+     r"^output = None: block 'coil' has the outputs c, d; name the one to use, e\.g\. output='c'$"),
+    ((None, _two_out(), "sat.u_sat", "plant.u"), {"output": "z"},
+     r"^output = 'z': block 'coil' has no such signal; it has c, d \(c\[0\], d\[0\]\)$"),
+    ((None, _gain_block(1.0), "sat.u_sat", []), {},
+     r"^sink = \[\]: name at least one input that reads 'sat\.u_sat', as 'plant\.u' or a list of such strings$"),
     ((None, _gain_block(1.0), "sat.u_sat", 7), {}, r"sink = 7: name at least one input"),
     ((None, _gain_block(1.0), "sat.u_sat", ["plant.u", 7]), {}, r"sink = 7: expected 'block\.signal'"),
     ((None, ct.nlsys(None, lambda t, x, u, p: [1.0], inputs=[], outputs=["c[0]"], name="coil", dt=None),
@@ -331,3 +356,112 @@ def test_replace_block_error_on_a_probe_signal():
     ctrl = ct.nlsys(None, lambda t, x, u, p: u, inputs=["r[0]"], outputs=["u[0]"], name="C")
     with pytest.raises(ParameterError, match=r"block 'C' lacks the signal\(s\) e\[0\]"):
         replace_block(loop, ctrl)
+
+
+def test_replace_block_refuses_the_name_of_a_renamed_duplicate():
+    """In a loop with two blocks named P, the second is P_1: that name is taken too."""
+    loop = _hand_loop()
+    twin = loop.syslist[0].copy(name="P")
+    with pytest.warns(UserWarning, match="duplicate name"):
+        dup = ct.interconnect([loop.syslist[0], loop.syslist[1], twin], connections=[[(0, 0), (1, 0)]],
+                              inplist=[(1, 0)], inputs=["ref"], outlist=[(2, 0)], outputs=["y2"], name="dup",
+                              check_unused=False)
+    block = ct.nlsys(None, lambda t, x, u, p: u[:1], inputs=["r[0]", "e[0]"], outputs=["u[0]"], name="P_1")
+    with pytest.raises(ParameterError, match=r"^block\.name = 'P_1': another block of the loop has that name; give "
+                                             r"the new block a name not in P, P_1$"):
+        replace_block(dup, block, name="C")
+
+
+def test_replace_block_names_every_missing_signal():
+    block = ct.nlsys(None, lambda t, x, u, p: u, inputs=["x[0]"], outputs=["y[0]"], name="sat", dt=None)
+    with pytest.raises(ParameterError, match=r"^block 'sat' lacks the signal\(s\) u\[0\], u_sat\[0\] that the loop "
+                                             r"connects on the old block 'sat'; give it those labels \(it has "
+                                             r"inputs \['x\[0\]'\], outputs \['y\[0\]'\]\)$"):
+        replace_block(_loop("default")[1], block)
+
+
+def test_insert_block_uses_the_named_output():
+    _, loop = _loop("default")
+    lines = [str(c) for c in mr.connections(insert_block(loop, _two_out(), "sat.u_sat", "plant.u", output="d"))]
+    assert "coil.d[0] -> plant.u[0]" in lines and not any(line.startswith("coil.c[0]") for line in lines)
+
+
+def _relabelled_hand_loop():
+    """The hand loop with G (output u[0], like C's) inserted between C and P: P reads G.u[0]."""
+    g = ct.nlsys(None, lambda t, x, u, p: u, inputs=["a[0]"], outputs=["u[0]"], name="G", dt=None)
+    return insert_block(_hand_loop(), g, "C.u", "P.u")
+
+
+def _summed_hand_loop():
+    """The hand loop where ref also enters C.e, which then reads input ref and -P.y."""
+    loop = _hand_loop()
+    return ct.interconnect(loop.syslist, connections=[["P.u[0]", "C.u[0]"], ["C.e[0]", "-P.y[0]"]],
+                           inplist=[["C.r[0]", "C.e[0]"]], inputs=["ref"], outlist=["P.y[0]"], outputs=["y"],
+                           name="summed")
+
+
+@pytest.mark.parametrize("loop, block, source, sink, match", [
+    (_hand_loop, _gain_block(1.0, "H"), "P.y", "C.r",                        # C.r reads a loop input only
+     r"^sink = C\.r\[0\]: it does not read P\.y\[0\] in the loop 'hand' \(it reads input ref\); insert"),
+    (_summed_hand_loop, _gain_block(1.0, "H"), "C.u", "C.e",
+     r"^sink = C\.e\[0\]: it does not read C\.u\[0\] in the loop 'summed' \(it reads input ref, P\.y\[0\]\);"),
+    (lambda: insert_block(_hand_loop(), _two_in("F"), "P.y", "C.e", input="a"), _gain_block(1.0, "H"), "P.y",
+     "F.b", r"^sink = F\.b\[0\]: it does not read P\.y\[0\] in the loop 'hand' \(it reads nothing\);"),
+    (_relabelled_hand_loop, _gain_block(1.0, "H"), "C.u", "P.u",            # P reads G.u[0], not C.u[0]
+     r"^sink = P\.u\[0\]: it does not read C\.u\[0\] in the loop 'hand' \(it reads G\.u\[0\]\);"),
+    (_vector_loop, ct.nlsys(None, lambda t, x, u, p: u, inputs=["a[0]", "a[1]"], outputs=["b[0]", "b[1]"], name="H",
+                            dt=None), "C.u", "C.e",
+     r"^sink = C\.e\[0\]: it does not read C\.u\[0\]/u\[1\] in the loop 'vec' \(it reads P\.y\[0\]\);"),
+])
+def test_insert_block_sink_that_does_not_read_the_source(loop, block, source, sink, match):
+    with pytest.raises(ParameterError, match=match):
+        insert_block(loop(), block, source, sink)
+
+
+@pytest.mark.parametrize("sink", ["P.u", ["P.u[0]", "P.u[1]"]])
+def test_insert_on_a_whole_vector(sink):
+    wide = ct.nlsys(None, lambda t, x, u, p: 4.0 * u, inputs=["a[0]", "a[1]"], outputs=["b[0]", "b[1]"], name="G",
+                    dt=None)
+    new = insert_block(_vector_loop(), wide, "C.u", sink)
+    lines = [str(c) for c in mr.connections(new) if c.kind == "connection"]
+    assert lines == ["G.b[0] -> P.u[0]", "G.b[1] -> P.u[1]", "P.y[0] -> C.e[0]  (gain -1)",    # both P.u rewired
+                     "P.y[1] -> C.e[1]  (gain -1)", "C.u[0] -> G.a[0]", "C.u[1] -> G.a[1]"]
+
+
+def _static_loop():
+    """Two static blocks in a loop given dt = 0.5, which interconnect cannot infer from them (both dt=None)."""
+    s = ct.nlsys(None, lambda t, x, u, p: 2.0 * u, inputs=["a[0]"], outputs=["b[0]"], name="S", dt=None)
+    t = ct.nlsys(None, lambda t, x, u, p: u + 1.0, inputs=["c[0]"], outputs=["d[0]"], name="T", dt=None)
+    return ct.interconnect([s, t], connections=[["T.c[0]", "S.b[0]"]], inplist=["S.a[0]"], outlist=["T.d[0]"],
+                           inputs=["i"], outputs=["o"], dt=0.5, name="st")
+
+
+@pytest.mark.parametrize("edit", [
+    lambda loop: replace_block(loop, loop.syslist[1]),
+    lambda loop: insert_block(loop, _gain_block(1.0, "H"), "S.b", "T.c"),
+])
+def test_the_loop_keeps_its_dt(edit):
+    loop = _static_loop()
+    assert loop.dt == 0.5
+    new = edit(loop)
+    assert (new.dt, new.name) == (0.5, "st")
+    assert new.output(0, [], [1.5]).tolist() == [4.0]
+
+
+@pytest.mark.parametrize("entry, gain, B", [
+    # x' = -x + u_C, u_C = 2 r + e, e = -y (+ ref when it enters at e); ref enters with the gain
+    ("C.r[0]", 0.5, 1.0),
+    ("C.r[0]", 2.0, 4.0),                      # a gain of 2, not only gains that differ from 1
+    ("C.e[0]", 0.5, 0.5),                      # C's second input: its row is C's offset + 1
+    ("C.e[0]", 1.0, 1.0),
+])
+def test_linear_loop_input_gain_without_probe(entry, gain, B):
+    P = ct.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]], inputs=["u[0]"], outputs=["y[0]"], name="P")
+    C = ct.ss([], [], [], [[2.0, 1.0]], inputs=["r[0]", "e[0]"], outputs=["u[0]"], name="C")
+    loop = ct.interconnect([P, C], connections=[["P.u[0]", "C.u[0]"], ["C.e[0]", "-P.y[0]"]], inplist=[entry],
+                           inputs=["ref"], outlist=["P.y[0]"], outputs=["y"], name="lin", check_unused=False)
+    loop.input_map[loop.input_offset[1] + C.input_index[entry[2:]], 0] = gain
+    new = replace_block(loop, C)
+    _same_loop(new, loop)
+    assert isinstance(new, ct.LinearICSystem) and new.connection_type == loop.connection_type == "explicit"
+    np.testing.assert_array_equal([new.A, new.B, new.C], [[[-2.0]], [[B]], [[1.0]]])

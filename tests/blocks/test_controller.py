@@ -476,3 +476,12 @@ def test_an_unknown_estimation_mode_is_refused_not_run_as_difference(func, mode)
     with pytest.raises(ParameterError, match=rf"controller estimation mode = {re.escape(repr(mode))}: must be one of "
                                              r"'difference'"):
         getattr(c, func)(np.array([1e-4]), c.Reference(0.0, 0.0, 0.0), x0, g, 0.002, mode=mode)
+
+
+@pytest.mark.parametrize("values", [None, {"controller.Gbar": 0.002}])
+def test_kernel_keeps_the_central_estimate_when_its_parameters_change(values):
+    # The form of the acceleration estimate is structure: prepared gains keep it for any parameter values.
+    k = controller_kernel(Controller(acceleration_estimate="central"), 1, L)
+    assert k.prepared(values)[0].central is True
+    assert controller_kernel(Controller(), 1, L).prepared(values)[0].central is False
+

@@ -710,3 +710,11 @@ def test_state_label_constants_name_the_loops_states():
                          (plant.PLANT_NAME, plant.PLANT_STATES[0])]:
         assert subsystem_labels(system, base, 1)[0] in labels
     assert labels.count(subsystem_labels(filters.KALMAN_NAME, "P00", 1)[0]) == 1
+
+
+def test_kalman_kernel_without_r_needs_the_sensor():
+    with pytest.raises(ParameterError, match=r"^kalman_kernel: R = None needs the sensor whose noise sets it$"):
+        kalman_kernel(1, L, None, 3e5)
+    k = kalman_kernel(1, L, None, 3e5, sensor=Sensor("uniform", 3e-4))
+    assert k.prepared()[1] == pytest.approx(3e-8, rel=1e-12)          # R = a²/3 from the sensor
+

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
-from mrcontrol.blocks.kernel import Kernel, io_block, section_from_params, section_params, stack_members
+from mrcontrol.blocks.kernel import (Kernel, _same, io_block, section_from_params, section_params, stack_members,
+                                    subsystem_labels)
 from mrcontrol.errors import ParameterError
 
 
@@ -72,12 +73,17 @@ def test_a_block_without_prepare_reads_the_dict_of_its_values():
 
 @pytest.mark.parametrize("values, want", [
     ([1.0, 2.0, 3.0], np.array([1.0, 2.0, 3.0])),
-    ([True, False], np.array([1.0, 0.0])),
+    ([1, 2], np.array([1.0, 2.0])),                                             # ints become floats
+    ([True, False], np.array([1.0, 0.0])),                                      # so do bools
     ([np.ones((2, 1)), 2.0 * np.ones((2, 1))], np.array([[1.0, 2.0], [1.0, 2.0]])),
+    ([np.array([[1]]), np.array([[2]])], np.array([[1.0, 2.0]])),               # an int column
     ([0.5, np.array([[1.0], [2.0]])], np.array([[0.5, 1.0], [0.5, 2.0]])),      # a per-axis column
+    ([np.zeros((1, 2, 1)), np.ones((1, 2, 1))], np.array([[[0.0, 1.0], [0.0, 1.0]]])),  # along the last axis
 ])
 def test_stack_members_numbers_and_columns(values, want):
-    np.testing.assert_array_equal(stack_members(values), want)
+    got = stack_members(values)
+    np.testing.assert_array_equal(got, want)
+    assert got.dtype == np.float64
 
 
 def test_stack_members_keeps_equal_values_and_recurses_into_named_tuples():
@@ -91,8 +97,16 @@ def test_stack_members_keeps_equal_values_and_recurses_into_named_tuples():
 
 @pytest.mark.parametrize("values, pattern", [
     (["tdc", "tdc-tsm"], r"members differ in a value of type str; prepare must turn"),
-    ([np.ones(3), np.zeros(3)], r"members differ in an array of shape \(3,\); a prepared array must end in "
-                                r"an axis of length 1"),
+    (["tdc", 1.0], r"^parameters: members differ in a value of type float, str; prepare must turn parameters "
+                   r"that differ between members into numbers$"),
+    ([np.ones(3), np.zeros(3)], r"^parameters: members differ in an array of shape \(3,\); a prepared array "
+                                r"must end in an axis of length 1"),
+    ([(1.0, "a"), (2.0, "b")], r"^parameters\[1\]: members differ in a value of type str;"),      # the field
+    ([{"mode": "a"}, {"mode": "b"}], r"^parameters\['mode'\]: members differ in a value of type str;"),
+    ([(1.0, 2.0), (1.0,)], r"^parameters: members differ in a value of type tuple;"),      # lengths differ
+    ([(1.0,), [2.0]], r"^parameters: members differ in a value of type list, tuple;"),      # not all tuples
+    ([{"a": 1.0}, {"b": 1.0}], r"^parameters: members differ in a value of type dict;"),     # keys differ
+    ([{"a": 1.0}, (1.0,)], r"^parameters: members differ in a value of type dict, tuple;"),  # not all dicts
 ])
 def test_stack_members_refuses_what_cannot_be_batched(values, pattern):
     with pytest.raises(ParameterError, match=pattern):
@@ -119,3 +133,78 @@ def test_an_array_parameter_value_is_compared_by_value():
     assert len(calls) == 1
     assert blk.output(0.0, [], [1.0], params={"w.v": np.array([1.0, 5.0])}).tolist() == [6.0]
     assert len(calls) == 2
+
+
+@pytest.mark.parametrize("a, b, same", [
+    (1.5, float("1.5"), True),                        # equal numbers, not the same object
+    (1, 1.0, False),                                  # an int is not a float: prepared again
+    (None, None, True),
+    (np.array([1.0, 2.0]), [1.0, 2.0], True),         # an array and a list of its values
+    ([1.0, 2.0], np.array([1.0, 2.0]), True),
+    (np.array([1.0, 2.0]), np.array([1.0, 5.0]), False),
+    (np.ones(2), np.ones((2, 1)), False),             # the same values in another shape
+    ((1.0, np.zeros(2)), [1.0, np.zeros(2)], True),
+    ((1.0,), (1.0, 2.0), False),
+    (("a", "b"), "ab", False),                        # a string is no tuple of its letters
+    ({"x": 1.5}, {"x": float("1.5")}, True),
+    ({"x": 1.5}, {"x": 2.5}, False),
+    ({"x": 1.5}, {"y": 1.5}, False),
+    ({"x": 1.5}, ["x"], False),                       # a list is no dict
+])
+def test_parameter_values_are_compared_by_value_and_type(a, b, same):
+    assert _same(a, b) is same
+
+
+@pytest.mark.parametrize("direct, want", [
+    (None, [0, 1, 2]),                                # None: every input feeds through
+    (("v",), [2]),
+    (("p",), [0, 1]),
+    ((), []),
+])
+def test_direct_inputs_by_base_name(direct, want):
+    k = Kernel(inputs=("p[0]", "p[1]", "v[0]"), outputs=("y[0]",), direct=direct)
+    assert k.direct_inputs() == want
+
+
+def test_subsystem_labels_are_the_ones_interconnect_gives():
+    k = Kernel(inputs=("u[0]",), outputs=("y[0]",), states=("p[0]", "p[1]"), direct=(),
+               output=lambda t, x, u, p: x[:1], update=lambda t, x, u, p: x)
+    loop = control.interconnect([io_block(k, name="plant", dt=0.1)], inplist=["plant.u"], outlist=["plant.y"],
+                                inputs=["u"], outputs=["y"])
+    assert subsystem_labels("plant", "p", 2) == ["plant_p[0]", "plant_p[1]"] == loop.state_labels
+
+
+def _recording(seen):
+    """Records what the adapter hands the kernel; its output and update are bool columns."""
+    def output(t, x, u, p):
+        seen.append(("output", t, x.dtype, x.shape, u.dtype, u.shape))
+        return x[2:] + t * u[1:] > p["r.level"]
+
+    def update(t, x, u, p):
+        seen.append(("update", t, x.dtype, x.shape, u.dtype, u.shape))
+        return x + t * u[:1] > p["r.level"]
+    return Kernel(inputs=("u[0]", "u[1]"), outputs=("y[0]",), states=("s[0]", "s[1]", "s[2]"),
+                  output=output, update=update, params={"r.level": 10.0})
+
+
+@pytest.mark.parametrize("call, params, want", [
+    # x = (1, 2, 3), u = (4, 5), t = 2: output 3 + 2 * 5 = 13, update (1, 2, 3) + 2 * 4 = (9, 10, 11)
+    ("output", None, [1.0]),
+    ("output", {"r.level": 13.5}, [0.0]),
+    ("dynamics", None, [0.0, 0.0, 1.0]),
+    ("dynamics", {"r.level": 8.5}, [1.0, 1.0, 1.0]),
+])
+def test_the_adapter_hands_the_kernel_float_columns_and_the_time(call, params, want):
+    seen = []
+    blk = io_block(_recording(seen), name="r", dt=0.1)
+    got = getattr(blk, call)(2.0, [1, 2, 3], [4, 5], params)              # ints, as a user may pass them
+    np.testing.assert_array_equal(got, want)
+    assert got.dtype == np.float64                                           # not the kernel's bools
+    assert seen == [(call.replace("dynamics", "update"), 2.0, np.float64, (3, 1), np.float64, (2, 1))]
+
+
+@pytest.mark.parametrize("fcn, want", [("outfcn", [1.0]), ("updfcn", [0.0, 0.0, 1.0])])
+def test_the_wrapped_functions_fill_in_the_defaults_a_params_dict_lacks(fcn, want):
+    blk = io_block(_recording([]), name="r", dt=0.1)
+    got = getattr(blk, fcn)(2.0, np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0]), {"other.k": 1.0})
+    np.testing.assert_array_equal(got, want)

@@ -255,3 +255,13 @@ def test_the_plant_computes_the_magnetic_force_with_physics_magnetic_force(monke
     calls.clear()
     sampled_plant(Bead(), Blood(), [0.0, 1.0], 2, L).dynamics(0.0, [0.0, 0.0, 0.0, 0.0], [0.05, 0.03, 0.0, 0.0, 0.0, 0.0])
     assert len(calls) == 1                          # once per period: the held force
+
+
+@pytest.mark.parametrize("dt", [None, L])
+def test_plant_kernel_default_p_is_its_prepared_parameters(dt):
+    # Calling the kernel without p uses the values it was built with, as prepared() makes them.
+    k = plant_kernel(Bead(radius=2e-4), Blood(viscosity=4e-3), [1.0], 1, dt)
+    x, u = np.array([[1e-4], [2e-3]]), np.array([[0.03], [-0.045], [1e-7]])
+    np.testing.assert_array_equal(k.update(0.0, x, u), k.update(0.0, x, u, k.prepared()))
+    assert not np.array_equal(k.update(0.0, x, u), k.update(0.0, x, u, k.prepared({"bead.radius": 3e-4})))
+
