@@ -240,7 +240,7 @@ def _sink_wires(loop, records, sinks, src, src_labels):
     return found
 
 
-def insert_block(loop, block, source, sink, *, input=None, output=None):
+def insert_block(loop, block, source, sink, *, input=None, output=None, expose=False):
     """The loop with ``block`` inserted on the wire from the output ``source`` to the input(s) ``sink``.
 
     The block's input ``input`` receives the source's signals (gain 1); the sink inputs that read them
@@ -260,6 +260,9 @@ def insert_block(loop, block, source, sink, *, input=None, output=None):
     input, output : str, optional
         The block's input and output base names (or labels) to use; default its only one. Each must be
         as wide as ``source``.
+    expose : bool
+        Also make every output of the block an output of the loop, under its own label (``u_c[0]``),
+        so that ``control.input_output_response`` and the batched runner record it.
 
     Returns
     -------
@@ -270,7 +273,7 @@ def insert_block(loop, block, source, sink, *, input=None, output=None):
     ------
     ParameterError
         Unknown block or signal names; the sink does not read the source; widths differ; the block's
-        name is taken; its ``dt`` does not fit the loop's.
+        name is taken; its ``dt`` does not fit the loop's; an exposed label is already a loop output.
 
     Examples
     --------
@@ -311,6 +314,14 @@ def insert_block(loop, block, source, sink, *, input=None, output=None):
     for r, k in hits:
         new[r] = new[r]._replace(source=at, source_signal=outs[k])
     new += [Connection(s, lbl, at, ins[k], 1.0) for k, lbl in enumerate(src_labels)]
+    outputs = list(loop.output_labels)
+    if expose:
+        taken = sorted(set(block.output_labels) & set(outputs))
+        if taken:
+            raise ParameterError(f"expose=True: block {block.name!r}'s output(s) {', '.join(taken)} are already "
+                                 "outputs of the loop; rename the block's outputs")
+        new += [Connection(at, lbl, None, lbl, 1.0, "output") for lbl in block.output_labels]
+        outputs += list(block.output_labels)
     syslist = list(loop.syslist)
     syslist.insert(at, block)
-    return _rebuild(syslist, new, list(loop.input_labels), list(loop.output_labels), name=loop.name, dt=loop.dt)
+    return _rebuild(syslist, new, list(loop.input_labels), outputs, name=loop.name, dt=loop.dt)

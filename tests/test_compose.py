@@ -465,3 +465,23 @@ def test_linear_loop_input_gain_without_probe(entry, gain, B):
     _same_loop(new, loop)
     assert isinstance(new, ct.LinearICSystem) and new.connection_type == loop.connection_type == "explicit"
     np.testing.assert_array_equal([new.A, new.B, new.C], [[[-2.0]], [[B]], [[1.0]]])
+
+
+def test_insert_block_can_expose_the_blocks_outputs():
+    sc = mr.Scenario().updated({"simulation.duration": 0.1})
+    loop = mr.build_loop(sc)
+    gain = ct.nlsys(None, lambda t, x, u, p: 0.5 * u, inputs=["u[0]"], outputs=["u_c[0]"], name="coil",
+                         dt=None)
+    new = insert_block(loop, gain, "sat.u_sat", "plant.u", expose=True)
+    assert new.output_labels == loop.output_labels + ["u_c[0]"]
+    resp = ct.input_output_response(new, sc.simulation.times, 0, mr.initial_state(sc, new))
+    np.testing.assert_array_equal(mr.signal(resp, "u_c"), 0.5 * mr.signal(resp, "u_sat"))
+    k = mr.Kernel(inputs=("u[0]",), outputs=("u_c[0]",), output=lambda t, x, u, p: 0.5 * u)
+    batched = insert_block(loop, mr.io_block(k, name="coil", dt=None), "sat.u_sat", "plant.u", expose=True)
+    res = mr.batch_response(batched, sc.simulation.times, mr.initial_state(sc, batched), record=["u_c"])
+    np.testing.assert_array_equal(res.signals["u_c"][:, 0], mr.signal(resp, "u_c"))
+    clash = ct.nlsys(None, lambda t, x, u, p: u, inputs=["u[0]"], outputs=["p[0]"], name="coil", dt=None)
+    with pytest.raises(ParameterError, match=r"expose=True: block 'coil''s output\(s\) p\[0\] are already "
+                                             r"outputs of the loop"):
+        insert_block(loop, clash, "sat.u_sat", "plant.u", expose=True)
+
