@@ -437,7 +437,7 @@ def _draw_point(ax, p, color):
     else:
         ax.plot([x], [y], "X", color="k", ms=11, zorder=4)
         ax.annotate(p["label"], (x, y), textcoords="offset points", xytext=(7, -11), fontsize=7)
-    ax.annotate(f"w {100 * p['wall_contact_fraction']:.0f}%", (x, y), textcoords="offset points", xytext=(5, 4),
+    ax.annotate(f"w {num(100 * p['wall_contact_fraction'])}%", (x, y), textcoords="offset points", xytext=(5, 4),
                 fontsize=6.5, color="0.25")
 
 
