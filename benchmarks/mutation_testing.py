@@ -42,7 +42,7 @@ MODULES = {
     "metrics": ("mrcontrol/metrics.py", ["tests/test_metrics.py"]),
     "batch": ("mrcontrol/batch.py",
               ["tests/test_batch.py", "tests/test_batch_members.py", "tests/test_batch_diagrams.py",
-               "tests/test_batch_response.py"]),
+               "tests/test_batch_response.py", "tests/test_params.py", "tests/blocks/test_kernel.py"]),
     "kernel": ("mrcontrol/blocks/kernel.py", ["tests/blocks/test_kernel.py", "tests/test_batch_response.py"]),
     "compose": ("mrcontrol/compose.py", ["tests/test_compose.py"]),
 }

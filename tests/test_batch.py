@@ -349,9 +349,10 @@ def test_a_subsystem_without_kernel_is_rejected():
     g = io_block(_delay_kernel(), name="g", dt=L)
     loop = control.interconnect([raw, g], connections=[["raw.x", "g.y"], ["g.x", "raw.y"]], inplist=[],
                                 outlist=["g.y"])
-    with pytest.raises(ParameterError, match=r"block 'raw' \(NonlinearIOSystem\) has no kernel, so the batched "
+    with pytest.raises(ParameterError, match=r"^block 'raw' \(NonlinearIOSystem\) has no kernel, so the batched "
                        r"runner cannot step it: build it from its output and update functions with "
-                       r"mrcontrol.Kernel and mrcontrol.io_block"):
+                       r"mrcontrol\.Kernel and mrcontrol\.io_block \(see examples/coil_lag\.py\), or run the "
+                       r"loop with control\.input_output_response$"):
         plan(loop)
 
 

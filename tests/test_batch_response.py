@@ -153,3 +153,114 @@ def test_to_pandas_without_pandas_names_the_extra(monkeypatch):
     with pytest.raises(ImportError, match=r"pip install 'mrcontrol\[tables\]'"):
         res.to_pandas()
     assert res._repr_html_() is None
+
+
+def test_members_of_the_structure_check_and_its_messages():
+    from mrcontrol.batch import _check_batch
+    with pytest.raises(ParameterError, match=r"^scenarios = \[\]: need at least one scenario$"):
+        _check_batch([])
+    a = mr.Scenario()
+    with pytest.raises(ParameterError, match=r"^scenarios\[1\]: differs from scenarios\[0\] in structure \(axes, "
+                       r"sample time, duration, sub-steps, trajectory, flow function, acceleration estimate, "
+                       r"actuator limit mode, filter placement or vessel axis\); batch only members that differ "
+                       r"in parameter values$"):
+        _check_batch([a, a.updated({"simulation.substeps": 4})])
+
+
+@pytest.mark.parametrize("params, pattern", [
+    ({"fb.k": [1.0, 2.0], "fb.b": [0.1, 0.2, 0.3]},
+     r"^params: per-member lists of different lengths, \[2, 3\] \(with the initial states' columns\); give one "
+     r"value per member, or a single value$"),
+    ([{}, {"fb.kk": 1.0}], r"^params\[1\]: unknown parameter 'fb\.kk' \(did you mean 'fb\.k' or 'fb\.b'\?\); the "
+                           r"loop's parameters are in loop\.params$"),
+    ({"zzzz": 1.0}, r"^params: unknown parameter 'zzzz'; the loop's parameters are in loop\.params$"),
+    ({"osc.rr": 1.0}, r"^params: unknown parameter 'osc\.rr' \(did you mean 'osc\.r'\?\); the loop's"),
+])
+def test_parameter_errors_in_full(params, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        mr.batch_response(_loop(), T, [0.0, 0.0], params=params)
+
+
+def test_suggestions_are_the_two_closest_names():
+    from mrcontrol.batch import check_params
+    with pytest.raises(ParameterError, match=r"\(did you mean 'a\.bcd' or 'a\.bcxyz'\?\); the loop's"):
+        check_params(["qqqq", "a.bcxyzw", "a.bcxyz", "a.bcd"], {"a.bc": 1})
+
+
+@pytest.mark.parametrize("timepts, n_t", [([0.0], 1), (np.arange(3) * DT, 3), ([0, 1], None)])
+def test_time_points(timepts, n_t):
+    loop = _loop()
+    if n_t is None:                           # integers are times too: 0 and 1 s are not 0.05 s apart
+        with pytest.raises(ParameterError, match=r"timepts: must be spaced by the loop's period dt = 0\.05 s"):
+            mr.batch_response(loop, timepts, [0.0, 0.0])
+        return
+    res = mr.batch_response(loop, timepts, [0.0, 0.0])
+    assert res.signals["y"].shape == (1, 1, n_t) and res.time.dtype == float
+
+
+def test_times_within_rounding_of_the_period_are_accepted_and_others_not():
+    loop = _loop()
+    ok = np.arange(4) * DT * (1 + 1e-12)
+    assert mr.batch_response(loop, ok, [0.0, 0.0]).signals["y"].shape == (1, 1, 4)
+    with pytest.raises(ParameterError, match="spaced"):
+        mr.batch_response(loop, np.arange(4) * DT * (1 + 1e-6), [0.0, 0.0])
+    with pytest.raises(ParameterError, match="spaced"):
+        mr.batch_response(loop, np.array([0.0, DT, 2 * DT, 3.5 * DT]), [0.0, 0.0])
+
+
+@pytest.mark.parametrize("timepts", [[0.0, np.nan], [0.0, np.inf], []])
+def test_time_points_must_be_finite_and_not_empty(timepts):
+    with pytest.raises(ParameterError, match=r"^timepts: must be a non-empty 1-D array of finite times"):
+        mr.batch_response(_loop(), timepts, [0.0, 0.0])
+
+
+def test_a_loop_of_unspecified_time_base_is_refused():
+    k = Kernel(inputs=(), outputs=("y[0]",), states=("s",), output=lambda t, x, u, p: x,
+               update=lambda t, x, u, p: x, direct=())
+    loop = control.interconnect([io_block(k, name="s", dt=True)], inplist=[], outlist=["s.y"], outputs=["y"])
+    with pytest.raises(ParameterError, match=r"^loop\.dt = True: the batched runner steps discrete-time loops \(dt "
+                       r"= the controller period\); build the plant with mrcontrol\.sampled_plant$"):
+        mr.batch_response(loop, [0.0, 1.0], [0.0])
+
+
+def test_integer_initial_states_are_floats():
+    res = mr.batch_response(_loop(), T, [1, 0])
+    ref = mr.batch_response(_loop(), T, [1.0, 0.0])
+    np.testing.assert_array_equal(res.signals["y"], ref.signals["y"])
+    assert res.signals["y"][0, 0, 0] == 1.0
+
+
+def test_one_member_by_default_and_two_columns_give_two():
+    assert mr.batch_response(_loop(), T, [0.0, 0.0]).n_members == 1
+    assert mr.batch_response(_loop(), T, np.zeros((2, 2))).n_members == 2
+    assert mr.batch_response(_loop(), T, [0.0, 0.0], params={"fb.k": 0.3}).n_members == 1
+
+
+def test_unhashable_values_are_prepared_per_member():
+    # A list value cannot key the memo: each member is prepared on its own, and still right.
+    calls = []
+
+    def prepare(values):
+        calls.append(values["g.k"])
+        return float(np.sum(values["g.k"]))
+
+    k = Kernel(inputs=("u[0]",), outputs=("y[0]",), params={"g.k": [1.0]}, prepare=prepare,
+               output=lambda t, x, u, p: p * u)
+    d = Kernel(inputs=("u[0]",), outputs=("y[0]",), states=("s[0]",), output=lambda t, x, u, p: x,
+               update=lambda t, x, u, p: u + 1.0, direct=())
+    loop = control.interconnect([io_block(k, name="g", dt=None), io_block(d, name="d", dt=DT)],
+                                connections=[["g.u", "d.y"], ["d.u", "g.y"]], inplist=[], outlist=["d.y"],
+                                outputs=["s"])
+    del calls[:]
+    res = mr.batch_response(loop, T[:6], [0.0], params=[{"g.k": [0.25, 0.25]}, {"g.k": [0.5]}, {"g.k": [0.5]}])
+    assert len(calls) == 3
+    k_ = np.array([0.5, 0.5, 0.5])[:, None]
+    n = np.arange(6)[None, :]
+    np.testing.assert_allclose(res.signals["s"][0], (1 - k_ ** n) / (1 - k_), rtol=1e-14)
+
+
+def test_records_of_array_metrics_are_lists():
+    from mrcontrol.batch import _scalar
+    assert _scalar(np.float64(2.5)) == 2.5 and type(_scalar(np.float64(2.5))) is float
+    assert _scalar(np.array([1.0, 2.0])) == [1.0, 2.0]
+    assert _scalar(np.array(True)) is True

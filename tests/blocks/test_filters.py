@@ -718,3 +718,33 @@ def test_kalman_kernel_without_r_needs_the_sensor():
     k = kalman_kernel(1, L, None, 3e5, sensor=Sensor("uniform", 3e-4))
     assert k.prepared()[1] == pytest.approx(3e-8, rel=1e-12)          # R = a²/3 from the sensor
 
+
+
+@pytest.mark.parametrize("value, stored", [(250, 250.0), (0.5, 0.5), (None, None)])
+def test_filter_input_gain_is_stored_as_a_float(value, stored):
+    f = Filter(input_gain=value)
+    assert f.input_gain == stored and type(f.input_gain) is type(stored)
+
+
+@pytest.mark.parametrize("changes, pattern", [
+    ({"input_gain": -1.0}, r"^filter\.input_gain = -1\.0: must be > 0$"),
+    ({"input_gain": 0.0}, r"^filter\.input_gain = 0\.0: must be > 0$"),
+    ({"input_gain": "fast"}, r"^filter\.input_gain = 'fast': must be a real number$"),
+    ({"prior": "guess"}, r"^filter\.prior = 'guess': must be one of 'none' \| 'model'$"),
+])
+def test_filter_refuses_a_bad_observer_setting(changes, pattern):
+    with pytest.raises(ParameterError, match=pattern):
+        Filter(**changes)
+
+
+def test_kalman_step_adds_the_drive_to_the_prediction():
+    kf = kalman_design(L, 1e-8, 10.0)
+    x0, drive = np.array([1e-3, 2e-3, -8.0]), np.array([2e-6, 1e-3, 0.0])
+    x, P = kalman_step(x0, kf.P, 1.2e-3, kf.F, kf.Q, 1e-8, drive)
+    xm = kf.F @ x0 + drive
+    Pm = kf.F @ kf.P @ kf.F.T + kf.Q
+    K = Pm[:, 0] / (Pm[0, 0] + 1e-8)
+    np.testing.assert_allclose(x, xm + K * (1.2e-3 - xm[0]), rtol=1e-13)
+    x_none, P_none = kalman_step(x0, kf.P, 1.2e-3, kf.F, kf.Q, 1e-8)
+    np.testing.assert_array_equal(P, P_none)                          # the drive moves x̂, not P
+    assert not np.allclose(x, x_none)
