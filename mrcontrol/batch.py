@@ -55,7 +55,6 @@ class Plan(NamedTuple):
     n_states: int
     output_labels: tuple
     params: dict = {}    #: every parameter of the loop with its value (``loop.params`` resolved)
-    name: str = "loop"
     dt: object = None
 
 
@@ -105,7 +104,7 @@ def plan(loop, kernels=None):
         i_in, i_out, i_x = i_in + sys.ninputs, i_out + sys.noutputs, i_x + sys.nstates
     order = _feedthrough_order(recs, cm, i_out)
     return Plan(tuple(recs[j] for j in order), cm, np.asarray(loop.output_map), i_out, i_in, i_x,
-                tuple(loop.output_labels), {**resolved, **loop.params}, loop.name, loop.dt)
+                tuple(loop.output_labels), {**resolved, **loop.params}, loop.dt)
 
 
 def _feedthrough_order(recs, cm, n_out):
@@ -338,7 +337,7 @@ class BatchResult(NamedTuple):
 
     def __repr__(self):
         t = self.time
-        span = f"{num(t[0])}–{num(t[-1])} s" if len(t) else "no samples"
+        span = f"{num(t[0])}–{num(t[-1])} s"            # both runners refuse an empty time list
         vary = ", ".join(self.varying()) or "none"
         return (f"<BatchResult {self.n_members} members × {len(t)} samples ({span}); signals "
                 f"{', '.join(self.signals)}; {len(self.metrics)} metrics; varying: {vary}>")

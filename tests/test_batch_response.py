@@ -264,3 +264,57 @@ def test_records_of_array_metrics_are_lists():
     assert _scalar(np.float64(2.5)) == 2.5 and type(_scalar(np.float64(2.5))) is float
     assert _scalar(np.array([1.0, 2.0])) == [1.0, 2.0]
     assert _scalar(np.array(True)) is True
+
+
+def test_a_per_member_list_must_match_the_initial_states_columns():
+    with pytest.raises(ParameterError, match=r"^params: per-member lists of different lengths, \[2, 3\]"):
+        mr.batch_response(_loop(), T, np.zeros((2, 3)), params={"fb.k": [1.0, 2.0]})
+
+
+def test_run_kernels_refuses_a_member_count_that_is_not_the_states():
+    from mrcontrol.batch import plan, run_kernels
+    with pytest.raises(ParameterError, match=r"^params: 1 members, but x0 has 2 columns$"):
+        run_kernels(plan(_loop()), np.zeros((2, 2)), T, params=[{}])
+
+
+def test_members_that_differ_in_what_cannot_be_batched_name_the_block():
+    k = Kernel(inputs=("u[0]",), outputs=("y[0]",), params={"g.mode": "a"}, prepare=lambda v: v["g.mode"],
+               output=lambda t, x, u, p: u)
+    d = Kernel(inputs=("u[0]",), outputs=("y[0]",), states=("s[0]",), output=lambda t, x, u, p: x,
+               update=lambda t, x, u, p: u, direct=())
+    loop = control.interconnect([io_block(k, name="g", dt=None), io_block(d, name="d", dt=DT)],
+                                connections=[["g.u", "d.y"], ["d.u", "g.y"]], inplist=[], outlist=["d.y"],
+                                outputs=["s"])
+    with pytest.raises(ParameterError, match=r"^parameters of block 'g': members differ in a value of type str"):
+        mr.batch_response(loop, T, [0.0], params={"g.mode": ["a", "b"]})
+
+
+def test_a_blocks_own_params_changed_after_it_was_made_are_honoured_by_both_engines():
+    osc = _oscillator()
+    osc.params["osc.r"] = 0.5                       # python-control reads the system's params, not the kernel's
+    loop = control.interconnect([osc, _feedback()], connections=[["osc.w", "fb.w"], ["fb.y", "osc.y"]],
+                                inplist=[], outlist=["osc.y"], outputs=["y"], params={})
+    ref = control.input_output_response(loop, T, 0, [1.0, 0.0])
+    res = mr.batch_response(loop, T, [1.0, 0.0])
+    np.testing.assert_allclose(res.signals["y"][0, 0], ref.outputs[0], rtol=0, atol=1e-12)
+    plain = control.input_output_response(_loop(), T, 0, [1.0, 0.0])
+    assert np.max(np.abs(ref.outputs[0] - plain.outputs[0])) > 0.1
+
+
+def test_times_a_little_off_the_period_beyond_rounding_are_refused():
+    with pytest.raises(ParameterError, match="spaced"):
+        mr.batch_response(_loop(), np.arange(4) * DT * (1 + 1e-7), [0.0, 0.0])
+
+
+def test_integer_time_points_are_times():
+    k = Kernel(inputs=(), outputs=("y[0]",), states=("s",), output=lambda t, x, u, p: x,
+               update=lambda t, x, u, p: x + t, direct=())
+    loop = control.interconnect([io_block(k, name="c", dt=1)], inplist=[], outlist=["c.y"], outputs=["y"])
+    res = mr.batch_response(loop, [0, 1, 2, 3], [0.0])
+    assert res.time.dtype == float and res.signals["y"][0, 0].tolist() == [0.0, 0.0, 1.0, 3.0]
+
+
+def test_repr_names_every_varying_parameter_or_none():
+    many = mr.batch_response(_loop(), T[:3], [0.0, 0.0], params={"fb.k": [0.1, 0.2], "fb.b": [0.0, 0.1]})
+    assert repr(many).endswith("varying: fb.k, fb.b>")
+    assert repr(mr.batch_response(_loop(), T[:3], [0.0, 0.0])).endswith("0 metrics; varying: none>")

@@ -484,4 +484,8 @@ def test_insert_block_can_expose_the_blocks_outputs():
     with pytest.raises(ParameterError, match=r"expose=True: block 'coil''s output\(s\) p\[0\] are already "
                                              r"outputs of the loop"):
         insert_block(loop, clash, "sat.u_sat", "plant.u", expose=True)
+    two = ct.nlsys(None, lambda t, x, u, p: np.concatenate([u, u]), inputs=["u[0]"], outputs=["p[0]", "v[0]"],
+                   name="coil", dt=None)
+    with pytest.raises(ParameterError, match=r"output\(s\) p\[0\], v\[0\] are already outputs"):
+        insert_block(loop, two, "sat.u_sat", "plant.u", output="p", expose=True)
 
