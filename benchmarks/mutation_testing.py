@@ -80,6 +80,10 @@ EQUIVALENT = [
      "the block emits only RuntimeWarnings (all-NaN or empty slices): ignoring every category ignores the same"),
     ("compose", "insert_block", 'Connection(at, lbl, None, lbl, 1.0, "output")', 'lbl, None, "output")',
      "interconnect reads an output gain of None as 1"),
+    ("batch", "plan", 'getattr(sys, "params", {})', 'getattr(sys, "params", None)',
+     "every subsystem of an interconnection has params (python-control makes each a state-space or nonlinear "
+     "system), so the default is never read"),
+    ("batch", "plan", 'getattr(sys, "params", {})', 'getattr(sys, "params", )', "the same"),
     ("batch", "_feedthrough_order", "owner = np.empty(n_out, dtype=int)", "owner = np.empty(n_out, ",
      "owner holds block indices read back through int(); a float array holds them exactly"),
     ("batch", "_prepared", "key = values if hash(values) is not None else None", "or True",
