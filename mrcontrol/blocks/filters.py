@@ -31,7 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
-from .kernel import Kernel, io_block, section_from_params, vector_labels
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
+from .sensor import SENSOR_PARAMS, Sensor
 from ..errors import ParameterError
 
 __all__ = [
@@ -496,13 +497,13 @@ def kalman_kernel(n_axes, dt, R, q, sensor=None):
     F = kalman_design(dt, 1.0, 1.0).F
     params = {"filter.measurement_variance": R, "filter.process_noise": q}
     if sensor is not None:
-        params.update({"sensor.noise": sensor.noise, "sensor.amplitude": sensor.amplitude})
+        params.update(section_params("sensor", sensor, SENSOR_PARAMS))
     elif R is None:
         raise ParameterError("kalman_kernel: R = None needs the sensor whose noise sets it")
 
     def prepare(values):
         filt = section_from_params(Filter, "filter", values, ("measurement_variance", "process_noise"))
-        s = sensor and section_from_params(type(sensor), "sensor", values, ("noise", "amplitude"))
+        s = sensor and section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)
         return kalman_noise(dt, filt.process_noise)[:, :, None], measurement_variance(s, filt)
 
     def step(x, u, p):

@@ -31,7 +31,8 @@ import numpy as np
 from .. import _validate as _v
 from ..errors import ParameterError
 from .filters import PRIORS, Filter, kalman_design, kalman_noise, kalman_step, measurement_variance
-from .kernel import Kernel, io_block, section_from_params, vector_labels
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
+from .sensor import SENSOR_PARAMS, Sensor
 
 __all__ = ["OBSERVER_NAME", "OBSERVER_STATES", "OBSERVER_COVARIANCE", "OBSERVER_OUTPUTS", "PRIORS",
            "observer_input_gain", "observer_step", "observer_kernel", "observer_block", "observer_initial_state"]
@@ -115,7 +116,7 @@ def observer_step(x, P, y, u_prev, F, Q, R, b, dt):
 
 def _settings(values, sensor, gbar_fixed):
     filt = section_from_params(Filter, "filter", values, ("measurement_variance", "process_noise", "input_gain"))
-    s = sensor and section_from_params(type(sensor), "sensor", values, ("noise", "amplitude"))
+    s = sensor and section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)
     gbar = values.get("controller.Gbar", gbar_fixed)
     return filt, measurement_variance(s, filt), observer_input_gain(filt.input_gain, gbar)
 
@@ -162,7 +163,7 @@ def observer_kernel(n_axes, dt, filt, sensor=None, Gbar=None):
     params = {"filter.measurement_variance": filt.measurement_variance, "filter.process_noise": filt.process_noise,
               "filter.input_gain": filt.input_gain}
     if sensor is not None:
-        params.update({"sensor.noise": sensor.noise, "sensor.amplitude": sensor.amplitude})
+        params.update(section_params("sensor", sensor, SENSOR_PARAMS))
     if Gbar is not None:
         params["controller.Gbar"] = Gbar
 
