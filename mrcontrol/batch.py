@@ -26,12 +26,14 @@ import numpy as np
 from . import _io
 from ._format import num
 from .blocks.kernel import stack_members
-from .errors import AlgebraicLoopError, ParameterError, UnknownKeyError
+from .errors import ParameterError, UnknownKeyError
 from .diagram import build_loop, initial_state, scenario_params
+from .scheduling import feedthrough_order
 from .simulation import scenario_metrics
 from .scenario import Scenario
 
-__all__ = ["Plan", "plan", "run_kernels", "BatchResult", "batch_response", "simulate_batch", "check_params"]
+__all__ = ["Plan", "plan", "run_kernels", "BatchResult", "batch_response", "loop_response", "simulate_batch",
+           "check_params"]
 
 
 class _Block(NamedTuple):
@@ -102,30 +104,10 @@ def plan(loop, kernels=None):
         recs.append(_Block(sys.name, k, inp, slice(i_out, i_out + sys.noutputs),
                            slice(i_x, i_x + sys.nstates), _gather(cm[inp]), own))
         i_in, i_out, i_x = i_in + sys.ninputs, i_out + sys.noutputs, i_x + sys.nstates
-    order = _feedthrough_order(recs, cm, i_out)
+    order = feedthrough_order([r.kernel.direct_inputs() for r in recs], [r.inp for r in recs],
+                              [r.out for r in recs], cm, [r.name for r in recs])
     return Plan(tuple(recs[j] for j in order), cm, np.asarray(loop.output_map), i_out, i_in, i_x,
                 tuple(loop.output_labels), {**resolved, **loop.params}, loop.dt)
-
-
-def _feedthrough_order(recs, cm, n_out):
-    # Block b depends on a if a direct input of b reads an output of a.
-    owner = np.empty(n_out, dtype=int)
-    for j, r in enumerate(recs):
-        owner[r.out] = j
-    deps = []
-    for r in recs:
-        rows = cm[r.inp][r.kernel.direct_inputs()]
-        deps.append({int(owner[c]) for c in np.nonzero(np.any(rows != 0, axis=0))[0]})
-    order, done = [], set()
-    while len(order) < len(recs):
-        ready = [j for j in range(len(recs)) if j not in done and deps[j] <= done]   # a self-loop never is
-        if not ready:
-            cycle = sorted(recs[j].name for j in range(len(recs)) if j not in done)
-            raise AlgebraicLoopError(f"algebraic loop through direct-feedthrough blocks: {', '.join(cycle)}")
-        for j in ready:
-            order.append(j)
-            done.add(j)
-    return order
 
 
 def _gather(rows):
@@ -142,16 +124,14 @@ def _gather(rows):
     return (src, gain[:, None])
 
 
-def _read(gather, matrix, Z):
+def _reader(gather, matrix):
+    """A function ``Z -> rows`` reading signals as :func:`_gather` says (a view for a slice)."""
     if gather is None:
-        return matrix @ Z
+        return matrix.__matmul__
     if isinstance(gather, tuple):
-        return Z[gather[0]] * gather[1]
-    return Z[gather]
-
-
-def _inputs(rec, Y, plan_):
-    return _read(rec.gather, plan_.connect_map[rec.inp], Y)
+        src, gain = gather
+        return lambda Z: Z[src] * gain
+    return lambda Z: Z[gather]
 
 
 def check_params(known, params, where="params"):
@@ -254,46 +234,128 @@ def run_kernels(plan_, x0, times, record=None, params=None):
     dict
         Output base name → array (n_axes, B, n_t), like :func:`mrcontrol.simulation.signal` per member.
     """
-    x = np.array(x0, dtype=float)
-    B = x.shape[1]
-    if params is not None and len(params) != B:
-        raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
-    labels = plan_.output_labels
-    bases = [lab.split("[")[0] for lab in labels]
+    bases = [lab.split("[")[0] for lab in plan_.output_labels]
     keep = sorted(set(bases)) if record is None else list(record)
     rows = {b: [i for i, lab in enumerate(bases) if lab == b] for b in keep}
     for b, r in rows.items():
         if not r:
             raise ParameterError(f"record: {b!r} is not an output of the loop")
-    sel = [i for b in keep for i in rows[b]]
-    omap = plan_.output_map[sel]
-    from_y = _gather(omap[:, :plan_.n_outputs]) if not np.any(omap[:, plan_.n_outputs:]) else None
-    out = np.empty((len(sel), B, len(times)))
-    Y = np.zeros((plan_.n_outputs, B))
-    U = np.zeros((plan_.n_inputs, B))
-    ps = [_prepared(rec, params) for rec in plan_.blocks]
-    blocks = list(zip(plan_.blocks, ps))
-    stateful = [(rec, p) for rec, p in blocks if rec.kernel.update is not None]
-    with np.errstate(all="ignore"):
-        for k, t in enumerate(times):
-            for rec, p in blocks:
-                Y[rec.out] = rec.kernel.output(t, x[rec.state], _inputs(rec, Y, plan_), p)
-            if from_y is not None:
-                out[:, :, k] = _read(from_y, None, Y)
-            else:
-                for rec in plan_.blocks:
-                    U[rec.inp] = _inputs(rec, Y, plan_)
-                out[:, :, k] = omap @ np.concatenate([Y, U])
-            x_new = np.empty_like(x)
-            for rec, p in stateful:
-                x_new[rec.state] = rec.kernel.update(t, x[rec.state], _inputs(rec, Y, plan_), p)
-            x = x_new
+    out, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params)
     result, i = {}, 0
     for b in keep:
-        n = len(rows[b])
-        result[b] = out[i:i + n]
-        i += n
+        result[b] = out[i:i + len(rows[b])]
+        i += len(rows[b])
     return result
+
+
+def _live(plan_, sel):
+    """Whether each block of the plan must run: it has states, a recorded output or a probed input, or
+    a block that runs reads one of its outputs."""
+    cm, om, n_out = plan_.connect_map, plan_.output_map[sel], plan_.n_outputs
+    owner = np.empty(n_out, dtype=int)
+    for j, rec in enumerate(plan_.blocks):
+        owner[rec.out] = j
+    probed = np.any(om[:, n_out:] != 0, axis=0)
+    todo = [j for j, rec in enumerate(plan_.blocks) if rec.kernel.update is not None or probed[rec.inp].any()]
+    todo += [int(owner[c]) for c in np.nonzero(np.any(om[:, :n_out] != 0, axis=0))[0]]
+    live = [False] * len(plan_.blocks)
+    while todo:
+        j = todo.pop()
+        if not live[j]:
+            live[j] = True
+            todo += [int(owner[c]) for c in np.nonzero(np.any(cm[plan_.blocks[j].inp] != 0, axis=0))[0]]
+    return live
+
+
+def _step(plan_, x0, times, sel, params, states=False):
+    """Loop outputs ``sel`` (len(sel), B, n_t) and, with ``states``, the states (n_states, B, n_t) at
+    each sample time, before its update (as ``control.input_output_response`` records them).
+
+    Each block's output rows are written into one signal array ``Y`` in feedthrough order; its inputs are
+    views of ``Y`` where the connection map allows. States are held per block and replaced, not copied,
+    at each update. Blocks whose outputs nothing reads (and that have no states) do not run; records are
+    written one sample (a contiguous row) at a time and turned to time-last order at the end.
+    """
+    x0 = np.array(x0, dtype=float)
+    B = x0.shape[1]
+    if params is not None and len(params) != B:
+        raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
+    omap = plan_.output_map[sel]
+    from_y = _gather(omap[:, :plan_.n_outputs]) if not np.any(omap[:, plan_.n_outputs:]) else None
+    n_t = len(times)
+    out = np.empty((n_t, len(sel), B))
+    xs = np.empty((n_t, plan_.n_states, B)) if states else None
+    Y = np.zeros((plan_.n_outputs, B))
+    live = _live(plan_, sel)
+    blocks = [(rec, _prepared(rec, params), _reader(rec.gather, plan_.connect_map[rec.inp]))
+              for rec, on in zip(plan_.blocks, live) if on]
+    outputs = [(rec.kernel.output, j, rec.out, read, p) for j, (rec, p, read) in enumerate(blocks)]
+    updates = [(rec.kernel.update, j, rec.state, read, p) for j, (rec, p, read) in enumerate(blocks)
+               if rec.kernel.update is not None]
+    x = [x0[rec.state] for rec, _, _ in blocks]
+    record = _reader(from_y, None) if from_y is not None else None
+    every = [_reader(rec.gather, plan_.connect_map[rec.inp]) for rec in plan_.blocks]
+    every = [every[j] for j in np.argsort([rec.inp.start for rec in plan_.blocks])]   # input-list order
+    with np.errstate(all="ignore"):
+        for k, t in enumerate(times.tolist()):
+            if states:
+                for _, j, rows, _, _ in updates:
+                    xs[k, rows] = x[j]
+            for output, j, rows, read, p in outputs:
+                Y[rows] = output(t, x[j], read(Y), p)
+            if record is not None:
+                out[k] = record(Y)
+            else:                                            # an output reads a block's input
+                out[k] = omap @ np.concatenate([Y] + [read(Y) for read in every])
+            for update, j, rows, read, p in updates:         # each reads its own state only
+                x[j] = _state(update(t, x[j], read(Y), p), rows, B)
+    return _time_last(out), (_time_last(xs) if states else None)
+
+
+def _time_last(a):
+    # (n_t, rows, B) recorded a sample at a time -> (rows, B, n_t), contiguous for the metrics' reductions
+    return np.ascontiguousarray(np.moveaxis(a, 0, -1))
+
+
+def _state(x, rows, B):
+    # A kernel's next state as an (n, B) array (a kernel may return (n, 1) for members that agree).
+    x = np.asarray(x, dtype=float)
+    return x if x.shape == (rows.stop - rows.start, B) else np.broadcast_to(x, (rows.stop - rows.start, B))
+
+
+def loop_response(loop, timepts, initial_state, params=None):
+    """``control.input_output_response(loop, timepts, 0, initial_state, params=params)``, by the batched
+    runner with one member: the same ``control.TimeResponseData``, bit for bit, several times faster.
+
+    Parameters
+    ----------
+    loop : control.InterconnectedSystem
+        A closed discrete-time diagram of kernel-backed blocks.
+    timepts : array_like, shape (n_t,)
+        Sample times, s, spaced by ``loop.dt``.
+    initial_state : array_like, shape (n_states,)
+    params : dict, optional
+        Parameter values (names in ``loop.params``).
+
+    Returns
+    -------
+    control.TimeResponseData
+        Outputs and states with the loop's labels; ``.plot()`` draws them.
+
+    Raises
+    ------
+    UnknownKeyError, ParameterError
+        As :func:`batch_response`.
+    """
+    from .simulation import response_data
+    plan_ = plan(loop)
+    x0 = np.asarray(initial_state, dtype=float)
+    if x0.shape != (plan_.n_states,):
+        raise ParameterError(f"initial_state of shape {x0.shape}: must be ({plan_.n_states},), the loop's states")
+    members, _ = _members(params, 1, plan_.params)
+    t = _times(plan_, timepts)
+    y, x = _step(plan_, x0[:, None], t, list(range(len(plan_.output_labels))), members, states=True)
+    return response_data(loop, t, y[:, 0], x[:, 0], params=params)
 
 
 class BatchResult(NamedTuple):

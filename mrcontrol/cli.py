@@ -22,7 +22,7 @@ from . import _io
 from ._format import num, percent
 from .errors import MrcontrolError, ParameterError
 from .diagram import LOOP_OUTPUTS
-from .simulation import signal
+from .simulation import ENGINES, signal
 
 __all__ = ["main", "timeseries_csv"]
 
@@ -55,7 +55,7 @@ def _cmd_simulate(args):
     from .simulation import simulate
 
     scenario = load_scenario(args.scenario)
-    result = simulate(scenario)
+    result = simulate(scenario, engine=args.engine)
     csv = timeseries_csv(result)
     fig = plot_run(result, title=_printable(os.path.basename(args.scenario)))
     save_figure(fig, os.path.join(args.out, "plot.png"))
@@ -304,6 +304,8 @@ def _add_simulate(sub):
     s = sub.add_parser("simulate", help="run one scenario TOML file")
     s.add_argument("scenario", help="scenario TOML file (SI units)")
     s.add_argument("--out", default="mrcontrol-out", help="output directory (default: %(default)s)")
+    s.add_argument("--engine", choices=ENGINES, default=ENGINES[0],
+                   help="the batched kernels, or control.input_output_response; the same bits (default: %(default)s)")
     s.set_defaults(func=_cmd_simulate)
 
 

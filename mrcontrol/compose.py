@@ -22,6 +22,7 @@ from control.statesp import LinearICSystem
 
 from .drawing import Connection, _block_names, _check, connections
 from .errors import ParameterError
+from .scheduling import ordered
 
 __all__ = ["insert_block", "replace_block"]
 
@@ -106,7 +107,7 @@ def _rebuild(syslist, records, inputs, outputs, *, name, dt):
             patched = True
     if patched and isinstance(loop, LinearICSystem):    # its A, B, C, D were computed from the maps
         loop = LinearICSystem(loop, None, connection_type=loop.connection_type)
-    return loop
+    return loop if isinstance(loop, LinearICSystem) else ordered(loop)
 
 
 def _find_block(loop, name, what="name"):

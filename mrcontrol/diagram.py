@@ -37,6 +37,7 @@ from .blocks.sensor import sensor_block, sensor_noise_source
 from .blocks.trajectory import trajectory_source
 from .errors import ParameterError, UnknownKeyError
 from .scenario import Scenario
+from .scheduling import ordered
 
 __all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "ESTIMATORS", "rest_acceleration", "build_blocks", "build_loop", "error_block", "error_kernel",
            "initial_state", "loop_outputs", "scenario_params"]
@@ -199,8 +200,9 @@ def build_loop(scenario=None):
 
     Returns
     -------
-    control.InterconnectedSystem
-        Discrete-time (``dt = L``), no inputs, named ``"loop"``. Outputs ``p[i]``, ``v[i]``, ``p_d[i]``,
+    OrderedLoop
+        A ``control.InterconnectedSystem`` that finds its signals in one pass in feedthrough order
+        (:mod:`mrcontrol.scheduling`). Discrete-time (``dt = L``), no inputs, named ``"loop"``. Outputs ``p[i]``, ``v[i]``, ``p_d[i]``,
         ``e[i]``, ``u[i]``, ``u_sat[i]``, ``y[i]`` for each axis i (SI units), and with the Kalman
         estimator also ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (the observer adds ``d_hat[i]``). Its
         subsystems are ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``, ``sat``, ``plant``
@@ -213,10 +215,10 @@ def build_loop(scenario=None):
     names = loop_outputs(scenario)
     est, outs = ESTIMATORS.get(scenario.filter.placement, ("", ()))
     sources = {**_OUTPUT_SOURCES, **{s: f"{est}.{s}" for s in outs}}
-    return control.interconnect(
+    return ordered(control.interconnect(
         list(blocks.values()), connections=_connections(scenario.filter.placement), inplist=[],
         outlist=[sources[s] for s in names], outputs=[f"{s}[{i}]" for s in names for i in range(n)],
-        name="loop")
+        name="loop"))
 
 
 def loop_outputs(scenario):

@@ -1,9 +1,10 @@
-"""One run of the Fig. 3-1 loop through python-control, and the signals and metrics of its response.
+"""One run of the Fig. 3-1 loop, and the signals and metrics of its response.
 
-:func:`simulate` builds the loop of a scenario (:mod:`mrcontrol.diagram`) and runs it with
-:func:`control.input_output_response`; :func:`signal` reads one vector output of a response; and
-:func:`scenario_metrics` scores a run, or the members of a batch (:mod:`mrcontrol.batch`), against the
-scenario's segments, actuator limit and vessel. For many runs at once use
+:func:`simulate` builds the loop of a scenario (:mod:`mrcontrol.diagram`) and runs it with one of two
+engines that give the same bits: the batched kernels with one member (:func:`mrcontrol.batch.loop_response`,
+the default) or :func:`control.input_output_response`. :func:`signal` reads one vector output of a
+response; and :func:`scenario_metrics` scores a run, or the members of a batch (:mod:`mrcontrol.batch`),
+against the scenario's segments, actuator limit and vessel. For many runs at once use
 :func:`mrcontrol.batch.simulate_batch`, which steps the same kernels.
 """
 
@@ -19,7 +20,8 @@ from .metrics import compute_metrics
 from .scenario import Scenario
 from .vessel import wall_clearance
 
-__all__ = ["SimulationResult", "run_summary", "signal", "scenario_metrics", "simulate"]
+__all__ = ["ENGINES", "SimulationResult", "finite_part", "response_data", "run_summary", "signal",
+           "scenario_metrics", "simulate"]
 
 
 class SimulationResult(NamedTuple):
@@ -114,17 +116,29 @@ def scenario_metrics(scenarios, t, p_d, p, u_sat):
                            norm_limit=sc0.actuator.limit == "norm", clearance=clearance)
 
 
-def simulate(scenario=None):
-    """Run the closed loop with :func:`control.input_output_response` and compute its metrics.
+#: The engines of :func:`simulate`: the batched kernels with one member, or python-control itself.
+ENGINES = ("batched", "python-control")
 
-    A diverging run is reported through ``metrics["diverged"]``, never raised. A run whose signals
-    turn non-finite (NaN or inf) cannot go on through python-control: its response holds the finite
-    part, the samples before the blow-up, and its metrics are taken over that part.
+
+def simulate(scenario=None, engine="batched"):
+    """Run the closed loop of a scenario and compute its metrics.
+
+    Both engines run the loop of :func:`~mrcontrol.diagram.build_loop` and give the same
+    ``control.TimeResponseData``, bit for bit (``tests/test_engines.py``): the same time points,
+    outputs, states and labels. ``"batched"`` steps the blocks' kernels with the batched runner
+    (:func:`~mrcontrol.batch.batch_response`, one member), several times faster;
+    ``"python-control"`` calls :func:`control.input_output_response`.
+
+    A diverging run is reported through ``metrics["diverged"]``, never raised. A run whose outputs turn
+    non-finite (NaN or inf) keeps its finite part, the samples before the first non-finite output, and
+    its metrics are taken over that part.
 
     Parameters
     ----------
     scenario : Scenario, optional
         Default ``Scenario()``.
+    engine : {"batched", "python-control"}
+        Which engine steps the loop.
 
     Returns
     -------
@@ -134,17 +148,32 @@ def simulate(scenario=None):
     Raises
     ------
     ParameterError
-        If ``scenario`` is not a :class:`~mrcontrol.scenario.Scenario` (a file path, say).
+        If ``scenario`` is not a :class:`~mrcontrol.scenario.Scenario` (a file path, say), or
+        ``engine`` is not one of :data:`ENGINES`.
+
+    Examples
+    --------
+    >>> sc = Scenario().updated({"simulation.duration": 0.2})
+    >>> fast, slow = simulate(sc), simulate(sc, engine="python-control")
+    >>> bool((fast.response.outputs == slow.response.outputs).all()), fast.response.states.shape
+    (True, (11, 101))
     """
     scenario = Scenario() if scenario is None else scenario
     if not isinstance(scenario, Scenario):
         raise ParameterError(f"simulate(scenario={scenario!r}): must be a Scenario (read a TOML file with "
                              "mrcontrol.load_scenario first)")
+    if engine not in ENGINES:
+        raise ParameterError(f"simulate(engine={engine!r}): must be one of {', '.join(map(repr, ENGINES))}")
     loop = build_loop(scenario)
     t = scenario.simulation.times
     x0 = initial_state(scenario, loop)
     with np.errstate(all="ignore"):
-        resp, finite = _response(scenario, loop, t, x0)
+        if engine == "batched":
+            from .batch import loop_response
+            resp = loop_response(loop, t, x0)
+        else:
+            resp = control.input_output_response(loop, t, 0, x0)
+        resp, finite = finite_part(resp)
         metrics = scenario_metrics(scenario, resp.time, signal(resp, "p_d"), signal(resp, "p"),
                                    signal(resp, "u_sat"))
     if not finite:
@@ -153,22 +182,53 @@ def simulate(scenario=None):
     return SimulationResult(resp, metrics, scenario)
 
 
-def _response(scenario, loop, t, x0):
-    # python-control's response, and whether it covers the whole run. A NaN or inf signal makes
-    # python-control's feedthrough iteration fail ("algebraic loop detected": NaN never equals
-    # itself), so a run that blows up is found with the batched runner and re-run up to that sample.
-    try:
-        return control.input_output_response(loop, t, 0, x0), True
-    except RuntimeError:
-        pass
-    from .batch import simulate_batch
-    signals = simulate_batch([scenario], record=loop_outputs(scenario)).signals
-    rows = np.concatenate([signals[s][:, 0] for s in loop_outputs(scenario)])
-    n = int(np.argmin(np.all(np.isfinite(rows), axis=0))) if not np.isfinite(rows).all() else len(t) - 1
-    while n > 1:               # python-control needs two samples at least
-        try:
-            return control.input_output_response(loop, t[:n], 0, x0), False
-        except RuntimeError:   # a block output that is not a loop output went first
-            n -= 1
-    return control.TimeResponseData(t[:1], rows[:, :1], issiso=False, output_labels=loop.output_labels,
-                                    sysname=loop.name), False
+def response_data(loop, time, outputs, states, inputs=None, params=None):
+    """A ``control.TimeResponseData`` of ``loop`` made as ``control.input_output_response`` makes it.
+
+    Parameters
+    ----------
+    loop : control.InputOutputSystem
+        The system whose labels and name the response carries.
+    time : ndarray, shape (n_t,)
+    outputs : ndarray, shape (n_outputs, n_t)
+    states : ndarray, shape (n_states, n_t)
+    inputs : ndarray, shape (n_inputs, n_t), optional
+        Default: zeros (a closed loop has no inputs).
+    params : dict, optional
+        The parameters the run was given.
+    """
+    inputs = np.zeros((loop.ninputs, len(time))) if inputs is None else inputs
+    return _time_response(time, outputs, states, inputs, params, loop.issiso(), loop.output_labels,
+                          loop.input_labels, loop.state_labels, loop.name)
+
+
+def _time_response(time, y, x, u, params, issiso, output_labels, input_labels, state_labels, name):
+    return control.TimeResponseData(
+        time, y, x, u, params=params, issiso=issiso, output_labels=output_labels, input_labels=input_labels,
+        state_labels=state_labels, sysname=name, title="Input/output response for " + name, transpose=False,
+        return_x=False, squeeze=None, success=True, message=None)
+
+
+def finite_part(resp):
+    """The samples of a response before its first non-finite output (at least one), and whether that
+    is all of them.
+
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+        A loop response (no inputs).
+
+    Returns
+    -------
+    (control.TimeResponseData, bool)
+        ``resp`` itself and True when every output is finite.
+    """
+    y = np.asarray(resp.outputs).reshape(len(resp.output_labels), -1)
+    ok = np.all(np.isfinite(y), axis=0)
+    if ok.all():
+        return resp, True
+    n = max(int(np.argmin(ok)), 1)
+    x, u = np.asarray(resp.states)[..., :n], np.asarray(resp.inputs)[..., :n]
+    cut = _time_response(resp.time[:n], y[:, :n], x, u, resp.params, resp.issiso,
+                         resp.output_labels, resp.input_labels, resp.state_labels, resp.sysname)
+    return cut, False

@@ -65,7 +65,7 @@ def agreement_runs():
     for names in groups.values():
         batch = simulate_batch([scs[n] for n in names], record=_record(scs[names[0]]))
         for i, n in enumerate(names):
-            out[n] = (i, batch, mc.simulate(scs[n]))
+            out[n] = (i, batch, mc.simulate(scs[n], engine="python-control"))
     return out
 
 
@@ -162,7 +162,7 @@ def test_members_really_differ(member_runs):
 
 def test_one_member_equals_simulate(member_runs):
     scs, batch, _ = member_runs
-    single = mc.simulate(scs[3])
+    single = mc.simulate(scs[3], engine="python-control")
     np.testing.assert_allclose(batch.signals["p"][:, 3], mc.signal(single.response, "p"), rtol=0, atol=1e-9)
     np.testing.assert_allclose(batch.signals["u_sat"][:, 3], mc.signal(single.response, "u_sat"),
                                rtol=0, atol=1e-9)
@@ -414,6 +414,6 @@ def test_a_diverging_member_does_not_affect_its_neighbours():
         for key, arr in alone.metrics.items():
             np.testing.assert_allclose(batch.metrics[key][i], arr[0], rtol=1e-12, equal_nan=True, err_msg=key)
     # The diverging member itself is what simulate() gives.
-    single = mc.simulate(scs[1])
+    single = mc.simulate(scs[1], engine="python-control")
     assert single.metrics["diverged"] is True
     np.testing.assert_allclose(batch.signals["p"][:, 1], mc.signal(single.response, "p"), rtol=0, atol=1e-9)

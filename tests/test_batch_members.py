@@ -169,7 +169,7 @@ def _check_members(members, values, where, key=None):
     record = ["p", "u_sat"] + (["p_hat"] if kalman else [])
     batch = mrcontrol.simulate_batch(members, record=record)
     for i, (m, v) in enumerate(zip(members, values)):
-        single = mrcontrol.simulate(m)
+        single = mrcontrol.simulate(m, engine="python-control")
         what = f"{where}: member {i} ({v!r})"
         _assert_same(batch.time, single.response.time, f"{what} time")
         for s in record:

@@ -2,7 +2,8 @@
 
 The figures, their scenarios and the reported values are package data
 (``mrcontrol/data/thesis_results.json``), each row citing its figure. A noise-free figure is one run
-through :func:`mrcontrol.simulate` (python-control's ``input_output_response``). A noise figure
+through :func:`mrcontrol.simulate` (its default engine, the batched kernels with one member; the same
+bits as python-control's ``input_output_response``). A noise figure
 (``"seeds": N`` in its row) is N runs, seeds 0 … N-1, through the batched runner
 (:func:`mrcontrol.simulate_batch`); its metrics are the median and the 5–95 % range over the seeds.
 

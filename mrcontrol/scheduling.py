@@ -1,0 +1,187 @@
+"""The order in which a diagram's blocks compute their outputs, and a loop that uses it in python-control.
+
+python-control finds the signals of an ``InterconnectedSystem`` at each call by sweeping every block
+until the inputs stop changing (``_compute_static_io``): a chain of k direct-feedthrough blocks costs
+k + 1 sweeps, and ``input_output_response`` asks twice per step (once for the outputs, once for the
+update). Fig. 3-1 has a chain of four (``sensor → err/ctrl → sat``), so each block's output function
+ran about ten times per step.
+
+Ordered once by feedthrough (:func:`feedthrough_order`), one pass gives the same signals to the last
+bit: every block then reads inputs that are already final. :class:`OrderedLoop` is python-control's
+``InterconnectedSystem`` with that one pass, and it keeps the signals of the last (t, x, u) for the
+update that follows the output at the same point. :func:`ordered` makes any loop one; the loops of
+:func:`~mrcontrol.diagram.build_loop`, :func:`~mrcontrol.compose.insert_block` and
+:func:`~mrcontrol.compose.replace_block` are. The batched runner (:mod:`mrcontrol.batch`) steps blocks
+in the same order.
+"""
+
+import copy
+
+import control
+import numpy as np
+from control.statesp import LinearICSystem, StateSpace
+
+from .errors import AlgebraicLoopError, ParameterError
+
+__all__ = ["direct_inputs", "feedthrough_order", "OrderedLoop", "ordered"]
+
+
+def direct_inputs(sys):
+    """Indices of the inputs of ``sys`` that reach its outputs directly (feedthrough).
+
+    A kernel-backed block says so itself (:meth:`~mrcontrol.blocks.Kernel.direct_inputs`); a linear
+    system's are the nonzero columns of D; any other block is taken to feed every input through.
+
+    Parameters
+    ----------
+    sys : control.InputOutputSystem
+        A subsystem of an interconnection.
+
+    Returns
+    -------
+    list of int
+
+    Examples
+    --------
+    >>> import control
+    >>> direct_inputs(control.ss([[-1.0]], [[1.0, 0.0]], [[1.0]], [[0.0, 2.0]]))
+    [1]
+    """
+    kernel = getattr(sys, "kernel", None)
+    if kernel is not None:
+        return list(kernel.direct_inputs())
+    if isinstance(sys, StateSpace):
+        return [int(i) for i in np.nonzero(np.any(np.asarray(sys.D) != 0, axis=0))[0]]
+    return list(range(sys.ninputs))
+
+
+def feedthrough_order(direct, inputs, outputs, connect_map, names):
+    """Block indices in an order where each block's direct inputs come from blocks before it.
+
+    Parameters
+    ----------
+    direct : sequence of sequence of int
+        Per block, the indices of its direct-feedthrough inputs (its own numbering).
+    inputs, outputs : sequence of slice
+        Per block, its rows in the loop's input list and output list.
+    connect_map : ndarray, shape (n_inputs, n_outputs)
+        The interconnection's connection map.
+    names : sequence of str
+        Block names, for the error.
+
+    Returns
+    -------
+    list of int
+
+    Raises
+    ------
+    AlgebraicLoopError
+        If direct-feedthrough blocks form a cycle, naming them.
+    """
+    owner = np.empty(connect_map.shape[1], dtype=int)
+    for j, rows in enumerate(outputs):
+        owner[rows] = j
+    deps = []
+    for d, rows in zip(direct, inputs):
+        used = connect_map[rows][list(d)]
+        deps.append({int(owner[c]) for c in np.nonzero(np.any(used != 0, axis=0))[0]})
+    order, done = [], set()
+    while len(order) < len(deps):
+        ready = [j for j in range(len(deps)) if j not in done and deps[j] <= done]   # a self-loop never is
+        if not ready:
+            cycle = sorted(names[j] for j in range(len(deps)) if j not in done)
+            raise AlgebraicLoopError(f"algebraic loop through direct-feedthrough blocks: {', '.join(cycle)}")
+        order += ready
+        done.update(ready)
+    return order
+
+
+def _slices(counts):
+    edges = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+class OrderedLoop(control.InterconnectedSystem):
+    """python-control's ``InterconnectedSystem``, its signals found in one pass in feedthrough order.
+
+    It is an ``InterconnectedSystem`` in every other respect: ``control.input_output_response``,
+    ``control.linearize``, ``control.find_operating_point`` and ``control.interconnect`` take it as they
+    take any. Its signals equal python-control's own sweep to the last bit
+    (``tests/test_scheduling.py``); a loop whose blocks cannot be ordered (a cycle through blocks that
+    declare no feedthrough) falls back to python-control's sweep. Make one with :func:`ordered`.
+    """
+
+    def _schedule(self):
+        sched = self.__dict__.get("_mr_schedule")
+        if sched is None:
+            ins = _slices([s.ninputs for s in self.syslist])
+            outs = _slices([s.noutputs for s in self.syslist])
+            states = _slices([s.nstates for s in self.syslist])
+            try:
+                order = feedthrough_order([direct_inputs(s) for s in self.syslist], ins, outs,
+                                          np.asarray(self.connect_map), [s.name for s in self.syslist])
+            except AlgebraicLoopError:
+                order = None
+            sched = () if order is None else tuple(
+                (self.syslist[j], states[j], outs[j], self.connect_map[ins[j]], self.input_map[ins[j]])
+                for j in order)
+            self._mr_schedule, self._mr_last = sched, None
+        return sched
+
+    def _update_params(self, params):
+        self._mr_last = None
+        super()._update_params(params)
+
+    def _compute_static_io(self, t, x, u):
+        sched = self._schedule()
+        if not sched:
+            return super()._compute_static_io(t, x, u)
+        key = (t, x.dtype.str, x.tobytes(), u.dtype.str, u.tobytes())
+        last = self.__dict__.get("_mr_last")
+        if last is not None and last[0] == key:
+            return last[1]
+        n_in, n_out = self.connect_map.shape
+        ylist = np.zeros(n_out + n_in)
+        y = ylist[:n_out]
+        for sys, xs, ys, cm, im in sched:            # its direct inputs are final when it runs
+            ylist[ys] = sys._out(t, x[xs], cm @ y + np.dot(im, u)).reshape(-1)
+        ulist = self.connect_map @ y + np.dot(self.input_map, u)    # python-control's final inputs
+        ylist[n_out:] = ulist
+        self._mr_last = (key, (ulist, ylist))
+        return ulist, ylist
+
+
+def ordered(loop):
+    """An :class:`OrderedLoop` copy of an interconnection (the loop itself if it is one).
+
+    Parameters
+    ----------
+    loop : control.InterconnectedSystem
+        Any nonlinear interconnection, e.g. one wired by hand with ``control.interconnect``. Its blocks
+        are shared with the copy, as ``control.interconnect`` shares them.
+
+    Returns
+    -------
+    OrderedLoop
+
+    Raises
+    ------
+    ParameterError
+        If ``loop`` is not a nonlinear ``control.InterconnectedSystem`` (a linear interconnection is
+        simulated through its matrices and has no sweep to order).
+
+    Examples
+    --------
+    >>> import mrcontrol as mr
+    >>> type(ordered(mr.build_loop())).__name__
+    'OrderedLoop'
+    """
+    if isinstance(loop, OrderedLoop):
+        return loop
+    if not isinstance(loop, control.InterconnectedSystem) or isinstance(loop, LinearICSystem):
+        raise ParameterError(f"loop = {type(loop).__name__}: expected a nonlinear control.InterconnectedSystem "
+                             "(from control.interconnect of NonlinearIOSystem blocks)")
+    new = copy.copy(loop)
+    new.__class__ = OrderedLoop
+    new.__dict__.pop("_mr_schedule", None)
+    return new
