@@ -17,16 +17,17 @@ def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
 
     ``gt``/``ge``/``lt``/``le`` bound the value; the message states the allowed range.
     """
-    if isinstance(value, bool) or not isinstance(value, Real):
-        raise ParameterError(f"{name} = {value!r}: must be a real number")
-    value = float(value)
+    if type(value) is not float:                   # the common case skips the abstract-class test
+        if isinstance(value, bool) or not isinstance(value, Real):
+            raise ParameterError(f"{name} = {value!r}: must be a real number")
+        value = float(value)
     if math.isnan(value) or (math.isinf(value) and not allow_inf):
         raise ParameterError(f"{name} = {value!r}: must be finite")
-    lo = f"> {gt:g}" if gt is not None else (f">= {ge:g}" if ge is not None else None)
-    hi = f"< {lt:g}" if lt is not None else (f"<= {le:g}" if le is not None else None)
-    allowed = " and ".join(s for s in (lo, hi) if s)
     if ((gt is not None and not value > gt) or (ge is not None and not value >= ge)
             or (lt is not None and not value < lt) or (le is not None and not value <= le)):
+        lo = f"> {gt:g}" if gt is not None else (f">= {ge:g}" if ge is not None else None)
+        hi = f"< {lt:g}" if lt is not None else (f"<= {le:g}" if le is not None else None)
+        allowed = " and ".join(s for s in (lo, hi) if s)
         raise ParameterError(f"{name} = {value!r}: must be {allowed}")
     return value
 

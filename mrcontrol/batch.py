@@ -18,6 +18,7 @@ set of values once (:meth:`~mrcontrol.blocks.Kernel.prepared`) and the members a
 """
 
 import difflib
+import operator
 from collections.abc import Mapping
 from typing import NamedTuple
 
@@ -126,6 +127,8 @@ def _gather(rows):
 
 def _reader(gather, matrix):
     """A function ``Z -> rows`` reading signals as :func:`_gather` says (a view for a slice)."""
+    if not matrix.shape[0]:                  # a source: no inputs
+        return lambda Z, empty=np.zeros((0, 1)): empty
     if gather is None:
         return matrix.__matmul__
     if isinstance(gather, tuple):
@@ -194,12 +197,17 @@ def _members(params, n_members, known):
 
 
 def _prepared(rec, members):
-    """The block's ``p`` for the batch: each distinct set of values prepared once, members stacked."""
+    """The block's ``p`` for the batch (each distinct set of values prepared once, members stacked), and
+    whether every member has the same values."""
     if members is None or not rec.params:
-        return rec.kernel.prepared(rec.params)
+        return rec.kernel.prepared(rec.params), True
     names, memo, ps = tuple(rec.params), {}, []
+    every = operator.itemgetter(*names) if len(names) > 1 else (lambda m: (m[names[0]],))
     for m in members:
-        values = tuple(m.get(n, rec.params[n]) for n in names)
+        try:
+            values = every(m)                  # the member gives every value (scenario_params does)
+        except KeyError:
+            values = tuple(m.get(n, rec.params[n]) for n in names)
         try:
             key = values if hash(values) is not None else None
         except TypeError:                      # a list value: no memo
@@ -208,10 +216,11 @@ def _prepared(rec, members):
             p = rec.kernel.prepared(dict(zip(names, values)))
             if key is None:
                 ps.append(p)
+                memo[object()] = p             # counts as a distinct value set
                 continue
             memo[key] = p
         ps.append(memo[key])
-    return stack_members(ps, f"parameters of block {rec.name!r}")
+    return stack_members(ps, f"parameters of block {rec.name!r}"), len(memo) == 1
 
 
 def run_kernels(plan_, x0, times, record=None, params=None):
@@ -240,10 +249,10 @@ def run_kernels(plan_, x0, times, record=None, params=None):
     for b, r in rows.items():
         if not r:
             raise ParameterError(f"record: {b!r} is not an output of the loop")
-    out, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params)
+    take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params)
     result, i = {}, 0
     for b in keep:
-        result[b] = out[i:i + len(rows[b])]
+        result[b] = take(i, i + len(rows[b]))
         i += len(rows[b])
     return result
 
@@ -267,60 +276,118 @@ def _live(plan_, sel):
     return live
 
 
+class _Records:
+    """The recorded loop outputs, one sample at a time: rows that differ between members in an array
+    (rows, B, n_t); rows of a source every member shares (no inputs, no states, the same parameter
+    values: the desired path, say) once, in an array (rows, 1, n_t), handed out as a read-only
+    broadcast view. ``take(i, j)`` gives recorded rows i … j-1 as (j - i, B, n_t)."""
+
+    def __init__(self, plan_, sel, shared, B, n_t):
+        omap, n_out = plan_.output_map[sel], plan_.n_outputs
+        self.B = B
+        self.matrix = None if not np.any(omap[:, n_out:]) else omap
+        src = None
+        if self.matrix is None:
+            g = _gather(omap[:, :n_out])
+            src = (np.arange(n_out)[g] if g is not None and not isinstance(g, tuple) else None)
+        if src is None:                        # gains, sums or probes: every row in full
+            self.matrix = omap if self.matrix is None else self.matrix
+            src, shared = np.arange(len(sel)), np.zeros(len(sel), dtype=bool)
+            self.direct = False
+        else:
+            owner = np.empty(n_out, dtype=int)
+            for j, rec in enumerate(plan_.blocks):
+                owner[rec.out] = j
+            shared = np.array([shared[owner[r]] for r in src], dtype=bool)
+            self.direct = True
+        self.shared = shared
+        self.var, self.one = src[~shared], src[shared]
+        self.out = np.empty((len(self.var), B, n_t))
+        self.once = np.empty((len(self.one), 1, n_t))
+
+    def record(self, k, Y, inputs):
+        if not self.direct:
+            self.out[:, :, k] = self.matrix @ np.concatenate([Y] + [read(Y) for read in inputs])
+            return
+        self.out[:, :, k] = Y[self.var]
+        if len(self.one):
+            self.once[:, 0, k] = Y[self.one, 0]
+
+    def take(self, i, j):
+        shared = self.shared[i:j]
+        pos = np.cumsum(~self.shared) - 1, np.cumsum(self.shared) - 1
+        if not shared.any():
+            return self.out[pos[0][i]:pos[0][j - 1] + 1]
+        if shared.all():
+            return np.broadcast_to(self.once[pos[1][i]:pos[1][j - 1] + 1], (j - i, self.B, self.out.shape[-1]))
+        return np.concatenate([np.broadcast_to(self.once[pos[1][r]], self.out.shape[1:])[None] if shared[r - i]
+                               else self.out[pos[0][r]][None] for r in range(i, j)])
+
+
+def _program(plan_, sel, params, times):
+    """The blocks that run, with their prepared parameters and input readers; whether each block of the
+    plan is a source every member shares (its output, tried at the first time, has one column); and the
+    tabulated outputs (rows, (n, n_t)) of the shared sources whose kernels have a ``timeline``."""
+    live = _live(plan_, sel)
+    blocks, shared, tables = [], [], []
+    for rec, on in zip(plan_.blocks, live):
+        p, same = _prepared(rec, params)
+        source = same and not rec.kernel.inputs and not rec.kernel.states
+        if source and on:
+            with np.errstate(all="ignore"):
+                source = np.shape(rec.kernel.output(float(times[0]), None, None, p))[-1:] == (1,)
+        shared.append(bool(source))
+        if on and source and rec.kernel.timeline is not None:
+            with np.errstate(all="ignore"):
+                tables.append((rec.out, np.asarray(rec.kernel.timeline(times, p), dtype=float)))
+        elif on:
+            blocks.append((rec, p, _reader(rec.gather, plan_.connect_map[rec.inp])))
+    return blocks, shared, tables
+
+
 def _step(plan_, x0, times, sel, params, states=False):
-    """Loop outputs ``sel`` (len(sel), B, n_t) and, with ``states``, the states (n_states, B, n_t) at
-    each sample time, before its update (as ``control.input_output_response`` records them).
+    """Step the loop; returns ``take`` (recorded rows i … j-1 as (j - i, B, n_t), see :class:`_Records`)
+    and, with ``states``, the states (n_states, B, n_t) at each sample time, before its update (as
+    ``control.input_output_response`` records them).
 
     Each block's output rows are written into one signal array ``Y`` in feedthrough order; its inputs are
     views of ``Y`` where the connection map allows. States are held per block and replaced, not copied,
-    at each update. Blocks whose outputs nothing reads (and that have no states) do not run; records are
-    written one sample (a contiguous row) at a time and turned to time-last order at the end.
+    at each update. Blocks whose outputs nothing reads (and that have no states) do not run.
     """
     x0 = np.array(x0, dtype=float)
-    B = x0.shape[1]
+    B, n_t = x0.shape[1], len(times)
     if params is not None and len(params) != B:
         raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
-    omap = plan_.output_map[sel]
-    from_y = _gather(omap[:, :plan_.n_outputs]) if not np.any(omap[:, plan_.n_outputs:]) else None
-    n_t = len(times)
-    out = np.empty((n_t, len(sel), B))
-    xs = np.empty((n_t, plan_.n_states, B)) if states else None
-    Y = np.zeros((plan_.n_outputs, B))
-    live = _live(plan_, sel)
-    blocks = [(rec, _prepared(rec, params), _reader(rec.gather, plan_.connect_map[rec.inp]))
-              for rec, on in zip(plan_.blocks, live) if on]
+    blocks, shared, tables = _program(plan_, sel, params, times)
+    rec_ = _Records(plan_, sel, shared, B, n_t)
     outputs = [(rec.kernel.output, j, rec.out, read, p) for j, (rec, p, read) in enumerate(blocks)]
     updates = [(rec.kernel.update, j, rec.state, read, p) for j, (rec, p, read) in enumerate(blocks)
                if rec.kernel.update is not None]
-    x = [x0[rec.state] for rec, _, _ in blocks]
-    record = _reader(from_y, None) if from_y is not None else None
     every = [_reader(rec.gather, plan_.connect_map[rec.inp]) for rec in plan_.blocks]
     every = [every[j] for j in np.argsort([rec.inp.start for rec in plan_.blocks])]   # input-list order
+    xs = np.empty((plan_.n_states, B, n_t)) if states else None
+    Y = np.zeros((plan_.n_outputs, B))
+    x = [x0[rec.state] for rec, _, _ in blocks]
     with np.errstate(all="ignore"):
         for k, t in enumerate(times.tolist()):
             if states:
                 for _, j, rows, _, _ in updates:
-                    xs[k, rows] = x[j]
+                    xs[rows, :, k] = x[j]
+            for rows, table in tables:                       # shared sources, tabulated
+                Y[rows] = table[:, k, None]
             for output, j, rows, read, p in outputs:
                 Y[rows] = output(t, x[j], read(Y), p)
-            if record is not None:
-                out[k] = record(Y)
-            else:                                            # an output reads a block's input
-                out[k] = omap @ np.concatenate([Y] + [read(Y) for read in every])
+            rec_.record(k, Y, every)
             for update, j, rows, read, p in updates:         # each reads its own state only
                 x[j] = _state(update(t, x[j], read(Y), p), rows, B)
-    return _time_last(out), (_time_last(xs) if states else None)
-
-
-def _time_last(a):
-    # (n_t, rows, B) recorded a sample at a time -> (rows, B, n_t), contiguous for the metrics' reductions
-    return np.ascontiguousarray(np.moveaxis(a, 0, -1))
+    return rec_.take, xs
 
 
 def _state(x, rows, B):
     # A kernel's next state as an (n, B) array (a kernel may return (n, 1) for members that agree).
-    x = np.asarray(x, dtype=float)
-    return x if x.shape == (rows.stop - rows.start, B) else np.broadcast_to(x, (rows.stop - rows.start, B))
+    if type(x) is np.ndarray and x.shape == (rows.stop - rows.start, B) and x.dtype == np.float64:
+        return x
+    return np.broadcast_to(np.asarray(x, dtype=float), (rows.stop - rows.start, B))
 
 
 def loop_response(loop, timepts, initial_state, params=None):
@@ -354,8 +421,9 @@ def loop_response(loop, timepts, initial_state, params=None):
         raise ParameterError(f"initial_state of shape {x0.shape}: must be ({plan_.n_states},), the loop's states")
     members, _ = _members(params, 1, plan_.params)
     t = _times(plan_, timepts)
-    y, x = _step(plan_, x0[:, None], t, list(range(len(plan_.output_labels))), members, states=True)
-    return response_data(loop, t, y[:, 0], x[:, 0], params=params)
+    n_y = len(plan_.output_labels)
+    take, x = _step(plan_, x0[:, None], t, list(range(n_y)), members, states=True)
+    return response_data(loop, t, np.array(take(0, n_y)[:, 0]), x[:, 0], params=params)
 
 
 class BatchResult(NamedTuple):

@@ -82,7 +82,7 @@ def saturate(u, u_max, norm=False):
             # vector has no length, so no axis may pass unlimited.
             scale = np.where(size <= u_max, 1.0, u_max / size)
             return u * scale
-    return np.clip(u, -u_max, u_max)
+    return np.minimum(np.maximum(u, -u_max), u_max)      # np.clip's values, without its wrapper's cost
 
 
 def saturation_kernel(actuator, n_axes):

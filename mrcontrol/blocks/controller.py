@@ -266,7 +266,10 @@ def previous_command(u1, us1, g):
     >>> float(previous_command(0.01, 0.008, g))
     0.008
     """
-    return g.tdc_antiwindup * us1 + (1.0 - g.tdc_antiwindup) * u1
+    aw = g.tdc_antiwindup
+    if type(aw) is float and aw in (0.0, 1.0):      # one of them exactly (also when the other is not finite)
+        return us1 if aw else u1
+    return aw * us1 + (1.0 - aw) * u1
 
 
 def integral_update(integral, e, u1, us1, g, dt):
@@ -299,6 +302,8 @@ def integral_update(integral, e, u1, us1, g, dt):
     >>> round(float(integral_update(6.76e-5, 2e-4, 0.01, 0.008, g, 0.002)), 12)
     6e-05
     """
+    if type(g.Kaw) is float and g.Kaw == 0.0:      # no anti-windup term, exactly
+        return integral + dt * e
     return integral + dt * (e + g.Kaw * (us1 - u1))
 
 
@@ -419,26 +424,40 @@ def controller_law(y, reference, state, g, dt, mode="difference", time_constant=
     0.0005
     """
     est = controller_estimates(y, reference, state, g, dt, mode, time_constant, v_hat, a_hat)
-    x = sliding_variable(est.e, est.e_dot, est.integral, g)
-    bracket = tdc_term(reference.a_d, est.acc, est.e, est.e_dot, g) + tsm_term(x, g)
-    u = previous_command(state.u1, state.us1, g) + g.Gbar * bracket
+    u = _command(est.e, est.e_dot, est.acc, est.integral, reference.a_d, state, g)
     return ControlStep(u, est.integral, est.zv, est.za, est.a_now)
 
 
-def _rate_and_acceleration(y, state, dt, mode, time_constant, v_hat, a_hat):
-    # v̂ and the current acceleration estimate, with the new differentiator states (readings 6, 7, 22).
-    zv, za = state.zv, state.za
+def _command(e, e_dot, acc, integral, a_d, state, g):
+    # u = u_prev + Ḡ (TDC term + TSM term), eqs. 2-28, 2-29
+    x = sliding_variable(e, e_dot, integral, g)
+    bracket = tdc_term(a_d, acc, e, e_dot, g) + tsm_term(x, g)
+    return previous_command(state.u1, state.us1, g) + g.Gbar * bracket
+
+
+def _rate(y, state, dt, mode, time_constant, v_hat):
+    # v̂ and the velocity filter's new state (readings 6, 22)
     if mode == "external":
-        return v_hat, a_hat, zv, za
+        return v_hat, state.zv
     if mode == "velocity":
-        v_est, zv = filtered_derivative(y, zv, time_constant, dt)
-    else:
-        v_est = (y - state.y1) / dt
+        return filtered_derivative(y, state.zv, time_constant, dt)
+    return (y - state.y1) / dt, state.zv
+
+
+def _acceleration_now(y, state, dt, mode, time_constant, a_hat):
+    # the current acceleration estimate and the acceleration filter's new state (readings 7, 22)
+    if mode == "external":
+        return a_hat, state.za
     if mode == "acceleration":
-        a_now, za = filtered_derivative((y - state.y1) / dt, za, time_constant, dt)
-    else:
-        a_now = (y - 2.0 * state.y1 + state.y2) / dt**2
-    return v_est, a_now, zv, za
+        return filtered_derivative((y - state.y1) / dt, state.za, time_constant, dt)
+    return (y - 2.0 * state.y1 + state.y2) / dt**2, state.za
+
+
+def _delayed_acceleration(state, dt, mode):
+    # p̈_{t-L} of the delayed estimate: the stored one, or the backward difference one period back (reading 23)
+    if mode in ("acceleration", "external"):
+        return state.a1
+    return (state.y1 - 2.0 * state.y2 + state.y3) / dt**2
 
 
 def controller_estimates(y, reference, state, g, dt, mode="difference", time_constant=None, v_hat=None,
@@ -490,13 +509,9 @@ def controller_estimates(y, reference, state, g, dt, mode="difference", time_con
     """
     _v.choice("controller estimation mode", mode, ESTIMATION_MODES)     # else it would act as "difference"
     e = reference.p_d - y
-    v_est, a_now, zv, za = _rate_and_acceleration(y, state, dt, mode, time_constant, v_hat, a_hat)
-    if mode in ("acceleration", "external"):
-        acc = a_now if g.central else state.a1
-    elif g.central:
-        acc = a_now
-    else:
-        acc = (state.y1 - 2.0 * state.y2 + state.y3) / dt**2
+    v_est, zv = _rate(y, state, dt, mode, time_constant, v_hat)
+    a_now, za = _acceleration_now(y, state, dt, mode, time_constant, a_hat)
+    acc = a_now if g.central else _delayed_acceleration(state, dt, mode)
     e_dot = reference.v_d - v_est
     integral = integral_update(state.integral, e, state.u1, state.us1, g, dt)
     return Estimates(e, e_dot, acc, integral, zv, za, a_now)
@@ -585,28 +600,36 @@ def controller_kernel(controller, n_axes, dt, mode="difference", time_constant=N
 
     names = CONTROLLER_INPUTS + (ESTIMATE_INPUTS if mode == "external" else ())
     n_in, n_x = len(names), len(CONTROLLER_STATES)
+    at = {s: i for i, s in enumerate(names)}
+    i_y, i_pd, i_vd, i_ad, i_us, i_uc = (at[s] for s in ("y", "p_d", "v_d", "a_d", "u_sat", "u_cmd"))
+    i_vh, i_ah = at.get("v_hat"), at.get("a_hat")
 
     def split(x, u):
-        state = ControllerState(*x.reshape(n_x, n, -1))
-        us = dict(zip(names, u.reshape(n_in, n, -1)))
-        ref = Reference(*(us[s] for s in Reference._fields))
-        ext = {s: us[s] for s in ESTIMATE_INPUTS if s in us}
-        return state, us, ref, ext
+        return ControllerState(*x.reshape(n_x, n, -1)), u.reshape(n_in, n, -1)
 
     p0 = (control_gains(controller), tc)
 
     def output(t, x, u, p=p0):
-        state, us, ref, ext = split(x, u)
-        return controller_law(us["y"], ref, state, p[0], dt, mode, p[1], **ext).u
+        # controller_law's command, computing only what the command needs (no stored estimates)
+        (g, tc), (state, us) = p, split(x, u)
+        y = us[i_y]
+        e = us[i_pd] - y
+        acc = (_acceleration_now(y, state, dt, mode, tc, i_ah is not None and us[i_ah])[0] if g.central
+               else _delayed_acceleration(state, dt, mode))
+        e_dot = us[i_vd] - _rate(y, state, dt, mode, tc, i_vh is not None and us[i_vh])[0]
+        integral = integral_update(state.integral, e, state.u1, state.us1, g, dt)
+        return _command(e, e_dot, acc, integral, us[i_ad], state, g)
 
     def update(t, x, u, p=p0):
-        # The state update needs the estimates, not the command: the TSM term is not computed again.
-        state, us, ref, ext = split(x, u)
-        est = controller_estimates(us["y"], ref, state, p[0], dt, mode, p[1], **ext)
-        y = us["y"]
-        return np.concatenate(ControllerState(
-            y1=y, y2=state.y1, y3=state.y2, u1=us["u_cmd"], us1=us["u_sat"], integral=est.integral,
-            zv=est.zv, za=est.za, a1=np.broadcast_to(est.a_now, y.shape)))
+        # controller_estimates' states, computing only what the update stores (no command, no rate)
+        (g, tc), (state, us) = p, split(x, u)
+        y = us[i_y]
+        integral = integral_update(state.integral, us[i_pd] - y, state.u1, state.us1, g, dt)
+        zv = _rate(y, state, dt, mode, tc, None)[1] if mode == "velocity" else state.zv
+        a_now, za = _acceleration_now(y, state, dt, mode, tc, i_ah is not None and us[i_ah])
+        if a_now.shape != y.shape:
+            a_now = np.broadcast_to(a_now, y.shape)
+        return np.concatenate((y, state.y1, state.y2, us[i_uc], us[i_us], integral, zv, za, a_now))
 
     return Kernel(inputs=tuple(lab for s in names for lab in vector_labels(s, n)),
                   outputs=tuple(vector_labels("u", n)),

@@ -139,6 +139,8 @@ def disturbance_force(t, force, start):
     >>> disturbance_force(np.array([0.5, 1.0]), -2.5e-6, 1.0).tolist()
     [0.0, -2.5e-06]
     """
+    if type(t) is float and type(force) is float and type(start) is float:     # one time, one member
+        return force if t >= start - _TIME_EPS else 0.0
     return np.where(t >= np.asarray(start) - _TIME_EPS, force, 0.0)
 
 
@@ -187,9 +189,13 @@ def flow_kernel(profile, direction):
         return f.mean, f.amplitude, f.frequency
 
     def output(t, x, u, p=(profile.mean, profile.amplitude, profile.frequency)):
-        return unit * np.atleast_1d(flow_speed(t, *p))[None, :]
+        speed = flow_speed(t, *p)                      # a number, or one per member
+        return unit * (speed[None, :] if np.ndim(speed) else speed)
 
-    return Kernel(inputs=(), outputs=outputs, output=output,
+    def timeline(times, p):
+        return unit * flow_speed(np.asarray(times, dtype=float), *p)[None, :]
+
+    return Kernel(inputs=(), outputs=outputs, output=output, timeline=timeline,
                   params=section_params("blood.flow", profile, FLOW_PARAMS), prepare=prepare)
 
 
@@ -221,9 +227,13 @@ def disturbance_kernel(disturbance, up):
         return d.force, d.start
 
     def output(t, x, u, p=(disturbance.force, disturbance.start)):
-        return up * np.atleast_1d(disturbance_force(t, *p))[None, :]
+        d = disturbance_force(t, *p)                  # a number, or one per member
+        return up * (d[None, :] if np.ndim(d) else d)
 
-    return Kernel(inputs=(), outputs=tuple(vector_labels("d", up.size)), output=output,
+    def timeline(times, p):
+        return up * disturbance_force(np.asarray(times, dtype=float), *p)[None, :]
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("d", up.size)), output=output, timeline=timeline,
                   params=section_params("disturbance", disturbance, DISTURBANCE_PARAMS), prepare=prepare)
 
 

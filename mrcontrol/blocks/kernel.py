@@ -105,6 +105,11 @@ class Kernel:
         into what ``output`` and ``update`` read, validating them. Its numbers are floats, or arrays
         whose last axis has length 1 (the member), so that members stack along it. None: ``p`` is the
         dict of values itself.
+    timeline : callable or None
+        For a source (no inputs, no states): ``timeline(times, p) -> y`` of shape (n_outputs, n_t), the
+        outputs at every time at once for one member's ``p``, equal to ``output`` at each time to the
+        last bit (``tests/blocks/test_kernel.py`` checks the package's). The batched runner uses it for
+        a source every member shares, as a hand-written loop would tabulate the desired path.
 
     Examples
     --------
@@ -124,6 +129,7 @@ class Kernel:
     direct: object = None
     params: dict = field(default_factory=dict)
     prepare: object = None
+    timeline: object = None
 
     def direct_inputs(self):
         """Indices of the inputs with direct feedthrough to the outputs."""

@@ -210,13 +210,16 @@ class DragCoefficients(NamedTuple):
     """The constant factors of the drag law, made once per bead and blood (floats or batch arrays).
 
     ``F_d = Δv (stokes + |Δv| (form / (1 + reynolds_root √|Δv|) + newton))``, i.e. Stokes drag plus
-    ``½ ρ_f A |Δv| Δv (6 / (1 + √Re) + 0.4)``.
+    ``½ ρ_f A |Δv| Δv (6 / (1 + √Re) + 0.4)``. :func:`drag_from_coefficients` computes the middle
+    fraction as ``form_per_root / (inverse_root + √|Δv|)``, one array operation fewer.
     """
 
     stokes: object          #: 6 π η r · scale, N/(m/s)
     form: object            #: 6 · ½ ρ_f π r² · scale, N/(m/s)²
     newton: object          #: 0.4 · ½ ρ_f π r² · scale, N/(m/s)²
     reynolds_root: object   #: √(2 ρ_f r / η), so that √Re = reynolds_root √|Δv|
+    form_per_root: object   #: form / reynolds_root
+    inverse_root: object    #: 1 / reynolds_root
 
 
 def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
@@ -244,11 +247,14 @@ def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
     (2.8274334e-05, 11.2783)
     """
     quadratic = drag_scale * 0.5 * fluid_density * np.pi * radius**2
+    root = np.sqrt(2.0 * fluid_density * radius / viscosity)
     return DragCoefficients(
         stokes=drag_scale * 6.0 * np.pi * viscosity * radius,
         form=6.0 * quadratic,
         newton=0.4 * quadratic,
-        reynolds_root=np.sqrt(2.0 * fluid_density * radius / viscosity),
+        reynolds_root=root,
+        form_per_root=6.0 * quadratic / root,
+        inverse_root=1.0 / root,
     )
 
 
@@ -273,8 +279,8 @@ def drag_from_coefficients(dv, c):
     >>> round(float(drag_from_coefficients(np.array([0.1]), c)[0]) * 1e6, 4)
     5.3958
     """
-    speed = np.abs(dv[0]) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0))
-    return dv * (c.stokes + speed * (c.form / (1.0 + c.reynolds_root * np.sqrt(speed)) + c.newton))
+    speed = np.abs(dv) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0, keepdims=True))
+    return dv * (c.stokes + speed * (c.form_per_root / (c.inverse_root + np.sqrt(speed)) + c.newton))
 
 
 def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):

@@ -136,18 +136,20 @@ def plant_acceleration(v, u, v_f, d, k):
     >>> round(float(plant_acceleration(np.zeros((1, 1)), np.zeros((1, 1)), 0.0, 0.0, k)[0, 0]), 4)
     -8.5102
     """
-    return _acceleration(v, _held_force(u, d, k.force_gain, k.weight), v_f, k.drag, 1.0 / k.mass)
+    p = _parameters(k)               # the weight as given: (n_axes,) for 1-D arrays, a column for batches
+    return _acceleration(v, _held_acceleration(u, d, k.force_gain, k.weight, p.inv_mass), v_f, p.drag_per_mass)
 
 
-def _held_force(u, d, force_gain, weight):
-    # The forces that do not depend on v, summed once per period: V M u - W_a ẑ + d. The magnetic force
-    # is physics.magnetic_force with V M already multiplied out (force_gain), so its magnetization is 1.
-    return magnetic_force(u, force_gain, 1.0) - weight + d
+def _held_acceleration(u, d, force_gain, weight, inv_mass):
+    # The forces that do not depend on v, summed once per period and divided by the mass:
+    # (V M u - W_a ẑ + d) / m. The magnetic force is physics.magnetic_force with V M already multiplied
+    # out (force_gain), so its magnetization is 1.
+    return (magnetic_force(u, force_gain, 1.0) - weight + d) * inv_mass
 
 
-def _acceleration(v, held_force, v_f, drag, inv_mass):
-    # eq. 3-1 with the forces that do not depend on v summed once per period
-    return (held_force - drag_from_coefficients(v - v_f, drag)) * inv_mass
+def _acceleration(v, held, v_f, drag_per_mass):
+    # eq. 3-1: the held part less the drag, both per unit mass (the drag coefficients divided by m once)
+    return held - drag_from_coefficients(v - v_f, drag_per_mass)
 
 
 def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
@@ -180,22 +182,28 @@ def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
     >>> round(float(p[0, 0]), 15), round(float(v[0, 0]), 15)
     (0.0, 0.0)
     """
-    return _rk4(p, v, u, v_f, d, k.force_gain, k.weight, k.drag, 1.0 / k.mass, dt, n_substeps)
+    return _rk4(p, v, u, v_f, d, _parameters(k), dt, n_substeps)
 
 
-def _rk4(p, v, u, v_f, d, force_gain, weight, drag, inv_mass, dt, n_substeps):
+def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
+    # Classical RK4 on (p, v) with the held part of the acceleration computed once per period (eq. 3-1
+    # as _acceleration writes it, inlined). The stage sums are grouped (v + v4) + 2 (v2 + v3): four array
+    # operations instead of five.
+    k = params.constants
+    held = _held_acceleration(u, d, k.force_gain, k.weight, params.inv_mass)
+    c, drag = params.drag_per_mass, drag_from_coefficients
     h = dt / n_substeps
-    held = _held_force(u, d, force_gain, weight)
+    half, sixth = 0.5 * h, h / 6.0
     for _ in range(n_substeps):
-        a1 = _acceleration(v, held, v_f, drag, inv_mass)
-        v2 = v + 0.5 * h * a1
-        a2 = _acceleration(v2, held, v_f, drag, inv_mass)
-        v3 = v + 0.5 * h * a2
-        a3 = _acceleration(v3, held, v_f, drag, inv_mass)
+        a1 = held - drag(v - v_f, c)
+        v2 = v + half * a1
+        a2 = held - drag(v2 - v_f, c)
+        v3 = v + half * a2
+        a3 = held - drag(v3 - v_f, c)
         v4 = v + h * a3
-        a4 = _acceleration(v4, held, v_f, drag, inv_mass)
-        p = p + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
-        v = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        a4 = held - drag(v4 - v_f, c)
+        p = p + sixth * ((v + v4) + 2.0 * (v2 + v3))
+        v = v + sixth * ((a1 + a4) + 2.0 * (a2 + a3))
     return p, v
 
 
@@ -205,6 +213,7 @@ class PlantParameters(NamedTuple):
     constants: PlantConstants  #: with ``weight`` a column (n_axes, 1) (batched: (n_axes, B))
     drag: object               #: their :class:`~mrcontrol.blocks.physics.DragCoefficients`
     inv_mass: object           #: 1 / m, 1/kg
+    drag_per_mass: object      #: the drag coefficients divided by m (``reynolds_root`` as it is)
 
 
 def plant_parameters(constants):
@@ -226,8 +235,14 @@ def plant_parameters(constants):
     >>> p.constants.weight.shape, round(float(p.inv_mass) * 1e-6, 4)
     ((1, 1), 1.1052)
     """
-    k = _column(constants)
-    return PlantParameters(k, k.drag, 1.0 / k.mass)
+    return _parameters(_column(constants))
+
+
+def _parameters(k):
+    drag, inv_mass = k.drag, 1.0 / k.mass
+    per_mass = drag._replace(stokes=drag.stokes * inv_mass, form=drag.form * inv_mass,
+                             newton=drag.newton * inv_mass, form_per_root=drag.form_per_root * inv_mass)
+    return PlantParameters(k, drag, inv_mass, per_mass)
 
 
 def plant_kernel(bead, blood, up, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
@@ -280,13 +295,12 @@ def plant_kernel(bead, blood, up, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
     if dt is None:
         def update(t, x, u, p=p0):
             pos, v, uu, vf, d = split(x, u)
-            held = _held_force(uu, d, p.constants.force_gain, p.constants.weight)
-            return np.concatenate([v, _acceleration(v, held, vf, p.drag, p.inv_mass)])
+            held = _held_acceleration(uu, d, p.constants.force_gain, p.constants.weight, p.inv_mass)
+            return np.concatenate([v, _acceleration(v, held, vf, p.drag_per_mass)])
     else:
         def update(t, x, u, p=p0):
             pos, v, uu, vf, d = split(x, u)
-            k = p.constants
-            return np.concatenate(_rk4(pos, v, uu, vf, d, k.force_gain, k.weight, p.drag, p.inv_mass, dt, n_substeps))
+            return np.concatenate(_rk4(pos, v, uu, vf, d, p, dt, n_substeps))
 
     def output(t, x, u, p=None):
         return x

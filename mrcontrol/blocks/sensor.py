@@ -102,7 +102,10 @@ def _playback(table, dt, params, prepare):
     def output(t, x, u, p=table):
         return p[:, min(max(int(round(t / dt)), 0), n_samples - 1)]
 
-    return Kernel(inputs=(), outputs=tuple(vector_labels("n", n_axes)), output=output,
+    def timeline(times, p):
+        return np.stack([output(t, None, None, p)[:, 0] for t in np.asarray(times, dtype=float).tolist()], axis=1)
+
+    return Kernel(inputs=(), outputs=tuple(vector_labels("n", n_axes)), output=output, timeline=timeline,
                   params=params, prepare=prepare)
 
 

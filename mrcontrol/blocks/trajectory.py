@@ -9,6 +9,7 @@ The printed third segment of eq. 3-13 does not start at 10 mm (reading 5); the `
 builds it from the boundary conditions instead, which gives ``p(t) = 0.01 - q(t - 3.5)``.
 """
 
+import bisect
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -132,6 +133,11 @@ class Trajectory:
         c.setflags(write=False)
         return c
 
+    @cached_property
+    def _rows(self):
+        # The boundaries and each segment's coefficients per axis as Python floats, for one time point
+        return self.boundaries.tolist(), [c.T.tolist() for c in self._coef]
+
     def coefficients(self):
         """Quintic coefficients, shape (n_segments, 6, n_axes); a_k multiplies τ**k."""
         return self._coef.copy()
@@ -195,21 +201,31 @@ def evaluate_trajectory(traj, t):
     (0.005, 0.0125, 0.0)
     """
     t = np.asarray(t, dtype=float)
+    if t.ndim == 0:                                  # one time point: Python floats, the same bits
+        p, v, a = _at(traj, float(t))
+        return np.array(p), np.array(v), np.array(a)
     bounds = traj.boundaries
     coef = traj._coef                                # (n_seg, 6, n_axes)
-    n_seg = coef.shape[0]
-    if t.ndim == 0:                                  # fast path for the IO block
-        i = min(max(int(np.searchsorted(bounds, t, side="right")) - 1, 0), n_seg - 1)
-        tau = min(max(float(t), 0.0), bounds[-1]) - bounds[i]     # held before 0 and after the end
-        c = coef[i]                                  # (6, n_axes)
-    else:
-        idx = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, n_seg - 1)
-        tau = np.clip(t, 0.0, bounds[-1]) - bounds[idx]
-        c = np.moveaxis(np.moveaxis(coef[idx], -1, 0), -1, 0)   # (6, n_axes, n_t)
+    idx = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, coef.shape[0] - 1)
+    tau = np.clip(t, 0.0, bounds[-1]) - bounds[idx]
+    return _quintic(np.moveaxis(np.moveaxis(coef[idx], -1, 0), -1, 0), tau)   # c: (6, n_axes, n_t)
+
+
+def _quintic(c, tau):
+    # p, v, a of the quintic with coefficients c[0..5] at τ (Horner)
     p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
     v = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))
     a = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
     return p, v, a
+
+
+def _at(traj, t):
+    # p_d, v_d, a_d at one time t (s) as lists of floats, one per axis; held before 0 and after the end
+    bounds, rows = traj._rows
+    i = min(max(bisect.bisect_right(bounds, t) - 1, 0), len(rows) - 1)
+    tau = min(max(t, 0.0), bounds[-1]) - bounds[i]
+    pva = [_quintic(c, tau) for c in rows[i]]
+    return [x[0] for x in pva], [x[1] for x in pva], [x[2] for x in pva]
 
 
 def trajectory_kernel(traj):
@@ -232,10 +248,14 @@ def trajectory_kernel(traj):
     n = traj.n_axes
 
     def output(t, x, u, p=None):
-        return np.concatenate(evaluate_trajectory(traj, t))[:, None]
+        p_d, v_d, a_d = _at(traj, float(t))
+        return np.array(p_d + v_d + a_d)[:, None]
+
+    def timeline(times, p=None):
+        return np.concatenate(evaluate_trajectory(traj, np.asarray(times, dtype=float)))
 
     return Kernel(inputs=(), outputs=tuple(vector_labels("p_d", n) + vector_labels("v_d", n)
-                                           + vector_labels("a_d", n)), output=output)
+                                           + vector_labels("a_d", n)), output=output, timeline=timeline)
 
 
 def trajectory_source(traj, *, name="traj"):

@@ -248,9 +248,12 @@ def test_the_plant_computes_the_magnetic_force_with_physics_magnetic_force(monke
     k = k._replace(weight=k.weight[:, None])        # a column, as the blocks use it
     a = plant_acceleration(v, u, vf, d, k)
     assert calls
-    # Bit-identical to V M u written out: (V M u - W_a ẑ + d - F_d) / m.
-    expected = (k.force_gain * u - k.weight + d
-                - physics.drag_from_coefficients(v - vf, k.drag)) * (1.0 / k.mass)
+    # Bit-identical to V M u written out: (V M u - W_a ẑ + d) / m - F_d / m, the drag's coefficients
+    # divided by m once.
+    im, c = 1.0 / k.mass, k.drag
+    per_mass = c._replace(stokes=c.stokes * im, form=c.form * im, newton=c.newton * im,
+                          form_per_root=c.form_per_root * im)
+    expected = (k.force_gain * u - k.weight + d) * im - physics.drag_from_coefficients(v - vf, per_mass)
     np.testing.assert_array_equal(a, expected)
     calls.clear()
     sampled_plant(Bead(), Blood(), [0.0, 1.0], 2, L).dynamics(0.0, [0.0, 0.0, 0.0, 0.0], [0.05, 0.03, 0.0, 0.0, 0.0, 0.0])
