@@ -61,13 +61,14 @@ from .scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_d
 from .scenario_toml import default_scenario_toml, scenario_toml
 from .diagram import LOOP_OUTPUTS, build_blocks, build_loop, error_block, initial_state, scenario_params
 from .compose import insert_block, replace_block
+from .scheduling import OrderedLoop, ordered
 
 # Drawing a diagram: the connection listing, DOT, Mermaid and a picture of any interconnection.
 # (``mrcontrol.diagram`` is the function; the module that builds Fig. 3-1 stays importable as
 # ``from mrcontrol.diagram import build_loop``.)
 from .drawing import Connection, Connections, Diagram, connections, diagram, diagram_dot, diagram_mermaid, draw_diagram
-from .simulation import SimulationResult, signal, simulate
-from .batch import BatchResult, batch_response, check_params, plan, run_kernels, simulate_batch
+from .simulation import ENGINES, SimulationResult, signal, simulate
+from .batch import BatchResult, batch_response, check_params, loop_response, plan, run_kernels, simulate_batch
 from .studies.sweep import SweepTable, sweep
 
 # Named gain sets and scenarios (the thesis's, the noise case, the tuned sets): mrcontrol.presets
@@ -112,14 +113,15 @@ __all__ = [
     "AXES", "Scenario", "Simulation", "load_scenario", "scenario_from_dict", "scenario_toml",
     "default_scenario_toml",
     "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_loop", "error_block",
-    "initial_state", "scenario_params", "signal", "simulate",
+    "initial_state", "scenario_params", "signal", "simulate", "ENGINES", "OrderedLoop", "ordered",
     # composing: blocks of one's own in the thesis diagram
     "insert_block", "replace_block",
     # drawing
     "Connection", "Connections", "Diagram", "connections", "diagram", "diagram_dot", "diagram_mermaid",
     "draw_diagram",
     # batched runner
-    "BatchResult", "batch_response", "check_params", "plan", "run_kernels", "simulate_batch", "SweepTable", "sweep",
+    "BatchResult", "batch_response", "check_params", "loop_response", "plan", "run_kernels", "simulate_batch",
+    "SweepTable", "sweep",
     "DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "finite_prefix", "tracking_error",
     # named gain sets and scenarios
     "presets",

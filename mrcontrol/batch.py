@@ -242,6 +242,8 @@ def run_kernels(plan_, x0, times, record=None, params=None):
     -------
     dict
         Output base name → array (n_axes, B, n_t), like :func:`mrcontrol.simulation.signal` per member.
+        A signal of a source that every member shares (the desired path ``p_d``, say: no inputs, no
+        states, the same parameter values) is recorded once and given as a read-only broadcast view.
     """
     bases = [lab.split("[")[0] for lab in plan_.output_labels]
     keep = sorted(set(bases)) if record is None else list(record)
@@ -430,7 +432,7 @@ class BatchResult(NamedTuple):
     """What :func:`simulate_batch` and :func:`batch_response` return."""
 
     time: np.ndarray      #: sample times, s, shape (n_t,)
-    signals: dict         #: output base name → array (n_axes, B, n_t)
+    signals: dict         #: output base name → array (n_axes, B, n_t); a shared source's is a read-only view
     metrics: dict         #: metric name → array (B,), as ``metrics.json`` per member (empty for batch_response)
     scenarios: list       #: the members' scenarios (None for batch_response)
     params: list = None   #: each member's parameter values (None: the loop's own for every member)

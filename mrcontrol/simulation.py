@@ -14,7 +14,7 @@ import control
 import numpy as np
 
 from ._format import num
-from .diagram import build_loop, initial_state, loop_outputs
+from .diagram import build_loop, initial_state
 from .errors import ParameterError, UnknownKeyError
 from .metrics import compute_metrics
 from .scenario import Scenario
@@ -126,8 +126,9 @@ def simulate(scenario=None, engine="batched"):
     Both engines run the loop of :func:`~mrcontrol.diagram.build_loop` and give the same
     ``control.TimeResponseData``, bit for bit (``tests/test_engines.py``): the same time points,
     outputs, states and labels. ``"batched"`` steps the blocks' kernels with the batched runner
-    (:func:`~mrcontrol.batch.batch_response`, one member), several times faster;
-    ``"python-control"`` calls :func:`control.input_output_response`.
+    (:func:`~mrcontrol.batch.loop_response`, one member), the faster of the two;
+    ``"python-control"`` calls :func:`control.input_output_response` (which is itself one pass per
+    step on this loop: :mod:`mrcontrol.scheduling`).
 
     A diverging run is reported through ``metrics["diverged"]``, never raised. A run whose outputs turn
     non-finite (NaN or inf) keeps its finite part, the samples before the first non-finite output, and

@@ -108,7 +108,7 @@ class Kernel:
     timeline : callable or None
         For a source (no inputs, no states): ``timeline(times, p) -> y`` of shape (n_outputs, n_t), the
         outputs at every time at once for one member's ``p``, equal to ``output`` at each time to the
-        last bit (``tests/blocks/test_kernel.py`` checks the package's). The batched runner uses it for
+        last bit (``tests/blocks/test_timeline.py`` checks the package's). The batched runner uses it for
         a source every member shares, as a hand-written loop would tabulate the desired path.
 
     Examples
@@ -215,18 +215,22 @@ def io_block(kernel, *, name, dt):
     """
     prepared = _Prepared(kernel)
 
+    n_out = len(kernel.outputs)
+
     def outfcn(t, x, u, params):
+        # one column; t as a Python float, as the batched runner passes it (the same bits, and the
+        # kernels' one-time-point paths)
         x = np.asarray(x, dtype=float).reshape(-1, 1)
         u = np.asarray(u, dtype=float).reshape(-1, 1)
         p = prepared.p if params is prepared.source else prepared(params)     # the same dict: no call
-        y = np.asarray(kernel.output(t, x, u, p), dtype=float)
-        return y.reshape(len(kernel.outputs), -1)[:, 0]
+        y = np.asarray(kernel.output(float(t), x, u, p), dtype=float)
+        return y.reshape(n_out, -1)[:, 0]
 
     def updfcn(t, x, u, params):
         x = np.asarray(x, dtype=float).reshape(-1, 1)
         u = np.asarray(u, dtype=float).reshape(-1, 1)
         p = prepared.p if params is prepared.source else prepared(params)
-        return np.asarray(kernel.update(t, x, u, p), dtype=float)[:, 0]
+        return np.asarray(kernel.update(float(t), x, u, p), dtype=float)[:, 0]
 
     kwargs = dict(inputs=list(kernel.inputs), outputs=list(kernel.outputs), dt=dt, name=name,
                   params=dict(kernel.params))

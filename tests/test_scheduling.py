@@ -1,0 +1,144 @@
+"""OrderedLoop: python-control's InterconnectedSystem with its signals found in one pass in feedthrough order.
+
+Its signals must equal python-control's own sweep to the last bit, in every python-control tool that
+calls them (input_output_response, linearize, find_operating_point, dynamics/output), on the thesis loop
+and on loops wired by hand, including blocks without a kernel; a loop it cannot order falls back to
+the sweep.
+"""
+
+import control
+import numpy as np
+import pytest
+
+import mrcontrol as mr
+from mrcontrol.scheduling import OrderedLoop, direct_inputs, feedthrough_order, ordered
+
+SHORT = {"simulation.duration": 0.4}
+
+
+def _stock(loop):
+    """The same interconnection, evaluated by python-control's own sweep."""
+    stock = control.InterconnectedSystem.__new__(control.InterconnectedSystem)
+    stock.__dict__.update(loop.__dict__)
+    return stock
+
+
+@pytest.mark.parametrize("change", [
+    {}, {"sensor.noise": "uniform"}, {"filter.placement": "feedback"}, {"filter.placement": "command"},
+    {"filter.placement": "velocity"}, {"filter.placement": "kalman", "sensor.noise": "uniform"},
+    {"filter.placement": "observer", "sensor.noise": "uniform"}, {"trajectory.preset": "thesis-2d"},
+])
+def test_the_ordered_loop_equals_python_controls_sweep_bit_for_bit(change):
+    sc = mr.Scenario().updated(change).updated(SHORT)
+    loop = mr.build_loop(sc)
+    assert isinstance(loop, OrderedLoop) and isinstance(loop, control.InterconnectedSystem)
+    t, x0 = sc.simulation.times, mr.initial_state(sc, loop)
+    a = control.input_output_response(loop, t, 0, x0)
+    b = control.input_output_response(_stock(loop), t, 0, x0)
+    np.testing.assert_array_equal(a.outputs, b.outputs)
+    np.testing.assert_array_equal(a.states, b.states)
+
+
+def test_each_block_output_runs_once_per_step_instead_of_once_per_sweep():
+    sc = mr.Scenario().updated({"simulation.duration": 0.2})
+    loop = mr.build_loop(sc)
+    calls = {}
+    for sys in loop.syslist:
+        def counted(t, x, u, params, f=sys.outfcn, name=sys.name):
+            calls[name] = calls.get(name, 0) + 1
+            return f(t, x, u, params)
+        sys.outfcn = counted
+    n = len(sc.simulation.times)
+    control.input_output_response(loop, sc.simulation.times, 0, mr.initial_state(sc, loop))
+    assert calls == {s.name: n for s in loop.syslist}          # the update reuses the output's pass
+    calls.clear()
+    control.input_output_response(_stock(loop), sc.simulation.times, 0, mr.initial_state(sc, loop))
+    assert min(calls.values()) >= 4 * n                         # the sweep: two calls, several sweeps each
+
+
+def test_linearize_and_find_operating_point_equal_the_sweeps():
+    sc = mr.Scenario().updated({"blood.flow.amplitude": 0.0, "simulation.duration": 1.0})
+    loop = mr.build_loop(sc)
+    x0 = mr.initial_state(sc, loop)
+    a = control.linearize(loop, x0, [], params={"controller.Gbar": 0.0006})
+    b = control.linearize(_stock(loop), x0, [], params={"controller.Gbar": 0.0006})
+    np.testing.assert_array_equal(a.A, b.A)
+    np.testing.assert_array_equal(a.C, b.C)
+    np.testing.assert_array_equal(loop.dynamics(0.5, x0, []), _stock(loop).dynamics(0.5, x0, []))
+    np.testing.assert_array_equal(loop.output(0.5, x0, []), _stock(loop).output(0.5, x0, []))
+
+
+def test_a_new_params_dict_is_not_answered_from_the_last_point():
+    sc = mr.Scenario().updated(SHORT)
+    loop = mr.build_loop(sc)
+    x0 = mr.initial_state(sc, loop)
+    u1 = loop.output(0.1, x0, [], params={"controller.Gbar": 0.001})
+    u2 = loop.output(0.1, x0, [], params={"controller.Gbar": 0.002})     # same t, x, u: new params
+    rows = [i for i, lab in enumerate(loop.output_labels) if lab == "u[0]"]
+    assert u2[rows[0]] != u1[rows[0]]
+    assert u2[rows[0]] == pytest.approx(2 * u1[rows[0]], rel=1e-12)      # u_0 = Ḡ a_d at rest
+
+
+def _gain_block(name, k, direct=True):
+    # A plain control.nlsys block without a kernel: y = k u (static) or y = x, x' = k u (no feedthrough)
+    if direct:
+        return control.nlsys(None, lambda t, x, u, p: k * u, inputs=["u"], outputs=["y"], name=name, dt=0.1)
+    return control.nlsys(lambda t, x, u, p: x + k * u, lambda t, x, u, p: x, inputs=["u"], outputs=["y"],
+                         states=["x"], name=name, dt=0.1)
+
+
+def test_a_hand_wired_loop_of_plain_blocks_is_ordered_and_equals_the_sweep():
+    loop = control.interconnect([_gain_block("a", 0.5, direct=False), _gain_block("b", -0.3)],
+                                connections=[["a.u", "b.y"], ["b.u", "a.y"]], inplist=[], outlist=["a.y", "b.y"],
+                                outputs=["ya", "yb"], name="hand")
+    fast = ordered(loop)
+    assert isinstance(fast, OrderedLoop) and not isinstance(loop, OrderedLoop)   # a copy; the user's loop kept
+    t = np.arange(0, 2.0, 0.1)
+    a = control.input_output_response(fast, t, 0, [1.0])
+    b = control.input_output_response(loop, t, 0, [1.0])
+    np.testing.assert_array_equal(a.outputs, b.outputs)
+    assert a.outputs[0, 1] == pytest.approx(1.0 - 0.15)                          # x1 = x0 + 0.5 (-0.3 x0)
+    assert ordered(fast) is fast
+
+
+def test_a_loop_it_cannot_order_falls_back_to_the_sweep():
+    # two blocks without kernels are taken to feed every input through: a cycle, so the sweep decides
+    # (and python-control's own answer for a real algebraic loop is kept)
+    loop = control.interconnect([_gain_block("a", 0.5), _gain_block("b", -0.3)],
+                                connections=[["a.u", "b.y"], ["b.u", "a.y"]], inplist=[], outlist=["a.y"],
+                                outputs=["ya"], name="cycle")
+    fast = ordered(loop)
+    assert fast._schedule() == ()
+    np.testing.assert_array_equal(fast.output(0.0, [], []), loop.output(0.0, [], []))
+
+
+def test_direct_inputs_and_the_order():
+    loop = mr.build_loop(mr.Scenario())
+    names = [s.name for s in loop.syslist]
+    assert direct_inputs(loop.syslist[names.index("plant")]) == []
+    assert direct_inputs(control.nlsys(None, lambda t, x, u, p: u, inputs=2, outputs=1)) == [0, 1]
+    order = [s.name for s, *_ in loop._schedule()]
+    for before, after in [("plant", "sensor"), ("noise", "sensor"), ("sensor", "ctrl"), ("traj", "ctrl"),
+                          ("ctrl", "sat"), ("traj", "err"), ("plant", "err")]:
+        assert order.index(before) < order.index(after), (before, after)
+    cm = np.array([[0.0, 1.0], [1.0, 0.0]])
+    with pytest.raises(mr.AlgebraicLoopError, match="algebraic loop through direct-feedthrough blocks: a, b"):
+        feedthrough_order([[0], [0]], [slice(0, 1), slice(1, 2)], [slice(0, 1), slice(1, 2)], cm, ["a", "b"])
+
+
+@pytest.mark.parametrize("bad", [control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), "loop", None])
+def test_ordered_refuses_what_is_not_a_nonlinear_interconnection(bad):
+    with pytest.raises(mr.ParameterError, match=r"expected a nonlinear control\.InterconnectedSystem"):
+        ordered(bad)
+
+
+def test_compose_keeps_the_loop_ordered():
+    sc = mr.Scenario().updated(SHORT)
+    loop = mr.build_loop(sc)
+    gain = mr.io_block(mr.Kernel(inputs=("u[0]",), outputs=("y[0]",), output=lambda t, x, u, p: 1.0 * u),
+                       name="g", dt=None)
+    new = mr.insert_block(loop, gain, "sat.u_sat", "plant.u")
+    assert isinstance(new, OrderedLoop)
+    t, x0 = sc.simulation.times, mr.initial_state(sc, new)
+    np.testing.assert_array_equal(control.input_output_response(new, t, 0, x0).outputs,
+                                  control.input_output_response(_stock(new), t, 0, x0).outputs)
