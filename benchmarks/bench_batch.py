@@ -25,19 +25,19 @@ Smoke run:  python benchmarks/bench_batch.py --members 200 --repeats 1 --duratio
 """
 
 import argparse
-import importlib.util
 import os
-import platform
 import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import control
 import numpy as np
 
 import mrcontrol as mr
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import g4, machine_line, reference_loops  # noqa: E402
 from mrcontrol.studies.sweep import run_members, sweep
 
 #: The engine must reproduce hand_fused's positions to this (m).
@@ -50,30 +50,6 @@ def members(n):
     gbars = np.linspace(0.0005, 0.002, n)
     return base, gbars, [base.updated({"simulation.seed": s, "controller.Gbar": float(g)})
                          for s, g in enumerate(gbars)]
-
-
-def reference_loops():
-    """``benchmarks/reference_loops.py``, imported by path (this script may be run from anywhere)."""
-    mod = sys.modules.get("reference_loops")
-    if mod is None:
-        path = Path(__file__).resolve().parent / "reference_loops.py"
-        spec = importlib.util.spec_from_file_location("reference_loops", path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules["reference_loops"] = mod
-        spec.loader.exec_module(mod)
-    return mod
-
-
-def machine_line():
-    """mrcontrol, control, numpy and Python versions, processor / machine, CPU count."""
-    return (f"mrcontrol {mr.__version__}, control {control.__version__}, numpy {np.__version__}, "
-            f"Python {platform.python_version()}, processor {platform.processor() or '(not reported)'} / "
-            f"{platform.machine()}, os.cpu_count() = {os.cpu_count()}")
-
-
-def g4(x):
-    """A number to 4 significant digits."""
-    return f"{x:.4g}"
 
 
 def engine(scs):
@@ -191,7 +167,7 @@ def main(argv=None):
                   f"{g4(min(v) / member_steps * 1e9):>16}{g4(min(v) / best['hand']):>14}")
         print(f"  ratio engine / hand-fused (min): {g4(best['engine'] / best['hand'])}   (goal <= 1.0); "
               f"median: {g4(statistics.median(times['engine']) / statistics.median(times['hand']))}")
-        print(f"  max |Δp| engine vs hand-fused: {diff!r} m   (tolerance {TOL:g})")
+        print(f"  max |Δp| engine vs hand-fused: {g4(diff)} m   (tolerance {TOL:g})")
         if not diff <= TOL:
             failures.append(f"B = {n}: max |Δp| = {diff!r} m > {TOL:g}")
         if args.also_io_and_sweep:

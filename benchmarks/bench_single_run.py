@@ -28,9 +28,6 @@ Smoke run:  python benchmarks/bench_single_run.py --repeat 1 --duration 0.5
 """
 
 import argparse
-import importlib.util
-import os
-import platform
 import statistics
 import sys
 import time
@@ -41,36 +38,15 @@ import control
 import numpy as np
 
 import mrcontrol as mr
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import g4, machine_line, reference_loops  # noqa: E402
 from mrcontrol.batch import loop_response
 
 #: The state and inputs of the per-block table are taken at this time of the run (s), or at its end.
 PROBE_TIME = 1.0
 #: Steps over which the per-block calls are counted.
 COUNT_STEPS = 200
-
-
-def reference_loops():
-    """``benchmarks/reference_loops.py``, imported by path (this script may be run from anywhere)."""
-    mod = sys.modules.get("reference_loops")
-    if mod is None:
-        path = Path(__file__).resolve().parent / "reference_loops.py"
-        spec = importlib.util.spec_from_file_location("reference_loops", path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules["reference_loops"] = mod
-        spec.loader.exec_module(mod)
-    return mod
-
-
-def machine_line():
-    """mrcontrol, control, numpy and Python versions, processor / machine, CPU count."""
-    return (f"mrcontrol {mr.__version__}, control {control.__version__}, numpy {np.__version__}, "
-            f"Python {platform.python_version()}, processor {platform.processor() or '(not reported)'} / "
-            f"{platform.machine()}, os.cpu_count() = {os.cpu_count()}")
-
-
-def g4(x):
-    """A number to 4 significant digits."""
-    return f"{x:.4g}"
 
 
 def stock_loop(loop):
