@@ -2,9 +2,11 @@
 
 Every block is made by its own factory and the blocks are wired with ``control.interconnect`` by signal
 name (``["ctrl.y", "sensor.y"]``), never by index; the loop is then run with
-``control.input_output_response``. The scenario is the noisy one of Fig. 3-12b (Gbar = 0.0002,
-K_tsm = 370, uniform sensor noise of ±0.1 mm, seed 0). The script checks that the hand-built diagram
-gives the same true position p as ``mrcontrol.simulate`` and prints the largest difference.
+``control.input_output_response`` (python-control's own sweep of the blocks: a loop wired by hand is a
+plain ``InterconnectedSystem``; ``mrcontrol.ordered(diagram)`` would evaluate it in one pass). The
+scenario is the noisy one of Fig. 3-12b (Gbar = 0.0002, K_tsm = 370, uniform sensor noise of ±0.1 mm,
+seed 0). The script checks that the hand-built diagram gives the same true position p as
+``mrcontrol.simulate`` and prints the largest difference.
 
 Run:  python examples/custom_diagram.py [--out custom_diagram.png]
 """
