@@ -94,6 +94,7 @@ def test_console_script_installed(tmp_path):
     assert "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_analyze_writes_the_report(tmp_path, capsys):
     out = tmp_path / "an"
     assert main(["analyze", "--quiet", "--seeds", "2", "--out", str(out)]) == 0

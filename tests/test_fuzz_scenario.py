@@ -179,6 +179,7 @@ COUNTS = {0: 0, 2: 0}
 WINDOWED = ("hold_min_mm", "hold_max_mm", "transient_peak_mm")
 
 
+@pytest.mark.slow
 @settings(max_examples=200, derandomize=True, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(scenarios())

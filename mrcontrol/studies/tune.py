@@ -214,8 +214,9 @@ def _search(scenario, seeds, bounds, score, maxiter, popsize, seed, bar):
         count["evaluations"] += len(sets)
         return np.array([score(r) for r in evaluate_gains(scenario, sets, seeds)])
 
-    x0 = [np.clip(REFERENCE_SETS["Fig. 3-12b"].get(k, 0.5 * (lo + hi)), lo, hi) for k, (lo, hi) in bounds.items()]
-    x0 = [np.log10(v) if lg else v for v, lg in zip(x0, logs)]
+    start = {k: float(np.clip(REFERENCE_SETS["Fig. 3-12b"].get(k, 0.5 * (lo + hi)), lo, hi))
+             for k, (lo, hi) in bounds.items()}
+    x0 = [np.log10(start[k]) if lg else start[k] for k, lg in zip(keys, logs)]
     search = [tuple(np.log10(bounds[k])) if lg else bounds[k] for k, lg in zip(keys, logs)]
     def callback(*args, **kwargs):       # returns None: a true value would stop the search
         bar.update(1)
@@ -223,7 +224,12 @@ def _search(scenario, seeds, bounds, score, maxiter, popsize, seed, bar):
     result = differential_evolution(objective, search, vectorized=True, updating="deferred",
                                     maxiter=maxiter, popsize=popsize, seed=seed, polish=False, x0=x0,
                                     tol=1e-6, callback=callback)
-    return to_gains(result.x), float(result.fun), count["evaluations"]
+    # The search sees the start only through its own scaling (a few ulps off), which a run near the wall
+    # can feel: the start itself, exactly, is the floor of the result.
+    start_score = score(evaluate_gains(scenario, [start], seeds)[0])
+    if start_score <= result.fun:
+        return start, float(start_score), count["evaluations"] + 1
+    return to_gains(result.x), float(result.fun), count["evaluations"] + 1
 
 
 def _dynamics(scenario):

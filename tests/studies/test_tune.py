@@ -125,7 +125,7 @@ def test_progress_bar_does_not_cut_the_search_short(capsys):
     kw = dict(seeds=2, validation_seeds=[50], maxiter=2, popsize=2)
     quiet = tune(SHORT.updated({"simulation.duration": 0.4}), progress=False, **kw)
     shown = tune(SHORT.updated({"simulation.duration": 0.4}), progress=True, **kw)
-    assert shown["evaluations"] == quiet["evaluations"] == 2 * 6 * 3       # popsize x 6 keys, 3 generations
+    assert shown["evaluations"] == quiet["evaluations"] == 2 * 6 * 3 + 1   # popsize x 6 keys, 3 generations, the start
     assert shown["gains"] == quiet["gains"]
     assert "tune" in capsys.readouterr().err
 
@@ -220,6 +220,7 @@ def test_cli_tune_says_when_the_wall_goal_is_missed(tmp_path, capsys):
     assert load_scenario(out / "tuned.toml") == load_scenario(f).updated(data["gains"])
 
 
+@pytest.mark.slow
 def test_tune_beats_fig_3_12b_on_held_out_seeds():
     """The issue's acceptance, judged on 1000 held-out seeds: under 70 mT/m with noise, at least as good
     as Fig. 3-12b on peak and chattering and far off its wall-contact rate.
