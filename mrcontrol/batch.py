@@ -162,8 +162,9 @@ def check_params(known, params, where="params"):
     mrcontrol.errors.UnknownKeyError: params: unknown parameter 'controller.Gbr' (did you mean 'controller.Gbar'?)...
     """
     known = list(known)
+    names = set(known)
     for name in params:
-        if name not in known:
+        if name not in names:
             close = difflib.get_close_matches(str(name), known, n=2)
             hint = f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
             raise UnknownKeyError(f"{where}: unknown parameter {name!r}{hint}; the loop's parameters are in "
@@ -251,12 +252,16 @@ def run_kernels(plan_, x0, times, record=None, params=None):
     for b, r in rows.items():
         if not r:
             raise ParameterError(f"record: {b!r} is not an output of the loop")
-    take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params)
-    result, i = {}, 0
-    for b in keep:
-        result[b] = take(i, i + len(rows[b]))
-        i += len(rows[b])
-    return result
+    take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params, groups=[len(rows[b]) for b in keep])
+    return {b: take(g) for g, b in enumerate(keep)}
+
+
+def _as_slice(idx):
+    # consecutive indices as a slice (a view when indexing), else the index array
+    idx = np.asarray(idx, dtype=int)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx if idx.size else slice(0, 0)
 
 
 def _live(plan_, sel):
@@ -278,13 +283,20 @@ def _live(plan_, sel):
     return live
 
 
+#: Bytes of the buffer that gathers recorded samples before they go, a block at a time, to time-last order.
+_CHUNK_BYTES = 1 << 22
+
+
 class _Records:
     """The recorded loop outputs, one sample at a time: rows that differ between members in an array
     (rows, B, n_t); rows of a source every member shares (no inputs, no states, the same parameter
     values: the desired path, say) once, in an array (rows, 1, n_t), handed out as a read-only
-    broadcast view. ``take(i, j)`` gives recorded rows i … j-1 as (j - i, B, n_t)."""
+    broadcast view. Samples are gathered time-major (a contiguous row each) in a small buffer and moved
+    to time-last order a block of samples at a time: writing one sample straight into time-last order
+    would touch a cache line per member and row. ``groups`` are the row counts of the recorded signals
+    (in order); after :meth:`finish`, ``take(g)`` gives signal g as (rows, B, n_t)."""
 
-    def __init__(self, plan_, sel, shared, B, n_t):
+    def __init__(self, plan_, sel, shared, B, n_t, groups):
         omap, n_out = plan_.output_map[sel], plan_.n_outputs
         self.B = B
         self.matrix = None if not np.any(omap[:, n_out:]) else omap
@@ -304,26 +316,53 @@ class _Records:
             self.direct = True
         self.shared = shared
         self.var, self.one = src[~shared], src[shared]
-        self.out = np.empty((len(self.var), B, n_t))
+        # each group's rows (a signal's axes) in an array of their own, as one would keep each signal:
+        # arrays of a few tens of MB come back warm from the allocator, one of a hundred MB does not
+        pos, n_var = np.cumsum(~shared) - 1, int(np.count_nonzero(~shared))
+        edges = np.concatenate([[0], np.cumsum(groups)]).astype(int)
+        self.groups = [(a, b, _as_slice(pos[a:b][~shared[a:b]])) for a, b in zip(edges[:-1], edges[1:])]
+        self.out = [np.empty((len(range(n_var)[rows]), B, n_t)) for _, _, rows in self.groups]
         self.once = np.empty((len(self.one), 1, n_t))
+        self.n_t = n_t
+        chunk = max(1, min(n_t, _CHUNK_BYTES // max(1, 8 * len(self.var) * B)))
+        self.buf, self.k0 = np.empty((chunk, len(self.var), B)), 0
 
     def record(self, k, Y, inputs):
+        i = k - self.k0
         if not self.direct:
-            self.out[:, :, k] = self.matrix @ np.concatenate([Y] + [read(Y) for read in inputs])
-            return
-        self.out[:, :, k] = Y[self.var]
-        if len(self.one):
-            self.once[:, 0, k] = Y[self.one, 0]
+            self.buf[i] = self.matrix @ np.concatenate([Y] + [read(Y) for read in inputs])
+        else:
+            np.take(Y, self.var, axis=0, out=self.buf[i])
+            if len(self.one):
+                self.once[:, 0, k] = Y[self.one, 0]
+        if i + 1 == len(self.buf):
+            self._flush(k + 1)
 
-    def take(self, i, j):
-        shared = self.shared[i:j]
-        pos = np.cumsum(~self.shared) - 1, np.cumsum(self.shared) - 1
+    def _flush(self, k_end):
+        block = self.buf[:k_end - self.k0]
+        for out, (_, _, rows) in zip(self.out, self.groups):
+            if out.shape[0]:
+                out[:, :, self.k0:k_end] = block[:, rows].transpose(1, 2, 0)
+        self.k0 = k_end
+
+    def finish(self):
+        if self.k0 < self.n_t:
+            self._flush(self.n_t)
+        self.buf = None
+
+    def take(self, g):
+        """Group g's rows, (rows, B, n_t)."""
+        a, b, _ = self.groups[g]
+        shared = self.shared[a:b]
         if not shared.any():
-            return self.out[pos[0][i]:pos[0][j - 1] + 1]
+            return self.out[g]
+        once = np.cumsum(self.shared) - 1
         if shared.all():
-            return np.broadcast_to(self.once[pos[1][i]:pos[1][j - 1] + 1], (j - i, self.B, self.out.shape[-1]))
-        return np.concatenate([np.broadcast_to(self.once[pos[1][r]], self.out.shape[1:])[None] if shared[r - i]
-                               else self.out[pos[0][r]][None] for r in range(i, j)])
+            return np.broadcast_to(self.once[once[a]:once[b - 1] + 1], (b - a, self.B, self.n_t))
+        rows, var = [], iter(self.out[g])
+        for r in range(a, b):
+            rows.append(np.broadcast_to(self.once[once[r]], (self.B, self.n_t)) if self.shared[r] else next(var))
+        return np.stack(rows)
 
 
 def _program(plan_, sel, params, times):
@@ -344,11 +383,23 @@ def _program(plan_, sel, params, times):
                 tables.append((rec.out, np.asarray(rec.kernel.timeline(times, p), dtype=float)))
         elif on:
             blocks.append((rec, p, _reader(rec.gather, plan_.connect_map[rec.inp])))
-    return blocks, shared, tables
+    return blocks, shared, _merged(tables)
 
 
-def _step(plan_, x0, times, sel, params, states=False):
-    """Step the loop; returns ``take`` (recorded rows i … j-1 as (j - i, B, n_t), see :class:`_Records`)
+def _merged(tables):
+    # tables of adjacent output rows as one (one assignment a step instead of one per source)
+    out = []
+    for rows, table in sorted(tables, key=lambda rt: rt[0].start):
+        if out and out[-1][0].stop == rows.start:
+            prev_rows, prev = out.pop()
+            rows, table = slice(prev_rows.start, rows.stop), np.concatenate([prev, table])
+        out.append((rows, table))
+    return [(rows, np.ascontiguousarray(table.T)[:, :, None]) for rows, table in out]   # (n_t, rows, 1)
+
+
+def _step(plan_, x0, times, sel, params, states=False, groups=None):
+    """Step the loop; returns ``take`` (recorded signal g as (rows, B, n_t), ``groups`` its row counts, one
+    signal by default; see :class:`_Records`)
     and, with ``states``, the states (n_states, B, n_t) at each sample time, before its update (as
     ``control.input_output_response`` records them).
 
@@ -361,7 +412,7 @@ def _step(plan_, x0, times, sel, params, states=False):
     if params is not None and len(params) != B:
         raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
     blocks, shared, tables = _program(plan_, sel, params, times)
-    rec_ = _Records(plan_, sel, shared, B, n_t)
+    rec_ = _Records(plan_, sel, shared, B, n_t, [len(sel)] if groups is None else groups)
     outputs = [(rec.kernel.output, j, rec.out, read, p) for j, (rec, p, read) in enumerate(blocks)]
     updates = [(rec.kernel.update, j, rec.state, read, p) for j, (rec, p, read) in enumerate(blocks)
                if rec.kernel.update is not None]
@@ -376,12 +427,15 @@ def _step(plan_, x0, times, sel, params, states=False):
                 for _, j, rows, _, _ in updates:
                     xs[rows, :, k] = x[j]
             for rows, table in tables:                       # shared sources, tabulated
-                Y[rows] = table[:, k, None]
+                Y[rows] = table[k]
             for output, j, rows, read, p in outputs:
                 Y[rows] = output(t, x[j], read(Y), p)
             rec_.record(k, Y, every)
             for update, j, rows, read, p in updates:         # each reads its own state only
-                x[j] = _state(update(t, x[j], read(Y), p), rows, B)
+                nx = update(t, x[j], read(Y), p)
+                x[j] = nx if type(nx) is np.ndarray and nx.shape == x[j].shape and nx.dtype == float \
+                    else _state(nx, rows, B)
+    rec_.finish()
     return rec_.take, xs
 
 
@@ -425,7 +479,7 @@ def loop_response(loop, timepts, initial_state, params=None):
     t = _times(plan_, timepts)
     n_y = len(plan_.output_labels)
     take, x = _step(plan_, x0[:, None], t, list(range(n_y)), members, states=True)
-    return response_data(loop, t, np.array(take(0, n_y)[:, 0]), x[:, 0], params=params)
+    return response_data(loop, t, np.array(take(0)[:, 0]), x[:, 0], params=params)
 
 
 class BatchResult(NamedTuple):

@@ -20,6 +20,9 @@ estimate and of the limit, the vessel's orientation) is not a parameter: it shap
 :mod:`mrcontrol.batch` steps the same kernels over many members, each with its own values.
 """
 
+import functools
+import operator
+
 import control
 import numpy as np
 
@@ -108,14 +111,28 @@ def scenario_params(scenario, names):
     >>> scenario_params(Scenario(), ["controller.Gbar", "blood.flow.mean", "actuator.u_max"])
     {'controller.Gbar': 0.001, 'blood.flow.mean': 0.045, 'actuator.u_max': None}
     """
-    out = {}
+    return {name: getattr(section(scenario), field) for name, (section, field) in _fields(tuple(names)).items()}
+
+
+@functools.lru_cache(maxsize=64)
+def _fields(names):
+    # name -> (the scenario's section getter, the field), checked once per tuple of names
+    default, out = Scenario(), {}
     for name in names:
         section, _, field = str(name).rpartition(".")
-        obj = scenario.flow if section == "blood.flow" else getattr(scenario, section, None)
+        get = _flow_section if section == "blood.flow" else operator.attrgetter(section)
+        try:
+            obj = get(default) if section else None
+        except AttributeError:
+            obj = None
         if obj is None or field not in getattr(type(obj), "__dataclass_fields__", {}):
             raise UnknownKeyError(f"parameter {name!r}: not a key of the scenario")
-        out[name] = getattr(obj, field)
+        out[name] = (get, field)
     return out
+
+
+def _flow_section(scenario):
+    return scenario.flow
 
 
 def _kalman(sc):

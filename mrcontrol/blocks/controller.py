@@ -354,7 +354,7 @@ def tsm_term(x, g):
     >>> round(float(tsm_term(0.04, control_gains(Controller(gamma=0.5)))), 9)
     24.0
     """
-    return g.Ktsm * np.abs(x) ** g.gamma * np.clip(g.lam * x, -1.0, 1.0)
+    return g.Ktsm * np.abs(x) ** g.gamma * np.minimum(np.maximum(g.lam * x, -1.0), 1.0)   # np.clip's values
 
 
 def tdc_term(a_d, acc, e, e_dot, g):

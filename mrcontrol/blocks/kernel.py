@@ -156,6 +156,8 @@ def _same(a, b):
     """Whether two parameter values are equal (numbers, strings, None, tuples or arrays)."""
     if a is b:
         return True
+    if type(a) is float and type(b) is float:      # the common case, before the general tests
+        return a == b
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return np.shape(a) == np.shape(b) and bool(np.all(np.asarray(a) == np.asarray(b)))
     if isinstance(a, (tuple, list)) and isinstance(b, (tuple, list)):
@@ -242,7 +244,8 @@ def io_block(kernel, *, name, dt):
 
 
 def _stack_leaf(values, where):
-    if all(isinstance(v, Number) and not isinstance(v, bool) for v in values) or \
+    if all(type(v) is float for v in values) or \
+            all(isinstance(v, Number) and not isinstance(v, bool) for v in values) or \
             all(isinstance(v, (bool, np.bool_)) for v in values):
         return np.asarray(values, dtype=float)
     if all(isinstance(v, (Number, np.ndarray)) for v in values):
