@@ -46,7 +46,7 @@ MODULES = {
     "kernel": ("mrcontrol/blocks/kernel.py", ["tests/blocks/test_kernel.py", "tests/test_batch_response.py"]),
     "compose": ("mrcontrol/compose.py", ["tests/test_compose.py"]),
 }
-PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow"]
+PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow", "-n", "0"]   # one process: mutmut runs several
 
 #: Mutants that no test can kill because they do not change behaviour, with the reason. Each entry is
 #: (module, function, removed text, added text, reason): a survivor is equivalent when its diff removes

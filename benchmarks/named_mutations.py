@@ -52,12 +52,14 @@ MUTATIONS = {
                  "key = values if hash(values) is not None else None",
                  "key = values[:1] if hash(values) is not None else None", BATCH_TESTS),
     "gains": ("connection gains other than 1 dropped", "mrcontrol/batch.py",
-              "return Z[gather[0]] * gather[1]", "return Z[gather[0]]", BATCH_TESTS),
+              "return lambda Z: Z[src] * gain", "return lambda Z: Z[src]", BATCH_TESTS),
     "sum": ("an input summed from several sources reads only the first", "mrcontrol/batch.py",
-            "        return matrix @ Z", "        return Z[np.argmax(matrix != 0, axis=1)]", BATCH_TESTS),
+            "        return matrix.__matmul__", "        return lambda Z: Z[np.argmax(matrix != 0, axis=1)]",
+            BATCH_TESTS),
     "output-map": ("the general output-map path zeroed", "mrcontrol/batch.py",
-                   "out[:, :, k] = omap @ np.concatenate([Y, U])",
-                   "out[:, :, k] = 0.0 * (omap @ np.concatenate([Y, U]))", BATCH_TESTS),
+                   "self.buf[i] = self.matrix @ np.concatenate([Y] + [read(Y) for read in inputs])",
+                   "self.buf[i] = 0.0 * (self.matrix @ np.concatenate([Y] + [read(Y) for read in inputs]))",
+                   BATCH_TESTS),
     "tsm": ("the TSM term as |x|^(1-gamma)", "mrcontrol/blocks/controller.py",
             "np.abs(x) ** g.gamma", "np.abs(x) ** (1.0 - g.gamma)",
             ("tests/blocks/test_controller.py", "tests/blocks/test_controller_hand.py")),
@@ -87,7 +89,7 @@ def _patch(dest, path, old, new):
 
 def _run_tests(dest, tests):
     env = {**os.environ, "PYTHONPATH": str(dest), "MPLBACKEND": "Agg"}
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-n", "0", *tests]   # -x with xdist exits 2
     proc = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True)
     last = (proc.stdout.strip().splitlines() or [""])[-1]
     return proc.returncode, last
