@@ -38,13 +38,13 @@ MODULES = {
     "controller": ("mrcontrol/blocks/controller.py",
                    ["tests/blocks/test_controller.py", "tests/blocks/test_controller_hand.py"]),
     "filters": ("mrcontrol/blocks/filters.py", ["tests/blocks/test_filters.py"]),
-    "trajectory": ("mrcontrol/blocks/trajectory.py", ["tests/blocks/test_trajectory.py"]),
+    "trajectory": ("mrcontrol/blocks/trajectory.py", ["tests/blocks/test_trajectory.py", "tests/blocks/test_timeline.py"]),
     "metrics": ("mrcontrol/metrics.py", ["tests/test_metrics.py"]),
     "batch": ("mrcontrol/batch.py",
               ["tests/test_batch.py", "tests/test_batch_members.py", "tests/test_batch_diagrams.py",
                "tests/test_batch_response.py", "tests/test_params.py", "tests/blocks/test_kernel.py"]),
     "kernel": ("mrcontrol/blocks/kernel.py", ["tests/blocks/test_kernel.py", "tests/test_batch_response.py"]),
-    "compose": ("mrcontrol/compose.py", ["tests/test_compose.py"]),
+    "compose": ("mrcontrol/compose.py", ["tests/test_compose.py", "tests/test_scheduling.py"]),
 }
 PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow", "-n", "0"]   # one process: mutmut runs several
 
@@ -52,6 +52,24 @@ PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow", "-n", "0"
 #: (module, function, removed text, added text, reason): a survivor is equivalent when its diff removes
 #: a line containing the removed text and adds one containing the added text, in that function.
 EQUIVALENT = [
+    ("physics", "drag_from_coefficients", "axis=0, keepdims=True", "axis=0, ",
+     "the speed of one member, (B,) or (1, B), broadcasts against Δv (n_axes, B) to the same values"),
+    ("physics", "drag_from_coefficients", "axis=0, keepdims=True", "keepdims=False",
+     "the same: (B,) and (1, B) broadcast against Δv alike"),
+    ("kernel", "io_block", "y.reshape(n_out, -1)", "y.reshape(n_out, -2)", "a reshape size of -2 is the inferred one"),
+    ("kernel", "io_block", "y.reshape(n_out, -1)", "y.reshape(n_out, +1)",
+     "the adapter's output has one column: reshape(n_out, 1) is reshape(n_out, -1)"),
+    ("kernel", "_same", "if type(a) is float and type(b) is float:", "if type(",
+     "a shortcut only: two floats reach the general test, type(a) is type(b) and a == b, with the same answer"),
+    ("kernel", "_same", "return type(a) is type(b) and bool(a == b)", "type(None)",
+     "only values of types the earlier tests do not take get here (ints, strings, None), and for those equal "
+     "values are the same object in the package's parameters, caught by `a is b` first"),
+    ("kernel", "_same", "return type(a) is type(b) and bool(a == b)", "bool(None)",
+     "the same: equal values of the remaining types are the same object, caught by `a is b` first"),
+    ("controller", "controller_kernel", 'if mode == "velocity" else state.zv', "or True",
+     "a shortcut only: _rate's second value is the unchanged zv in every mode but velocity"),
+    ("kernel", "_stack_leaf", "if all(type(v) is float for v in values)", "type(None)",
+     "a shortcut only: floats pass the general Number test next, to the same array"),
     ("plant", "_column", "w.reshape(-1, 1)", "w.reshape(-2, 1)",
      "numpy reads any negative reshape size as the unknown one: reshape(-2, 1) == reshape(-1, 1)"),
     ("controller", "controller_kernel", "reshape(", ", -2)", "the same: reshape(n, -2) == reshape(n, -1)"),

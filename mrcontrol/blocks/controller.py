@@ -626,9 +626,7 @@ def controller_kernel(controller, n_axes, dt, mode="difference", time_constant=N
         y = us[i_y]
         integral = integral_update(state.integral, us[i_pd] - y, state.u1, state.us1, g, dt)
         zv = _rate(y, state, dt, mode, tc, None)[1] if mode == "velocity" else state.zv
-        a_now, za = _acceleration_now(y, state, dt, mode, tc, i_ah is not None and us[i_ah])
-        if a_now.shape != y.shape:
-            a_now = np.broadcast_to(a_now, y.shape)
+        a_now, za = _acceleration_now(y, state, dt, mode, tc, i_ah is not None and us[i_ah])   # y's shape
         return np.concatenate((y, state.y1, state.y2, us[i_uc], us[i_us], integral, zv, za, a_now))
 
     return Kernel(inputs=tuple(lab for s in names for lab in vector_labels(s, n)),

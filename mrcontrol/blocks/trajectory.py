@@ -252,7 +252,7 @@ def trajectory_kernel(traj):
         return np.array(p_d + v_d + a_d)[:, None]
 
     def timeline(times, p=None):
-        return np.concatenate(evaluate_trajectory(traj, np.asarray(times, dtype=float)))
+        return np.concatenate(evaluate_trajectory(traj, times))
 
     return Kernel(inputs=(), outputs=tuple(vector_labels("p_d", n) + vector_labels("v_d", n)
                                            + vector_labels("a_d", n)), output=output, timeline=timeline)

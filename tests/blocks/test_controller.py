@@ -485,3 +485,47 @@ def test_kernel_keeps_the_central_estimate_when_its_parameters_change(values):
     assert k.prepared(values)[0].central is True
     assert controller_kernel(Controller(), 1, L).prepared(values)[0].central is False
 
+
+
+# The kernel computes, for the command and for the state update, only what each needs; it must give what
+# the public controller_law and controller_estimates give, in every estimation mode and both forms of the
+# acceleration estimate, with the anti-windup terms on and off.
+KERNEL_CASES = [(mode, estimate, aw) for mode in ESTIMATION_MODES for estimate in ("delayed", "central")
+                for aw in (False, True)]
+
+
+@pytest.mark.parametrize("mode, estimate, antiwindup", KERNEL_CASES)
+def test_the_kernel_gives_controller_law_and_its_state_update(mode, estimate, antiwindup):
+    from mrcontrol.blocks.controller import CONTROLLER_INPUTS, ESTIMATE_INPUTS
+    c = Controller(acceleration_estimate=estimate, tdc_antiwindup=antiwindup, Kaw=2.0 if antiwindup else 0.0)
+    tc = 0.01 if mode in ("velocity", "acceleration") else None
+    n, B, dt = 2, 3, 0.002
+    k = controller_kernel(c, n, dt, mode=mode, time_constant=tc)
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(len(k.states), B)) * 1e-3
+    u = rng.normal(size=(len(k.inputs), B)) * 1e-3
+    names = CONTROLLER_INPUTS + (ESTIMATE_INPUTS if mode == "external" else ())
+    us = dict(zip(names, u.reshape(len(names), n, B)))
+    state = ControllerState(*x.reshape(len(CONTROLLER_STATES), n, B))
+    ext = {s: us[s] for s in ESTIMATE_INPUTS if s in us}
+    step = controller_law(us["y"], Reference(us["p_d"], us["v_d"], us["a_d"]), state, control_gains(c), dt,
+                          mode, tc, **ext)
+    p = k.prepared()
+    np.testing.assert_array_equal(k.output(0.1, x, u, p), step.u)
+    expected = np.concatenate(ControllerState(y1=us["y"], y2=state.y1, y3=state.y2, u1=us["u_cmd"],
+                                              us1=us["u_sat"], integral=step.integral, zv=step.zv, za=step.za,
+                                              a1=step.a_now))
+    np.testing.assert_array_equal(k.update(0.1, x, u, p), expected)
+    assert np.array_equal(step.zv, state.zv) == (mode != "velocity")           # only velocity moves zv
+
+
+def test_a_term_whose_gain_is_exactly_zero_is_left_out_even_when_it_is_not_finite():
+    from mrcontrol.blocks.controller import integral_update, previous_command
+    off, on = control_gains(Controller()), control_gains(Controller(tdc_antiwindup=True))
+    assert previous_command(0.01, np.inf, off) == 0.01            # 0 x inf would be NaN
+    assert previous_command(np.nan, 0.008, on) == 0.008
+    half = off._replace(tdc_antiwindup=0.5)
+    assert previous_command(0.01, 0.02, half) == pytest.approx(0.015)
+    assert integral_update(1e-5, 2e-4, 0.0, np.inf, off, 0.002) == 1e-5 + 0.002 * 2e-4   # K_aw = 0
+    with_aw = control_gains(Controller(Kaw=2.0))
+    assert integral_update(1e-5, 2e-4, 0.01, 0.008, with_aw, 0.002) == pytest.approx(1e-5 + 0.002 * (2e-4 - 0.004))

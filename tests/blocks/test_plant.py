@@ -268,3 +268,16 @@ def test_plant_kernel_default_p_is_its_prepared_parameters(dt):
     np.testing.assert_array_equal(k.update(0.0, x, u), k.update(0.0, x, u, k.prepared()))
     assert not np.array_equal(k.update(0.0, x, u), k.update(0.0, x, u, k.prepared({"bead.radius": 3e-4})))
 
+
+
+def test_plant_parameters_hold_the_drag_and_the_drag_per_unit_mass():
+    from mrcontrol.blocks.physics import drag_coefficients
+    k = plant_constants(Bead(radius=4e-4), Blood(viscosity=4e-3), [1.0])
+    p = plant_parameters(k)
+    c = drag_coefficients(4e-4, Blood().density, 4e-3)
+    assert p.drag == c and p.inv_mass == 1.0 / k.mass
+    m = k.mass
+    for name in ("stokes", "form", "newton", "form_per_root"):
+        assert getattr(p.drag_per_mass, name) == pytest.approx(getattr(c, name) / m, rel=1e-14), name
+    assert (p.drag_per_mass.reynolds_root, p.drag_per_mass.inverse_root) == (c.reynolds_root, c.inverse_root)
+    assert c.form_per_root == pytest.approx(c.form / c.reynolds_root) and c.inverse_root == 1.0 / c.reynolds_root
