@@ -252,7 +252,8 @@ def run_kernels(plan_, x0, times, record=None, params=None):
     for b, r in rows.items():
         if not r:
             raise ParameterError(f"record: {b!r} is not an output of the loop")
-    take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params, groups=[len(rows[b]) for b in keep])
+    take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params,
+                    groups=[len(rows[b]) for b in keep])
     return {b: take(g) for g, b in enumerate(keep)}
 
 

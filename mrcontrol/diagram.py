@@ -219,9 +219,9 @@ def build_loop(scenario=None):
     -------
     OrderedLoop
         A ``control.InterconnectedSystem`` that finds its signals in one pass in feedthrough order
-        (:mod:`mrcontrol.scheduling`). Discrete-time (``dt = L``), no inputs, named ``"loop"``. Outputs ``p[i]``, ``v[i]``, ``p_d[i]``,
-        ``e[i]``, ``u[i]``, ``u_sat[i]``, ``y[i]`` for each axis i (SI units), and with the Kalman
-        estimator also ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (the observer adds ``d_hat[i]``). Its
+        (:mod:`mrcontrol.scheduling`). Discrete-time (``dt = L``), no inputs, named ``"loop"``.
+        Outputs ``p[i]``, ``v[i]``, ``p_d[i]``, ``e[i]``, ``u[i]``, ``u_sat[i]``, ``y[i]`` for each axis i
+        (SI units), and with the Kalman estimator also ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (the observer adds ``d_hat[i]``). Its
         subsystems are ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``, ``sat``, ``plant``
         and ``err``, plus ``yfilt`` (feedback filter), ``ufilt`` (command filter), ``kf`` (Kalman
         estimator) or ``obs`` (disturbance observer) by ``scenario.filter.placement``.
