@@ -22,6 +22,17 @@ u_max = 0.07
 """
 
 
+def test_simulate_engines_write_the_same_files(tmp_path, capsys):
+    f = tmp_path / "s.toml"
+    f.write_text(SHORT)
+    assert main(["simulate", str(f), "--out", str(tmp_path / "fast")]) == 0
+    assert main(["simulate", str(f), "--out", str(tmp_path / "pc"), "--engine", "python-control"]) == 0
+    for name in ("timeseries.csv", "metrics.json"):
+        assert (tmp_path / "fast" / name).read_bytes() == (tmp_path / "pc" / name).read_bytes(), name
+    assert main(["simulate", str(f), "--out", str(tmp_path / "x"), "--engine", "numba"]) == 2
+    assert "invalid choice: 'numba'" in capsys.readouterr().err
+
+
 def test_simulate_writes_outputs(tmp_path, capsys):
     f = tmp_path / "s.toml"
     f.write_text(SHORT)
