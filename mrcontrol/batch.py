@@ -29,7 +29,7 @@ from ._format import num
 from .blocks.kernel import stack_members
 from .errors import ParameterError, UnknownKeyError
 from .diagram import build_loop, initial_state, scenario_params
-from .scheduling import feedthrough_order
+from .scheduling import feedthrough_order, output_owners
 from .simulation import scenario_metrics
 from .scenario import Scenario
 
@@ -269,9 +269,7 @@ def _live(plan_, sel):
     """Whether each block of the plan must run: it has states, a recorded output or a probed input, or
     a block that runs reads one of its outputs."""
     cm, om, n_out = plan_.connect_map, plan_.output_map[sel], plan_.n_outputs
-    owner = np.empty(n_out, dtype=int)
-    for j, rec in enumerate(plan_.blocks):
-        owner[rec.out] = j
+    owner = output_owners([rec.out for rec in plan_.blocks], n_out)
     probed = np.any(om[:, n_out:] != 0, axis=0)
     todo = [j for j, rec in enumerate(plan_.blocks) if rec.kernel.update is not None or probed[rec.inp].any()]
     todo += [int(owner[c]) for c in np.nonzero(np.any(om[:, :n_out] != 0, axis=0))[0]]
@@ -309,10 +307,10 @@ class _Records:
             self.matrix = omap if self.matrix is None else self.matrix
             src, shared = np.arange(len(sel)), np.zeros(len(sel), dtype=bool)
             self.direct = False
+            by_input = sorted(plan_.blocks, key=lambda rec: rec.inp.start)     # the input list's order
+            self.inputs = [_reader(rec.gather, plan_.connect_map[rec.inp]) for rec in by_input]
         else:
-            owner = np.empty(n_out, dtype=int)
-            for j, rec in enumerate(plan_.blocks):
-                owner[rec.out] = j
+            owner = output_owners([rec.out for rec in plan_.blocks], n_out)
             shared = np.array([shared[owner[r]] for r in src], dtype=bool)
             self.direct = True
         self.shared = shared
@@ -328,10 +326,10 @@ class _Records:
         chunk = max(1, min(n_t, _CHUNK_BYTES // max(1, 8 * len(self.var) * B)))
         self.buf, self.k0 = np.empty((chunk, len(self.var), B)), 0
 
-    def record(self, k, Y, inputs):
+    def record(self, k, Y):
         i = k - self.k0
         if not self.direct:
-            self.buf[i] = self.matrix @ np.concatenate([Y] + [read(Y) for read in inputs])
+            self.buf[i] = self.matrix @ np.concatenate([Y] + [read(Y) for read in self.inputs])
         else:
             np.take(Y, self.var, axis=0, out=self.buf[i])
             if len(self.one):
@@ -417,8 +415,6 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
     outputs = [(rec.kernel.output, j, rec.out, read, p) for j, (rec, p, read) in enumerate(blocks)]
     updates = [(rec.kernel.update, j, rec.state, read, p) for j, (rec, p, read) in enumerate(blocks)
                if rec.kernel.update is not None]
-    every = [_reader(rec.gather, plan_.connect_map[rec.inp]) for rec in plan_.blocks]
-    every = [every[j] for j in np.argsort([rec.inp.start for rec in plan_.blocks])]   # input-list order
     xs = np.empty((plan_.n_states, B, n_t)) if states else None
     Y = np.zeros((plan_.n_outputs, B))
     x = [x0[rec.state] for rec, _, _ in blocks]
@@ -431,11 +427,9 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
                 Y[rows] = table[k]
             for output, j, rows, read, p in outputs:
                 Y[rows] = output(t, x[j], read(Y), p)
-            rec_.record(k, Y, every)
+            rec_.record(k, Y)
             for update, j, rows, read, p in updates:         # each reads its own state only
-                nx = update(t, x[j], read(Y), p)
-                x[j] = nx if type(nx) is np.ndarray and nx.shape == x[j].shape and nx.dtype == float \
-                    else _state(nx, rows, B)
+                x[j] = _state(update(t, x[j], read(Y), p), rows, B)
     rec_.finish()
     return rec_.take, xs
 
@@ -449,7 +443,8 @@ def _state(x, rows, B):
 
 def loop_response(loop, timepts, initial_state, params=None):
     """``control.input_output_response(loop, timepts, 0, initial_state, params=params)``, by the batched
-    runner with one member: the same ``control.TimeResponseData``, bit for bit, several times faster.
+    runner with one member: the same ``control.TimeResponseData``, bit for bit, and faster (0.29 s
+    against 0.45 s for the 5 s thesis run, ``benchmarks/bench_single_run.py``).
 
     Parameters
     ----------

@@ -23,7 +23,7 @@ from control.statesp import LinearICSystem, StateSpace
 
 from .errors import AlgebraicLoopError, ParameterError
 
-__all__ = ["direct_inputs", "feedthrough_order", "OrderedLoop", "ordered"]
+__all__ = ["direct_inputs", "output_owners", "feedthrough_order", "OrderedLoop", "ordered"]
 
 
 def direct_inputs(sys):
@@ -55,6 +55,31 @@ def direct_inputs(sys):
     return list(range(sys.ninputs))
 
 
+def output_owners(outputs, n_outputs):
+    """For each row of an interconnection's output list, the index of the block it belongs to.
+
+    Parameters
+    ----------
+    outputs : sequence of slice
+        Per block, its rows in the output list.
+    n_outputs : int
+        The length of the output list.
+
+    Returns
+    -------
+    ndarray of int, shape (n_outputs,)
+
+    Examples
+    --------
+    >>> output_owners([slice(0, 2), slice(2, 3)], 3).tolist()
+    [0, 0, 1]
+    """
+    owner = np.empty(n_outputs, dtype=int)
+    for j, rows in enumerate(outputs):
+        owner[rows] = j
+    return owner
+
+
 def feedthrough_order(direct, inputs, outputs, connect_map, names):
     """Block indices in an order where each block's direct inputs come from blocks before it.
 
@@ -78,9 +103,7 @@ def feedthrough_order(direct, inputs, outputs, connect_map, names):
     AlgebraicLoopError
         If direct-feedthrough blocks form a cycle, naming them.
     """
-    owner = np.empty(connect_map.shape[1], dtype=int)
-    for j, rows in enumerate(outputs):
-        owner[rows] = j
+    owner = output_owners(outputs, connect_map.shape[1])
     deps = []
     for d, rows in zip(direct, inputs):
         used = connect_map[rows][list(d)]
