@@ -282,22 +282,18 @@ def _live(plan_, sel):
     return live
 
 
-#: Bytes of the buffer that gathers recorded samples before they go, a block at a time, to time-last order.
-_CHUNK_BYTES = 1 << 22
-
-
 class _Records:
-    """The recorded loop outputs, one sample at a time: rows that differ between members in an array
-    (rows, B, n_t); rows of a source every member shares (no inputs, no states, the same parameter
-    values: the desired path, say) once, in an array (rows, 1, n_t), handed out as a read-only
-    broadcast view. Samples are gathered time-major (a contiguous row each) in a small buffer and moved
-    to time-last order a block of samples at a time: writing one sample straight into time-last order
-    would touch a cache line per member and row. ``groups`` are the row counts of the recorded signals
-    (in order); after :meth:`finish`, ``take(g)`` gives signal g as (rows, B, n_t)."""
+    """The recorded loop outputs, one sample at a time, kept time-major: each sample is a contiguous
+    row of the signal's array (n_t, rows, B), and :meth:`take` hands the array out time-last, as the
+    (rows, B, n_t) view of it (writing a sample straight into time-last order would touch a cache line
+    per member and row; moving the samples there afterwards costs a second pass over memory). Rows of a
+    source every member shares (no inputs, no states, the same parameter values: the desired path,
+    say) are kept once, in an array (n_t, rows), and handed out as a read-only broadcast view.
+    ``groups`` are the row counts of the recorded signals (in order); ``take(g)`` gives signal g."""
 
     def __init__(self, plan_, sel, shared, B, n_t, groups):
         omap, n_out = plan_.output_map[sel], plan_.n_outputs
-        self.B = B
+        self.B, self.n_t = B, n_t
         self.matrix = None if not np.any(omap[:, n_out:]) else omap
         src = None
         if self.matrix is None:
@@ -306,61 +302,43 @@ class _Records:
         if src is None:                        # gains, sums or probes: every row in full
             self.matrix = omap if self.matrix is None else self.matrix
             src, shared = np.arange(len(sel)), np.zeros(len(sel), dtype=bool)
-            self.direct = False
             by_input = sorted(plan_.blocks, key=lambda rec: rec.inp.start)     # the input list's order
             self.inputs = [_reader(rec.gather, plan_.connect_map[rec.inp]) for rec in by_input]
         else:
             owner = output_owners([rec.out for rec in plan_.blocks], n_out)
             shared = np.array([shared[owner[r]] for r in src], dtype=bool)
-            self.direct = True
+            self.matrix = None
         self.shared = shared
-        self.var, self.one = src[~shared], src[shared]
+        self.one = _as_slice(src[shared])
         # each group's rows (a signal's axes) in an array of their own, as one would keep each signal:
         # arrays of a few tens of MB come back warm from the allocator, one of a hundred MB does not
-        pos, n_var = np.cumsum(~shared) - 1, int(np.count_nonzero(~shared))
         edges = np.concatenate([[0], np.cumsum(groups)]).astype(int)
-        self.groups = [(a, b, _as_slice(pos[a:b][~shared[a:b]])) for a, b in zip(edges[:-1], edges[1:])]
-        self.out = [np.empty((len(range(n_var)[rows]), B, n_t)) for _, _, rows in self.groups]
-        self.once = np.empty((len(self.one), 1, n_t))
-        self.n_t = n_t
-        chunk = max(1, min(n_t, _CHUNK_BYTES // max(1, 8 * len(self.var) * B)))
-        self.buf, self.k0 = np.empty((chunk, len(self.var), B)), 0
+        self.groups = [(a, b, _as_slice(src[a:b][~shared[a:b]])) for a, b in zip(edges[:-1], edges[1:])]
+        self.out = [np.empty((n_t, int(np.count_nonzero(~shared[a:b])), B)) for a, b, _ in self.groups]
+        self.once = np.empty((n_t, int(np.count_nonzero(shared))))
+        self.writes = [(out, rows) for out, (_, _, rows) in zip(self.out, self.groups) if out.shape[1]]
 
     def record(self, k, Y):
-        i = k - self.k0
-        if not self.direct:
-            self.buf[i] = self.matrix @ np.concatenate([Y] + [read(Y) for read in self.inputs])
-        else:
-            np.take(Y, self.var, axis=0, out=self.buf[i])
-            if len(self.one):
-                self.once[:, 0, k] = Y[self.one, 0]
-        if i + 1 == len(self.buf):
-            self._flush(k + 1)
-
-    def _flush(self, k_end):
-        block = self.buf[:k_end - self.k0]
-        for out, (_, _, rows) in zip(self.out, self.groups):
-            if out.shape[0]:
-                out[:, :, self.k0:k_end] = block[:, rows].transpose(1, 2, 0)
-        self.k0 = k_end
-
-    def finish(self):
-        if self.k0 < self.n_t:
-            self._flush(self.n_t)
-        self.buf = None
+        if self.matrix is not None:
+            Y = self.matrix @ np.concatenate([Y] + [read(Y) for read in self.inputs])
+        for out, rows in self.writes:
+            out[k] = Y[rows]
+        if self.once.shape[1]:
+            self.once[k] = Y[self.one, 0]
 
     def take(self, g):
         """Group g's rows, (rows, B, n_t)."""
         a, b, _ = self.groups[g]
         shared = self.shared[a:b]
         if not shared.any():
-            return self.out[g]
+            return self.out[g].transpose(1, 2, 0)
         once = np.cumsum(self.shared) - 1
         if shared.all():
-            return np.broadcast_to(self.once[once[a]:once[b - 1] + 1], (b - a, self.B, self.n_t))
-        rows, var = [], iter(self.out[g])
+            view = self.once[:, once[a]:once[b - 1] + 1].T[:, None, :]
+            return np.broadcast_to(view, (b - a, self.B, self.n_t))
+        rows, var = [], iter(self.out[g].transpose(1, 2, 0))
         for r in range(a, b):
-            rows.append(np.broadcast_to(self.once[once[r]], (self.B, self.n_t)) if self.shared[r] else next(var))
+            rows.append(np.broadcast_to(self.once[:, once[r]], (self.B, self.n_t)) if self.shared[r] else next(var))
         return np.stack(rows)
 
 
@@ -430,7 +408,6 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
             rec_.record(k, Y)
             for update, j, rows, read, p in updates:         # each reads its own state only
                 x[j] = _state(update(t, x[j], read(Y), p), rows, B)
-    rec_.finish()
     return rec_.take, xs
 
 

@@ -258,7 +258,7 @@ def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
     )
 
 
-def drag_from_coefficients(dv, c):
+def drag_from_coefficients(dv, c, out=None):
     """Drag force of a relative velocity with precomputed coefficients (eqs. 3-3 to 3-5, reading 18).
 
     Parameters
@@ -267,10 +267,14 @@ def drag_from_coefficients(dv, c):
         Relative velocity v - v_f, m/s.
     c : DragCoefficients
         From :func:`drag_coefficients`.
+    out : ndarray, optional
+        Where to write the force: an array of the broadcast shape of ``dv`` and the coefficients, not
+        sharing memory with ``dv``. The formula runs in it in place, so a caller that steps the drag
+        many times (the plant's RK4) allocates nothing. Default: a new array.
 
     Returns
     -------
-    ndarray, shape of ``dv``
+    ndarray, shape of ``dv`` (broadcast with the coefficients)
         The drag force, N, pointing along ``dv``.
 
     Examples
@@ -280,7 +284,17 @@ def drag_from_coefficients(dv, c):
     5.3958
     """
     speed = np.abs(dv) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0, keepdims=True))
-    return dv * (c.stokes + speed * (c.form_per_root / (c.inverse_root + np.sqrt(speed)) + c.newton))
+    if out is None:
+        out = np.empty(np.broadcast(dv, *c).shape)
+    # dv (stokes + speed (form_per_root / (inverse_root + sqrt(speed)) + newton)), operation for operation
+    np.sqrt(speed, out=out)
+    out += c.inverse_root
+    np.divide(c.form_per_root, out, out=out)
+    out += c.newton
+    out *= speed
+    out += c.stokes
+    out *= dv
+    return out
 
 
 def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):

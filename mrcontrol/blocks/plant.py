@@ -182,29 +182,50 @@ def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
     >>> round(float(p[0, 0]), 15), round(float(v[0, 0]), 15)
     (0.0, 0.0)
     """
-    return _rk4(p, v, u, v_f, d, _parameters(k), dt, n_substeps)
+    x = _rk4(p, v, u, v_f, d, _parameters(k), dt, n_substeps)
+    n = len(x) // 2
+    return x[:n], x[n:]
 
 
 def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
     # Classical RK4 on (p, v) with the held part of the acceleration computed once per period (eq. 3-1
-    # as _acceleration writes it, inlined). The stage sums are grouped (v + v4) + 2 (v2 + v3): four array
-    # operations instead of five.
+    # as _acceleration writes it). The stages are written in place in one workspace made per period,
+    # and the stage sums are grouped (v + v4) + 2 (v2 + v3). Returns the next state stacked, (2 n_axes, B).
     k = params.constants
     held = _held_acceleration(u, d, k.force_gain, k.weight, params.inv_mass)
-    c, drag = params.drag_per_mass, drag_from_coefficients
+    c = params.drag_per_mass
+    shape = np.broadcast(p, v, v_f, held, *c).shape
+    dv, a1, a2, a3, a4, v2, v3, v4 = np.empty((8,) + shape)
+    x = np.empty((2 * shape[0],) + shape[1:])
     h = dt / n_substeps
     half, sixth = 0.5 * h, h / 6.0
-    for _ in range(n_substeps):
-        a1 = held - drag(v - v_f, c)
-        v2 = v + half * a1
-        a2 = held - drag(v2 - v_f, c)
-        v3 = v + half * a2
-        a3 = held - drag(v3 - v_f, c)
-        v4 = v + h * a3
-        a4 = held - drag(v4 - v_f, c)
-        p = p + sixth * ((v + v4) + 2.0 * (v2 + v3))
-        v = v + sixth * ((a1 + a4) + 2.0 * (a2 + a3))
-    return p, v
+
+    def acceleration(vel, out):                      # held - drag(vel - v_f), in out
+        drag_from_coefficients(np.subtract(vel, v_f, out=dv), c, out=out)
+        return np.subtract(held, out, out=out)
+
+    for i in range(n_substeps):
+        acceleration(v, a1)
+        np.multiply(half, a1, out=v2)
+        acceleration(np.add(v2, v, out=v2), a2)
+        np.multiply(half, a2, out=v3)
+        acceleration(np.add(v3, v, out=v3), a3)
+        np.multiply(h, a3, out=v4)
+        acceleration(np.add(v4, v, out=v4), a4)
+        v4 += v
+        v2 += v3
+        v2 *= 2.0
+        v4 += v2
+        v4 *= sixth                                  # sixth ((v + v4) + 2 (v2 + v3))
+        a4 += a1
+        a2 += a3
+        a2 *= 2.0
+        a4 += a2
+        a4 *= sixth                                  # sixth ((a1 + a4) + 2 (a2 + a3))
+        last = i == n_substeps - 1
+        p = np.add(p, v4, out=x[:shape[0]] if last else None)
+        v = np.add(v, a4, out=x[shape[0]:] if last else None)
+    return x
 
 
 class PlantParameters(NamedTuple):
@@ -300,7 +321,7 @@ def plant_kernel(bead, blood, up, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
     else:
         def update(t, x, u, p=p0):
             pos, v, uu, vf, d = split(x, u)
-            return np.concatenate(_rk4(pos, v, uu, vf, d, p, dt, n_substeps))
+            return _rk4(pos, v, uu, vf, d, p, dt, n_substeps)
 
     def output(t, x, u, p=None):
         return x
