@@ -34,6 +34,8 @@ def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
 
 def real_or_vector(name, value, **bounds):
     """A float, or (for per-axis values) a tuple of floats, each checked like :func:`real`."""
+    if type(value) is float:                       # the common case
+        return real(name, value, **bounds)
     if isinstance(value, (list, tuple)):
         if not value:
             raise ParameterError(f"{name} = []: must be a number or a non-empty list, one per axis")

@@ -29,7 +29,7 @@ from ._format import num
 from .blocks.kernel import stack_members
 from .errors import ParameterError, UnknownKeyError
 from .diagram import build_loop, initial_state, scenario_params
-from .scheduling import feedthrough_order, output_owners
+from .scheduling import feedthrough_order, output_owners, signal_layout
 from .simulation import scenario_metrics
 from .scenario import Scenario
 
@@ -374,6 +374,33 @@ def _merged(tables):
     return [(rows, np.ascontiguousarray(table.T)[:, :, None]) for rows, table in out]   # (n_t, rows, 1)
 
 
+def _laid_out(plan_):
+    """The plan with the rows of its signal array in :func:`~mrcontrol.scheduling.signal_layout`'s
+    order, so that more blocks read their inputs as views (the loop's outputs, states and labels are
+    unchanged: only the runner's own array is reordered)."""
+    def sources(gather):
+        if isinstance(gather, slice):
+            return list(range(gather.start, gather.stop))
+        return gather.tolist() if isinstance(gather, np.ndarray) else None
+
+    order = signal_layout([rec.out for rec in plan_.blocks], [sources(rec.gather) for rec in plan_.blocks])
+    perm = np.concatenate([np.arange(plan_.blocks[j].out.start, plan_.blocks[j].out.stop) for j in order]
+                          + [np.zeros(0, dtype=int)])
+    if np.array_equal(perm, np.arange(plan_.n_outputs)):
+        return plan_
+    start = np.empty(plan_.n_outputs, dtype=int)
+    start[perm] = np.arange(plan_.n_outputs)
+    cm = plan_.connect_map[:, perm]
+    blocks = []
+    for rec in plan_.blocks:
+        out = slice(int(start[rec.out.start]), int(start[rec.out.start]) + rec.out.stop - rec.out.start) \
+            if rec.out.stop > rec.out.start else slice(0, 0)
+        blocks.append(rec._replace(out=out, gather=_gather(cm[rec.inp])))
+    om = plan_.output_map
+    om = np.concatenate([om[:, :plan_.n_outputs][:, perm], om[:, plan_.n_outputs:]], axis=1)
+    return plan_._replace(blocks=tuple(blocks), connect_map=cm, output_map=om)
+
+
 def _step(plan_, x0, times, sel, params, states=False, groups=None):
     """Step the loop; returns ``take`` (recorded signal g as (rows, B, n_t), ``groups`` its row counts, one
     signal by default; see :class:`_Records`)
@@ -385,6 +412,7 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
     at each update. Blocks whose outputs nothing reads (and that have no states) do not run.
     """
     x0 = np.array(x0, dtype=float)
+    plan_ = _laid_out(plan_)
     B, n_t = x0.shape[1], len(times)
     if params is not None and len(params) != B:
         raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
@@ -407,15 +435,18 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
                 Y[rows] = output(t, x[j], read(Y), p)
             rec_.record(k, Y)
             for update, j, rows, read, p in updates:         # each reads its own state only
-                x[j] = _state(update(t, x[j], read(Y), p), rows, B)
+                x[j] = _state(update(t, x[j], read(Y), p), rows, B, Y)
     return rec_.take, xs
 
 
-def _state(x, rows, B):
-    # A kernel's next state as an (n, B) array (a kernel may return (n, 1) for members that agree).
+def _state(x, rows, B, Y):
+    # A kernel's next state as an (n, B) array (a kernel may return (n, 1) for members that agree), and
+    # never a view of the signal array Y (a delay's next state is its input, which Y's next values
+    # would overwrite).
     if type(x) is np.ndarray and x.shape == (rows.stop - rows.start, B) and x.dtype == np.float64:
-        return x
-    return np.broadcast_to(np.asarray(x, dtype=float), (rows.stop - rows.start, B))
+        return x if x.base is None or not np.may_share_memory(x, Y) else x.copy()
+    x = np.broadcast_to(np.asarray(x, dtype=float), (rows.stop - rows.start, B))
+    return x if not np.may_share_memory(x, Y) else x.copy()
 
 
 def loop_response(loop, timepts, initial_state, params=None):

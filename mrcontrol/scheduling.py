@@ -23,7 +23,7 @@ from control.statesp import LinearICSystem, StateSpace
 
 from .errors import AlgebraicLoopError, ParameterError
 
-__all__ = ["direct_inputs", "output_owners", "feedthrough_order", "OrderedLoop", "ordered"]
+__all__ = ["direct_inputs", "output_owners", "feedthrough_order", "signal_layout", "OrderedLoop", "ordered"]
 
 
 def direct_inputs(sys):
@@ -117,6 +117,74 @@ def feedthrough_order(direct, inputs, outputs, connect_map, names):
         order += ready
         done.update(ready)
     return order
+
+
+def signal_layout(outputs, sources):
+    """An order of the blocks' output rows in which blocks read their inputs as one contiguous run.
+
+    A block whose inputs are, in order, the whole outputs of some blocks (the controller reads the
+    sensor's ``y``, the trajectory's ``p_d, v_d, a_d``, the saturation's ``u_sat`` and its own ``u``)
+    reads them as a view of the signal array, not a copy, when those blocks sit side by side in that
+    order. The blocks that read the most rows are served first; a block whose wish contradicts one
+    already granted reads a copy, as before.
+
+    Parameters
+    ----------
+    outputs : sequence of slice
+        Per block, its rows in the output list.
+    sources : sequence of (sequence of int or None)
+        Per block, the output rows its inputs read, in input order (None: not a plain gather).
+
+    Returns
+    -------
+    list of int
+        The block indices in the order their output rows are to be laid out.
+
+    Examples
+    --------
+    Block 2 reads block 1's row, then block 0's two rows:
+
+    >>> signal_layout([slice(0, 2), slice(2, 3), slice(3, 4)], [None, None, [2, 0, 1]])
+    [1, 0, 2]
+    """
+    start = {rows.start: j for j, rows in enumerate(outputs) if rows.stop > rows.start}
+    after, before = {}, {}
+    for src in sorted((s for s in sources if s is not None and len(s)), key=len, reverse=True):
+        chain, i = [], 0
+        while i < len(src) and src[i] in start and list(src[i:i + _rows(outputs[start[src[i]]])]) == \
+                list(range(outputs[start[src[i]]].start, outputs[start[src[i]]].stop)):
+            chain.append(start[src[i]])
+            i += _rows(outputs[chain[-1]])
+        pairs = list(zip(chain, chain[1:]))
+        if i < len(src) or len(set(chain)) < len(chain) or not all(
+                after.get(a, b) == b and before.get(b, a) == a for a, b in pairs) or _closes(after, pairs):
+            continue
+        after.update(pairs)
+        before.update((b, a) for a, b in pairs)
+    order = []
+    for j in sorted(range(len(outputs)), key=lambda j: outputs[j].start):
+        if j not in before:
+            while j is not None:
+                order.append(j)
+                j = after.get(j)
+    return order
+
+
+def _rows(rows):
+    return rows.stop - rows.start
+
+
+def _closes(after, pairs):
+    # whether adding the pairs a -> b to the chains makes a cycle
+    nxt = {**after, **dict(pairs)}
+    for a, _ in pairs:
+        seen, j = set(), a
+        while j in nxt:
+            if j in seen:
+                return True
+            seen.add(j)
+            j = nxt[j]
+    return False
 
 
 def _slices(counts):

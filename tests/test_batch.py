@@ -417,3 +417,20 @@ def test_a_diverging_member_does_not_affect_its_neighbours():
     single = mc.simulate(scs[1], engine="python-control")
     assert single.metrics["diverged"] is True
     np.testing.assert_allclose(batch.signals["p"][:, 1], mc.signal(single.response, "p"), rtol=0, atol=1e-9)
+
+
+def test_a_state_that_is_its_input_is_not_a_view_of_the_signals():
+    # g is a unit delay of the ramp r(t) = t/L; its next state is its input itself (a view of the
+    # runner's signal array). The ramp, computed first, overwrites that row before g's output reads
+    # its state: g.y must still be the ramp one period late, as python-control has it.
+    ramp = io_block(Kernel(inputs=(), outputs=("y[0]",), output=lambda t, x, u, p: np.full((1, 1), t / L)),
+                    name="r", dt=None)
+    g = io_block(_delay_kernel(), name="g", dt=L)
+    loop = control.interconnect([ramp, g], connections=[["g.x", "r.y"]], inplist=[], outlist=["r.y", "g.y"],
+                                outputs=["ry[0]", "gy[0]"])
+    assert [b.name for b in plan(loop).blocks] == ["r", "g"]
+    t = np.arange(6) * L
+    out = run_kernels(plan(loop), np.array([[-1.0, -2.0]]), t)
+    resp = control.input_output_response(loop, t, 0, [-1.0])
+    np.testing.assert_array_equal(resp.outputs[1], [-1.0, 0.0, 1.0, 2.0, 3.0, 4.0])
+    np.testing.assert_array_equal(out["gy"][0], [[-1.0, 0.0, 1.0, 2.0, 3.0, 4.0], [-2.0, 0.0, 1.0, 2.0, 3.0, 4.0]])

@@ -252,7 +252,7 @@ def _stack_leaf(values, where):
         arrays = [np.asarray(v, dtype=float) for v in values]
         shape = np.broadcast_shapes(*(a.shape for a in arrays))
         if shape and shape[-1] == 1:
-            return np.concatenate([np.broadcast_to(a, shape) for a in arrays], axis=-1)
+            return np.concatenate([a if a.shape == shape else np.broadcast_to(a, shape) for a in arrays], axis=-1)
         raise ParameterError(f"{where}: members differ in an array of shape {shape}; a prepared array must "
                              "end in an axis of length 1 (the member) to be batched")
     kinds = sorted({type(v).__name__ for v in values})
