@@ -198,12 +198,13 @@ def _members(params, n_members, known):
 
 
 def _prepared(rec, members):
-    """The block's ``p`` for the batch (each distinct set of values prepared once, members stacked), and
-    whether every member has the same values."""
+    """The block's ``p`` for the batch (each distinct set of values prepared once, members stacked; or
+    the kernel's ``prepare_batch``), and whether every member has the same values."""
     if members is None or not rec.params:
         return rec.kernel.prepared(rec.params), True
-    names, memo, ps = tuple(rec.params), {}, []
+    names = tuple(rec.params)
     every = operator.itemgetter(*names) if len(names) > 1 else (lambda m: (m[names[0]],))
+    rows, keys = [], {}
     for m in members:
         try:
             values = every(m)                  # the member gives every value (scenario_params does)
@@ -211,17 +212,16 @@ def _prepared(rec, members):
             values = tuple(m.get(n, rec.params[n]) for n in names)
         try:
             key = values if hash(values) is not None else None
-        except TypeError:                      # a list value: no memo
-            key = None
-        if key is None or key not in memo:
-            p = rec.kernel.prepared(dict(zip(names, values)))
-            if key is None:
-                ps.append(p)
-                memo[object()] = p             # counts as a distinct value set
-                continue
-            memo[key] = p
-        ps.append(memo[key])
-    return stack_members(ps, f"parameters of block {rec.name!r}"), len(memo) == 1
+        except TypeError:                      # a list value: no memo, a distinct value set
+            key = object()
+        rows.append((key, values))
+        keys.setdefault(key, None)
+    if len(keys) > 1 and rec.kernel.prepare_batch is not None:
+        return rec.kernel.prepare_batch([dict(zip(names, values)) for _, values in rows]), False
+    for key, values in rows:
+        if keys[key] is None:
+            keys[key] = rec.kernel.prepared(dict(zip(names, values)))
+    return stack_members([keys[key] for key, _ in rows], f"parameters of block {rec.name!r}"), len(keys) == 1
 
 
 def run_kernels(plan_, x0, times, record=None, params=None):

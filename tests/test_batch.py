@@ -434,3 +434,23 @@ def test_a_state_that_is_its_input_is_not_a_view_of_the_signals():
     resp = control.input_output_response(loop, t, 0, [-1.0])
     np.testing.assert_array_equal(resp.outputs[1], [-1.0, 0.0, 1.0, 2.0, 3.0, 4.0])
     np.testing.assert_array_equal(out["gy"][0], [[-1.0, 0.0, 1.0, 2.0, 3.0, 4.0], [-2.0, 0.0, 1.0, 2.0, 3.0, 4.0]])
+
+
+def test_a_kernels_prepare_batch_makes_the_batchs_parameters():
+    # The runner hands every member's values to prepare_batch when they are not all equal, and
+    # prepares once (without it) when they are.
+    calls = []
+
+    def batch(members):
+        calls.append([m["g.k"] for m in members])
+        return np.array([m["g.k"] for m in members])
+
+    k = Kernel(inputs=(), outputs=("y[0]",), params={"g.k": 1.0}, prepare=lambda v: v["g.k"],
+               prepare_batch=batch, output=lambda t, x, u, p: np.broadcast_to(p, (1, np.size(p))) * t)
+    loop = control.interconnect([io_block(k, name="g", dt=None)], inplist=[], outlist=["g.y"], outputs=["y[0]"])
+    t = np.arange(3) * L
+    out = run_kernels(plan(loop), np.zeros((0, 3)), t, params=[{"g.k": 1.0}, {"g.k": 2.0}, {"g.k": 4.0}])
+    assert calls == [[1.0, 2.0, 4.0]]
+    np.testing.assert_array_equal(out["y"][0], np.outer([1.0, 2.0, 4.0], t))
+    run_kernels(plan(loop), np.zeros((0, 2)), t, params=[{"g.k": 3.0}, {"g.k": 3.0}])
+    assert calls == [[1.0, 2.0, 4.0]]

@@ -110,6 +110,12 @@ class Kernel:
         outputs at every time at once for one member's ``p``, equal to ``output`` at each time to the
         last bit (``tests/blocks/test_timeline.py`` checks the package's). The batched runner uses it for
         a source every member shares, as a hand-written loop would tabulate the desired path.
+    prepare_batch : callable or None
+        ``prepare_batch(members) -> p``: the batch's ``p`` for a list of members' values (dicts as
+        ``prepare`` takes) that are not all equal, equal to ``stack_members([prepare(v) for v in
+        members])`` to the last bit (broadcast to the B members). For a kernel whose ``p`` is large per member (the noise source's
+        table), so that the batch's ``p`` is built without every member's copy alive at once. None: the
+        batched runner prepares each member and stacks them.
 
     Examples
     --------
@@ -130,6 +136,7 @@ class Kernel:
     params: dict = field(default_factory=dict)
     prepare: object = None
     timeline: object = None
+    prepare_batch: object = None
 
     def direct_inputs(self):
         """Indices of the inputs with direct feedthrough to the outputs."""

@@ -96,7 +96,7 @@ def noise_kernel(table, dt):
     return _playback(table, dt, {}, lambda values: table)
 
 
-def _playback(table, dt, params, prepare):
+def _playback(table, dt, params, prepare, prepare_batch=None):
     n_axes, n_samples = table.shape[:2]
 
     def output(t, x, u, p=table):
@@ -106,7 +106,7 @@ def _playback(table, dt, params, prepare):
         return np.stack([output(t, None, None, p)[:, 0] for t in np.asarray(times, dtype=float).tolist()], axis=1)
 
     return Kernel(inputs=(), outputs=tuple(vector_labels("n", n_axes)), output=output, timeline=timeline,
-                  params=params, prepare=prepare)
+                  params=params, prepare=prepare, prepare_batch=prepare_batch)
 
 
 def sensor_noise_kernel(sensor, n_samples, n_axes, dt, seed=0):
@@ -140,8 +140,15 @@ def sensor_noise_kernel(sensor, n_samples, n_axes, dt, seed=0):
         rng = np.random.default_rng(_v.integer("simulation.seed", values["simulation.seed"], ge=0, le=_v.MAX_SEED))
         return noise_table(s, n_samples, n_axes, rng)[:, :, None]
 
+    def prepare_batch(members):
+        # each member's table drawn and written into the batch's at once (one table alive, not B)
+        table = np.empty((n_axes, n_samples, len(members)))
+        for j, values in enumerate(members):
+            table[:, :, j] = prepare(values)[:, :, 0]
+        return table
+
     params = {**section_params("sensor", sensor, SENSOR_PARAMS), "simulation.seed": seed}
-    return _playback(prepare(params), dt, params, prepare)
+    return _playback(prepare(params), dt, params, prepare, prepare_batch)
 
 
 def sensor_kernel(n_axes):

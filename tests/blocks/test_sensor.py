@@ -91,3 +91,19 @@ def test_sensor_adds_noise_to_position():
 def test_bad_sensor_rejected(kwargs, pattern):
     with pytest.raises(ParameterError, match=pattern):
         Sensor(**kwargs)
+
+
+@pytest.mark.parametrize("kind, n_axes", [("uniform", 1), ("gaussian", 3), ("none", 2)])
+def test_the_noise_tables_of_a_batch_are_each_members_table(kind, n_axes):
+    # prepare_batch writes each member's table straight into the batch's: the same bits as preparing
+    # each member and stacking them, with the kind, amplitude and seed of each member
+    from mrcontrol.blocks.kernel import stack_members
+    from mrcontrol.blocks.sensor import sensor_noise_kernel
+    k = sensor_noise_kernel(Sensor(kind, 1e-4), 50, n_axes, 0.002)
+    members = [{**k.params, "simulation.seed": s, "sensor.amplitude": a} for s, a in [(0, 1e-4), (7, 2e-4), (7, 0.0)]]
+    batch = k.prepare_batch(members)
+    assert batch.shape == (n_axes, 50, 3)
+    np.testing.assert_array_equal(batch, np.broadcast_to(stack_members([k.prepared(m) for m in members]), batch.shape))
+    np.testing.assert_array_equal(batch[:, :, 1], noise_table(Sensor(kind, 2e-4), 50, n_axes, np.random.default_rng(7)))
+    assert not batch[:, :, 2].any()                                         # amplitude 0
+    assert (kind == "none") == np.array_equal(batch[:, :, 0], batch[:, :, 1])
