@@ -408,7 +408,7 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
     ``control.input_output_response`` records them).
 
     Each block's output rows are written into one signal array ``Y`` in feedthrough order; its inputs are
-    views of ``Y`` where the connection map allows. States are held per block and replaced, not copied,
+    views of ``Y`` where the connection map allows (an output without direct feedthrough gets zeros). States are held per block and replaced, not copied,
     at each update. Blocks whose outputs nothing reads (and that have no states) do not run.
     """
     x0 = np.array(x0, dtype=float)
@@ -418,7 +418,8 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
         raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
     blocks, shared, tables = _program(plan_, sel, params, times)
     rec_ = _Records(plan_, sel, shared, B, n_t, [len(sel)] if groups is None else groups)
-    outputs = [(rec.kernel.output, j, rec.out, read, p) for j, (rec, p, read) in enumerate(blocks)]
+    outputs = [(rec.kernel.output, j, rec.out, _output_reader(rec, read, B), p)
+               for j, (rec, p, read) in enumerate(blocks)]
     updates = [(rec.kernel.update, j, rec.state, read, p) for j, (rec, p, read) in enumerate(blocks)
                if rec.kernel.update is not None]
     xs = np.empty((plan_.n_states, B, n_t)) if states else None
@@ -437,6 +438,16 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
             for update, j, rows, read, p in updates:         # each reads its own state only
                 x[j] = _state(update(t, x[j], read(Y), p), rows, B, Y)
     return rec_.take, xs
+
+
+def _output_reader(rec, read, B):
+    # The inputs a block's output is given: none of them reach the output of a block without direct
+    # feedthrough (the plant's), so it gets zeros rather than a gather of rows it does not read.
+    if rec.kernel.direct_inputs() or not rec.kernel.inputs:
+        return read
+    zeros = np.zeros((len(rec.kernel.inputs), B))
+    zeros.setflags(write=False)
+    return lambda Z: zeros
 
 
 def _state(x, rows, B, Y):

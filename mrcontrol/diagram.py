@@ -255,10 +255,20 @@ def loop_outputs(scenario):
     return list(LOOP_OUTPUTS) + list(ESTIMATORS.get(scenario.filter.placement, ("", ()))[1])
 
 
-def _initial_parts(scenario):
-    p0 = np.asarray(scenario.trajectory.start, dtype=float)
+@functools.lru_cache(maxsize=64)
+def _rest_parts(start):
+    # the blocks' states at rest at the start (a tuple): read-only arrays, shared by the calls
+    p0 = np.asarray(start, dtype=float)
     parts = {"ctrl": controller_initial_state(p0), "plant": np.concatenate([p0, np.zeros_like(p0)]),
              "yfilt": p0, "ufilt": np.zeros_like(p0)}
+    for a in parts.values():
+        a.setflags(write=False)
+    return parts
+
+
+def _initial_parts(scenario):
+    p0 = np.asarray(scenario.trajectory.start, dtype=float)
+    parts = dict(_rest_parts(tuple(p0.tolist())))
     if scenario.filter.placement == "kalman":
         parts["kf"] = kalman_initial_state(p0, _kalman(scenario).P)
     elif scenario.filter.placement == "observer":
