@@ -140,11 +140,16 @@ def sensor_noise_kernel(sensor, n_samples, n_axes, dt, seed=0):
         rng = np.random.default_rng(_v.integer("simulation.seed", values["simulation.seed"], ge=0, le=_v.MAX_SEED))
         return noise_table(s, n_samples, n_axes, rng)[:, :, None]
 
-    def prepare_batch(members):
-        # each member's table drawn and written into the batch's at once (one table alive, not B)
+    def prepare_batch(members, block=64):
+        # each member's table drawn into a block of member-major rows, and each block written into the
+        # batch's table at once (B tables are never alive together; a block moves in long runs)
         table = np.empty((n_axes, n_samples, len(members)))
-        for j, values in enumerate(members):
-            table[:, :, j] = prepare(values)[:, :, 0]
+        rows = np.empty((min(block, len(members)), n_axes, n_samples))
+        for j0 in range(0, len(members), block):
+            chunk = members[j0:j0 + block]
+            for i, values in enumerate(chunk):
+                rows[i] = prepare(values)[:, :, 0]
+            table[:, :, j0:j0 + len(chunk)] = rows[:len(chunk)].transpose(1, 2, 0)
         return table
 
     params = {**section_params("sensor", sensor, SENSOR_PARAMS), "simulation.seed": seed}

@@ -103,6 +103,7 @@ def test_the_noise_tables_of_a_batch_are_each_members_table(kind, n_axes):
     members = [{**k.params, "simulation.seed": s, "sensor.amplitude": a} for s, a in [(0, 1e-4), (7, 2e-4), (7, 0.0)]]
     batch = k.prepare_batch(members)
     assert batch.shape == (n_axes, 50, 3)
+    np.testing.assert_array_equal(k.prepare_batch(members, block=2), batch)     # drawn two members at a time
     np.testing.assert_array_equal(batch, np.broadcast_to(stack_members([k.prepared(m) for m in members]), batch.shape))
     np.testing.assert_array_equal(batch[:, :, 1], noise_table(Sensor(kind, 2e-4), 50, n_axes, np.random.default_rng(7)))
     assert not batch[:, :, 2].any()                                         # amplitude 0
