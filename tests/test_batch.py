@@ -454,3 +454,18 @@ def test_a_kernels_prepare_batch_makes_the_batchs_parameters():
     np.testing.assert_array_equal(out["y"][0], np.outer([1.0, 2.0, 4.0], t))
     run_kernels(plan(loop), np.zeros((0, 2)), t, params=[{"g.k": 3.0}, {"g.k": 3.0}])
     assert calls == [[1.0, 2.0, 4.0]]
+
+
+def test_a_signal_of_a_shared_source_and_a_member_row_is_recorded_row_by_row():
+    # z[0] is a source every member shares (kept once), z[1] a unit delay of it whose initial state
+    # differs per member; both come back (2, B, n_t) in time-last order.
+    ramp = io_block(Kernel(inputs=(), outputs=("y[0]",), output=lambda t, x, u, p: np.full((1, 1), t / L)),
+                    name="r", dt=None)
+    g = io_block(_delay_kernel(), name="g", dt=L)
+    loop = control.interconnect([ramp, g], connections=[["g.x", "r.y"]], inplist=[], outlist=["r.y", "g.y"],
+                                outputs=["z[0]", "z[1]"])
+    t = np.arange(5) * L
+    z = run_kernels(plan(loop), np.array([[-1.0, -2.0, -3.0]]), t)["z"]
+    assert z.shape == (2, 3, 5)
+    np.testing.assert_array_equal(z[0], np.broadcast_to(np.arange(5.0), (3, 5)))
+    np.testing.assert_array_equal(z[1], [[s, 0, 1, 2, 3] for s in (-1.0, -2.0, -3.0)])

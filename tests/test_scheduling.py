@@ -142,3 +142,52 @@ def test_compose_keeps_the_loop_ordered():
     t, x0 = sc.simulation.times, mr.initial_state(sc, new)
     np.testing.assert_array_equal(control.input_output_response(new, t, 0, x0).outputs,
                                   control.input_output_response(_stock(new), t, 0, x0).outputs)
+
+
+# signal_layout: blocks 0..3 with outputs of 2, 1, 1 and 3 rows (rows 0-1, 2, 3, 4-6)
+OUTS = [slice(0, 2), slice(2, 3), slice(3, 4), slice(4, 7)]
+
+
+@pytest.mark.parametrize("sources, order", [
+    ([None, None, None, None], [0, 1, 2, 3]),                    # nobody reads: the list's order
+    ([None, None, None, [3, 4, 5, 6, 0, 1]], [1, 2, 3, 0]),      # block 3 reads 2, then 3, then 0
+    ([None, None, [2, 0, 1], None], [1, 0, 2, 3]),
+    ([None, None, [2, 0], None], [0, 1, 2, 3]),                  # part of block 0: not a whole output
+    ([None, None, [0, 1, 2], [2, 3]], [0, 1, 2, 3]),             # two wishes that agree
+    # the larger wish (3 rows: 1 after 0) is granted first, the smaller (0 after 2) contradicts nothing
+    ([None, [3, 0, 1], [0, 1, 2], None], [2, 0, 1, 3]),
+    ([None, [0, 1, 3], [2, 3], None], [0, 2, 1, 3]),             # 0 -> 2 granted, then 1 -> 2 refused
+    ([[2, 0, 1], [0, 1, 2], None, None], [1, 0, 2, 3]),          # 1 -> 0 granted; 0 -> 1 would close a cycle
+    ([None, None, [4, 5, 6, 4, 5, 6], None], [0, 1, 2, 3]),      # the same block twice
+])
+def test_signal_layout_serves_whole_outputs_in_order(sources, order):
+    assert mr.scheduling.signal_layout(OUTS, sources) == order
+
+
+def test_signal_layout_places_every_block_once_and_keeps_blocks_without_outputs():
+    outs = [slice(0, 1), slice(1, 1), slice(1, 3)]
+    order = mr.scheduling.signal_layout(outs, [[1, 2, 0], None, None])
+    assert order == [1, 2, 0]
+
+
+def test_the_thesis_loop_gives_the_controller_a_view_and_the_same_bits():
+    # In the runner's layout the controller reads y, p_d, v_d, a_d, u_sat, u_cmd as one run of rows
+    # (a view); the run is bit for bit the one without the layout.
+    from mrcontrol import batch
+    sc = mr.Scenario().updated({"sensor.noise": "uniform", "simulation.duration": 0.2})
+    loop = mr.build_loop(sc)
+    p = batch.plan(loop)
+    laid = {rec.name: rec for rec in batch._laid_out(p).blocks}
+    assert isinstance(laid["ctrl"].gather, slice) and not isinstance({r.name: r for r in p.blocks}["ctrl"].gather, slice)
+    x0 = mr.initial_state(sc, loop)[:, None]
+    params = [mr.scenario_params(sc, loop.params)]
+    with_layout = batch.run_kernels(p, x0, sc.simulation.times, params=params)
+    original = batch._laid_out
+    try:
+        batch._laid_out = lambda plan_: plan_
+        without = batch.run_kernels(p, x0, sc.simulation.times, params=params)
+    finally:
+        batch._laid_out = original
+    assert with_layout.keys() == without.keys()
+    for name in with_layout:
+        np.testing.assert_array_equal(with_layout[name], without[name])

@@ -9,8 +9,8 @@ from hypothesis import given, strategies as st
 import mrcontrol as mc
 from mrcontrol.errors import ParameterError
 from mrcontrol.blocks.physics import (
-    Bead, Blood, apparent_weight, bead_mass, bead_volume, drag_coefficients, drag_force, magnetic_force,
-    reynolds_number,
+    Bead, Blood, apparent_weight, bead_mass, bead_volume, drag_coefficients, drag_force,
+    drag_from_coefficients, magnetic_force, reynolds_number,
 )
 
 R, RHO_R, RHO_F, ETA, M = 300e-6, 8000.0, 1060.0, 5e-3, 1.95e6
@@ -174,6 +174,24 @@ def test_drag_broadcasts_over_batched_parameters():
     single = [drag_force([dv[0, i]], radius[i], RHO_F, ETA)[0] for i in range(3)]
     assert batch.shape == (1, 3)
     np.testing.assert_allclose(batch[0], single, rtol=1e-14)
+
+
+@pytest.mark.parametrize("dv, radius", [
+    (np.array([[0.01, -0.05, 0.1]]), 300e-6),                                  # one axis, a batch of 3
+    (np.array([[0.01, -0.05, 0.1]]), np.array([100e-6, 300e-6, 500e-6])),     # batched coefficients
+    (np.array([[0.01, -0.05], [0.02, 0.0], [-0.03, 0.04]]), 300e-6),          # three axes
+])
+def test_drag_written_in_place_equals_the_new_array(dv, radius):
+    # out= runs the formula in the given array: the same bits as a new one, in that very array
+    c = drag_coefficients(radius, RHO_F, ETA)
+    out = np.full(np.broadcast(dv, *c).shape, np.nan)
+    got = drag_from_coefficients(dv, c, out=out)
+    assert got is out
+    np.testing.assert_array_equal(out, drag_from_coefficients(dv, c))
+    np.testing.assert_array_equal(out, drag_force(dv, radius, RHO_F, ETA))
+    speed = np.sqrt(np.sum(dv * dv, axis=0))
+    expected = dv * (c.stokes + speed * (c.form / (1.0 + c.reynolds_root * np.sqrt(speed)) + c.newton))
+    np.testing.assert_allclose(out, expected, rtol=1e-14, atol=0)
 
 
 def test_tdc_gain_and_magnetic_force():
