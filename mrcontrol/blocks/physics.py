@@ -270,7 +270,7 @@ def drag_from_coefficients(dv, c, out=None):
     out : ndarray, optional
         Where to write the force: an array of the broadcast shape of ``dv`` and the coefficients, not
         sharing memory with ``dv``. The formula runs in it in place, so a caller that steps the drag
-        many times (the plant's RK4) allocates nothing. Default: a new array.
+        many times (the plant's RK4, for many members) allocates nothing. Default: a new array.
 
     Returns
     -------
@@ -285,8 +285,9 @@ def drag_from_coefficients(dv, c, out=None):
     """
     speed = np.abs(dv) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0, keepdims=True))
     if out is None:
-        out = np.empty(np.broadcast(dv, *c).shape)
-    # dv (stokes + speed (form_per_root / (inverse_root + sqrt(speed)) + newton)), operation for operation
+        return dv * (c.stokes + speed * (c.form_per_root / (c.inverse_root + np.sqrt(speed)) + c.newton))
+    # the same, operation for operation, in out (numpy's in-place operations pay off for large arrays
+    # only: the plant's RK4 passes out from plant.IN_PLACE_MEMBERS members on)
     np.sqrt(speed, out=out)
     out += c.inverse_root
     np.divide(c.form_per_root, out, out=out)

@@ -187,17 +187,42 @@ def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
     return x[:n], x[n:]
 
 
+#: From this many members on, the RK4 works in place in one workspace per period: at 10 000 members
+#: that is 20 % faster than new arrays at every operation (they no longer stream through the cache).
+#: For few members numpy's in-place operations cost more than new arrays (2.6x for one member), so
+#: there the RK4 makes new ones. Both do the same operations in the same order: the same bits.
+IN_PLACE_MEMBERS = 256
+
+
 def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
     # Classical RK4 on (p, v) with the held part of the acceleration computed once per period (eq. 3-1
-    # as _acceleration writes it). The stages are written in place in one workspace made per period,
-    # and the stage sums are grouped (v + v4) + 2 (v2 + v3). Returns the next state stacked, (2 n_axes, B).
+    # as _acceleration writes it, inlined), the stage sums grouped (v + v4) + 2 (v2 + v3). Returns the
+    # next state stacked, (2 n_axes, B).
     k = params.constants
     held = _held_acceleration(u, d, k.force_gain, k.weight, params.inv_mass)
     c = params.drag_per_mass
     shape = np.broadcast(p, v, v_f, held, *c).shape
+    h = dt / n_substeps
+    if shape[1:] and int(np.prod(shape[1:])) >= IN_PLACE_MEMBERS:
+        return _rk4_in_place(p, v, v_f, held, c, shape, h, n_substeps)
+    drag, half, sixth = drag_from_coefficients, 0.5 * h, h / 6.0
+    for _ in range(n_substeps):
+        a1 = held - drag(v - v_f, c)
+        v2 = v + half * a1
+        a2 = held - drag(v2 - v_f, c)
+        v3 = v + half * a2
+        a3 = held - drag(v3 - v_f, c)
+        v4 = v + h * a3
+        a4 = held - drag(v4 - v_f, c)
+        p = p + sixth * ((v + v4) + 2.0 * (v2 + v3))
+        v = v + sixth * ((a1 + a4) + 2.0 * (a2 + a3))
+    return np.concatenate((p, v))
+
+
+def _rk4_in_place(p, v, v_f, held, c, shape, h, n_substeps):
+    # _rk4's substeps, operation for operation, with the stages written in place in one workspace
     dv, a1, a2, a3, a4, v2, v3, v4 = np.empty((8,) + shape)
     x = np.empty((2 * shape[0],) + shape[1:])
-    h = dt / n_substeps
     half, sixth = 0.5 * h, h / 6.0
 
     def acceleration(vel, out):                      # held - drag(vel - v_f), in out

@@ -281,3 +281,24 @@ def test_plant_parameters_hold_the_drag_and_the_drag_per_unit_mass():
         assert getattr(p.drag_per_mass, name) == pytest.approx(getattr(c, name) / m, rel=1e-14), name
     assert (p.drag_per_mass.reynolds_root, p.drag_per_mass.inverse_root) == (c.reynolds_root, c.inverse_root)
     assert c.form_per_root == pytest.approx(c.form / c.reynolds_root) and c.inverse_root == 1.0 / c.reynolds_root
+
+
+@pytest.mark.parametrize("n_axes, B, shared_flow", [(1, 300, True), (1, 300, False), (3, 257, True), (2, 5, False)])
+def test_the_rk4_in_place_and_with_new_arrays_give_the_same_bits(monkeypatch, n_axes, B, shared_flow):
+    # From plant.IN_PLACE_MEMBERS members on the RK4 works in a workspace; both ways are the same
+    # operations in the same order. Force each way on the same members and compare every bit.
+    from mrcontrol.blocks import plant
+    up = np.eye(n_axes)[-1]
+    k = plant.plant_kernel(Bead(), Blood(), up, n_axes, L)
+    rng = np.random.default_rng(n_axes + B)
+    x = np.concatenate([rng.normal(0.0, 1e-3, (n_axes, B)), rng.normal(0.0, 2e-2, (n_axes, B))])
+    v_f = np.full((n_axes, 1), 0.01) if shared_flow else rng.normal(0.0, 0.02, (n_axes, B))
+    u = np.concatenate([rng.normal(0.0, 0.05, (n_axes, B)), np.broadcast_to(v_f, (n_axes, B)),
+                        np.full((n_axes, B), -1e-6)])
+    results = {}
+    for threshold in (1, 10**9):
+        monkeypatch.setattr(plant, "IN_PLACE_MEMBERS", threshold)
+        results[threshold] = k.update(0.0, x, u, k.prepared())
+    assert results[1].shape == (2 * n_axes, B)
+    np.testing.assert_array_equal(results[1], results[10**9])
+    assert np.all(results[1] != x)                                          # it moved
