@@ -252,9 +252,10 @@ def io_block(kernel, *, name, dt):
 
 def _stack_leaf(values, where):
     if all(type(v) is float for v in values) or \
-            all(isinstance(v, Number) and not isinstance(v, bool) for v in values) or \
+            all((isinstance(v, Number) and not isinstance(v, bool)) or (type(v) is np.ndarray and v.ndim == 0)
+                for v in values) or \
             all(isinstance(v, (bool, np.bool_)) for v in values):
-        return np.asarray(values, dtype=float)
+        return np.asarray(values, dtype=float)         # numbers (and 0-d arrays, numbers too): shape (B,)
     if all(isinstance(v, (Number, np.ndarray)) for v in values):
         arrays = [np.asarray(v, dtype=float) for v in values]
         shape = np.broadcast_shapes(*(a.shape for a in arrays))
@@ -270,8 +271,8 @@ def _stack_leaf(values, where):
 def stack_members(values, where="parameters"):
     """Stack the prepared parameters of B members into one ``p`` for the batched runner.
 
-    Values equal in every member stay as they are. Numbers become arrays of shape (B,); arrays whose
-    last axis has length 1 are concatenated along it; tuples, named tuples and dicts are stacked field
+    Values equal in every member stay as they are. Numbers (and 0-d arrays) become arrays of shape (B,);
+    arrays whose last axis has length 1 are concatenated along it; tuples, named tuples and dicts are stacked field
     by field.
 
     Parameters

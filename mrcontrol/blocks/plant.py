@@ -10,13 +10,15 @@ RK4 steps. :func:`continuous_plant` is the same model with ``dt=0``, for analysi
 Arrays follow the package convention: axis first, batch dimensions after, ``(n_axes, *batch)``.
 """
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
 
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from .physics import (
-    GRAVITY, Bead, Blood, apparent_weight, drag_coefficients, drag_from_coefficients, magnetic_force,
+    GRAVITY, Bead, Blood, DragCoefficients, apparent_weight, drag_coefficients, drag_from_coefficients,
+    magnetic_force,
 )
 
 __all__ = [
@@ -202,10 +204,10 @@ def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
     held = _held_acceleration(u, d, k.force_gain, k.weight, params.inv_mass)
     c = params.drag_per_mass
     shape = np.broadcast(p, v, v_f, held, *c).shape
-    h = dt / n_substeps
+    steps = _steps(dt, n_substeps)
     if shape[1:] and int(np.prod(shape[1:])) >= IN_PLACE_MEMBERS:
-        return _rk4_in_place(p, v, v_f, held, c, shape, h, n_substeps)
-    drag, half, sixth = drag_from_coefficients, 0.5 * h, h / 6.0
+        return _rk4_in_place(p, v, v_f, held, c, shape, steps, n_substeps)
+    drag, (h, half, sixth, two) = drag_from_coefficients, steps
     for _ in range(n_substeps):
         a1 = held - drag(v - v_f, c)
         v2 = v + half * a1
@@ -214,16 +216,26 @@ def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
         a3 = held - drag(v3 - v_f, c)
         v4 = v + h * a3
         a4 = held - drag(v4 - v_f, c)
-        p = p + sixth * ((v + v4) + 2.0 * (v2 + v3))
-        v = v + sixth * ((a1 + a4) + 2.0 * (a2 + a3))
+        p = p + sixth * ((v + v4) + two * (v2 + v3))
+        v = v + sixth * ((a1 + a4) + two * (a2 + a3))
     return np.concatenate((p, v))
 
 
-def _rk4_in_place(p, v, v_f, held, c, shape, h, n_substeps):
+@functools.lru_cache(maxsize=16)
+def _steps(dt, n_substeps):
+    # h, h/2, h/6 and 2 as read-only 0-d arrays (faster operands than Python numbers, the same values)
+    h = dt / n_substeps
+    out = tuple(np.array(v) for v in (h, 0.5 * h, h / 6.0, 2.0))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _rk4_in_place(p, v, v_f, held, c, shape, steps, n_substeps):
     # _rk4's substeps, operation for operation, with the stages written in place in one workspace
     dv, a1, a2, a3, a4, v2, v3, v4 = np.empty((8,) + shape)
     x = np.empty((2 * shape[0],) + shape[1:])
-    half, sixth = 0.5 * h, h / 6.0
+    h, half, sixth, two = steps
 
     def acceleration(vel, out):                      # held - drag(vel - v_f), in out
         drag_from_coefficients(np.subtract(vel, v_f, out=dv), c, out=out)
@@ -239,12 +251,12 @@ def _rk4_in_place(p, v, v_f, held, c, shape, h, n_substeps):
         acceleration(np.add(v4, v, out=v4), a4)
         v4 += v
         v2 += v3
-        v2 *= 2.0
+        v2 *= two
         v4 += v2
         v4 *= sixth                                  # sixth ((v + v4) + 2 (v2 + v3))
         a4 += a1
         a2 += a3
-        a2 *= 2.0
+        a2 *= two
         a4 += a2
         a4 *= sixth                                  # sixth ((a1 + a4) + 2 (a2 + a3))
         last = i == n_substeps - 1
@@ -285,9 +297,12 @@ def plant_parameters(constants):
 
 
 def _parameters(k):
+    # The per-mass coefficients as arrays (a number becomes a 0-d array): numpy multiplies an array by
+    # an array about 150 ns faster than by a Python number, and the RK4 does so 48 times a period.
     drag, inv_mass = k.drag, 1.0 / k.mass
-    per_mass = drag._replace(stokes=drag.stokes * inv_mass, form=drag.form * inv_mass,
-                             newton=drag.newton * inv_mass, form_per_root=drag.form_per_root * inv_mass)
+    per_mass = DragCoefficients(*(np.asarray(f, dtype=float) for f in drag._replace(
+        stokes=drag.stokes * inv_mass, form=drag.form * inv_mass, newton=drag.newton * inv_mass,
+        form_per_root=drag.form_per_root * inv_mass)))
     return PlantParameters(k, drag, inv_mass, per_mass)
 
 

@@ -79,6 +79,8 @@ def test_a_block_without_prepare_reads_the_dict_of_its_values():
     ([np.array([[1]]), np.array([[2]])], np.array([[1.0, 2.0]])),               # an int column
     ([0.5, np.array([[1.0], [2.0]])], np.array([[0.5, 1.0], [0.5, 2.0]])),      # a per-axis column
     ([np.zeros((1, 2, 1)), np.ones((1, 2, 1))], np.array([[[0.0, 1.0], [0.0, 1.0]]])),  # along the last axis
+    ([np.array(1.5), np.array(2.5)], np.array([1.5, 2.5])),                    # 0-d arrays are numbers
+    ([np.array(1.5), 2.5, np.float64(3.5)], np.array([1.5, 2.5, 3.5])),
 ])
 def test_stack_members_numbers_and_columns(values, want):
     got = stack_members(values)

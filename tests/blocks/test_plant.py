@@ -302,3 +302,16 @@ def test_the_rk4_in_place_and_with_new_arrays_give_the_same_bits(monkeypatch, n_
     assert results[1].shape == (2 * n_axes, B)
     np.testing.assert_array_equal(results[1], results[10**9])
     assert np.all(results[1] != x)                                          # it moved
+
+
+def test_the_plant_parameters_hold_the_drag_per_mass_as_arrays_and_a_batch_stacks_them():
+    # 0-d arrays (faster operands than numbers), the per-mass values; members with other beads stack
+    # them into one value per member
+    from mrcontrol.blocks import plant
+    from mrcontrol.blocks.kernel import stack_members
+    ps = [plant.plant_parameters(plant_constants(Bead(radius=r), Blood(), [1.0])) for r in (200e-6, 300e-6)]
+    for p in ps:
+        assert all(type(f) is np.ndarray and f.ndim == 0 for f in p.drag_per_mass)
+        assert float(p.drag_per_mass.stokes) == pytest.approx(float(p.drag.stokes) * float(p.inv_mass), rel=1e-15)
+    batch = stack_members(ps)
+    np.testing.assert_array_equal(batch.drag_per_mass.newton, [float(p.drag_per_mass.newton) for p in ps])
