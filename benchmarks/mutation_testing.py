@@ -1,7 +1,7 @@
 """Mutation testing of the blocks and the engine with mutmut, each module against its own unit tests.
 
 :data:`MODULES` lists the modules (``physics``, ``plant``, ``controller``, ``filters``, ``trajectory``,
-``metrics``, ``batch``, ``kernel``, ``compose``) and the unit tests of each; the tests marked ``slow`` are
+``metrics``, ``batch``, ``kernel``, ``compose``, ``scheduling``) and the unit tests of each; the tests marked ``slow`` are
 deselected. For each module the script copies ``mrcontrol/``, ``tests/`` and ``pyproject.toml`` into a
 temporary folder, adds a ``[tool.mutmut]`` table for that module (mutmut writes its ``mutants/`` tree
 beside them), runs ``mutmut run`` there, and reads every verdict back. mutmut runs each mutant only
@@ -45,6 +45,7 @@ MODULES = {
                "tests/test_batch_response.py", "tests/test_params.py", "tests/blocks/test_kernel.py"]),
     "kernel": ("mrcontrol/blocks/kernel.py", ["tests/blocks/test_kernel.py", "tests/test_batch_response.py"]),
     "compose": ("mrcontrol/compose.py", ["tests/test_compose.py", "tests/test_scheduling.py"]),
+    "scheduling": ("mrcontrol/scheduling.py", ["tests/test_scheduling.py", "tests/test_batch.py"]),
 }
 PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow", "-n", "0"]   # one process: mutmut runs several
 
@@ -52,6 +53,27 @@ PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow", "-n", "0"
 #: (module, function, removed text, added text, reason): a survivor is equivalent when its diff removes
 #: a line containing the removed text and adds one containing the added text, in that function.
 EQUIVALENT = [
+    ("plant", "_rk4", "if p.shape == v.shape else", "and False",
+     "a shortcut only: arrays of one shape broadcast to themselves"),
+    ("scheduling", "OrderedLoop._compute_static_io", ".reshape(-1)", ".reshape(-2)",
+     "a reshape size of -2 is the inferred one"),
+    ("scheduling", "OrderedLoop._compute_static_io", ".reshape(-1)", ".reshape(None)",
+     "python-control's _out returns a 1-D array already, which reshape(None) leaves as it is"),
+    ("scheduling", "OrderedLoop._schedule", "order = None", 'order = ""',
+     "an empty order gives the same empty schedule as None, and the stock sweep runs"),
+    ("plant", "_parameters", "np.asarray(f, dtype=float)", "np.asarray(f, ",
+     "the drag coefficients are products of floats already: without dtype=float they are the same float arrays"),
+    ("plant", "_rk4_in_place", "np.subtract(vel, v_f, out=dv)", "np.subtract(vel, v_f, ",
+     "the relative velocity in a new array instead of the workspace: the same values (only memory traffic)"),
+    ("plant", "_rk4_in_place", "out=x[:shape[0]] if last else None", "or True",
+     "each substep's p written into the result array instead of a new one: the next substep reads it back, "
+     "the same values"),
+    ("plant", "_rk4_in_place", "out=x[shape[0]:] if last else None", "or True",
+     "the same for v: the next substep reads the values it wrote"),
+    ("kernel", "_stack_leaf", "a if a.shape == shape else np.broadcast_to(a, shape)", "and False",
+     "an array that already has the shape is broadcast to it anyway: the same array, a shortcut only"),
+    ("scheduling", "_slices", ".astype(int)", ".astype(None)",
+     "float edges: every slice bound goes through int() next, to the same slices"),
     ("physics", "drag_from_coefficients", "axis=0, keepdims=True", "axis=0, ",
      "the speed of one member, (B,) or (1, B), broadcasts against Δv (n_axes, B) to the same values"),
     ("physics", "drag_from_coefficients", "axis=0, keepdims=True", "keepdims=False",

@@ -274,5 +274,4 @@ def ordered(loop):
                              "(from control.interconnect of NonlinearIOSystem blocks)")
     new = copy.copy(loop)
     new.__class__ = OrderedLoop
-    new.__dict__.pop("_mr_schedule", None)
     return new

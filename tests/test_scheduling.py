@@ -103,13 +103,42 @@ def test_a_hand_wired_loop_of_plain_blocks_is_ordered_and_equals_the_sweep():
 
 def test_a_loop_it_cannot_order_falls_back_to_the_sweep():
     # two blocks without kernels are taken to feed every input through: a cycle, so the sweep decides
-    # (and python-control's own answer for a real algebraic loop is kept)
-    loop = control.interconnect([_gain_block("a", 0.5), _gain_block("b", -0.3)],
-                                connections=[["a.u", "b.y"], ["b.u", "a.y"]], inplist=[], outlist=["a.y"],
-                                outputs=["ya"], name="cycle")
+    # (and python-control's own answer for a real algebraic loop is kept); the time reaches the blocks
+    clock = control.nlsys(None, lambda t, x, u, p: t + 0.0 * u, inputs=["u"], outputs=["y"], name="c", dt=0.1)
+    loop = control.interconnect([_gain_block("a", 0.5), _gain_block("b", -0.3), clock],
+                                connections=[["a.u", "b.y"], ["b.u", "a.y"], ["c.u", "a.y"]], inplist=[],
+                                outlist=["a.y", "c.y"], outputs=["ya", "t"], name="cycle")
     fast = ordered(loop)
     assert fast._schedule() == ()
-    np.testing.assert_array_equal(fast.output(0.0, [], []), loop.output(0.0, [], []))
+    np.testing.assert_array_equal(fast.output(0.7, [], []), loop.output(0.7, [], []))
+    assert fast.output(0.7, [], [])[1] == 0.7
+
+
+def test_an_external_input_reaches_the_ordered_blocks_as_in_the_sweep():
+    # g.y = 2 w from the external input w; h accumulates g.y and k accumulates w itself (no feedthrough)
+    gain = _gain_block("g", 2.0)
+    hold, acc = _gain_block("h", 1.0, direct=False), _gain_block("k", 0.5, direct=False)
+    loop = control.interconnect([gain, hold, acc], connections=[["h.u", "g.y"]], inplist=[["g.u", "k.u"]],
+                                outlist=["g.y", "h.y", "k.y"], inputs=["w"], outputs=["gy", "hy", "ky"],
+                                name="ext")
+    fast = ordered(loop)
+    t = np.arange(6) * 0.1
+    w = np.array([1.0, -2.0, 0.5, 0.0, 3.0, -1.0])
+    a = control.input_output_response(fast, t, w, [0.25, 0.0])
+    b = control.input_output_response(_stock(fast), t, w, [0.25, 0.0])
+    np.testing.assert_array_equal(a.outputs, b.outputs)
+    np.testing.assert_array_equal(a.outputs[0], 2.0 * w)
+    np.testing.assert_allclose(a.outputs[2], np.concatenate([[0.0], np.cumsum(0.5 * w)[:-1]]), rtol=1e-15)
+
+
+@pytest.mark.parametrize("D, direct", [
+    ([[0.0, 2.0]], [1]), ([[0.0, 0.0]], []), ([[1.0, 0.0], [0.0, 0.0]], [0]), ([[0.0, 0.0], [0.0, -1.0]], [1]),
+    ([[3.0, 1.0]], [0, 1]),
+])
+def test_a_linear_blocks_direct_inputs_are_the_nonzero_columns_of_D(D, direct):
+    D = np.array(D)
+    sys = control.ss(-np.eye(1), np.ones((1, D.shape[1])), np.ones((D.shape[0], 1)), D)
+    assert direct_inputs(sys) == direct
 
 
 def test_direct_inputs_and_the_order():
@@ -128,7 +157,9 @@ def test_direct_inputs_and_the_order():
 
 @pytest.mark.parametrize("bad", [control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]), "loop", None])
 def test_ordered_refuses_what_is_not_a_nonlinear_interconnection(bad):
-    with pytest.raises(mr.ParameterError, match=r"expected a nonlinear control\.InterconnectedSystem"):
+    name = type(bad).__name__
+    with pytest.raises(mr.ParameterError, match=rf"^loop = {name}: expected a nonlinear control\.InterconnectedSystem "
+                                                r"\(from control\.interconnect of NonlinearIOSystem blocks\)$"):
         ordered(bad)
 
 
@@ -159,15 +190,32 @@ OUTS = [slice(0, 2), slice(2, 3), slice(3, 4), slice(4, 7)]
     ([None, [0, 1, 3], [2, 3], None], [0, 2, 1, 3]),             # 0 -> 2 granted, then 1 -> 2 refused
     ([[2, 0, 1], [0, 1, 2], None, None], [1, 0, 2, 3]),          # 1 -> 0 granted; 0 -> 1 would close a cycle
     ([None, None, [4, 5, 6, 4, 5, 6], None], [0, 1, 2, 3]),      # the same block twice
+    ([None, None, None, [3, 2, 0]], [0, 1, 2, 3]),                # 2 then 1, then part of 0: refused whole
 ])
 def test_signal_layout_serves_whole_outputs_in_order(sources, order):
     assert mr.scheduling.signal_layout(OUTS, sources) == order
 
 
 def test_signal_layout_places_every_block_once_and_keeps_blocks_without_outputs():
-    outs = [slice(0, 1), slice(1, 1), slice(1, 3)]
+    outs = [slice(0, 1), slice(1, 1), slice(1, 3)]            # block 1 has no outputs
     order = mr.scheduling.signal_layout(outs, [[1, 2, 0], None, None])
     assert order == [1, 2, 0]
+    assert mr.scheduling.signal_layout(outs, [None, None, None]) == [0, 1, 2]
+    outs = [slice(0, 1), slice(1, 3), slice(1, 1)]            # now the block without outputs comes last
+    assert mr.scheduling.signal_layout(outs, [[1, 2, 0], None, None]) == [1, 0, 2]
+
+
+def test_signal_layout_goes_on_after_a_refused_wish():
+    # five one-row blocks: 0 -> 1 -> 2 granted, then 3 -> 1 refused (1 follows 0), then 4 -> 3 granted
+    outs = [slice(i, i + 1) for i in range(5)]
+    assert mr.scheduling.signal_layout(outs, [[3, 1], [4, 3], None, None, [0, 1, 2]]) == [0, 1, 2, 4, 3]
+
+
+def test_signal_layout_follows_the_rows_not_the_block_numbers():
+    # blocks listed out of row order: the layout starts from the block whose rows come first
+    outs = [slice(2, 3), slice(0, 2), slice(3, 4)]
+    assert mr.scheduling.signal_layout(outs, [None, None, None]) == [1, 0, 2]
+    assert mr.scheduling.signal_layout(outs, [None, [3, 2], None]) == [1, 2, 0]
 
 
 def test_the_thesis_loop_gives_the_controller_a_view_and_the_same_bits():

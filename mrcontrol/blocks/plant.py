@@ -218,7 +218,7 @@ def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
         a4 = held - drag(v4 - v_f, c)
         p = p + sixth * ((v + v4) + two * (v2 + v3))
         v = v + sixth * ((a1 + a4) + two * (a2 + a3))
-    return np.concatenate((p, v))
+    return np.concatenate((p, v) if p.shape == v.shape else np.broadcast_arrays(p, v))   # p alone may be wider
 
 
 @functools.lru_cache(maxsize=16)

@@ -315,3 +315,41 @@ def test_the_plant_parameters_hold_the_drag_per_mass_as_arrays_and_a_batch_stack
         assert float(p.drag_per_mass.stokes) == pytest.approx(float(p.drag.stokes) * float(p.inv_mass), rel=1e-15)
     batch = stack_members(ps)
     np.testing.assert_array_equal(batch.drag_per_mass.newton, [float(p.drag_per_mass.newton) for p in ps])
+
+
+def test_the_rk4_works_in_place_from_in_place_members_on(monkeypatch):
+    from mrcontrol.blocks import plant
+    calls = []
+    original = plant._rk4_in_place
+    monkeypatch.setattr(plant, "_rk4_in_place", lambda *a: calls.append(a[-2][0].shape) or original(*a))
+    k = plant.plant_kernel(Bead(), Blood(), [1.0], 1, L)
+    for B in (plant.IN_PLACE_MEMBERS - 1, plant.IN_PLACE_MEMBERS, 1):
+        k.update(0.0, np.zeros((2, B)), np.zeros((3, B)), k.prepared())
+    assert len(calls) == 1 and plant.IN_PLACE_MEMBERS == 256
+    k.update(0.0, np.zeros(2), np.zeros(3), k.prepared())                   # 1-D: one member
+    assert len(calls) == 1
+
+
+@pytest.mark.parametrize("wide", ["p", "v", "u", "v_f", "d", "radius", "drag_scale"])
+def test_the_rk4_in_place_takes_its_shape_from_every_operand(monkeypatch, wide):
+    # one operand has 300 members, the others one: both ways of the RK4 broadcast to (1, 300), alike
+    from mrcontrol.blocks import plant
+    B = 300
+    col = {"p": 1e-3, "v": -0.01, "u": 0.02, "v_f": 0.005, "d": -1e-6}
+    args = {k: np.full((1, 1), x) for k, x in col.items()}
+    if wide in col:
+        args[wide] = col[wide] * np.linspace(0.5, 1.5, B)[None, :]
+        k = plant_constants(Bead(), Blood(), [1.0])
+    else:                  # other beads, or other drag (the same weight: only the drag coefficients differ)
+        ks = ([plant_constants(Bead(radius=r), Blood(), [1.0]) for r in np.linspace(200e-6, 400e-6, B)]
+              if wide == "radius" else
+              [plant_constants(Bead(), Blood(drag_scale=f), [1.0]) for f in np.linspace(0.5, 2.0, B)])
+        from mrcontrol.blocks.kernel import stack_members
+        k = stack_members([plant.plant_parameters(c) for c in ks]).constants
+    got = {}
+    for threshold in (1, 10**9):
+        monkeypatch.setattr(plant, "IN_PLACE_MEMBERS", threshold)
+        got[threshold] = np.concatenate(plant.rk4_hold_step(args["p"], args["v"], args["u"], args["v_f"],
+                                                            args["d"], k, L))
+    assert got[1].shape == (2, B)
+    np.testing.assert_array_equal(got[1], got[10**9])
