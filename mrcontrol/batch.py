@@ -303,7 +303,8 @@ class _Records:
             self.matrix = omap if self.matrix is None else self.matrix
             src, shared = np.arange(len(sel)), np.zeros(len(sel), dtype=bool)
             by_input = sorted(plan_.blocks, key=lambda rec: rec.inp.start)     # the input list's order
-            self.inputs = [_reader(rec.gather, plan_.connect_map[rec.inp]) for rec in by_input]
+            self.inputs = [_reader(rec.gather, plan_.connect_map[rec.inp]) for rec in by_input
+                           if rec.inp.stop > rec.inp.start]                # a source adds no rows
         else:
             owner = output_owners([rec.out for rec in plan_.blocks], n_out)
             shared = np.array([shared[owner[r]] for r in src], dtype=bool)
@@ -462,8 +463,8 @@ def _state(x, rows, B, Y):
 
 def loop_response(loop, timepts, initial_state, params=None):
     """``control.input_output_response(loop, timepts, 0, initial_state, params=params)``, by the batched
-    runner with one member: the same ``control.TimeResponseData``, bit for bit, and faster (0.29 s
-    against 0.45 s for the 5 s thesis run, ``benchmarks/bench_single_run.py``).
+    runner with one member: the same ``control.TimeResponseData``, bit for bit, and faster (0.28 s
+    against 0.47 s for the 5 s thesis run, ``benchmarks/bench_single_run.py``).
 
     Parameters
     ----------

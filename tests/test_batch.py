@@ -419,15 +419,20 @@ def test_a_diverging_member_does_not_affect_its_neighbours():
     np.testing.assert_allclose(batch.signals["p"][:, 1], mc.signal(single.response, "p"), rtol=0, atol=1e-9)
 
 
+def _ramp_and_delay(outputs):
+    # r: the ramp r(t) = t/L, a source every member shares; g: a unit delay of it. Outputs r.y, g.y.
+    ramp = io_block(Kernel(inputs=(), outputs=("y[0]",), output=lambda t, x, u, p: np.full((1, 1), t / L)),
+                    name="r", dt=None)
+    g = io_block(_delay_kernel(), name="g", dt=L)
+    return control.interconnect([ramp, g], connections=[["g.x", "r.y"]], inplist=[], outlist=["r.y", "g.y"],
+                                outputs=outputs)
+
+
 def test_a_state_that_is_its_input_is_not_a_view_of_the_signals():
     # g is a unit delay of the ramp r(t) = t/L; its next state is its input itself (a view of the
     # runner's signal array). The ramp, computed first, overwrites that row before g's output reads
     # its state: g.y must still be the ramp one period late, as python-control has it.
-    ramp = io_block(Kernel(inputs=(), outputs=("y[0]",), output=lambda t, x, u, p: np.full((1, 1), t / L)),
-                    name="r", dt=None)
-    g = io_block(_delay_kernel(), name="g", dt=L)
-    loop = control.interconnect([ramp, g], connections=[["g.x", "r.y"]], inplist=[], outlist=["r.y", "g.y"],
-                                outputs=["ry[0]", "gy[0]"])
+    loop = _ramp_and_delay(["ry[0]", "gy[0]"])
     assert [b.name for b in plan(loop).blocks] == ["r", "g"]
     t = np.arange(6) * L
     out = run_kernels(plan(loop), np.array([[-1.0, -2.0]]), t)
@@ -454,18 +459,138 @@ def test_a_kernels_prepare_batch_makes_the_batchs_parameters():
     np.testing.assert_array_equal(out["y"][0], np.outer([1.0, 2.0, 4.0], t))
     run_kernels(plan(loop), np.zeros((0, 2)), t, params=[{"g.k": 3.0}, {"g.k": 3.0}])
     assert calls == [[1.0, 2.0, 4.0]]
+    run_kernels(plan(loop), np.zeros((0, 2)), t, params=[{"g.k": 3.0}, {"g.k": 5.0}])   # two that differ
+    assert calls == [[1.0, 2.0, 4.0], [3.0, 5.0]]
 
 
 def test_a_signal_of_a_shared_source_and_a_member_row_is_recorded_row_by_row():
     # z[0] is a source every member shares (kept once), z[1] a unit delay of it whose initial state
     # differs per member; both come back (2, B, n_t) in time-last order.
-    ramp = io_block(Kernel(inputs=(), outputs=("y[0]",), output=lambda t, x, u, p: np.full((1, 1), t / L)),
-                    name="r", dt=None)
-    g = io_block(_delay_kernel(), name="g", dt=L)
-    loop = control.interconnect([ramp, g], connections=[["g.x", "r.y"]], inplist=[], outlist=["r.y", "g.y"],
-                                outputs=["z[0]", "z[1]"])
+    loop = _ramp_and_delay(["z[0]", "z[1]"])
     t = np.arange(5) * L
     z = run_kernels(plan(loop), np.array([[-1.0, -2.0, -3.0]]), t)["z"]
     assert z.shape == (2, 3, 5)
     np.testing.assert_array_equal(z[0], np.broadcast_to(np.arange(5.0), (3, 5)))
     np.testing.assert_array_equal(z[1], [[s, 0, 1, 2, 3] for s in (-1.0, -2.0, -3.0)])
+
+
+# --- the runner's own plumbing: what mutation testing asked of it ------------------------------------
+
+@pytest.mark.parametrize("idx, want", [([2, 3, 4], slice(2, 5)), ([4], slice(4, 5)), ([0, 1], slice(0, 2))])
+def test_consecutive_rows_are_read_as_a_slice(idx, want):
+    from mrcontrol.batch import _as_slice
+    assert _as_slice(idx) == want
+
+
+@pytest.mark.parametrize("idx", [[2, 4], [3, 2], [1, 1]])
+def test_other_rows_are_read_through_their_indices(idx):
+    from mrcontrol.batch import _as_slice
+    got = _as_slice(idx)
+    assert isinstance(got, np.ndarray) and got.tolist() == idx
+
+
+def _source(name, fn):
+    return io_block(Kernel(inputs=(), outputs=("y[0]",), output=fn), name=name, dt=None)
+
+
+@pytest.mark.parametrize("returns", ["column", "list", "ints", "first-member view"])
+def test_a_next_state_of_another_form_is_read_as_the_members_states(returns):
+    # the update may return (n, 1) for members that agree, a list, ints, or a view of its input (here
+    # member 0's column of it): each is the members' next state, and never a view of the signals
+    forms = {"column": lambda t, x, u, p: np.full((1, 1), 7.0), "list": lambda t, x, u, p: [[7.0, 7.0]],
+             "ints": lambda t, x, u, p: np.full((1, 2), 7), "first-member view": lambda t, x, u, p: u[:, :1]}
+    k = Kernel(inputs=("x[0]",), outputs=("y[0]",), states=("s[0]",), output=lambda t, x, u, p: x,
+               update=forms[returns], direct=())
+    ramp = _source("r", lambda t, x, u, p: np.full((1, 1), t / L))
+    h = io_block(_delay_kernel(), name="h", dt=L)                 # a state before g's in the state vector
+    loop = control.interconnect([ramp, h, io_block(k, name="g", dt=L)], connections=[["g.x", "r.y"], ["h.x", "r.y"]],
+                                inplist=[], outlist=["g.y", "h.y"], outputs=["gy[0]", "hy[0]"])
+    t = np.arange(5) * L
+    out = run_kernels(plan(loop), np.array([[0.0, 0.0], [-1.0, -2.0]]), t)
+    gy = out["gy"][0]
+    np.testing.assert_array_equal(out["hy"][0], [[0.0, 0.0, 1.0, 2.0, 3.0]] * 2)
+    later = [0.0, 1.0, 2.0, 3.0] if returns == "first-member view" else [7.0] * 4
+    np.testing.assert_array_equal(gy, [[-1.0] + later, [-2.0] + later])
+
+
+@pytest.mark.filterwarnings("ignore:Unused output")
+def test_loop_response_is_input_output_response_with_its_states_and_params():
+    # the delay g's state is neither read nor recorded as an output of interest, and still steps
+    k = Kernel(inputs=(), outputs=("y[0]",), params={"r.k": 1.0}, output=lambda t, x, u, p: p["r.k"] * np.full((1, 1), t))
+    g = io_block(_delay_kernel(), name="g", dt=L)
+    loop = control.interconnect([io_block(k, name="r", dt=None), g], connections=[["g.x", "r.y"]], inplist=[],
+                                outlist=["r.y"], outputs=["ry[0]"])
+    t = np.arange(6) * L
+    for params in (None, {"r.k": 3.0}):
+        got = mc.loop_response(loop, t, [0.5], params=params)
+        want = control.input_output_response(loop, t, 0, [0.5], params=params)
+        np.testing.assert_array_equal(got.outputs, want.outputs)
+        np.testing.assert_array_equal(got.states, want.states)
+        assert got.params == want.params
+    assert got.states[0, 2] == 3.0 * t[1]
+    with pytest.raises(ParameterError, match=r"^initial_state of shape \(2,\): must be \(1,\), the loop's states$"):
+        mc.loop_response(loop, t, [0.5, 1.0])
+
+
+@pytest.mark.filterwarnings("ignore:Unused output")
+def test_a_probed_input_and_its_sources_run_although_no_output_is_recorded():
+    # the loop's outputs are two blocks' inputs (probes): s.x (from the ramp r) and h.x (from the constant
+    # q); s and h are static and nobody reads them. The blocks' names sort otherwise than their inputs.
+    s = io_block(_gain_kernel(2.0), name="s", dt=None)
+    h = io_block(_gain_kernel(3.0), name="a", dt=None)
+    loop = control.interconnect([s, h, _source("r", lambda t, x, u, p: np.full((1, 1), t / L)),
+                                 _source("q", lambda t, x, u, p: np.full((1, 1), 5.0))],
+                                connections=[["s.x", "r.y"], ["a.x", "q.y"]], inplist=[], outlist=["s.x", "a.x"],
+                                outputs=["sx[0]", "ax[0]"])
+    t = np.arange(4) * L
+    out = run_kernels(plan(loop), np.zeros((0, 2)), t)
+    np.testing.assert_array_equal(out["sx"][0], [np.arange(4.0)] * 2)
+    np.testing.assert_array_equal(out["ax"][0], [[5.0] * 4] * 2)
+    # only the second block's input probed: its source runs, the first block and its source need not
+    one = control.interconnect([s, h, _source("r", lambda t, x, u, p: np.full((1, 1), t / L)),
+                                _source("q", lambda t, x, u, p: np.full((1, 1), 5.0))],
+                               connections=[["s.x", "r.y"], ["a.x", "q.y"]], inplist=[], outlist=["a.x"],
+                               outputs=["ax[0]"])
+    np.testing.assert_array_equal(run_kernels(plan(one), np.zeros((0, 2)), t)["ax"][0], [[5.0] * 4] * 2)
+
+
+@pytest.mark.filterwarnings("ignore:Unused output")
+def test_a_block_without_outputs_steps_its_state():
+    # a sink accumulates m.y = r.y - q.y; it has a state and no outputs and sits last. m reads r, then q,
+    # which are listed the other way round, so the runner moves their rows.
+    sink = io_block(Kernel(inputs=("x[0]",), outputs=(), states=("s[0]",), output=lambda t, x, u, p: x[:0],
+                           update=lambda t, x, u, p: x + u, direct=()), name="sink", dt=L)
+    m = io_block(Kernel(inputs=("a[0]", "b[0]"), outputs=("y[0]",), output=lambda t, x, u, p: u[:1] - u[1:]),
+                 name="m", dt=None)
+    q, ramp = _source("q", lambda t, x, u, p: np.full((1, 1), 1.0)), _source("r", lambda t, x, u, p: np.full((1, 1), t / L))
+    loop = control.interconnect([q, ramp, m, sink], connections=[["m.a", "r.y"], ["m.b", "q.y"], ["sink.x", "m.y"]],
+                                inplist=[], outlist=["q.y"], outputs=["qy[0]"])
+    t = np.arange(5) * L
+    got = mc.loop_response(loop, t, [0.0])
+    np.testing.assert_array_equal(got.states[0], [0.0, -1.0, -1.0, 0.0, 2.0])
+    np.testing.assert_array_equal(got.states, control.input_output_response(loop, t, 0, [0.0]).states)
+
+
+def test_shared_signals_before_a_mixed_one_are_taken_row_by_row():
+    # a: a constant every member shares; z: the ramp (shared) and its delay (per member), taken after a
+    q = _source("q", lambda t, x, u, p: np.full((1, 1), 5.0))
+    ramp = _source("r", lambda t, x, u, p: np.full((1, 1), t / L))
+    loop = control.interconnect([q, ramp, io_block(_delay_kernel(), name="g", dt=L)],
+                                connections=[["g.x", "r.y"]], inplist=[], outlist=["q.y", "r.y", "g.y"],
+                                outputs=["a[0]", "z[0]", "z[1]"])
+    t = np.arange(4) * L
+    out = run_kernels(plan(loop), np.array([[-1.0, -2.0]]), t)
+    assert out["a"].shape == (1, 2, 4) and out["z"].shape == (2, 2, 4)
+    np.testing.assert_array_equal(out["a"][0], [[5.0] * 4] * 2)
+    np.testing.assert_array_equal(out["z"][0], [np.arange(4.0)] * 2)
+    np.testing.assert_array_equal(out["z"][1], [[-1.0, 0.0, 1.0, 2.0], [-2.0, 0.0, 1.0, 2.0]])
+
+
+def test_an_output_without_feedthrough_is_given_inputs_of_the_right_shape():
+    # its output reads only the shape of its inputs, as it may
+    k = Kernel(inputs=("x[0]",), outputs=("y[0]",), states=("s[0]",), direct=(),
+               output=lambda t, x, u, p: x + 0.0 * u[:1], update=lambda t, x, u, p: x + 1.0)
+    loop = control.interconnect([_source("r", lambda t, x, u, p: np.full((1, 1), 1.0)), io_block(k, name="g", dt=L)],
+                                connections=[["g.x", "r.y"]], inplist=[], outlist=["g.y"], outputs=["gy[0]"])
+    out = run_kernels(plan(loop), np.array([[0.0, 10.0]]), np.arange(3) * L)
+    np.testing.assert_array_equal(out["gy"][0], [[0.0, 1.0, 2.0], [10.0, 11.0, 12.0]])

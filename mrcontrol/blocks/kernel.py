@@ -233,7 +233,7 @@ def io_block(kernel, *, name, dt):
         u = np.asarray(u, dtype=float).reshape(-1, 1)
         p = prepared.p if params is prepared.source else prepared(params)     # the same dict: no call
         y = np.asarray(kernel.output(float(t), x, u, p), dtype=float)
-        return y.reshape(n_out, -1)[:, 0]
+        return y.reshape(n_out, -1)[:, 0] if n_out else np.zeros(0)        # a block may have no outputs
 
     def updfcn(t, x, u, params):
         x = np.asarray(x, dtype=float).reshape(-1, 1)
