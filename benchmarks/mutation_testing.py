@@ -54,6 +54,18 @@ PYTEST_ARGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not slow", "-n", "0"
 #: (module, function, removed text, added text, reason): a survivor is equivalent when its diff removes
 #: a line containing the removed text and adds one containing the added text, in that function.
 EQUIVALENT = [
+    ('batch', '_state', 'if type(x) is np.ndarray and x.shape == (rows.stop - rows.start, B) and x.dtype == np.float64:', 'type(None)',
+     "the general path: a float array of the states' shape broadcast to itself, the same state"),
+    ('batch', '_state', 'if type(x) is np.ndarray and x.shape == (rows.stop - rows.start, B) and x.dtype == np.float64:', 'x.shape != (',
+     'the same: the general path gives the same state'),
+    ('batch', '_state', 'if type(x) is np.ndarray and x.shape == (rows.stop - rows.start, B) and x.dtype == np.float64:', '(rows.stop + rows.start, B)',
+     'the same: the general path gives the same state'),
+    ('batch', '_state', 'if type(x) is np.ndarray and x.shape == (rows.stop - rows.start, B) and x.dtype == np.float64:', 'x.dtype != np.float64',
+     'the same: the general path gives the same state'),
+    ('batch', '_state', 'x = np.broadcast_to(np.asarray(x, dtype=float), (rows.stop - rows.start, B))', 'np.asarray(x, dtype=None)',
+     'an integer state stays integer: kernels compute with it in float, and the signal array and records are float'),
+    ('batch', '_state', 'x = np.broadcast_to(np.asarray(x, dtype=float), (rows.stop - rows.start, B))', 'np.asarray(x, )',
+     'the same: an integer state stays integer, read in float'),
     ('batch', '_as_slice', 'return idx if idx.size else slice(0, 0)', 'or True',
      'an empty selection is never read or written: rows are written only where there are some'),
     ('batch', '_as_slice', 'return idx if idx.size else slice(0, 0)', 'slice(None, 0)',

@@ -556,18 +556,22 @@ def test_a_probed_input_and_its_sources_run_although_no_output_is_recorded():
 
 @pytest.mark.filterwarnings("ignore:Unused output")
 def test_a_block_without_outputs_steps_its_state():
-    # a sink accumulates m.y = r.y - q.y; it has a state and no outputs and sits last. m reads r, then q,
-    # which are listed the other way round, so the runner moves their rows.
+    # a sink accumulates m.y = q.y - r.y; it has a state and no outputs and sits last. m reads q, then r,
+    # with an unread source d listed between them, so the runner moves r's row next to q's.
     sink = io_block(Kernel(inputs=("x[0]",), outputs=(), states=("s[0]",), output=lambda t, x, u, p: x[:0],
                            update=lambda t, x, u, p: x + u, direct=()), name="sink", dt=L)
     m = io_block(Kernel(inputs=("a[0]", "b[0]"), outputs=("y[0]",), output=lambda t, x, u, p: u[:1] - u[1:]),
                  name="m", dt=None)
     q, ramp = _source("q", lambda t, x, u, p: np.full((1, 1), 1.0)), _source("r", lambda t, x, u, p: np.full((1, 1), t / L))
-    loop = control.interconnect([q, ramp, m, sink], connections=[["m.a", "r.y"], ["m.b", "q.y"], ["sink.x", "m.y"]],
+    unread = _source("d", lambda t, x, u, p: np.full((1, 1), 9.0))
+    loop = control.interconnect([q, unread, ramp, m, sink],
+                                connections=[["m.a", "q.y"], ["m.b", "r.y"], ["sink.x", "m.y"]],
                                 inplist=[], outlist=["q.y"], outputs=["qy[0]"])
+    from mrcontrol import batch
+    assert [r.out.start for r in batch._laid_out(plan(loop)).blocks] != [r.out.start for r in plan(loop).blocks]
     t = np.arange(5) * L
     got = mc.loop_response(loop, t, [0.0])
-    np.testing.assert_array_equal(got.states[0], [0.0, -1.0, -1.0, 0.0, 2.0])
+    np.testing.assert_array_equal(got.states[0], [0.0, 1.0, 1.0, 0.0, -2.0])
     np.testing.assert_array_equal(got.states, control.input_output_response(loop, t, 0, [0.0]).states)
 
 
