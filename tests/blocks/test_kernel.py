@@ -210,3 +210,14 @@ def test_the_wrapped_functions_fill_in_the_defaults_a_params_dict_lacks(fcn, wan
     blk = io_block(_recording([]), name="r", dt=0.1)
     got = getattr(blk, fcn)(2.0, np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0]), {"other.k": 1.0})
     np.testing.assert_array_equal(got, want)
+
+
+def test_a_block_without_outputs_is_a_python_control_block():
+    # a sink: a state that sums its input, no outputs; python-control calls its output all the same
+    k = Kernel(inputs=("x[0]",), outputs=(), states=("s[0]",), output=lambda t, x, u, p: x[:0],
+               update=lambda t, x, u, p: x + u, direct=())
+    sink = io_block(k, name="sink", dt=0.1)
+    out = sink.output(0.0, [2.0], [1.0])
+    assert isinstance(out, np.ndarray) and out.shape == (0,)
+    resp = control.input_output_response(sink, np.arange(4) * 0.1, [1.0, 2.0, 3.0, 4.0], [0.5])
+    np.testing.assert_array_equal(resp.states[0], [0.5, 1.5, 3.5, 6.5])
