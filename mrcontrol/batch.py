@@ -409,8 +409,9 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
     ``control.input_output_response`` records them).
 
     Each block's output rows are written into one signal array ``Y`` in feedthrough order; its inputs are
-    views of ``Y`` where the connection map allows (an output without direct feedthrough gets zeros). States are held per block and replaced, not copied,
-    at each update. Blocks whose outputs nothing reads (and that have no states) do not run.
+    views of ``Y`` where the connection map allows (an output without direct feedthrough gets zeros).
+    States are held per block and replaced, not copied, at each update. Blocks whose outputs nothing
+    reads (and that have no states) do not run.
     """
     x0 = np.array(x0, dtype=float)
     plan_ = _laid_out(plan_)

@@ -151,10 +151,13 @@ def signal_layout(outputs, sources):
     after, before = {}, {}
     for src in sorted((s for s in sources if s is not None and len(s)), key=len, reverse=True):
         chain, i = [], 0
-        while i < len(src) and src[i] in start and list(src[i:i + _rows(outputs[start[src[i]]])]) == \
-                list(range(outputs[start[src[i]]].start, outputs[start[src[i]]].stop)):
-            chain.append(start[src[i]])
-            i += _rows(outputs[chain[-1]])
+        while i < len(src) and src[i] in start:          # the next rows: a whole block's output, in order?
+            j = start[src[i]]
+            rows = range(outputs[j].start, outputs[j].stop)
+            if list(src[i:i + len(rows)]) != list(rows):
+                break
+            chain.append(j)
+            i += len(rows)
         pairs = list(zip(chain, chain[1:]))
         if i < len(src) or len(set(chain)) < len(chain) or not all(
                 after.get(a, b) == b and before.get(b, a) == a for a, b in pairs) or _closes(after, pairs):
@@ -168,10 +171,6 @@ def signal_layout(outputs, sources):
                 order.append(j)
                 j = after.get(j)
     return order
-
-
-def _rows(rows):
-    return rows.stop - rows.start
 
 
 def _closes(after, pairs):
