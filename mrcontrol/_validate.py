@@ -4,12 +4,9 @@ import math
 from numbers import Integral, Real
 
 from .errors import ParameterError
+from .limits import MAX_SEED  # noqa: F401  (its home is mrcontrol.limits; kept importable here)
 
 __all__ = []
-
-#: The largest noise seed (``simulation.seed``): numpy's generators take any non-negative int; this is
-#: the largest a TOML integer holds.
-MAX_SEED = 2**63 - 1
 
 
 def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):

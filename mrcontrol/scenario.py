@@ -29,15 +29,12 @@ __all__ = ["AXES", "MAX_STEPS", "MAX_SUBSTEPS", "Simulation", "Scenario", "load_
 
 #: Axis names in model order.
 AXES = ("x", "y", "z")
-#: Bounds of ``simulation.sample_time`` (s): a microsecond to a second.
-MIN_SAMPLE_TIME, MAX_SAMPLE_TIME = 1e-6, 1.0
-#: Most controller periods in one run (``duration / sample_time``): 2000 s at the thesis's 2 ms.
-MAX_STEPS = 10**6
+# The bounds of simulation.sample_time and the most periods and sub-steps of a run: their home is
+# mrcontrol.limits.
+from .limits import MAX_SAMPLE_TIME, MAX_STEPS, MAX_SUBSTEPS, MIN_SAMPLE_TIME  # noqa: E402
 #: The shortest filter time constant, in sample times: below it the low-pass passes the input through
 #: and the filtered differentiator's (s - z)/T_c is lost to rounding.
 MIN_TIME_CONSTANT_PERIODS = 1e-6
-#: Most RK4 sub-steps per period; 3 already meet 1e-9 m over the thesis run (``tests/blocks/test_plant.py``).
-MAX_SUBSTEPS = 100
 
 
 @dataclass(frozen=True)

@@ -32,10 +32,8 @@ __all__ = ["SweepTable", "parse_grid_spec", "sweep", "sweep_members", "run_membe
 BATCH_SIZE = 250
 #: Sweeps with more members than this run on a local process pool unless an executor is given.
 POOL_THRESHOLD = 400
-#: At most this many members (grid points × seeds) per sweep: about 20 minutes of 5 s runs on 2 cores.
-MAX_MEMBERS = 10**6
-#: At most this many bytes for the batches that run at once (the runner's arrays, estimated).
-MAX_BATCH_BYTES = 4 * 2**30
+# The most members of one sweep and bytes of the batches at once: their home is mrcontrol.limits.
+from ..limits import MAX_BATCH_BYTES, MAX_MEMBERS  # noqa: E402
 #: Peak bytes of one batch per axis, member and sample: the recorded signals p, p_d, u_sat, the noise
 #: table and the metrics' temporaries (``tracemalloc`` measures about 10.5 float64 in ``simulate_batch``).
 _BYTES_PER_SAMPLE = 11 * 8
