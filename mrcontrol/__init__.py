@@ -4,6 +4,12 @@ The public API, grouped by block family. Every block factory returns a ``control
 with named signals; :func:`build_loop` wires them into Fig. 3-1 with ``control.interconnect``.
 """
 
+import importlib as _importlib
+import importlib.abc as _importlib_abc
+import importlib.util as _importlib_util
+import sys as _sys
+import types as _types
+import warnings as _warnings
 from importlib.metadata import PackageNotFoundError, version as _version
 
 # Errors
@@ -79,6 +85,120 @@ try:
     __version__ = _version("mrcontrol")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0"
+
+# Names of earlier releases, kept importable with a DeprecationWarning naming their replacement
+# (tests/test_public_names.py checks every public name of every release against git history).
+
+_BUILD_KERNELS_MOVED = (
+    "mrcontrol.build_kernels is deprecated: the kernels now read their parameter values at run time. "
+    "Build the loop with mrcontrol.build_loop(scenario) (each block's kernel is sys.kernel, its parameters "
+    "loop.params, a scenario's values mrcontrol.scenario_params(scenario, loop.params)) and run members "
+    "with mrcontrol.simulate_batch or mrcontrol.batch_response")
+
+
+def _bound_kernel(kernel, members, name):
+    # A kernel with the members' prepared parameter values stacked and bound in: output(t, x, u) and
+    # update(t, x, u), as the first releases' kernels took them (a p passed by the runner is ignored).
+    p = stack_members([kernel.prepared(values) for values in members], f"parameters of block {name!r}")
+
+    def output(t, x, u, _p=None):
+        return kernel.output(t, x, u, p)
+
+    def update(t, x, u, _p=None):
+        return kernel.update(t, x, u, p)
+
+    return Kernel(kernel.inputs, kernel.outputs, kernel.states, output,
+                  None if kernel.update is None else update, kernel.direct)
+
+
+def _build_kernels(scenarios):
+    """Deprecated: the kernels of Fig. 3-1 for one scenario or a batch of structurally equal scenarios.
+
+    Use :func:`build_loop` (each block's ``sys.kernel``, the loop's ``params``) with
+    :func:`simulate_batch` or :func:`batch_response` instead.
+
+    Parameters
+    ----------
+    scenarios : Scenario or sequence of Scenario
+        Members may differ in parameter values, not in structure.
+
+    Returns
+    -------
+    dict
+        Block name → :class:`Kernel` whose ``output(t, x, u)`` and ``update(t, x, u)`` read the members'
+        parameter values stacked along the last axis; ``plan(loop, kernels)`` runs them.
+
+    Raises
+    ------
+    ParameterError
+        If ``scenarios`` is not a Scenario or a non-empty list of structurally equal ones.
+    """
+    from .batch import _scenarios
+
+    members = _scenarios(scenarios)
+    loop = build_loop(members[0])
+    values = [scenario_params(s, loop.params) for s in members]
+    return {sys.name: _bound_kernel(sys.kernel, values, sys.name) for sys in loop.syslist}
+
+
+#: Modules of earlier releases (mrcontrol.loop, mrcontrol.physics, ...) → where their names live now
+#: (searched in order; "" is the package itself). ``mrcontrol.sweep`` is not aliased: that name is the
+#: function now; its module's names are in mrcontrol.studies.sweep.
+_MOVED_MODULES = {
+    "loop": ("diagram", "simulation", ""), "physics": ("blocks.physics",), "trajectory": ("blocks.trajectory",),
+    "environment": ("blocks.environment",), "plant": ("blocks.plant",), "controller": ("blocks.controller",),
+    "actuator": ("blocks.actuator",), "sensor": ("blocks.sensor",), "filters": ("blocks.filters",),
+    "analysis": ("studies.linear_analysis",), "analyze": ("studies.analysis_report",),
+    "compare": ("studies.filter_comparison",), "reproduce": ("studies.reproduce",),
+    "sweeps": ("studies.sweep",), "tune": ("studies.tune",),
+}
+
+
+def _moved_message(old):
+    new = ", ".join(f"mrcontrol.{t}" if t else "mrcontrol" for t in _MOVED_MODULES[old])
+    return f"mrcontrol.{old} is deprecated: its names are in {new}; import them from there"
+
+
+class _MovedModule(_types.ModuleType):
+    """A module of an earlier release: its names read from the modules that hold them now."""
+
+    def __getattr__(self, name):
+        old = self.__name__.rpartition(".")[2]
+        if not name.startswith("__"):
+            for target in _MOVED_MODULES[old]:
+                module = _importlib.import_module(f"{__name__}.{target}" if target else __name__)
+                value = getattr(module, name, _MovedModule)         # one lookup: a deprecated name warns once
+                if value is not _MovedModule:
+                    return value
+        raise AttributeError(f"module {self.__name__!r} has no attribute {name!r} ({_moved_message(old)})")
+
+
+class _MovedModuleFinder(_importlib_abc.MetaPathFinder, _importlib_abc.Loader):
+    """Finds the modules of :data:`_MOVED_MODULES` (after every real module: a file of that name wins)."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        package, _, old = fullname.partition(".")
+        if package != __name__ or old not in _MOVED_MODULES:
+            return None
+        return _importlib_util.spec_from_loader(fullname, self)
+
+    def create_module(self, spec):
+        return _MovedModule(spec.name)
+
+    def exec_module(self, module):
+        _warnings.warn(_moved_message(module.__name__.rpartition(".")[2]), DeprecationWarning, stacklevel=2)
+
+
+if not any(isinstance(f, _MovedModuleFinder) for f in _sys.meta_path):
+    _sys.meta_path.append(_MovedModuleFinder())
+
+
+def __getattr__(name):
+    if name == "build_kernels":
+        _warnings.warn(_BUILD_KERNELS_MOVED, DeprecationWarning, stacklevel=2)
+        return _build_kernels
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     # errors
