@@ -19,9 +19,11 @@ import threading
 import numpy as np
 
 from . import _io
+from . import _validate as _v
 from ._format import num, percent
 from .errors import MrcontrolError, ParameterError
 from .diagram import LOOP_OUTPUTS
+from .limits import MAX_MAXITER, MAX_SEEDS
 from .simulation import ENGINES, signal
 
 __all__ = ["main", "timeseries_csv"]
@@ -96,8 +98,7 @@ def _load(path):
 def _cmd_analyze(args):
     from .studies.analysis_report import analyze
 
-    if args.seeds < 1:
-        raise ParameterError(f"--seeds = {args.seeds}: must be >= 1")
+    _v.integer("--seeds", args.seeds, ge=1, le=MAX_SEEDS)      # analyze checks it too, as seeds
     r = analyze(_load(args.scenario), out=args.out, progress=not args.quiet, seeds=args.seeds)
     g, s = r["gbar_critical"], r["margins"]["smallest"]
     rho = r["closed_loop_spectral_radius"]
@@ -157,11 +158,12 @@ def _cmd_tune(args):
     from .studies.tune import seed_sets, tune, write_tuning
 
     seeds, held = seed_sets(args.seeds, args.validation_seeds, names=("--seeds", "--validation-seeds"))
+    _v.integer("--maxiter", args.maxiter, ge=0, le=MAX_MAXITER)
     if args.tv_bound is not None and not 0 < args.tv_bound < float("inf"):
         raise ParameterError(f"--tv-bound = {args.tv_bound}: must be a finite number > 0 (T/m)")
     if not 0 <= args.wall_margin < float("inf"):
         raise ParameterError(f"--wall-margin = {args.wall_margin}: must be a finite number >= 0 (mm)")
-    sc = _load(args.scenario) if args.scenario else None
+    sc = _load(args.scenario) if args.scenario is not None else None
     r = tune(sc, seeds=seeds, validation_seeds=held, tv_bound=args.tv_bound, wall_margin_mm=args.wall_margin,
              maxiter=args.maxiter, progress=not args.quiet)
     write_tuning(r, args.out)
@@ -185,18 +187,17 @@ _FRONTIER_OPTIONS = {"tuning_seeds": "--tuning-seeds", "held_out_seeds": "--held
 
 
 def _cmd_frontier(args):
-    from .studies.frontier import frontier, frontier_seeds, write_frontier
+    from .studies.frontier import _check_budget, frontier, frontier_seeds, write_frontier
     from .scenario import load_scenario
 
     if args.kalman_low_chatter:
         raise ParameterError("--kalman-low-chatter does not apply to --frontier (every placement is tuned)")
     opts = {k: getattr(args, k) if getattr(args, k) is not None else _default(frontier, k) for k in _FRONTIER_OPTIONS}
-    if opts["budget"] < 1:
-        raise ParameterError(f"--budget = {opts['budget']}: must be >= 1")
+    _check_budget(opts["budget"], "--budget")
     opts["tuning_seeds"], opts["held_out_seeds"] = frontier_seeds(
         opts["tuning_seeds"], opts["held_out_seeds"], names=("--tuning-seeds", "--held-out-seeds"))
-    scenario = load_scenario(args.scenario) if args.scenario else None
-    label = os.path.basename(args.scenario) if args.scenario else None
+    scenario = load_scenario(args.scenario) if args.scenario is not None else None
+    label = os.path.basename(args.scenario) if args.scenario is not None else None
     r = frontier(scenario, progress=not args.quiet, label=label, **opts)
     write_frontier(r, args.out)
     b, source = r["baseline"], next(p["source"] for p in r["points"] if p["kind"] == "baseline")
@@ -215,6 +216,7 @@ def _cmd_frontier(args):
 
 def _cmd_compare_filters(args):
     from .presets import SETTINGS_PRESETS, TUNED_SETTINGS
+    from .studies._seeds import seed_list
     from .studies.filter_comparison import compare_filters, write_comparison
     from .scenario import load_scenario
 
@@ -223,9 +225,10 @@ def _cmd_compare_filters(args):
     given = [flag for k, flag in _FRONTIER_OPTIONS.items() if getattr(args, k) is not None]
     if given:
         raise ParameterError(f"{', '.join(given)}: only with --frontier")
+    seed_list(args.seeds, "--seeds", counts_only=True)        # compare_filters checks it too, as seeds
 
-    scenario = load_scenario(args.scenario) if args.scenario else None
-    label = os.path.basename(args.scenario) if args.scenario else None
+    scenario = load_scenario(args.scenario) if args.scenario is not None else None
+    label = os.path.basename(args.scenario) if args.scenario is not None else None
     settings = dict(SETTINGS_PRESETS[args.settings])
     if args.kalman_low_chatter:
         settings["kalman"] = TUNED_SETTINGS["kalman-low-chatter"]
@@ -324,7 +327,7 @@ def _add_analyze(sub):
     a = sub.add_parser("analyze", help="linear analysis: desired dynamics, stability limit, margins, noise paths")
     a.add_argument("scenario", nargs="?", help="scenario TOML file (default: the thesis's)")
     a.add_argument("--seeds", type=int, default=_default(analyze, "seeds"),
-                   help="Monte-Carlo seeds per placement (default: %(default)s)")
+                   help=f"Monte-Carlo seeds per placement, 1 to {MAX_SEEDS} (default: %(default)s)")
     _out_and_quiet(a, "mrcontrol-analysis")
     a.set_defaults(func=_cmd_analyze)
 
@@ -361,7 +364,8 @@ def _add_tune(sub):
     t.add_argument("--tv-bound", type=float, default=_default(tune, "tv_bound"),
                    help="largest median u_total_variation (T/m) allowed (default: Fig. 3-12b's on the tuning seeds)")
     t.add_argument("--maxiter", type=int, default=_default(tune, "maxiter"),
-                   help="generations of the search (default: %(default)s)")
+                   help=f"generations of the search, 0 (the first population only) to {MAX_MAXITER} "
+                        "(default: %(default)s)")
     _out_and_quiet(t, "mrcontrol-tune")
     t.set_defaults(func=_cmd_tune)
 
@@ -403,8 +407,25 @@ def _add_compare_filters(sub):
     c.set_defaults(func=_cmd_compare_filters)
 
 
+class _Once(argparse._StoreAction):
+    """An option's value, refused when the option is given twice (the first value would be dropped in silence)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault("_given", set())
+        if option_string is not None and self.dest in given:
+            parser.error(f"{'/'.join(self.option_strings)}: given more than once; give it once")
+        given.add(self.dest)
+        super().__call__(parser, namespace, values, option_string)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error in one line (exit status 2), like every other error."""
+    """argparse that reports a usage error in one line (exit status 2), like every other error, and
+    refuses an option given twice."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.register("action", None, _Once)
+        self.register("action", "store", _Once)
 
     def error(self, message):
         self.exit(2, f"mrcontrol: error: {message} (see {self.prog} --help)\n")

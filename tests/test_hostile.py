@@ -118,8 +118,8 @@ def test_degenerate_numbers_are_one_line(tmp_path, capsys, text, pattern):
 
 
 @pytest.mark.parametrize("seeds, pattern", [
-    ("0", r"--seeds = 0: must be >= 1$"),
-    ("-1", r"--seeds = -1: must be >= 1$"),
+    ("0", r"--seeds = 0: must be >= 1 and <= 100000$"),
+    ("-1", r"--seeds = -1: must be >= 1 and <= 100000$"),
     ("2.5", r"argument --seeds: invalid int value: '2\.5' \(see mrcontrol analyze --help\)$"),
 ])
 def test_analyze_refuses_no_seeds(tmp_path, capsys, seeds, pattern):

@@ -11,6 +11,7 @@ scenario analysed.
 """
 
 import os
+from collections.abc import Sized
 from dataclasses import replace
 
 import control
@@ -28,8 +29,10 @@ from .linear_analysis import (
     spectral_radius, trim_command,
 )
 from ..errors import ParameterError
+from ..limits import MAX_FLOW_SPEEDS, MAX_SEEDS
 from ..presets import NOISE_CASE, NOISE_SETTINGS, THESIS_GBARS
 from ..scenario import Scenario
+from ._seeds import batch_members, in_batches
 
 __all__ = ["FLOW_SPEEDS", "NOISE_SETTINGS", "THESIS_GBARS", "analyze", "analysis_markdown"]
 
@@ -53,11 +56,29 @@ def _with(sc, **changes):
 
 
 def _monte_carlo(hover, changes, seeds, duration=2.0):
-    """Std of the command and the error (axis 0) over the second half of noisy runs started at hover."""
-    scs = [hover.updated({**changes, "simulation.duration": duration, "simulation.seed": s}) for s in range(seeds)]
-    out = run_from_operating_point(scs, ("u_sat", "e"))
-    half = out["u_sat"].shape[-1] // 2
-    return float(np.std(out["u_sat"][0, :, half:])), float(np.std(out["e"][0, :, half:]))
+    """Std of the command and the error (axis 0) over the second half of noisy runs started at hover.
+
+    The runs go in one batch, or (many seeds, short periods) in batches within ``MAX_BATCH_BYTES`` whose
+    moments are pooled.
+    """
+    base = hover.updated({**changes, "simulation.duration": duration})
+    chunks = in_batches(range(seeds), batch_members(base))
+    moments = []
+    for chunk in chunks:
+        out = run_from_operating_point([base.updated({"simulation.seed": s}) for s in chunk], ("u_sat", "e"))
+        half = out["u_sat"].shape[-1] // 2
+        tails = [out[k][0, :, half:] for k in ("u_sat", "e")]
+        if len(chunks) == 1:
+            return float(np.std(tails[0])), float(np.std(tails[1]))
+        moments.append([(a.size, float(np.mean(a)), float(np.sum((a - np.mean(a)) ** 2))) for a in tails])
+    return tuple(_pooled_std([m[i] for m in moments]) for i in range(2))
+
+
+def _pooled_std(moments):
+    """The population std of several arrays together, from each one's (size, mean, sum of squared deviations)."""
+    n, means, m2 = (np.array(c, dtype=float) for c in zip(*moments))
+    mean = np.sum(n * means) / np.sum(n)
+    return float(np.sqrt((np.sum(m2) + np.sum(n * (means - mean) ** 2)) / np.sum(n)))
 
 
 def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_SPEEDS, placements=None):
@@ -72,9 +93,10 @@ def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_S
     progress : bool
         Show a progress bar on stderr.
     seeds : int
-        Monte-Carlo seeds per filter placement for the noise paths.
+        Monte-Carlo seeds per filter placement for the noise paths, 1 to :data:`~mrcontrol.limits.MAX_SEEDS`.
     flow_speeds : sequence of float
-        Flow speeds (m/s) of the Ḡ-limit sweep (default :data:`FLOW_SPEEDS`).
+        Flow speeds (m/s) of the Ḡ-limit sweep (default :data:`FLOW_SPEEDS`; at most
+        :data:`~mrcontrol.limits.MAX_FLOW_SPEEDS`).
     placements : sequence of str, optional
         Filter placements of the noise paths (default: all of :data:`mrcontrol.presets.NOISE_SETTINGS`).
 
@@ -90,7 +112,7 @@ def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_S
     mrcontrol.errors.ParameterError
         For an unknown placement, an empty ``flow_speeds``, ``seeds`` < 1 or a scenario that is not one.
     """
-    sc, seeds, placements = _arguments(scenario, seeds, flow_speeds, placements)
+    sc, seeds, placements = _arguments(scenario, seeds, flow_speeds, placements, progress)
     steps = [("desired dynamics", lambda r, s: _desired(sc, r, s)),
              ("operating point", lambda r, s: _operating(sc, r)),
              ("Gbar limit", lambda r, s: _limits(sc, r, flow_speeds)),
@@ -109,18 +131,24 @@ def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_S
     return result
 
 
-def _arguments(scenario, seeds, flow_speeds, placements):
+def _arguments(scenario, seeds, flow_speeds, placements, progress):
     """``analyze``'s arguments checked: the scenario, the seed count and the placements as a list."""
     sc = Scenario() if scenario is None else scenario
     if not isinstance(sc, Scenario):
         raise ParameterError(f"analyze(scenario={sc!r}): must be a Scenario (read a TOML file with "
                              "mrcontrol.load_scenario first)")
-    seeds = _v.integer("seeds", seeds, ge=1)
+    seeds = _v.integer("seeds", seeds, ge=1, le=MAX_SEEDS)
+    _v.boolean("progress", progress)
+    if isinstance(flow_speeds, Sized) and len(flow_speeds) > MAX_FLOW_SPEEDS:
+        raise ParameterError(f"flow_speeds: {len(flow_speeds)} speeds; at most {MAX_FLOW_SPEEDS} "
+                             "(mrcontrol.limits.MAX_FLOW_SPEEDS; each is a search)")
     placements = list(NOISE_SETTINGS) if placements is None else list(placements)
     unknown = [p for p in placements if p not in NOISE_SETTINGS]
     if unknown or not len(flow_speeds):
         raise ParameterError(f"placements = {placements}, flow_speeds = {list(flow_speeds)}: placements must be "
                              f"of {list(NOISE_SETTINGS)} and at least one flow speed is needed")
+    if len(set(placements)) != len(placements):
+        raise ParameterError(f"placements = {placements}: each placement at most once")
     return sc, seeds, placements
 
 

@@ -53,7 +53,7 @@ from ..presets import (  # noqa: F401  (re-exported: their home is mrcontrol.pre
     TUNED_SETTINGS,
 )
 from ..scenario import Scenario
-from ._seeds import seed_list
+from ._seeds import batch_members, in_batches, seed_list
 from ._stats import percentiles, summary
 
 __all__ = [
@@ -119,8 +119,10 @@ def _summarise(metrics, baseline_tv):
 def _run(scenario, seeds):
     from ..batch import simulate_batch
 
-    m = simulate_batch([scenario.updated({"simulation.seed": s}) for s in seeds]).metrics
-    return {k: np.asarray(m[k]) for k in _RAW_METRICS}
+    # one batch for the usual seed counts; more, each within MAX_BATCH_BYTES, for many seeds or long runs
+    parts = [simulate_batch([scenario.updated({"simulation.seed": s}) for s in chunk]).metrics
+             for chunk in in_batches(seeds, batch_members(scenario))]
+    return {k: np.concatenate([np.atleast_1d(np.asarray(p[k])) for p in parts]) for k in _RAW_METRICS}
 
 
 def _base(scenario, label):
@@ -194,7 +196,8 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
     scenario : Scenario, optional
         Default :data:`~mrcontrol.presets.NOISE_SCENARIO`. Its seed is replaced by each of the seeds.
     seeds : int
-        Number of noise seeds N (>= 1); the seeds are ``0 … N-1``, the same for every placement.
+        Number of noise seeds N, 1 to :data:`~mrcontrol.limits.MAX_SEEDS`; the seeds are ``0 … N-1``, the
+        same for every placement.
     placements : sequence of str, optional
         Placements to run, a subset of :data:`~mrcontrol.blocks.filters.PLACEMENTS` (default all, in that order).
     settings : str or dict
@@ -228,6 +231,7 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
     t0 = time.perf_counter()
     base, label = _base(scenario, label)
     seeds = list(seed_list(seeds, counts_only=True))
+    _v.boolean("progress", progress)
     run = _placements(placements)
     jobs = _jobs(base, settings, label, run)     # validates every key before the first simulation
     raw = _run_jobs(jobs, seeds, progress)

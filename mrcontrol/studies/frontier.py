@@ -29,6 +29,7 @@ import io
 import math
 import os
 import time
+from collections.abc import Sized
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -38,6 +39,7 @@ from .. import _validate as _v
 from .._format import num, percent
 from ..blocks.filters import PLACEMENTS, PRIORS
 from ..errors import ParameterError
+from ..limits import MAX_BUDGET, MAX_CAPS, MAX_SEARCH_SEED, MIN_HELD_OUT
 from ..metrics import WALL_LIMIT
 from ..presets import BASELINE_SETTINGS, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, THESIS_SETTINGS
 from ..scenario import Scenario
@@ -50,8 +52,7 @@ __all__ = ["DEFAULT_CAPS", "MIN_HELD_OUT", "FILTER_BOUNDS", "FIXED_SETTINGS", "P
 
 #: Default caps (mm) on the tuning seeds' 95th-percentile peak |e|: one tuned point per cap and placement.
 DEFAULT_CAPS = (0.45, 0.55, 0.65, 0.75)
-#: Fewest held-out seeds :func:`frontier` accepts (a 1 % wall rate is then resolved to about ±0.7 %).
-MIN_HELD_OUT = 200
+# MIN_HELD_OUT, the fewest held-out seeds frontier accepts, has its home in mrcontrol.limits.
 #: The wall (mm): a peak |e| at or above it touches the vessel wall.
 WALL_MM = WALL_LIMIT * 1e3
 #: The filter knob each placement searches beside the gains, and its bounds (T_c in s; q in m²/s⁵); the
@@ -101,19 +102,31 @@ def pareto_flags(p95, tv):
 
 
 def _check_caps(caps):
+    if isinstance(caps, Sized) and not isinstance(caps, str) and len(caps) > MAX_CAPS:
+        raise ParameterError(f"caps: {len(caps)} caps; at most {MAX_CAPS} (mrcontrol.limits.MAX_CAPS; one search "
+                             "per cap and placement)")
     try:
         caps = [float(c) for c in caps]
     except (TypeError, ValueError):
         raise ParameterError(f"caps = {caps!r}: must be a sequence of peak caps in mm") from None
     if not caps or not all(0 < c < math.inf for c in caps) or len(set(caps)) != len(caps):
         raise ParameterError(f"caps = {caps!r}: must be distinct finite numbers > 0 (mm), at least one")
+    if len(caps) > MAX_CAPS:                  # an iterator, counted once read
+        raise ParameterError(f"caps: {len(caps)} caps; at most {MAX_CAPS} (mrcontrol.limits.MAX_CAPS)")
     return sorted(caps)
 
 
-def _check_budget(budget):
-    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
-        raise ParameterError(f"budget = {budget!r}: must be an integer >= 1 (candidate sets per search)")
+def _check_budget(budget, name="budget"):
+    if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= MAX_BUDGET:
+        raise ParameterError(f"{name} = {budget!r}: must be an integer >= 1 and <= {MAX_BUDGET} "
+                             "(mrcontrol.limits.MAX_BUDGET; candidate sets per search)")
     return budget
+
+
+def _check_seed(seed, caps):
+    """The searches' seed: cap j's search uses ``seed + j``, all within numpy's RandomState seeds."""
+    _v.integer("seed", seed, ge=0, le=MAX_SEARCH_SEED - len(caps) + 1)
+    return seed
 
 
 def frontier_seeds(tuning_seeds, held_out_seeds, names=("tuning_seeds", "held_out_seeds"), *,
@@ -288,15 +301,17 @@ def frontier(scenario=None, placements=None, tuning_seeds=20, held_out_seeds=MIN
         Seeds every point is judged on, none of ``tuning_seeds``, at least :data:`MIN_HELD_OUT` (a count
         N means 1000 … 999 + N).
     caps : sequence of float
-        Caps on the tuning seeds' 95th-percentile peak |e|, mm (> 0).
+        Caps on the tuning seeds' 95th-percentile peak |e|, mm (> 0); at most :data:`~mrcontrol.limits.MAX_CAPS`.
     budget : int
-        Candidate gain sets per search (one search per placement and cap, each set on every tuning seed).
+        Candidate gain sets per search (one search per placement and cap, each set on every tuning seed),
+        1 to :data:`~mrcontrol.limits.MAX_BUDGET`.
     progress : bool
         Show a progress bar on stderr.
     observer_prior : {"none", "model"}
         ``filter.prior`` of the ``observer`` placement, held fixed.
     seed : int
-        Random seed of the searches (cap j of a placement uses ``seed + j``).
+        Random seed of the searches (cap j of a placement uses ``seed + j``, at most
+        :data:`~mrcontrol.limits.MAX_SEARCH_SEED`).
     label : str, optional
         How the report names the scenario, e.g. its file name (default :data:`NOISE_SCENARIO_LABEL` for
         the default scenario, ``"(unnamed)"`` otherwise).
@@ -325,6 +340,8 @@ def frontier(scenario=None, placements=None, tuning_seeds=20, held_out_seeds=MIN
     base_sc = NOISE_SCENARIO if scenario is None else scenario
     run, caps, budget = _placements(placements), _check_caps(caps), _check_budget(budget)
     _v.choice("observer_prior", observer_prior, PRIORS)
+    _check_seed(seed, caps)
+    _v.boolean("progress", progress)
     if label is not None and (not isinstance(label, str) or not label.strip()):
         raise ParameterError(f"label = {label!r}: must be a non-empty string naming the scenario")
     tuning, held = frontier_seeds(tuning_seeds, held_out_seeds, _min_held_out=_min_held_out)

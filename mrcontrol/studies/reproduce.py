@@ -31,12 +31,15 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .. import _io
+from .. import _validate as _v
 from .._format import num
 from ..errors import ParameterError
+from ..limits import MAX_BATCH_BYTES, MAX_SEEDS
 from ..simulation import signal, simulate
 from ..metrics import tracking_error
 from ..simulation import scenario_metrics
 from ..scenario import Scenario
+from ._seeds import batch_members
 from ._stats import summary
 
 __all__ = ["thesis_figures", "figure_ids", "figure_scenario", "extra_metrics", "evaluate_check",
@@ -259,6 +262,23 @@ _ERROR_METRICS = ("error_min_mm", "error_max_mm", "transient_peak_mm", "hold_min
                   "peak_abs_error_mm", "wall_contact")
 
 
+def _check_seeds(seeds):
+    if seeds is not None:
+        _v.integer("seeds", seeds, ge=2, le=MAX_SEEDS)
+
+
+def _check_memory(ids, rows, seeds):
+    """Refuse, before any run, a noise figure whose batch of seeds (4 signals recorded, kept for its plot)
+    would pass MAX_BATCH_BYTES."""
+    for i in ids:
+        n = rows[i].get("seeds") and (seeds or rows[i]["seeds"])
+        fits = batch_members(figure_scenario(i), signals=1) if n else 0
+        if n and n > fits:
+            raise ParameterError(f"seeds = {n}: Fig. {i}'s batch of {n} seeds needs more than "
+                                 f"{MAX_BATCH_BYTES / 2**30:g} GiB (mrcontrol.limits.MAX_BATCH_BYTES); at most "
+                                 f"{fits} seeds")
+
+
 def run_figures(ids, progress=True, seeds=None):
     """Simulate the figures ``ids`` (and those their checks refer to).
 
@@ -268,7 +288,8 @@ def run_figures(ids, progress=True, seeds=None):
     progress : bool
         Show a progress bar on stderr.
     seeds : int, optional
-        Override the number of seeds of the noise figures (default: each row's, 50).
+        Override the number of seeds of the noise figures (default: each row's, 50), 2 to
+        :data:`~mrcontrol.limits.MAX_SEEDS`; their batch must fit :data:`~mrcontrol.limits.MAX_BATCH_BYTES`.
 
     Returns
     -------
@@ -278,9 +299,12 @@ def run_figures(ids, progress=True, seeds=None):
     """
     from ..batch import simulate_batch
 
+    _check_seeds(seeds)
     rows = _rows()
     out = {}
-    bar = tqdm(_needed(ids, rows), desc="reproduce", unit="fig", disable=not progress, leave=False)
+    needed = _needed(ids, rows)
+    _check_memory(needed, rows, seeds)
+    bar = tqdm(needed, desc="reproduce", unit="fig", disable=not progress, leave=False)
     for i in bar:
         bar.set_postfix_str(f"Fig. {i}")
         n_seeds = rows[i].get("seeds")
@@ -434,7 +458,7 @@ def reproduce(figures=None, out=None, progress=True, seeds=None):
     progress : bool
         Show a progress bar on stderr.
     seeds : int, optional
-        Seeds per noise figure (default each row's, 50).
+        Seeds per noise figure (default each row's, 50), 2 to :data:`~mrcontrol.limits.MAX_SEEDS`.
 
     Returns
     -------
@@ -443,8 +467,8 @@ def reproduce(figures=None, out=None, progress=True, seeds=None):
     """
     from ..plotting import plot_run, save_figure
 
-    if seeds is not None and (isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 2):
-        raise ParameterError(f"seeds = {seeds!r}: must be an integer >= 2")
+    _check_seeds(seeds)
+    _v.boolean("progress", progress)
     ids = _expand(figures)
     runs = run_figures(ids, progress=progress, seeds=seeds)
     table = _evaluate(ids, runs)

@@ -22,19 +22,21 @@ from scipy.special import ndtri
 from tqdm.auto import tqdm
 
 from .. import _io
+from .. import _validate as _v
 from .._format import num, percent
 from .linear_analysis import desired_dynamics
 from ..batch import simulate_batch
 from ..errors import ParameterError
+from ..limits import MAX_MAXITER, MAX_POPSIZE, MAX_SEARCH_SEED
 from ..presets import NOISE_CASE, REFERENCE_SETS
 from ..scenario import Scenario
 from ..scenario_toml import scenario_toml
-from ._seeds import seed_list
+from ._seeds import batch_members, seed_list
 from ._stats import percentiles
 
 __all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "LOG_KEYS", "REFERENCE_SETS", "VALIDATION_START", "WALL_GOAL",
-           "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "evaluate_gains", "seed_sets", "tune", "tuning_markdown",
-           "scenario_toml", "write_tuning"]
+           "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "check_search", "evaluate_gains", "seed_sets", "tune",
+           "tuning_markdown", "scenario_toml", "write_tuning"]
 
 #: The gains the search varies, as dotted scenario keys.
 TUNED_KEYS = ("controller.Gbar", "controller.Ktsm", "controller.gamma", "controller.lam", "controller.Kd",
@@ -47,7 +49,8 @@ DEFAULT_BOUNDS = {"controller.Gbar": (5e-5, 3e-3), "controller.Ktsm": (0.0, 800.
 LOG_KEYS = ("controller.Gbar", "controller.lam", "controller.Kd", "controller.Kp", "filter.time_constant",
             "filter.process_noise")
 PENALTY = 100.0
-#: Most members in one batched run (bounds the memory of the recorded signals, ~60 kB per 5 s member).
+#: Most members in one batched run (bounds the memory of the recorded signals, ~60 kB per 5 s member);
+#: fewer for long runs, whose batches keep within :data:`~mrcontrol.limits.MAX_BATCH_BYTES`.
 BATCH_MEMBERS = 1500
 #: First held-out seed when the validation set is given as a count.
 VALIDATION_START = 1000
@@ -112,8 +115,9 @@ def evaluate_gains(scenario, gain_sets, seeds):
         The scenario the gains are applied to.
     gain_sets : sequence of dict
         Gain sets, each dotted scenario key → value.
-    seeds : sequence of int
-        Noise seeds every gain set runs on.
+    seeds : int or sequence of int
+        Noise seeds every gain set runs on (a count N means 0 … N-1; at most
+        :data:`~mrcontrol.limits.MAX_SEEDS`).
 
     Returns
     -------
@@ -125,11 +129,18 @@ def evaluate_gains(scenario, gain_sets, seeds):
         ``median_u_total_variation``, ``median_rms_u``, ``median_saturated_fraction``,
         ``wall_contact_fraction``, ``diverged_fraction``, ``diverged_any``, ``wall_contact_any``.
     """
-    members = [scenario.updated({**g, "simulation.seed": int(s)}) for g in gain_sets for s in seeds]
-    parts = [simulate_batch(members[i:i + BATCH_MEMBERS]).metrics for i in range(0, len(members), BATCH_MEMBERS)]
-    m = {k: np.concatenate([np.atleast_1d(p[k]) for p in parts]) for k in parts[0]}
-    S = len(seeds)
-    return [_summary({k: np.asarray(v)[i * S:(i + 1) * S] for k, v in m.items()}) for i in range(len(gain_sets))]
+    seeds = seed_list(seeds)
+    bases = [scenario.updated(g) for g in gain_sets]          # every gain set checked before any run
+    S, size = len(seeds), min(BATCH_MEMBERS, batch_members(scenario))
+    total, out, held = len(bases) * S, [], None
+    for i in range(0, total, size):       # members are made per batch, and summarised per gain set
+        batch = [bases[j // S].updated({"simulation.seed": int(seeds[j % S])}) for j in range(i, min(i + size, total))]
+        m = {k: np.atleast_1d(np.asarray(v)) for k, v in simulate_batch(batch).metrics.items()}
+        held = m if held is None else {k: np.concatenate([held[k], m[k]]) for k in m}
+        while len(held["diverged"]) >= S:
+            out.append(_summary({k: v[:S] for k, v in held.items()}))
+            held = {k: v[S:] for k, v in held.items()}
+    return out
 
 
 def _summary(m):
@@ -271,11 +282,12 @@ def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=N
         Margin (mm, >= 0) that the normal 1st percentile of the tuning seeds' wall clearance (mean - 2.326
         standard deviations) must keep from the wall.
     maxiter : int
-        ``differential_evolution``'s most generations.
+        ``differential_evolution``'s most generations, 0 (the first population only) to
+        :data:`~mrcontrol.limits.MAX_MAXITER`.
     popsize : int
-        ``differential_evolution``'s population size multiplier.
+        ``differential_evolution``'s population size multiplier, 1 to :data:`~mrcontrol.limits.MAX_POPSIZE`.
     seed : int
-        ``differential_evolution``'s random seed.
+        ``differential_evolution``'s random seed, 0 to :data:`~mrcontrol.limits.MAX_SEARCH_SEED`.
     progress : bool
         Show a progress bar on stderr.
 
@@ -286,8 +298,17 @@ def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=N
         result on the held-out seeds: ``seeds``, the :func:`evaluate_gains` metrics, ``meets_wall_goal``,
         ``references``), ``tuning_set`` (the same on the tuning seeds, with ``score`` and ``tv_bound``),
         ``wall_goal``, ``wall_margin_mm``, ``evaluations`` and ``scenario`` (the tuned scenario as a dict).
+
+    Raises
+    ------
+    ParameterError
+        For a bad seed set, bound, margin, TV bound, or a count out of its range (every one before any run).
     """
     scenario = Scenario().updated(NOISE_CASE) if scenario is None else scenario
+    if not isinstance(scenario, Scenario):
+        raise ParameterError(f"scenario = {scenario!r}: must be a Scenario")
+    check_search(maxiter, popsize, seed)
+    _v.boolean("progress", progress)
     seeds, held = seed_sets(seeds, validation_seeds)
     bounds, wall_margin_mm = _check_bounds(bounds), _check_margin(wall_margin_mm)
     refs, tv_bound = _references(scenario, seeds, tv_bound)
@@ -318,6 +339,29 @@ def _judge(scenario, best, seeds, held, refs, bar):
             "validation": {**_judged(tuned, held), "references": dict(zip(REFERENCE_SETS, held_refs))},
             "tuning_set": {**_judged(evaluate_gains(scenario, [best], seeds)[0], seeds), "references": refs},
             "scenario": final.to_dict()}
+
+
+def check_search(maxiter, popsize, seed, names=("maxiter", "popsize", "seed")):
+    """Check the search's counts against their limits; raise :class:`ParameterError` naming the first bad one.
+
+    Parameters
+    ----------
+    maxiter, popsize, seed : int
+        As :func:`tune` takes them.
+    names : tuple of str
+        The names the messages use (the command line passes its flags).
+
+    Examples
+    --------
+    >>> check_search(25, 10, 0)
+    >>> check_search(-1, 10, 0)
+    Traceback (most recent call last):
+    ...
+    mrcontrol.errors.ParameterError: maxiter = -1: must be >= 0 and <= 1000
+    """
+    _v.integer(names[0], maxiter, ge=0, le=MAX_MAXITER)
+    _v.integer(names[1], popsize, ge=1, le=MAX_POPSIZE)
+    _v.integer(names[2], seed, ge=0, le=MAX_SEARCH_SEED)
 
 
 def _check_tv_bound(tv_bound):
