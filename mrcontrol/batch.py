@@ -224,7 +224,7 @@ def _prepared(rec, members):
     return stack_members([keys[key] for key, _ in rows], f"parameters of block {rec.name!r}"), len(keys) == 1
 
 
-def run_kernels(plan_, x0, times, record=None, params=None):
+def run_kernels(plan_, x0, times, record=None, params=None, finite=False):
     """Step a :class:`Plan` over ``times`` for every member.
 
     Parameters
@@ -238,6 +238,9 @@ def run_kernels(plan_, x0, times, record=None, params=None):
         Base names of loop outputs to keep (default all).
     params : list of dict, optional
         One dict of parameter values per member (B of them); names not given keep the loop's values.
+    finite : bool
+        Also return, per member, how many samples come before its first non-finite loop output (n_t
+        for a member whose outputs all stay finite): where :func:`mrcontrol.simulate` cuts its run.
 
     Returns
     -------
@@ -245,6 +248,7 @@ def run_kernels(plan_, x0, times, record=None, params=None):
         Output base name → array (n_axes, B, n_t), like :func:`mrcontrol.simulation.signal` per member.
         A signal of a source that every member shares (the desired path ``p_d``, say: no inputs, no
         states, the same parameter values) is recorded once and given as a read-only broadcast view.
+        With ``finite``, the pair ``(dict, ndarray of shape (B,))``.
     """
     bases = [lab.split("[")[0] for lab in plan_.output_labels]
     keep = sorted(set(bases)) if record is None else list(record)
@@ -254,7 +258,8 @@ def run_kernels(plan_, x0, times, record=None, params=None):
             raise ParameterError(f"record: {b!r} is not an output of the loop")
     take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params,
                     groups=[len(rows[b]) for b in keep])
-    return {b: take(g) for g, b in enumerate(keep)}
+    signals = {b: take(g) for g, b in enumerate(keep)}
+    return (signals, take.__self__.finite) if finite else signals      # take is its _Records' method
 
 
 def _as_slice(idx):
@@ -318,8 +323,15 @@ class _Records:
         self.out = [np.empty((n_t, int(np.count_nonzero(~shared[a:b])), B)) for a, b, _ in self.groups]
         self.once = np.empty((n_t, int(np.count_nonzero(shared))))
         self.writes = [(out, rows) for out, (_, _, rows) in zip(self.out, self.groups) if out.shape[1]]
+        # the rows of every loop output (recorded or not), and each member's samples before the first
+        # non-finite one: one sum a step finds that there is one (a sum that overflows only looks closer)
+        self.watch = _as_slice(np.nonzero(np.any(plan_.output_map[:, :n_out] != 0, axis=0))[0])
+        self.finite = np.full(B, n_t)
 
     def record(self, k, Y):
+        if not np.isfinite(np.add.reduce(Y[self.watch], axis=None)):
+            bad = ~np.all(np.isfinite(Y[self.watch]), axis=0) & (self.finite > k)
+            self.finite[bad] = k
         if self.matrix is not None:
             Y = self.matrix @ np.concatenate([Y] + [read(Y) for read in self.inputs])
         for out, rows in self.writes:
@@ -704,7 +716,10 @@ def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):
     x0 = np.stack([initial_state(s, loop) for s in scenarios], axis=1)
     keep = list(dict.fromkeys(list(record) + ["p", "p_d", "u_sat"]))
     t = sc0.simulation.times
-    sig = run_kernels(plan_, x0, t, keep, members)
+    sig, n_finite = run_kernels(plan_, x0, t, keep, members, finite=True)
+    cut = n_finite < len(t)               # simulate cuts a run at its first non-finite output (keeping one sample)
+    p = sig["p"] if not cut.any() else np.where(np.arange(len(t)) < np.maximum(n_finite, 1)[:, None], sig["p"], np.nan)
     with np.errstate(all="ignore"):
-        metrics = scenario_metrics(scenarios, t, sig["p_d"], sig["p"], sig["u_sat"])
+        metrics = scenario_metrics(scenarios, t, sig["p_d"], p, sig["u_sat"])
+    metrics["diverged"], metrics["wall_contact"] = metrics["diverged"] | cut, metrics["wall_contact"] | cut
     return BatchResult(t, sig, metrics, scenarios, members)

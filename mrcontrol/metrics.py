@@ -4,6 +4,7 @@ The error is ``e = p_d - p`` from the **true** position ``plant.p`` (never the m
 1-D, the Euclidean norm in 2-D and 3-D (eq. 3-19 with its sign fixed, reading 14).
 """
 
+import math
 import warnings
 
 import numpy as np
@@ -89,6 +90,25 @@ def _saturated(u_sat, u_max, norm_limit):
     return np.any(np.abs(u_sat) >= lim * (1 - 1e-12), axis=0)
 
 
+def _member_sums(x, counts):
+    """Each member's sum of its first ``counts`` samples over every axis of ``x``, shape (k, *batch, n).
+
+    A sum's last bits depend on the order of its terms, and numpy's order depends on the array's layout
+    and length (pairwise summation over a contiguous axis, a running sum over a strided one). So each
+    member's terms are copied out contiguously, row by row, and summed as one 1-D array: the same call
+    on the same values for a run alone and for a member of any batch, beside any others.
+
+    Returns
+    -------
+    ndarray, shape batch
+    """
+    k, n = x.shape[0], x.shape[-1]
+    members = np.moveaxis(x.reshape(k, math.prod(x.shape[1:-1]), n), 1, 0)     # (B, k, n), a view
+    sums = [np.add.reduce(np.ascontiguousarray(m[:, :c]).ravel())
+            for m, c in zip(members, np.reshape(counts, -1).tolist())]
+    return np.array(sums, dtype=float).reshape(x.shape[1:-1])
+
+
 def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clearance=None):
     """The ``metrics.json`` values of one run, or of a batch of runs.
 
@@ -136,6 +156,7 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clea
         else:
             min_clear_mm = np.nanmin(np.where(valid, np.asarray(clearance, dtype=float), np.nan), axis=-1) * 1e3
         sat = _saturated(u_sat, u_max, norm_limit) & valid
+        n_valid = np.sum(valid, axis=-1)
         out = {
             "error_min_mm": np.nanmin(e, axis=-1),
             "error_max_mm": np.nanmax(e, axis=-1),
@@ -144,8 +165,8 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clea
             "hold_max_mm": _window_extreme(np.nanmax, e, hold),
             "peak_abs_error_mm": peak,
             "max_abs_u": np.nanmax(np.abs(u_sat), axis=(0, -1)),
-            "rms_u": np.sqrt(np.nanmean(np.sum(u_sat * u_sat, axis=0), axis=-1)),
-            "u_total_variation": np.nansum(np.abs(np.diff(u_sat)), axis=(0, -1)),
+            "rms_u": np.sqrt(_member_sums(np.sum(u_sat * u_sat, axis=0)[None], n_valid) / n_valid),
+            "u_total_variation": _member_sums(np.abs(np.diff(u_sat)), np.maximum(n_valid - 1, 0)),
             "saturated_fraction": np.sum(sat, axis=-1) / np.maximum(np.sum(valid, axis=-1), 1),
             "min_wall_clearance_mm": min_clear_mm,
             "wall_contact": ~(min_clear_mm > 0) | ~valid[..., -1],   # a blow-up cannot claim to stay clear

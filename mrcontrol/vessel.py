@@ -141,7 +141,10 @@ def centreline_distance(p, point, unit):
     [0.003]
     """
     rel = np.asarray(p, dtype=float) - np.asarray(point, dtype=float).reshape((-1,) + (1,) * (np.ndim(p) - 1))
-    along = np.tensordot(unit, rel, axes=(0, 0))
+    unit = np.asarray(unit, dtype=float)
+    along = unit[0] * rel[0]
+    for i in range(1, len(unit)):          # summed axis by axis, not by tensordot: BLAS's order (so the
+        along = along + unit[i] * rel[i]   # last bits) depends on the batch's layout and width
     return np.sqrt(np.maximum(np.sum(rel * rel, axis=0) - along * along, 0.0))
 
 

@@ -390,17 +390,26 @@ def kalman_step(x, P, y, F, Q, R, drive=None):
     >>> round(float(x[0]), 10)
     5.30075e-05
     """
-    x = np.einsum("ij,j...->i...", F, x)
+    F = np.asarray(F, dtype=float)
+    x = _product(_expand(F, np.ndim(x) + 1), np.asarray(x)[:, None])[:, 0]
     if drive is not None:
         x = x + drive
-    P = np.einsum("ij,jk...,lk->il...", F, P, F) + _expand(Q, P.ndim)
+    Fe = _expand(F, P.ndim)
+    P = _product(_product(Fe, P), Fe.swapaxes(0, 1)) + _expand(Q, P.ndim)
     S = P[0, 0] + R
     K = P[:, 0] / S
     x = x + K * (y - x[0])
     eye = np.eye(3).reshape((3, 3) + (1,) * (P.ndim - 2))
     ikh = eye - K[:, None] * np.array([1.0, 0.0, 0.0]).reshape((1, 3) + (1,) * (P.ndim - 2))
-    P = np.einsum("ij...,jk...,lk...->il...", ikh, P, ikh) + K[:, None] * K[None, :] * R
+    P = _product(_product(ikh, P), ikh.swapaxes(0, 1)) + K[:, None] * K[None, :] * R
     return x, P
+
+
+def _product(A, B):
+    # The matrix product over the first two axes, C[i, k] = (A[i, 0] B[0, k] + A[i, 1] B[1, k]) + A[i, 2] B[2, k],
+    # member by member on the trailing axes: elementwise operations in a fixed order, so that a member's
+    # bits do not depend on how many members share the batch (einsum's and BLAS's sums do).
+    return (A[:, 0:1] * B[0:1] + A[:, 1:2] * B[1:2]) + A[:, 2:3] * B[2:3]
 
 
 def _expand(Q, ndim):
