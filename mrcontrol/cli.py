@@ -129,18 +129,15 @@ def _cmd_sweep(args):
         raise ParameterError(f"--seeds = {args.seeds}: must be >= 1")
     if args.seeds is not None and "simulation.seed" in grid:
         raise ParameterError("--seeds and --grid simulation.seed both set the seeds; give only one")
-    executor = None
-    if args.workers is not None:
-        if args.workers < 1:
-            raise ParameterError(f"--workers = {args.workers}: must be >= 1")
-        from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
-        # one worker: in this process (a thread), never the default pool of one worker per core
-        executor = ProcessPoolExecutor(args.workers) if args.workers > 1 else ThreadPoolExecutor(1)
-    try:
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers = {args.workers}: must be >= 1")
+    import math
+    from . import _pool
+    members = math.prod(len(v) for v in grid.values()) * (args.seeds or 1)    # no more processes than this
+    # one worker: in this process (a thread), never the default pool of one worker per core; workers die
+    # with this process, and an error or an interrupt kills them (see mrcontrol._pool)
+    with _pool.executor(args.workers, jobs=members, name="--workers") as executor:
         table = sweep(sc, grid, seeds=args.seeds, executor=executor, progress=not args.quiet)
-    finally:
-        if executor is not None:
-            executor.shutdown()
     keys = list(grid)
     mark = None
     if len(keys) == 2:                    # the scenario's own point, starred on the heat map
@@ -459,11 +456,16 @@ def main(argv=None):
         args = _parser().parse_args(argv)
     except SystemExit as exc:             # --help (0) or a usage error, already reported in one line (2)
         return exc.code
+    from concurrent.futures import BrokenExecutor
     old = _signal.signal(_signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
     try:
         return _run(args)
     except MrcontrolError as exc:
         print(f"mrcontrol: error: {_oneline(exc)}", file=sys.stderr)
+        return 2
+    except BrokenExecutor:                # a worker process killed (kill -9, out of memory) mid-run
+        print("mrcontrol: error: a worker process died before its work was done (killed, or out of memory?); "
+              "no output written", file=sys.stderr)
         return 2
     except OSError as exc:
         where = _printable(os.fsdecode(exc.filename)) if exc.filename else ""

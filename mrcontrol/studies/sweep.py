@@ -9,16 +9,18 @@ table: one row per member with the swept values under their dotted keys, ``seed`
 same scenario with ``simulation.seed = s``.
 """
 
+import contextlib
 import itertools
 import math
 import os
 from collections.abc import Mapping
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from .. import _io
+from .. import _pool
 from .. import _validate as _v
 from ..errors import ParameterError, UnknownKeyError
 from ..metrics import METRIC_KEYS
@@ -455,17 +457,14 @@ def sweep(scenario=None, grid=None, seeds=None, executor=None, batch_size=BATCH_
     members = sweep_members(scenario, grid, seeds)
     chunks = _chunks(members, batch_size)
     pool = executor is None and len(members) > POOL_THRESHOLD
-    workers = min(os.cpu_count() or 1, len(chunks)) if pool else 1
+    workers = _pool.default_workers(len(chunks)) if pool else 1
     _check_memory(members, chunks, batch_size, workers)
-    if pool:
-        executor = ProcessPoolExecutor(max_workers=workers)
     bar = tqdm(total=len(members), desc="sweep", unit="run", disable=not progress, leave=False)
-    try:
-        results = _run(members, chunks, executor, bar)
+    try:      # a local pool's workers die with this process; an error or an interrupt kills them
+        with _pool.WorkerPool(workers) if pool else contextlib.nullcontext(executor) as ex:
+            results = _run(members, chunks, ex, bar)
     finally:
         bar.close()
-        if pool:
-            executor.shutdown()
     keys = list(grid)
     rows = [{**values, "seed": seed, **results[i]} for i, (values, seed, _) in enumerate(members)]
     return SweepTable(rows, keys + ["seed"] + list(METRIC_KEYS))

@@ -325,7 +325,7 @@ class _NoPool:
 
 def test_cli_one_worker_runs_in_process(tmp_path, monkeypatch):
     monkeypatch.setattr(sweeps, "POOL_THRESHOLD", 0)          # every sweep would start its own pool
-    monkeypatch.setattr(sweeps, "ProcessPoolExecutor", _NoPool)
+    monkeypatch.setattr(sweeps._pool, "WorkerPool", _NoPool)
     f = tmp_path / "s.toml"
     f.write_text("[simulation]\nduration = 0.1\n")
     assert main(["sweep", str(f), "--grid", "controller.Gbar=0.001", "--workers", "1", "--quiet",
