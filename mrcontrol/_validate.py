@@ -16,17 +16,36 @@ def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
     """
     if type(value) is not float:                   # the common case skips the abstract-class test
         if isinstance(value, bool) or not isinstance(value, Real):
-            raise ParameterError(f"{name} = {value!r}: must be a real number")
-        value = float(value)
+            raise ParameterError(f"{name} = {shown(value)}: must be a real number")
+        try:
+            value = float(value)
+        except OverflowError:                      # an int past the largest float, e.g. a TOML 10**400
+            raise ParameterError(f"{name} = {shown(value)}: must be "
+                                 f"{_allowed(gt, ge, lt, le) or 'finite (at most 1.798e+308)'}") from None
     if math.isnan(value) or (math.isinf(value) and not allow_inf):
         raise ParameterError(f"{name} = {value!r}: must be finite")
     if ((gt is not None and not value > gt) or (ge is not None and not value >= ge)
             or (lt is not None and not value < lt) or (le is not None and not value <= le)):
-        lo = f"> {gt:g}" if gt is not None else (f">= {ge:g}" if ge is not None else None)
-        hi = f"< {lt:g}" if lt is not None else (f"<= {le:g}" if le is not None else None)
-        allowed = " and ".join(s for s in (lo, hi) if s)
-        raise ParameterError(f"{name} = {value!r}: must be {allowed}")
+        raise ParameterError(f"{name} = {value!r}: must be {_allowed(gt, ge, lt, le)}")
     return value
+
+
+def _allowed(gt, ge, lt, le):
+    lo = f"> {gt:g}" if gt is not None else (f">= {ge:g}" if ge is not None else None)
+    hi = f"< {lt:g}" if lt is not None else (f"<= {le:g}" if le is not None else None)
+    return " and ".join(s for s in (lo, hi) if s)
+
+
+def shown(value):
+    """``repr(value)`` for a message; an int of more than 20 digits as its size (``repr`` of one past
+    4300 digits raises, and a 400-digit number is no help)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
+        digits = int(abs(value).bit_length() * math.log10(2)) + 1
+        return f"{'a negative' if value < 0 else 'an'} integer of about {digits} digits"
+    try:
+        return repr(value)
+    except ValueError:                             # a list holding an int past 4300 digits
+        return f"a {type(value).__name__} holding an integer too long to print"
 
 
 def real_or_vector(name, value, **bounds):
@@ -46,10 +65,10 @@ def integer(name, value, *, ge=None, le=None):
     ``ge``/``le`` bound the value; the message states the allowed range.
     """
     if isinstance(value, bool) or not isinstance(value, Integral):
-        raise ParameterError(f"{name} = {value!r}: must be an integer")
+        raise ParameterError(f"{name} = {shown(value)}: must be an integer")
     if (ge is not None and value < ge) or (le is not None and value > le):
         allowed = " and ".join(s for s in (ge is not None and f">= {ge}", le is not None and f"<= {le}") if s)
-        raise ParameterError(f"{name} = {value!r}: must be {allowed}")
+        raise ParameterError(f"{name} = {shown(value)}: must be {allowed}")
     return int(value)
 
 

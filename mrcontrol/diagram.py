@@ -163,7 +163,7 @@ def build_blocks(scenario):
     sc, sim = scenario, scenario.simulation
     n, L, f = sc.n_axes, sim.sample_time, sc.filter
     blocks = [
-        trajectory_source(sc.trajectory), flow_source(sc.flow, sc.flow_direction),
+        trajectory_source(sc.trajectory), flow_source(sc.flow, sc.flow_direction, dt=L),
         disturbance_source(sc.disturbance, sc.up),
         sensor_noise_source(sc.sensor, sim.n_steps + 1, n, L, seed=sim.seed), sensor_block(n),
         controller_block(sc.controller, n, L, mode=PLACEMENT_ESTIMATES[f.placement], time_constant=f.time_constant),

@@ -70,3 +70,29 @@ MAX_FLOW_SPEEDS = 100
 
 #: The largest scenario file read (bytes): a complete scenario is about 6 kB.
 MAX_SCENARIO_BYTES = 2**20
+
+#: The largest size of a position coordinate and of a length, m: ``trajectory.start``, each
+#: ``trajectory.segments[i].to`` and ``vessel.point`` lie in [-1, 1], and ``vessel.radius`` and
+#: ``sensor.amplitude`` are at most 1. The bead moves inside a patient in a scanner's bore, well within
+#: a metre of its centre; far beyond it the float spacing swallows the vessel (at 1e300 m, p_d - p is 0
+#: whatever the error), while at 1 m it is 2.2e-16 m, 1e-9 of the thinnest bead.
+MAX_POSITION = 1.0
+
+#: Bounds of a trajectory segment's duration (``trajectory.segments[i].duration``), s: the shortest sample
+#: time to the longest run (MAX_STEPS periods of MAX_SAMPLE_TIME). Outside them the quintic's 1/T⁵
+#: under- or overflows.
+MIN_SEGMENT_DURATION, MAX_SEGMENT_DURATION = MIN_SAMPLE_TIME, MAX_STEPS * MAX_SAMPLE_TIME
+
+#: Bounds of a density (``bead.density``, ``blood.density``), kg/m³: from below a thin gas (air is 1.2)
+#: to past the densest element (osmium, 22 590). Below them the bead's mass or the drag's Reynolds
+#: factor underflows to 0 (a division by zero, or a NaN drag at rest).
+MIN_DENSITY, MAX_DENSITY = 1e-3, 1e5
+
+#: Bounds of ``blood.viscosity``, Pa·s: from below any gas (air is 1.8e-5) to tar (blood is 3e-3 to
+#: 5e-3). Below them the drag's Reynolds factor √(2 ρ_f r / η) overflows and the drag at rest is NaN.
+MIN_VISCOSITY, MAX_VISCOSITY = 1e-6, 1e6
+
+#: The highest ``blood.flow.frequency``, Hz: the Nyquist frequency of the shortest sample time. A
+#: scenario's own limit is lower, 1 / (2 simulation.sample_time): the plant holds the flow over each
+#: period, so a faster sine would alias to another flow (at exactly 1/(2L) it is 0 at every sample).
+MAX_FLOW_FREQUENCY = 0.5 / MIN_SAMPLE_TIME

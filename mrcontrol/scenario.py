@@ -16,13 +16,14 @@ import numpy as np
 from . import _validate as _v
 from .blocks.actuator import Actuator
 from .blocks.controller import Controller
-from .blocks.environment import Disturbance, FlowProfile
+from .blocks.environment import Disturbance, FlowProfile, check_flow_sampling
 from .errors import ParameterError, ScenarioFileError, UnknownKeyError
 from .blocks.filters import Filter
+from .blocks.observer import observer_input_gain
 from .blocks.physics import Bead, Blood
 from .blocks.plant import DEFAULT_SUBSTEPS
 from .blocks.sensor import Sensor
-from .blocks.trajectory import Segment, Trajectory, trajectory_preset
+from .blocks.trajectory import Segment, Trajectory, check_position, trajectory_preset
 from .vessel import Vessel, centreline_distance, vessel_geometry
 
 __all__ = ["AXES", "MAX_STEPS", "MAX_SUBSTEPS", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
@@ -32,6 +33,7 @@ AXES = ("x", "y", "z")
 # The bounds of simulation.sample_time and the most periods and sub-steps of a run: their home is
 # mrcontrol.limits.
 from .limits import MAX_SAMPLE_TIME, MAX_STEPS, MAX_SUBSTEPS, MIN_SAMPLE_TIME  # noqa: E402
+from .limits import MAX_POSITION  # noqa: E402
 #: The shortest filter time constant, in sample times: below it the low-pass passes the input through
 #: and the filtered differentiator's (s - z)/T_c is lost to rounding.
 MIN_TIME_CONSTANT_PERIODS = 1e-6
@@ -81,8 +83,9 @@ class Simulation:
             for a in axes:
                 _v.choice("simulation.axes", a, AXES)
             if len(set(axes)) != len(axes) or list(axes) != sorted(axes, key=AXES.index):
+                fix = f" ({sorted(set(axes), key=AXES.index)!r})" if len(set(axes)) == len(axes) else ""
                 raise ParameterError(
-                    f"simulation.axes = {list(axes)!r}: must list distinct axes in the order x, y, z")
+                    f"simulation.axes = {list(axes)!r}: must list distinct axes in the order x, y, z{fix}")
             object.__setattr__(self, "axes", tuple(axes))
 
     @property
@@ -148,6 +151,9 @@ class Scenario:
             raise ParameterError(f"filter.time_constant = {self.filter.time_constant!r}: must be >= {low:.4g} s "
                                  f"(simulation.sample_time x {MIN_TIME_CONSTANT_PERIODS:g}); a shorter one is no "
                                  "filter and loses the estimate to rounding")
+        check_flow_sampling(self.flow, self.simulation.sample_time)
+        if self.filter.placement == "observer":
+            observer_input_gain(self.filter.input_gain, self.controller.Gbar)     # 1/Gbar must be finite
         self._check_vessel()
 
     def _check_axes(self):
@@ -165,8 +171,16 @@ class Scenario:
                 f"simulation.axes = {list(self.axes)}: a 1-D model runs along a vertical vessel, on z, where "
                 "gravity acts; for a horizontal or inclined vessel model two axes, e.g. ['x', 'z'], with "
                 "[vessel] direction")
+        if "z" not in self.axes:             # gravity, the disturbance (along z) and "up" would be dropped
+            raise ParameterError(
+                f"simulation.axes = {list(self.axes)}: leaves out z, along which gravity and the disturbance "
+                "act; for a horizontal vessel model z too, e.g. ['x', 'z'] or ['y', 'z'], with [vessel] "
+                "direction along x or y")
 
     def _check_vessel(self):
+        _v.real("vessel.radius", self.vessel.radius, gt=0, le=MAX_POSITION)
+        if self.vessel.point is not None:
+            check_position("vessel.point", self.vessel.point)
         if self.bead.radius >= self.vessel.radius:
             raise ParameterError(f"bead.radius = {self.bead.radius!r}: must be smaller than vessel.radius "
                                  f"= {self.vessel.radius!r}")
@@ -411,7 +425,7 @@ def _trajectory(table):
         _check_keys(f"trajectory.segments[{i}]", s, ["to", "duration"])
         if "to" not in s or "duration" not in s:
             raise ParameterError(f"trajectory.segments[{i}]: needs both 'to' and 'duration'")
-        segs.append(Segment(s["to"], s["duration"]))
+        segs.append(Segment.at(i, s["to"], s["duration"]))
     return Trajectory(start, tuple(segs))
 
 

@@ -106,7 +106,7 @@ def test_the_issue_example_fig_3_5b_with_gbar_0_0006():
 
 
 @pytest.mark.parametrize("key, value, pattern", [
-    ("blood.viscosity", -1.0, r"blood\.viscosity = -1\.0: must be > 0"),
+    ("blood.viscosity", -1.0, r"blood\.viscosity = -1\.0: must be >= 1e-06 and <= 1e\+06"),
     ("controller.gamma", 1.5, r"controller\.gamma = 1\.5: must be > 0 and < 1"),
     ("controller.law", "pid", r"controller\.law = 'pid'"),
     ("actuator.u_max", 0.0, r"actuator\.u_max = 0\.0: must be > 0"),

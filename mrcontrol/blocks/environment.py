@@ -11,11 +11,13 @@ import numpy as np
 from .. import _validate as _v
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from ..errors import ParameterError
+from ..limits import MAX_FLOW_FREQUENCY
 
 __all__ = [
     "FlowProfile",
     "Disturbance",
     "flow_speed",
+    "check_flow_sampling",
     "disturbance_force",
     "flow_kernel",
     "disturbance_kernel",
@@ -45,7 +47,8 @@ class FlowProfile:
     amplitude : float
         Sine amplitude, m/s (>= 0). Default 0.055.
     frequency : float
-        Sine frequency, Hz (>= 0). Default 1.
+        Sine frequency, Hz (0 to :data:`~mrcontrol.limits.MAX_FLOW_FREQUENCY`; a scenario's sine with an
+        amplitude must stay below its Nyquist frequency 1 / (2 L), :func:`check_flow_sampling`). Default 1.
     function : callable or None
         ``function(t)`` gives the speed in m/s at time t in s. Default None (the sine).
     """
@@ -58,7 +61,8 @@ class FlowProfile:
     def __post_init__(self):
         object.__setattr__(self, "mean", _v.real("blood.flow.mean", self.mean))
         object.__setattr__(self, "amplitude", _v.real("blood.flow.amplitude", self.amplitude, ge=0))
-        object.__setattr__(self, "frequency", _v.real("blood.flow.frequency", self.frequency, ge=0))
+        object.__setattr__(self, "frequency", _v.real("blood.flow.frequency", self.frequency, ge=0,
+                                                      le=MAX_FLOW_FREQUENCY))
         if self.function is not None and not callable(self.function):
             raise ParameterError(f"blood.flow.function = {self.function!r}: must be callable or None")
 
@@ -117,6 +121,41 @@ def flow_speed(t, mean, amplitude, frequency):
     return mean + amplitude * np.sin(2.0 * np.pi * frequency * t)
 
 
+def check_flow_sampling(profile, dt):
+    """Refuse a flow sine at or above the Nyquist frequency ``1 / (2 dt)`` of the controller period.
+
+    The plant holds the flow over each period, so a faster sine would alias silently to another, slower
+    flow (at exactly ``1 / (2 dt)`` its samples ``sin(π k)`` are all 0). A sine without amplitude is a
+    constant flow whatever its frequency.
+
+    Parameters
+    ----------
+    profile : FlowProfile
+        The flow (a custom ``function`` is the user's own and is not checked).
+    dt : float
+        The controller period L, s.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``blood.flow.frequency``, its value and the limit.
+
+    Examples
+    --------
+    >>> check_flow_sampling(FlowProfile(frequency=249.0), 0.002)
+    >>> check_flow_sampling(FlowProfile(frequency=250.0), 0.002)
+    Traceback (most recent call last):
+    ...
+    mrcontrol.errors.ParameterError: blood.flow.frequency = 250.0: must be < 250 Hz, the Nyquist frequency 1/(2 simulation.sample_time) of the 0.002 s period; the plant holds the flow over each period, so a faster sine aliases to another flow
+    """
+    nyquist = 0.5 / dt
+    if profile.function is None and profile.amplitude > 0 and not profile.frequency < nyquist:
+        raise ParameterError(
+            f"blood.flow.frequency = {profile.frequency!r}: must be < {nyquist:.4g} Hz, the Nyquist frequency "
+            f"1/(2 simulation.sample_time) of the {dt:.4g} s period; the plant holds the flow over each period, "
+            "so a faster sine aliases to another flow")
+
+
 def disturbance_force(t, force, start):
     """The disturbance step ``force · [t >= start]`` (reading 10).
 
@@ -152,7 +191,7 @@ def _unit(direction, name):
     return d / norm
 
 
-def flow_kernel(profile, direction):
+def flow_kernel(profile, direction, dt=None):
     """Kernel of :func:`flow_source`; its parameters are ``blood.flow.mean``, ``amplitude``, ``frequency``.
 
     Parameters
@@ -162,6 +201,9 @@ def flow_kernel(profile, direction):
         any callable ``profile(t)`` in m/s (no parameters: the function is structure).
     direction : array_like, shape (n_axes,)
         Direction the blood flows in (normalised here).
+    dt : float, optional
+        The controller period L, s, at which the plant samples the flow: with it, a sine frequency (the
+        default's or a run's ``params``) at or above 1 / (2 L) is refused (:func:`check_flow_sampling`).
 
     Returns
     -------
@@ -186,7 +228,11 @@ def flow_kernel(profile, direction):
 
     def prepare(values):
         f = section_from_params(FlowProfile, "blood.flow", values, FLOW_PARAMS)
+        if dt is not None:
+            check_flow_sampling(f, dt)
         return f.mean, f.amplitude, f.frequency
+
+    prepare(section_params("blood.flow", profile, FLOW_PARAMS))
 
     def output(t, x, u, p=(profile.mean, profile.amplitude, profile.frequency)):
         speed = flow_speed(t, *p)                      # a number, or one per member
@@ -237,7 +283,7 @@ def disturbance_kernel(disturbance, up):
                   params=section_params("disturbance", disturbance, DISTURBANCE_PARAMS), prepare=prepare)
 
 
-def flow_source(profile, direction, *, name="flow"):
+def flow_source(profile, direction, *, dt=None, name="flow"):
     """Blood-flow source block: ``v_f = speed(t) · direction``.
 
     Parameters
@@ -246,6 +292,8 @@ def flow_source(profile, direction, *, name="flow"):
         The speed profile (any callable ``profile(t)`` in m/s).
     direction : array_like, shape (n_axes,)
         Direction the blood flows in (normalised here); the thesis's is down, -z.
+    dt : float, optional
+        The controller period L, s: a sine at or above 1 / (2 L) is refused (:func:`flow_kernel`).
     name : str
         System name.
 
@@ -260,7 +308,7 @@ def flow_source(profile, direction, *, name="flow"):
     >>> blk.output_labels, round(float(blk.output(0.25, [], [])[0]), 12)
     (['v_f[0]'], -0.1)
     """
-    return io_block(flow_kernel(profile, direction), name=name, dt=None)
+    return io_block(flow_kernel(profile, direction, dt), name=name, dt=None)
 
 
 def disturbance_source(disturbance, up, *, name="dist"):

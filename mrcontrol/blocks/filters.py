@@ -87,17 +87,19 @@ def _covariance(name, value):
         m = np.asarray(value, dtype=float)
         if np.asarray(value).dtype.kind not in "iuf":     # booleans and strings are not variances
             m = None
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):      # OverflowError: an int past the largest float
         m = None
     if m is not None and m.shape == (3,):
         m = np.diag(m)
     if m is None or m.shape != (3, 3) or not np.all(np.isfinite(m)):
-        raise ParameterError(f"{name} = {value!r}: must be 3 variances or a 3x3 matrix")
+        raise ParameterError(f"{name} = {_v.shown(value)}: must be 3 variances or a 3x3 matrix")
+    big = np.max(np.abs(m))
+    c = m / big if big > 1e307 else m    # near the largest float c + cᵀ overflows: judge m scaled to 1
     # Symmetry to rounding, relative to each entry (variances here span 1e-9 m² to 1e2 (m/s²)²).
-    asym = np.abs(m - m.T) > 1e-12 * np.maximum(np.abs(m), np.abs(m.T)) + 1e-300
-    # Positive definite: the eigenvalues of m + mᵀ (twice the symmetric part) are all > 0 (an all-zero
+    asym = np.abs(c - c.T) > 1e-12 * np.maximum(np.abs(c), np.abs(c.T)) + 1e-300
+    # Positive definite: the eigenvalues of c + cᵀ (twice the symmetric part) are all > 0 (an all-zero
     # matrix fails here too).
-    if asym.any() or np.any(np.linalg.eigvalsh(m + m.T) <= 0):
+    if asym.any() or np.any(np.linalg.eigvalsh(c + c.T) <= 0):
         raise ParameterError(f"{name} = {value!r}: must be symmetric positive definite")
     return tuple(map(tuple, m.tolist()))
 

@@ -61,6 +61,11 @@ def observer_input_gain(input_gain, Gbar):
     -------
     float or ndarray, shape (n_axes, 1)
 
+    Raises
+    ------
+    ParameterError
+        If ``input_gain`` is not a number > 0, or it is None and 1/Ḡ overflows.
+
     Examples
     --------
     >>> observer_input_gain(None, 0.001), observer_input_gain(243.75, 0.001)
@@ -68,9 +73,13 @@ def observer_input_gain(input_gain, Gbar):
     """
     if input_gain is not None:
         return _v.real("filter.input_gain", input_gain, gt=0)
-    if isinstance(Gbar, tuple):
-        return 1.0 / np.asarray(Gbar, dtype=float)[:, None]
-    return 1.0 / float(Gbar)
+    with np.errstate(divide="ignore", over="ignore"):
+        b = 1.0 / np.asarray(Gbar, dtype=float)
+    if not np.all(np.isfinite(b)):       # a Ḡ below 1/1.798e308: its b̄ is infinite and every d̂ NaN
+        g = list(Gbar) if isinstance(Gbar, tuple) else Gbar
+        raise ParameterError(f"controller.Gbar = {g!r}: the observer's b̄ = 1/Gbar overflows; give "
+                             "filter.input_gain, or a Gbar of at least 5.563e-309")
+    return b[:, None] if isinstance(Gbar, tuple) else float(b)
 
 
 def observer_step(x, P, y, u_prev, F, Q, R, b, dt):

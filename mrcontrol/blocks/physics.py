@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _validate as _v
+from ..limits import MAX_DENSITY, MAX_VISCOSITY, MIN_DENSITY, MIN_VISCOSITY
 
 __all__ = [
     "GRAVITY",
@@ -51,7 +52,8 @@ class Bead:
     radius : float
         Sphere radius r, m (>= :data:`MIN_BEAD_RADIUS`, 0.1 µm: smaller, its volume underflows). Default 300e-6.
     density : float
-        Bead density ρ_r, kg/m³ (> 0). Default 8000.
+        Bead density ρ_r, kg/m³ (:data:`~mrcontrol.limits.MIN_DENSITY` to
+        :data:`~mrcontrol.limits.MAX_DENSITY`, 1e-3 to 1e5). Default 8000.
     magnetization : float
         Magnetization M, A/m (> 0). Default 1.95e6.
     """
@@ -62,8 +64,8 @@ class Bead:
 
     def __post_init__(self):
         object.__setattr__(self, "radius", _v.real("bead.radius", self.radius, ge=MIN_BEAD_RADIUS))
-        for name in ("density", "magnetization"):
-            object.__setattr__(self, name, _v.real(f"bead.{name}", getattr(self, name), gt=0))
+        object.__setattr__(self, "density", _v.real("bead.density", self.density, ge=MIN_DENSITY, le=MAX_DENSITY))
+        object.__setattr__(self, "magnetization", _v.real("bead.magnetization", self.magnetization, gt=0))
 
     @property
     def volume(self):
@@ -88,9 +90,11 @@ class Blood:
     Parameters
     ----------
     viscosity : float
-        Dynamic viscosity η, Pa·s (> 0). Default 5e-3.
+        Dynamic viscosity η, Pa·s (:data:`~mrcontrol.limits.MIN_VISCOSITY` to
+        :data:`~mrcontrol.limits.MAX_VISCOSITY`, 1e-6 to 1e6). Default 5e-3.
     density : float
-        Density ρ_f, kg/m³ (> 0). Default 1060.
+        Density ρ_f, kg/m³ (:data:`~mrcontrol.limits.MIN_DENSITY` to :data:`~mrcontrol.limits.MAX_DENSITY`,
+        1e-3 to 1e5). Default 1060.
     drag_scale : float
         Factor on the whole drag force (>= 0), for the thesis's "drag +20 %" runs. Default 1.
     """
@@ -100,8 +104,9 @@ class Blood:
     drag_scale: float = 1.0
 
     def __post_init__(self):
-        object.__setattr__(self, "viscosity", _v.real("blood.viscosity", self.viscosity, gt=0))
-        object.__setattr__(self, "density", _v.real("blood.density", self.density, gt=0))
+        object.__setattr__(self, "viscosity", _v.real("blood.viscosity", self.viscosity, ge=MIN_VISCOSITY,
+                                                      le=MAX_VISCOSITY))
+        object.__setattr__(self, "density", _v.real("blood.density", self.density, ge=MIN_DENSITY, le=MAX_DENSITY))
         object.__setattr__(self, "drag_scale", _v.real("blood.drag_scale", self.drag_scale, ge=0))
 
 

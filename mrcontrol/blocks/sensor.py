@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
+from ..limits import MAX_POSITION
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = ["Sensor", "SENSOR_PARAMS", "noise_table", "noise_kernel", "sensor_noise_kernel", "sensor_kernel",
@@ -30,7 +31,8 @@ class Sensor:
         ``uniform``: i.i.d. on [-amplitude, +amplitude] (the thesis's ±0.1 mm, reading 17);
         ``gaussian``: i.i.d. normal with standard deviation ``amplitude``. Default "none".
     amplitude : float
-        Half-width or standard deviation, m (>= 0). Default 1e-4.
+        Half-width or standard deviation, m (0 to :data:`~mrcontrol.limits.MAX_POSITION`, 1 m; -0.0 is 0).
+        Default 1e-4.
     """
 
     noise: str = "none"
@@ -38,7 +40,8 @@ class Sensor:
 
     def __post_init__(self):
         _v.choice("sensor.noise", self.noise, NOISE_KINDS)
-        object.__setattr__(self, "amplitude", _v.real("sensor.amplitude", self.amplitude, ge=0))
+        # + 0.0 makes -0.0 plain 0.0, which numpy's generators take as a width (-0.0 they refuse)
+        object.__setattr__(self, "amplitude", _v.real("sensor.amplitude", self.amplitude, ge=0, le=MAX_POSITION) + 0.0)
 
 
 def noise_table(sensor, n_samples, n_axes, rng):

@@ -18,10 +18,12 @@ import numpy as np
 from .. import _validate as _v
 from .kernel import Kernel, io_block, vector_labels
 from ..errors import ParameterError
+from ..limits import MAX_POSITION, MAX_SEGMENT_DURATION, MIN_SEGMENT_DURATION
 
 __all__ = [
     "Segment",
     "Trajectory",
+    "check_position",
     "TRAJECTORY_PRESETS",
     "trajectory_preset",
     "quintic_coefficients",
@@ -73,17 +75,76 @@ class Segment:
     Parameters
     ----------
     to : tuple of float
-        End point, m, one value per axis.
+        End point, m, one value per axis, each in [-:data:`~mrcontrol.limits.MAX_POSITION`,
+        :data:`~mrcontrol.limits.MAX_POSITION`] (1 m).
     duration : float
-        Time of the move, s (> 0).
+        Time of the move, s (:data:`~mrcontrol.limits.MIN_SEGMENT_DURATION` to
+        :data:`~mrcontrol.limits.MAX_SEGMENT_DURATION`, 1e-6 to 1e6).
     """
 
     to: tuple
     duration: float
 
     def __post_init__(self):
-        object.__setattr__(self, "to", _v.vector("trajectory.segments.to", self.to))
-        object.__setattr__(self, "duration", _v.real("trajectory.segments.duration", self.duration, gt=0))
+        to, duration = _checked_segment("trajectory.segments", self.to, self.duration)
+        object.__setattr__(self, "to", to)
+        object.__setattr__(self, "duration", duration)
+
+    @classmethod
+    def at(cls, index, to, duration):
+        """The segment ``trajectory.segments[index]``: as ``Segment(to, duration)``, with the index in
+        the messages of the values it refuses.
+
+        Parameters
+        ----------
+        index : int
+            The segment's place in ``trajectory.segments``, from 0.
+        to, duration
+            As :class:`Segment`.
+
+        Examples
+        --------
+        >>> Segment.at(2, [0.01], 1e9)
+        Traceback (most recent call last):
+        ...
+        mrcontrol.errors.ParameterError: trajectory.segments[2].duration = 1000000000.0: must be >= 1e-06 and <= 1e+06
+        """
+        return cls(*_checked_segment(f"trajectory.segments[{index}]", to, duration))
+
+
+def check_position(name, value):
+    """``value`` as a tuple of floats, each within ±:data:`~mrcontrol.limits.MAX_POSITION` (m), or raise
+    :class:`~mrcontrol.errors.ParameterError` naming ``name[i]``, the value and the range.
+
+    Far outside it the float spacing swallows the vessel: at 1e300 m, p_d - p is 0 whatever the error.
+
+    Parameters
+    ----------
+    name : str
+        The dotted key, e.g. ``"trajectory.start"`` or ``"vessel.point"``.
+    value : array_like
+        The position, m, one value per axis.
+
+    Returns
+    -------
+    tuple of float
+
+    Examples
+    --------
+    >>> check_position("trajectory.start", [1e300])
+    Traceback (most recent call last):
+    ...
+    mrcontrol.errors.ParameterError: trajectory.start[0] = 1e+300: must be >= -1 and <= 1
+    """
+    if isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _v.real(f"{name}[{i}]", v, ge=-MAX_POSITION, le=MAX_POSITION)
+    return _v.vector(name, value)
+
+
+def _checked_segment(prefix, to, duration):
+    return (check_position(f"{prefix}.to", to),
+            _v.real(f"{prefix}.duration", duration, ge=MIN_SEGMENT_DURATION, le=MAX_SEGMENT_DURATION))
 
 
 @dataclass(frozen=True)
@@ -93,7 +154,8 @@ class Trajectory:
     Parameters
     ----------
     start : tuple of float
-        Start point, m, one value per axis.
+        Start point, m, one value per axis, each in [-:data:`~mrcontrol.limits.MAX_POSITION`,
+        :data:`~mrcontrol.limits.MAX_POSITION`] (1 m).
     segments : tuple of Segment
         The moves, in order; each ``to`` has as many values as ``start``.
     """
@@ -102,8 +164,8 @@ class Trajectory:
     segments: tuple = field(default_factory=lambda: _thesis_1d_segments())
 
     def __post_init__(self):
-        object.__setattr__(self, "start", _v.vector("trajectory.start", self.start))
-        segs = tuple(s if isinstance(s, Segment) else Segment(**s) for s in self.segments)
+        object.__setattr__(self, "start", check_position("trajectory.start", self.start))
+        segs = tuple(s if isinstance(s, Segment) else Segment.at(i, **s) for i, s in enumerate(self.segments))
         for i, s in enumerate(segs):
             if len(s.to) != len(self.start):
                 raise ParameterError(

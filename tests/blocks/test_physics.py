@@ -226,10 +226,10 @@ def test_parameters_are_stored_as_floats(cls, kwargs, text):
 @pytest.mark.parametrize("cls, field, value, pattern", [
     (Bead, "radius", 0.0, r"bead\.radius = 0\.0: must be >= 1e-07"),
     (Bead, "radius", -1e-4, r"bead\.radius = -0\.0001: must be >= 1e-07"),
-    (Bead, "density", -5.0, r"bead\.density = -5\.0: must be > 0"),
+    (Bead, "density", -5.0, r"bead\.density = -5\.0: must be >= 0\.001 and <= 100000"),
     (Bead, "magnetization", 0, r"bead\.magnetization = 0\.0: must be > 0"),
-    (Blood, "viscosity", 0.0, r"blood\.viscosity = 0\.0: must be > 0"),
-    (Blood, "density", -1.0, r"blood\.density = -1\.0: must be > 0"),
+    (Blood, "viscosity", 0.0, r"blood\.viscosity = 0\.0: must be >= 1e-06 and <= 1e\+06"),
+    (Blood, "density", -1.0, r"blood\.density = -1\.0: must be >= 0\.001 and <= 100000"),
     (Blood, "drag_scale", -0.1, r"blood\.drag_scale = -0\.1: must be >= 0"),
     (Bead, "radius", float("nan"), r"bead\.radius = nan: must be finite"),
     (Bead, "radius", "3e-4", r"bead\.radius = '3e-4': must be a real number"),

@@ -251,8 +251,8 @@ def test_fields_are_stored_as_float_tuples_and_segments(build, text):
 
 
 @pytest.mark.parametrize("build, pattern", [
-    (lambda: Segment((0.01,), 0.0), r"trajectory\.segments\.duration = 0\.0: must be > 0"),
-    (lambda: Segment((0.01,), -1.5), r"trajectory\.segments\.duration = -1\.5: must be > 0"),
+    (lambda: Segment((0.01,), 0.0), r"trajectory\.segments\.duration = 0\.0: must be >= 1e-06 and <= 1e\+06"),
+    (lambda: Segment((0.01,), -1.5), r"trajectory\.segments\.duration = -1\.5: must be >= 1e-06"),
     (lambda: Segment((), 1.0), r"trajectory\.segments\.to = \[\]: must not be empty"),
     (lambda: Segment("ab", 1.0), r"trajectory\.segments\.to = 'ab': must be a list of numbers"),
     (lambda: Trajectory((0.0, 0.0), (Segment((0.01,), 1.0),)),
