@@ -28,15 +28,15 @@ class Vessel:
     Parameters
     ----------
     radius : float
-        Inner radius R, m (> 0). Default 1e-3 (a 2 mm vessel).
+        Inner radius R, m (> 0, at most :data:`~mrcontrol.limits.MAX_POSITION`, 1 m). Default 1e-3 (a 2 mm vessel).
     direction : tuple of float or None
         Direction of the centre line in the model's axes, pointing up the vessel (the flow runs the
         other way). None (default): along the desired path when the model has two or three axes and
         the path is a straight line (the vessel the path was drawn in, :func:`path_direction`);
         otherwise vertical, along +z. In 1-D the model runs along the vessel.
     point : tuple of float or None
-        A point of the centre line in the model's axes, m, for two or three axes (in 1-D there is no
-        sideways offset to place). None (default): the trajectory's start.
+        A point of the centre line in the model's axes, m, each value in ±1 m, for two or three axes
+        (in 1-D there is no sideways offset to place). None (default): the trajectory's start.
     """
 
     radius: float = 1e-3

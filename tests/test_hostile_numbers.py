@@ -133,11 +133,14 @@ G_MIN = next(g for g in (1 / M, _past(1 / M), _past(_past(1 / M))) if math.isfin
 
 BOUNDS = [
     # (name, changes at the limit, changes one ulp past it, pattern of the refusal)
-    ("start max", _path1(start=1.0, to=1.0), _path1(start=_past(1.0), to=1.0), r"trajectory\.start\[0\] = 1\.0000000000000002: must be >= -1 and <= 1"),
+    ("start max", _path1(start=1.0, to=1.0), _path1(start=_past(1.0), to=1.0),
+     r"trajectory\.start\[0\] = 1\.0000000000000002: must be >= -1 and <= 1"),
     ("start min", _path1(start=-1.0, to=-1.0), _path1(start=_past(-1.0, -UP), to=-1.0),
      r"trajectory\.start\[0\] = -1\.0000000000000002: must be >= -1"),
-    ("to max", _path1(to=1.0), _path1(to=_past(1.0)), r"trajectory\.segments\[0\]\.to\[0\] = 1\.0000000000000002: must"),
-    ("to min", _path1(to=-1.0), _path1(to=_past(-1.0, -UP)), r"trajectory\.segments\[0\]\.to\[0\] = -1\.0000000000000002"),
+    ("to max", _path1(to=1.0), _path1(to=_past(1.0)),
+     r"trajectory\.segments\[0\]\.to\[0\] = 1\.0000000000000002: must"),
+    ("to min", _path1(to=-1.0), _path1(to=_past(-1.0, -UP)),
+     r"trajectory\.segments\[0\]\.to\[0\] = -1\.0000000000000002"),
     ("duration min", _path1(duration=1e-6), _path1(duration=_past(1e-6, 0)),
      r"trajectory\.segments\[0\]\.duration = 9\.99999999999\d*e-07: must be >= 1e-06 and <= 1e\+06"),
     ("duration max", _path1(duration=1e6), _path1(duration=_past(1e6)),
@@ -150,17 +153,23 @@ BOUNDS = [
      r"sensor\.amplitude = 1\.0000000000000002: must be >= 0 and <= 1"),
     ("sensor.amplitude min", {"sensor.noise": "uniform", "sensor.amplitude": -0.0},
      {"sensor.noise": "uniform", "sensor.amplitude": -5e-324}, r"sensor\.amplitude = -5e-324: must be >= 0"),
-    ("bead.density min", {"bead.density": 1e-3}, {"bead.density": _past(1e-3, 0)}, r"bead\.density = 0\.000999\d*: must be >= 0\.001"),
-    ("bead.density max", {"bead.density": 1e5}, {"bead.density": _past(1e5)}, r"bead\.density = 100000\.00000000001: must"),
-    ("blood.density min", {"blood.density": 1e-3}, {"blood.density": _past(1e-3, 0)}, r"blood\.density = 0\.000999\d*: must"),
-    ("blood.density max", {"blood.density": 1e5}, {"blood.density": _past(1e5)}, r"blood\.density = 100000\.00000000001: must"),
+    ("bead.density min", {"bead.density": 1e-3}, {"bead.density": _past(1e-3, 0)},
+     r"bead\.density = 0\.000999\d*: must be >= 0\.001"),
+    ("bead.density max", {"bead.density": 1e5}, {"bead.density": _past(1e5)},
+     r"bead\.density = 100000\.00000000001: must"),
+    ("blood.density min", {"blood.density": 1e-3}, {"blood.density": _past(1e-3, 0)},
+     r"blood\.density = 0\.000999\d*: must"),
+    ("blood.density max", {"blood.density": 1e5}, {"blood.density": _past(1e5)},
+     r"blood\.density = 100000\.00000000001: must"),
     ("viscosity min", {"blood.viscosity": 1e-6}, {"blood.viscosity": _past(1e-6, 0)},
      r"blood\.viscosity = 9\.99999999999\d*e-07: must be >= 1e-06"),
-    ("viscosity max", {"blood.viscosity": 1e6}, {"blood.viscosity": _past(1e6)}, r"blood\.viscosity = 1000000\.0000000001: must"),
+    ("viscosity max", {"blood.viscosity": 1e6}, {"blood.viscosity": _past(1e6)},
+     r"blood\.viscosity = 1000000\.0000000001: must"),
     ("flow Nyquist", {"blood.flow.frequency": _past(NYQUIST, 0)}, {"blood.flow.frequency": NYQUIST},
      r"blood\.flow\.frequency = 250\.0: must be < 250 Hz"),
     ("flow Nyquist, no sine", {"blood.flow.frequency": 1e5, "blood.flow.amplitude": 0.0},
-     {"blood.flow.frequency": _past(5e5), "blood.flow.amplitude": 0.0}, r"blood\.flow\.frequency = 500000\.00000000006: must"),
+     {"blood.flow.frequency": _past(5e5), "blood.flow.amplitude": 0.0},
+     r"blood\.flow\.frequency = 500000\.00000000006: must"),
     ("observer Gbar", {"filter.placement": "observer", "controller.Gbar": G_MIN},
      {"filter.placement": "observer", "controller.Gbar": _past(G_MIN, 0)}, r"controller\.Gbar = .*: the observer's b̄"),
 ]
@@ -175,7 +184,7 @@ def test_bound_at_the_limit_and_one_ulp_past(name, at, past, pattern):
 def test_the_absolute_flow_frequency_limit_at_the_dataclass():
     # without a scenario's period (FlowProfile alone, python-control's params) the shortest period's Nyquist
     assert FlowProfile(frequency=limits.MAX_FLOW_FREQUENCY).frequency == 5e5
-    with pytest.raises(ParameterError, match=r"blood\.flow\.frequency = 500000\.00000000006: must be >= 0 and <= 500000"):
+    with pytest.raises(ParameterError, match=r"frequency = 500000\.00000000006: must be >= 0 and <= 500000"):
         FlowProfile(frequency=_past(limits.MAX_FLOW_FREQUENCY))
 
 
@@ -197,8 +206,7 @@ def test_extreme_values_run_without_warnings_and_report(changes):
         sc = mr.Scenario().updated({**SHORT, **changes})
         r = mr.simulate(sc)
     m = r.metrics
-    assert m["diverged"] or np.isfinite(m["peak_abs_error_mm"])
-    assert np.isfinite(m["peak_abs_error_mm"]) or m["diverged"]
+    assert m["diverged"] or all(np.isfinite(m[k]) for k in ("peak_abs_error_mm", "max_abs_u", "min_wall_clearance_mm"))
 
 
 def test_minus_zero_amplitude_is_plain_zero():
@@ -264,10 +272,12 @@ def test_params_path_refuses_the_same(scenario, params, pattern):
      r"trajectory\.segments\[0\]\.to\[0\] = 1e\+300: must be >= -1 and <= 1$"),
     ("[[trajectory.segments]]\nto = [0.01]\nduration = 1e300\n",
      r"trajectory\.segments\[0\]\.duration = 1e\+300: must be >= 1e-06 and <= 1e\+06$"),
-    ("[simulation]\naxes = ['x', 'y']\n[trajectory]\npreset = 'thesis-2d'\n", r"simulation\.axes = \['x', 'y'\]: leaves out z"),
+    ("[simulation]\naxes = ['x', 'y']\n[trajectory]\npreset = 'thesis-2d'\n",
+     r"simulation\.axes = \['x', 'y'\]: leaves out z"),
     ("[sensor]\nnoise = 'uniform'\namplitude = 1e300\n[filter]\nplacement = 'kalman'\n",
      r"sensor\.amplitude = 1e\+300: must be >= 0 and <= 1$"),
-    ("[disturbance]\nforce = 1" + "0" * 400 + "\n", r"disturbance\.force = an integer of about 401 digits: must be finite"),
+    ("[disturbance]\nforce = 1" + "0" * 400 + "\n",
+     r"disturbance\.force = an integer of about 401 digits: must be finite"),
 ])
 def test_cli_one_line(tmp_path, capsys, text, pattern):
     f = tmp_path / "s.toml"

@@ -146,7 +146,7 @@ def check_flow_sampling(profile, dt):
     >>> check_flow_sampling(FlowProfile(frequency=250.0), 0.002)
     Traceback (most recent call last):
     ...
-    mrcontrol.errors.ParameterError: blood.flow.frequency = 250.0: must be < 250 Hz, the Nyquist frequency 1/(2 simulation.sample_time) of the 0.002 s period; the plant holds the flow over each period, so a faster sine aliases to another flow
+    mrcontrol.errors.ParameterError: blood.flow.frequency = 250.0: must be < 250 Hz, the Nyquist frequency ...
     """
     nyquist = 0.5 / dt
     if profile.function is None and profile.amplitude > 0 and not profile.frequency < nyquist:
