@@ -181,6 +181,18 @@ def test_bound_at_the_limit_and_one_ulp_past(name, at, past, pattern):
     _refused(past, pattern)
 
 
+@pytest.mark.parametrize("segments, pattern", [
+    ([{"to": [0.01], "dur": 1.0}], r"^trajectory\.segments\[0\] = \{'to': \[0\.01\], 'dur': 1\.0\}: must be a Segment"),
+    ([5], r"^trajectory\.segments\[0\] = 5: must be a Segment or a table with exactly 'to' and 'duration'$"),
+    (5, r"^trajectory\.segments = 5: must be a list of segments$"),
+    ([{"to": [0.01], "duration": 1e300}], r"^trajectory\.segments\[0\]\.duration = 1e\+300: must be >= 1e-06"),
+])
+def test_a_trajectory_built_in_python_names_its_bad_segment(segments, pattern):
+    # was: TypeError from Segment(**s), or the OverflowError of the 1e300 s quintic
+    with pytest.raises(ParameterError, match=pattern):
+        mr.Trajectory((0.0,), segments)
+
+
 def test_the_absolute_flow_frequency_limit_at_the_dataclass():
     # without a scenario's period (FlowProfile alone, python-control's params) the shortest period's Nyquist
     assert FlowProfile(frequency=limits.MAX_FLOW_FREQUENCY).frequency == 5e5

@@ -142,6 +142,14 @@ def check_position(name, value):
     return _v.vector(name, value)
 
 
+def _segment_from(index, table):
+    # A segment given as a table {"to": ..., "duration": ...}
+    if not isinstance(table, dict) or set(table) != {"to", "duration"}:
+        raise ParameterError(f"trajectory.segments[{index}] = {_v.shown(table)}: must be a Segment or a table "
+                             "with exactly 'to' and 'duration'")
+    return Segment.at(index, table["to"], table["duration"])
+
+
 def _checked_segment(prefix, to, duration):
     return (check_position(f"{prefix}.to", to),
             _v.real(f"{prefix}.duration", duration, ge=MIN_SEGMENT_DURATION, le=MAX_SEGMENT_DURATION))
@@ -165,7 +173,9 @@ class Trajectory:
 
     def __post_init__(self):
         object.__setattr__(self, "start", check_position("trajectory.start", self.start))
-        segs = tuple(s if isinstance(s, Segment) else Segment.at(i, **s) for i, s in enumerate(self.segments))
+        if isinstance(self.segments, (str, bytes)) or not hasattr(self.segments, "__iter__"):
+            raise ParameterError(f"trajectory.segments = {self.segments!r}: must be a list of segments")
+        segs = tuple(s if isinstance(s, Segment) else _segment_from(i, s) for i, s in enumerate(self.segments))
         for i, s in enumerate(segs):
             if len(s.to) != len(self.start):
                 raise ParameterError(
