@@ -30,7 +30,9 @@ from hypothesis.extra import numpy as hnp
 import mrcontrol as mc
 from mrcontrol import MrcontrolError
 
-FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=60,
+# report_multiple_bugs=False: while a defect is open, hypothesis shrinks one failure per test, not every
+# distinct one (minutes for compute_metrics), so that a failing run stays within CI's time.
+FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=60, report_multiple_bugs=False,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.filter_too_much])
 REFUSED = object()
@@ -45,12 +47,13 @@ def bounded():
         raise TimeoutError(f"a call ran for more than {SECONDS} s")
     old_handler = signal.signal(signal.SIGALRM, fail)
     old_limit = resource.getrlimit(resource.RLIMIT_AS)
-    with open("/proc/self/statm") as f:
-        in_use = int(f.read().split()[0]) * resource.getpagesize()
-    cap = in_use + EXTRA_BYTES
-    if old_limit[1] != resource.RLIM_INFINITY:
-        cap = min(cap, old_limit[1])
-    resource.setrlimit(resource.RLIMIT_AS, (cap, old_limit[1]))
+    if os.path.exists("/proc/self/statm"):            # Linux: cap the address space (elsewhere, time only)
+        with open("/proc/self/statm") as f:
+            in_use = int(f.read().split()[0]) * resource.getpagesize()
+        cap = in_use + EXTRA_BYTES
+        if old_limit[1] != resource.RLIM_INFINITY:
+            cap = min(cap, old_limit[1])
+        resource.setrlimit(resource.RLIMIT_AS, (cap, old_limit[1]))
     signal.alarm(SECONDS)
     try:
         yield
@@ -329,7 +332,9 @@ PARAM_NAMES = list(LOOP.params)
 
 @st.composite
 def batch_params(draw):
-    kind = draw(st.integers(0, 4))
+    kind = draw(st.integers(-1, 4))
+    if kind == -1:
+        return None
     if kind == 0:
         return draw(st.one_of(st.none(), anything))
     names = st.one_of(st.sampled_from(PARAM_NAMES), st.sampled_from(JUNK_KEYS))
@@ -342,15 +347,15 @@ def batch_params(draw):
             for _ in range(draw(st.integers(0, 3)))]
 
 
-x0s = st.one_of(st.just(X0), st.builds(lambda b: np.repeat(X0[:, None], b, axis=1), st.integers(0, 3)),
+x0s = st.one_of(st.just(X0), st.just(X0), st.just(X0), st.builds(lambda b: np.repeat(X0[:, None], b, axis=1), st.integers(0, 3)),
                 arrays_any, st.just(X0[:-1]), st.just(np.full_like(X0, np.nan)), st.just(X0.tolist()), anything)
 T = SHORT.simulation.times
-timepts = st.one_of(st.just(T), st.just(T[:1]), st.just(T[:0]), st.just(T[::-1]), st.just(T * 2), st.just(T + 1e-3),
+timepts = st.one_of(st.just(T), st.just(T), st.just(T), st.just(T[:1]), st.just(T[:0]), st.just(T[::-1]), st.just(T * 2), st.just(T + 1e-3),
                     st.just(T.tolist()), st.just(np.array([0.0, math.nan])), arrays_any, anything)
 
 
 @FUZZ
-@given(batch_params(), x0s, timepts, st.one_of(st.none(), st.lists(st.sampled_from(list(mc.LOOP_OUTPUTS) + ["x"]),
+@given(batch_params(), x0s, timepts, st.one_of(st.none(), st.none(), st.lists(st.sampled_from(list(mc.LOOP_OUTPUTS) + ["x"]),
                                                                     max_size=3), anything))
 def test_batch_response_on_any_arguments(params, x0, t, record):
     got = outcome(mc.batch_response, LOOP, t, x0, params=params, record=record)

@@ -33,7 +33,7 @@ from hypothesis import strategies as st
 import mrcontrol as mc
 from mrcontrol.cli import main
 
-FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=30,
+FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=30, report_multiple_bugs=False,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.function_scoped_fixture])
 SECONDS = 60
