@@ -347,14 +347,15 @@ def batch_params(draw):
             for _ in range(draw(st.integers(0, 3)))]
 
 
-x0s = st.one_of(st.just(X0), st.just(X0), st.just(X0), st.builds(lambda b: np.repeat(X0[:, None], b, axis=1), st.integers(0, 3)),
-                arrays_any, st.just(X0[:-1]), st.just(np.full_like(X0, np.nan)), st.just(X0.tolist()), anything)
+# Half of each draw valid, half hostile: so that about an eighth of the calls run.
+x0s = st.one_of(st.just(X0), st.one_of(st.builds(lambda b: np.repeat(X0[:, None], b, axis=1), st.integers(0, 3)),
+                arrays_any, st.just(X0[:-1]), st.just(np.full_like(X0, np.nan)), st.just(X0.tolist()), anything))
 T = SHORT.simulation.times
-timepts = st.one_of(st.just(T), st.just(T), st.just(T), st.just(T[:1]), st.just(T[:0]), st.just(T[::-1]), st.just(T * 2), st.just(T + 1e-3),
-                    st.just(T.tolist()), st.just(np.array([0.0, math.nan])), arrays_any, anything)
+timepts = st.one_of(st.just(T), st.one_of(st.just(T[:1]), st.just(T[:0]), st.just(T[::-1]), st.just(T * 2), st.just(T + 1e-3),
+                    st.just(T.tolist()), st.just(np.array([0.0, math.nan])), arrays_any, anything))
 
 
-@FUZZ
+@settings(FUZZ, max_examples=100)
 @given(batch_params(), x0s, timepts, st.one_of(st.none(), st.none(), st.lists(st.sampled_from(list(mc.LOOP_OUTPUTS) + ["x"]),
                                                                     max_size=3), anything))
 def test_batch_response_on_any_arguments(params, x0, t, record):
