@@ -194,7 +194,7 @@ def _cmd_frontier(args):
     opts["tuning_seeds"], opts["held_out_seeds"] = frontier_seeds(
         opts["tuning_seeds"], opts["held_out_seeds"], names=("--tuning-seeds", "--held-out-seeds"))
     scenario = load_scenario(args.scenario) if args.scenario is not None else None
-    label = os.path.basename(args.scenario) if args.scenario is not None else None
+    label = _printable(os.path.basename(args.scenario)) if args.scenario is not None else None
     r = frontier(scenario, progress=not args.quiet, label=label, **opts)
     write_frontier(r, args.out)
     b, source = r["baseline"], next(p["source"] for p in r["points"] if p["kind"] == "baseline")
@@ -225,7 +225,7 @@ def _cmd_compare_filters(args):
     seed_list(args.seeds, "--seeds", counts_only=True)        # compare_filters checks it too, as seeds
 
     scenario = load_scenario(args.scenario) if args.scenario is not None else None
-    label = os.path.basename(args.scenario) if args.scenario is not None else None
+    label = _printable(os.path.basename(args.scenario)) if args.scenario is not None else None
     settings = dict(SETTINGS_PRESETS[args.settings])
     if args.kalman_low_chatter:
         settings["kalman"] = TUNED_SETTINGS["kalman-low-chatter"]

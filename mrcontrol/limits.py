@@ -10,7 +10,7 @@ imports its limit from here.
 __all__ = [
     "MAX_SEED", "MAX_SEEDS", "MAX_MEMBERS", "MAX_BATCH_BYTES", "MAX_STEPS", "MAX_SUBSTEPS",
     "MIN_SAMPLE_TIME", "MAX_SAMPLE_TIME", "MAX_WORKERS", "MAX_MAXITER", "MAX_POPSIZE", "MAX_SEARCH_SEED",
-    "MAX_BUDGET", "MAX_CAPS", "MIN_HELD_OUT", "MAX_FLOW_SPEEDS", "MAX_SCENARIO_BYTES",
+    "MAX_BUDGET", "MAX_CAPS", "MIN_HELD_OUT", "MAX_FLOW_SPEEDS", "MAX_SCENARIO_BYTES", "MAX_KEY_PARTS",
 ]
 
 #: The largest noise seed (``simulation.seed``): numpy's generators take any non-negative int; this is
@@ -70,6 +70,10 @@ MAX_FLOW_SPEEDS = 100
 
 #: The largest scenario file read (bytes): a complete scenario is about 6 kB.
 MAX_SCENARIO_BYTES = 2**20
+
+#: Most parts of one dotted key or table name in a scenario file (``a.b.c`` has 3; a scenario needs 3):
+#: tomllib's time grows with the square of the parts, so a long one would take hours to read.
+MAX_KEY_PARTS = 32
 
 #: The largest size of a position coordinate and of a length, m: ``trajectory.start``, each
 #: ``trajectory.segments[i].to`` and ``vessel.point`` lie in [-1, 1], and ``vessel.radius`` and

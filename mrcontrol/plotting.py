@@ -82,9 +82,37 @@ def _gradient_axis(ax, tr):
     ax.grid(True, alpha=0.3)
 
 
+def _literal(text):
+    """User text (a file name, a label, a value) as matplotlib shows it literally.
+
+    Each ``$`` is escaped, so no pair of them starts mathtext (``a$\\frac$.toml`` would be a mathtext
+    error, ``a$b$`` an italic b); the surrogates that stand for a file name's undecodable bytes are shown
+    as U+FFFD (matplotlib cannot draw them); other characters that cannot be printed (controls, a
+    right-to-left override) as their Python escape, such as ``\\x1b``.
+
+    Parameters
+    ----------
+    text : str
+        The text to show.
+
+    Returns
+    -------
+    str
+        Text for a matplotlib title, label, legend entry or annotation.
+
+    Examples
+    --------
+    >>> _literal("a$b$_^.toml")
+    'a\\\\$b\\\\$_^.toml'
+    """
+    shown = "".join("\ufffd" if "\ud800" <= c <= "\udfff" else c if c.isprintable() else repr(c)[1:-1]
+                    for c in str(text))
+    return shown.replace("$", r"\$")
+
+
 def _title(fig, title):
     if title:
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(_literal(title), fontsize=10)
     return fig
 
 
@@ -96,7 +124,7 @@ def plot_error_and_gradient(result, title=None, member=0, ax=None):
     result : SimulationResult or BatchResult
         A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
     title : str, optional
-        Figure title.
+        Figure title, shown as written (a ``$`` does not start mathtext).
     member : int
         The batch member drawn (ignored for a single run).
     ax : sequence of matplotlib Axes, optional
@@ -134,7 +162,7 @@ def plot_trajectory_and_gradient(result, title=None, member=0, ax=None):
     result : SimulationResult or BatchResult
         A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
     title : str, optional
-        Figure title.
+        Figure title, shown as written (a ``$`` does not start mathtext).
     member : int
         The batch member drawn (ignored for a single run).
     ax : sequence of matplotlib Axes, optional
@@ -162,7 +190,7 @@ def plot_plane(result, title=None, member=0, ax=None):
     result : SimulationResult or BatchResult
         A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
     title : str, optional
-        Figure title.
+        Figure title, shown as written (a ``$`` does not start mathtext).
     member : int
         The batch member drawn (ignored for a single run).
     ax : sequence of matplotlib Axes, optional
@@ -217,7 +245,7 @@ def plot_run(result, title=None, kind="error", member=0, ax=None):
     result : SimulationResult or BatchResult
         A run of :func:`mrcontrol.simulate`, or a batch of :func:`mrcontrol.simulate_batch`.
     title : str, optional
-        Figure title.
+        Figure title, shown as written (a ``$`` does not start mathtext).
     kind : {"error", "trajectory", "plane"}
         Which figure.
     member : int

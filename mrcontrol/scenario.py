@@ -471,25 +471,135 @@ def scenario_from_dict(data):
 def load_scenario(path):
     """Read a scenario TOML file (SI units) into a :class:`Scenario`.
 
+    The file must be UTF-8 text (a leading UTF-8 byte-order mark is skipped) of at most
+    :data:`~mrcontrol.limits.MAX_SCENARIO_BYTES` bytes; a pipe or a device such as ``/dev/stdin`` is
+    read the same way, up to that limit.
+
     Parameters
     ----------
-    path : str or path-like
-        The TOML file; its sections and keys are those of :func:`scenario_from_dict`.
+    path : str, bytes or path-like
+        The TOML file's name; its sections and keys are those of :func:`scenario_from_dict`.
 
     Raises
     ------
+    ParameterError
+        If ``path`` is not a file name (a file descriptor, None, a bool, ...).
     ScenarioFileError
-        If the file cannot be read or is not valid TOML.
+        If the file cannot be read, is too large, is not UTF-8 text or is not valid TOML.
     UnknownKeyError, ParameterError
         As :func:`scenario_from_dict`.
     """
+    path, name = _scenario_path(path)
+    text = _scenario_text(_read_scenario_bytes(path, name), name)
+    _check_key_parts(text, name)
+    try:
+        data = tomllib.loads(text, parse_float=_toml_float)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioFileError(f"scenario file {name} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioFileError(f"scenario file {name}: values nested too deeply to read") from None
+    except _FloatOverflow as exc:
+        raise ScenarioFileError(f"scenario file {name}: the number {exc} is beyond the largest float "
+                                f"(1.798e+308); write inf if infinity is meant") from None
+    except ValueError as exc:            # an integer of more digits than Python converts
+        raise ScenarioFileError(f"scenario file {name} is not valid TOML: {str(exc).split(';')[0]}") from None
+    return scenario_from_dict(data)
+
+
+#: A TOML text's strings and comments, each matched whole (an unclosed one to its line's or the text's end)
+#: so that a scan of the rest never reads them as keys; and everything between them.
+_TOML_LEXEMES = (r'"""(?:[^"\\]++|\\.|"(?!""))*+(?:"""|\\?\Z)'  r"|'''(?:[^']++|'(?!''))*+(?:'''|\Z)"
+                 r'|"(?:[^"\\\n]++|\\.)*+"?'  r"|'[^'\n]*+'?"  r"|#[^\n]*+"  r"""|[^"'#]++""")
+
+
+def _check_key_parts(text, name):
+    """Refuse a dotted key or table name of more than MAX_KEY_PARTS parts before tomllib reads it (its
+    time grows with the square of the parts: a 1 MB key would take hours). Strings count as one part."""
+    import re
+    from .limits import MAX_KEY_PARTS
+
+    skeleton = "".join("s" if m[0][0] in "\"'" else "" if m[0][0] == "#" else m[0]
+                       for m in re.finditer(_TOML_LEXEMES, text, re.S))
+    n = MAX_KEY_PARTS
+    long_key = re.search(rf"(?<![\w-])[\w-]++(?:[ \t]*+\.[ \t]*+[\w-]++){{{n}}}", skeleton)
+    if long_key:
+        raise ScenarioFileError(f"scenario file {name}: a dotted key or table name of more than {n} parts "
+                                f"({long_key[0][:40]}...), the most read (mrcontrol.limits.MAX_KEY_PARTS)")
+
+
+class _FloatOverflow(Exception):
+    """A TOML float literal (the exception's text) that rounds to infinity."""
+
+
+def _toml_float(text):
+    # tomllib's parse_float: a finite literal such as 1e400 is refused, never turned into inf in silence.
+    value = float(text)
+    if value in (float("inf"), float("-inf")) and "inf" not in text:
+        raise _FloatOverflow(text)
+    return value
+
+
+def _scenario_path(path):
+    """``path`` as str or bytes and its name for messages; anything but a file name is refused."""
+    import os
+    import reprlib
+
+    allowed = "must be a file name: a str, bytes or os.PathLike"
+    if not isinstance(path, (str, bytes, os.PathLike)):
+        raise ParameterError(f"path = {reprlib.repr(path)}: {allowed} (got type {type(path).__name__})")
+    try:
+        path = os.fspath(path)
+    except TypeError as exc:              # a __fspath__ that returns neither str nor bytes
+        raise ParameterError(f"path = {reprlib.repr(path)}: {allowed} ({exc})") from None
+    shown = os.fsdecode(path)
+    name = repr("".join("\ufffd" if "\ud800" <= c <= "\udfff" else c for c in shown))
+    if "\0" in shown:
+        raise ScenarioFileError(f"scenario file name {name} contains a NUL byte; no file has such a name")
+    return path, name
+
+
+def _read_scenario_bytes(path, name):
+    """The file's bytes, at most MAX_SCENARIO_BYTES of them (one more is read to tell a larger file)."""
+    from .limits import MAX_SCENARIO_BYTES
+
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read(MAX_SCENARIO_BYTES + 1)
     except OSError as exc:
-        raise ScenarioFileError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioFileError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
-    except RecursionError:
-        raise ScenarioFileError(f"scenario file {str(path)!r}: values nested too deeply to read") from None
-    return scenario_from_dict(data)
+        raise ScenarioFileError(f"cannot read scenario file {name}: {exc.strerror or exc}") from None
+    if len(raw) > MAX_SCENARIO_BYTES:
+        raise ScenarioFileError(f"scenario file {name} is larger than {MAX_SCENARIO_BYTES} bytes, the most "
+                                "read (mrcontrol.limits.MAX_SCENARIO_BYTES); a complete scenario is about 6 kB")
+    return raw
+
+
+def _scenario_text(raw, name):
+    """The bytes of a scenario file as text: UTF-8, a leading byte-order mark skipped; else one clear error."""
+    wide = _wide_encoding(raw)
+    if wide:
+        raise ScenarioFileError(f"scenario file {name} looks like {wide} text; save it as UTF-8")
+    nul = raw.find(b"\0")
+    if nul >= 0:
+        raise ScenarioFileError(f"scenario file {name} is not text: a NUL byte at offset {nul}")
+    skip = 3 if raw.startswith(b"\xef\xbb\xbf") else 0
+    try:
+        return raw[skip:].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        at = skip + exc.start
+        line = raw.count(b"\n", 0, at) + 1
+        raise ScenarioFileError(f"scenario file {name} is not UTF-8 text: byte 0x{raw[at]:02x} at offset {at} "
+                                f"(line {line}); save it as UTF-8") from None
+
+
+def _wide_encoding(raw):
+    """"UTF-16" or "UTF-32" if the bytes start with that encoding's byte-order mark or look like it
+    (ASCII text with a NUL beside each character), else None."""
+    if raw.startswith((b"\xff\xfe\0\0", b"\0\0\xfe\xff")):
+        return "UTF-32"
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return "UTF-16"
+    head = raw[:64]
+    even, odd = head[0::2].count(0), head[1::2].count(0)
+    if len(head) >= 2 and min(even, odd) == 0 and 2 * max(even, odd) > len(head) // 2:
+        return "UTF-16"
+    return None

@@ -10,7 +10,9 @@ import inspect
 import json
 import math
 import re
+import reprlib
 import textwrap
+from collections.abc import Mapping
 
 from .errors import ParameterError
 from .scenario import _SECTIONS, Scenario
@@ -23,8 +25,22 @@ _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 _WIDTH = 100
 
 
-def _toml_key(k):
-    return k if _BARE_KEY.match(str(k)) else json.dumps(str(k), ensure_ascii=False)
+def _toml_key(k, where=""):
+    """A key, bare if it can be, else quoted; a key that is not a string is refused (TOML keys are text)."""
+    if not isinstance(k, str):
+        raise ParameterError(f"key {k!r}{' in ' + where if where else ''}: a TOML key must be a str "
+                             f"(got type {type(k).__name__})")
+    return k if _BARE_KEY.match(k) else _toml_string(k, f"key {k!r}{' in ' + where if where else ''}")
+
+
+def _toml_string(s, what):
+    """A TOML basic string: JSON's escapes (all valid TOML escapes), and DEL escaped too, which JSON leaves
+    raw and TOML forbids; a lone surrogate, which no TOML (nor UTF-8) text can hold, is refused."""
+    bad = next((c for c in s if "\ud800" <= c <= "\udfff"), None)
+    if bad is not None:
+        raise ParameterError(f"{what}: holds the lone surrogate U+{ord(bad):04X}, which TOML cannot "
+                             "write (a str of valid Unicode text is needed)")
+    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
 
 
 def _toml_value(v, key):
@@ -34,11 +50,13 @@ def _toml_value(v, key):
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int):
+        if not -2**63 <= v < 2**63:
+            raise ParameterError(f"{key} = {v}: beyond TOML's 64-bit integers (-2**63 to 2**63 - 1)")
         return str(v)
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)      # JSON's escapes are all valid TOML escapes
+        return _toml_string(v, f"{key} = {v!r}")
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x, key) for x in v) + "]"
     raise ParameterError(f"{key} = {v!r}: cannot be written as TOML (a {type(v).__name__})")
@@ -98,6 +116,8 @@ def _toml_table(path, table, header, lines, notes):
     if header:
         lines += ["", header]
     prefix = ".".join(path)
+    for k in table:
+        _toml_key(k, f"[{prefix}]" if prefix else "the top level")
     for k, v in table.items():
         if isinstance(v, dict) or _is_table_array(v):
             continue
@@ -113,7 +133,7 @@ def _toml_table(path, table, header, lines, notes):
         if section == prefix and k not in table:          # documented, absent by default: shown commented
             lines += _comment(notes[f"{prefix}.{k}"]) + [f"# {_toml_key(k)} = (absent: the default)"]
     for k, v in table.items():
-        sub = path + [str(k)]
+        sub = path + [k]
         name = ".".join(_toml_key(p) for p in sub)
         if isinstance(v, dict):
             _toml_table(sub, v, f"[{name}]", lines, notes)
@@ -150,9 +170,30 @@ def scenario_toml(scenario, header="mrcontrol scenario (SI units)", comments=Fal
     ['[simulation]', 'duration = 5.0']
     """
     data = scenario.to_dict() if isinstance(scenario, Scenario) else scenario
-    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
-    _toml_table([], data, None, lines, key_descriptions() if comments else None)
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"scenario = {reprlib.repr(scenario)}: must be a Scenario or a dict of its "
+                             f"sections (got type {type(scenario).__name__})")
+    lines = [f"# {line}" if line else "#" for line in _header_lines(header)]
+    try:
+        _toml_table([], data, None, lines, key_descriptions() if comments else None)
+    except RecursionError:
+        raise ParameterError("scenario: values nested too deeply to write as TOML") from None
     return "\n".join(lines).strip("\n") + "\n"
+
+
+def _header_lines(header):
+    """The header's lines (split at LF, CR LF or CR), each one that a TOML comment can hold."""
+    if not isinstance(header, str):
+        raise ParameterError(f"header = {reprlib.repr(header)}: must be a str (got type {type(header).__name__})")
+    lines = re.split(r"\r\n|\r|\n", header) if header else []
+    if len(lines) > 1 and not lines[-1]:            # a final line break ends the last line, as splitlines
+        lines.pop()
+    for line in lines:
+        bad = next((c for c in line if (c < " " and c != "\t") or c == "\x7f" or "\ud800" <= c <= "\udfff"), None)
+        if bad is not None:
+            raise ParameterError(f"header = {reprlib.repr(header)}: holds {bad!r} (U+{ord(bad):04X}), which a TOML "
+                                 "comment cannot hold")
+    return lines
 
 
 def default_scenario_toml():

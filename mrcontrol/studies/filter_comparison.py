@@ -376,7 +376,7 @@ def plot_comparison(result, ax=None):
     -------
     matplotlib.figure.Figure
     """
-    from ..plotting import _axes
+    from ..plotting import _axes, _literal
 
     fig, (ax,) = _axes(ax, 1, (8.0, 6.8))
     g = result["goal"]
@@ -386,7 +386,7 @@ def plot_comparison(result, ax=None):
         if not (math.isfinite(x) and math.isfinite(y)):
             continue
         ax.errorbar([x], [y], xerr=[[x - tv["p5"]], [tv["p95"] - x]], yerr=[[y - pk["p5"]], [pk["p95"] - y]],
-                    fmt="o", color=f"C{i}", capsize=3, label=f"{p} ({r['source']})")
+                    fmt="o", color=f"C{i}", capsize=3, label=_literal(f"{p} ({r['source']})"))
         ax.annotate(p, (x, y), textcoords="offset points", xytext=(6, 6), fontsize=8, color=f"C{i}")
     ax.axhline(g["p95_peak_below_mm"], color="C3", ls=":", lw=1.2, label=f"wall target {g['p95_peak_below_mm']:g} mm")
     goal_tv = g["baseline_tv_median"] / g["tv_ratio_at_least"]
@@ -397,8 +397,8 @@ def plot_comparison(result, ax=None):
     ax.set_yscale("log")
     ax.set_xlabel("u total variation Σ|Δu*| (T/m), median and 5–95 % over seeds")
     ax.set_ylabel("peak |e| (mm), median and 5–95 % over seeds")
-    ax.set_title(f"Tracking error against chattering, scenario {result.get('scenario_label', '(unnamed)')}, "
-                 f"{len(result['seeds'])} seeds; baseline {g['baseline']}", fontsize=9)
+    ax.set_title(_literal(f"Tracking error against chattering, scenario {result.get('scenario_label', '(unnamed)')}, "
+                          f"{len(result['seeds'])} seeds; baseline {g['baseline']}"), fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, frameon=False)
     return fig
