@@ -9,6 +9,7 @@ at all (:func:`mrcontrol._io.output_dir`). Each option's default is its function
 """
 
 import argparse
+import contextlib
 import inspect
 import io
 import os
@@ -436,10 +437,15 @@ def _run(args):
     # The command, with its outputs staged: they appear in --out whole, or not at all.
     if getattr(args, "out", None) is None:
         return args.func(args)
-    args.destination = args.out
+    # The report names where the outputs will be, so it is held back until they are there: a run whose
+    # outputs cannot be moved in prints only its error. A name that is not UTF-8 is shown as U+FFFD.
+    args.destination = _printable(args.out)
+    report = io.StringIO()
     with _io.output_dir(args.out) as stage:
         args.out = stage
-        status = args.func(args)
+        with contextlib.redirect_stdout(report):
+            status = args.func(args)
+    sys.stdout.write(report.getvalue())
     return status
 
 

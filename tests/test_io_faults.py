@@ -120,10 +120,8 @@ CASES = [
     ("an empty path", None, ".", "", 2, r"an empty path names no folder", set(), {}, False),
     ("the current folder", None, ".", ".", 0, None, set(OUTPUTS), {}, True),
     ("the parent folder", _folder("w"), "w", "..", 0, None, {"w/"} | set(OUTPUTS), {}, True),
-    pytest.param("a name that is not UTF-8", None, ".", os.fsdecode(b"out\xff"), 0, None,
-                 outs(os.fsdecode(b"out\xff")), {}, True, marks=pytest.mark.xfail(
-                     strict=True, reason="cli._run prints args.destination unescaped: a UnicodeEncodeError on a "
-                     "strict stdout (args.destination = _printable(args.out) fixes it)")),
+    ("a name that is not UTF-8", None, ".", os.fsdecode(b"out\xff"), 0, None,
+     outs(os.fsdecode(b"out\xff")), {}, True),
     ("a read-only parent", _deny("ro"), ".", "ro/out", 2,
      r"cannot write to the folder that would hold the output folder: .*/ro$", {"ro/"}, {}, False),
     ("a read-only ancestor", _deny("ro"), ".", "ro/a/b/out", 2,
