@@ -18,6 +18,7 @@ set of values once (:meth:`~mrcontrol.blocks.Kernel.prepared`) and the members a
 """
 
 import difflib
+import itertools
 import operator
 from collections.abc import Mapping
 from typing import NamedTuple
@@ -26,9 +27,11 @@ import numpy as np
 
 from . import _io
 from ._format import num
-from .blocks.kernel import stack_members
+from .blocks.kernel import Kernel, check_result, stack_members
 from .errors import ParameterError, UnknownKeyError
 from .diagram import build_loop, initial_state, scenario_params
+from .drawing import _check as _check_loop
+from .limits import MAX_BATCH_BYTES, MAX_MEMBERS, MAX_STEPS
 from .scheduling import feedthrough_order, output_owners, signal_layout
 from .simulation import scenario_metrics
 from .scenario import Scenario
@@ -86,8 +89,11 @@ def plan(loop, kernels=None):
     ParameterError
         If a subsystem has no kernel, or the diagram has external inputs.
     """
+    _check_loop(loop)
     if loop.ninputs:
         raise ParameterError(f"loop has {loop.ninputs} external input(s); the batched runner takes closed diagrams")
+    if kernels is not None and not isinstance(kernels, Mapping):
+        raise ParameterError(f"kernels = {kernels!r}: must be a dict of subsystem name → mrcontrol.Kernel")
     kernels = dict(kernels or {})
     cm = np.asarray(loop.connect_map)                 # python-control's maps are float arrays
     recs, resolved = [], {}
@@ -96,6 +102,9 @@ def plan(loop, kernels=None):
         k = kernels.get(sys.name, getattr(sys, "kernel", None))
         if k is None:
             raise _no_kernel(sys)
+        if not isinstance(k, Kernel) or k.output is None:
+            raise ParameterError(f"kernel of {sys.name!r} = {k!r}: must be a mrcontrol.Kernel with an output "
+                                 "function")
         if (len(k.inputs), len(k.outputs), len(k.states)) != (sys.ninputs, sys.noutputs, sys.nstates):
             raise ParameterError(f"kernel of {sys.name!r} does not match the subsystem's signal counts")
         inp = slice(i_in, i_in + sys.ninputs)
@@ -161,6 +170,10 @@ def check_params(known, params, where="params"):
     ...
     mrcontrol.errors.UnknownKeyError: params: unknown parameter 'controller.Gbr' (did you mean 'controller.Gbar'?)...
     """
+    if isinstance(known, (str, bytes)) or not hasattr(known, "__iter__"):
+        raise ParameterError(f"check_params(known={known!r}): must be the loop's parameter names (loop.params)")
+    if not isinstance(params, Mapping):
+        raise ParameterError(f"{where} = {params!r}: must be a dict of parameter name → value")
     known = list(known)
     names = set(known)
     for name in params:
@@ -171,28 +184,45 @@ def check_params(known, params, where="params"):
                                   "loop.params")
 
 
+def _check_members(B, where):
+    # the member count, refused past MAX_MEMBERS before anything per member is made
+    if B > MAX_MEMBERS:
+        raise ParameterError(f"{where}: {B} members; at most {MAX_MEMBERS} in one batch "
+                             "(mrcontrol.limits.MAX_MEMBERS): run them in batches")
+
+
 def _members(params, n_members, known):
     """One dict of values per member from ``params``: a dict (a sequence value is per member, any other
-    value shared) or a list of dicts. Returns (list or None, B)."""
+    value shared) or a list of dicts. ``n_members`` is the initial states' columns (0: not fixed).
+    Returns (list or None, B)."""
     if params is None:
         return None, n_members or 1
     if isinstance(params, Mapping):
         check_params(known, params)
-        per = {k: list(v) for k, v in params.items() if isinstance(v, (list, tuple, np.ndarray))}
+        per = {k: v for k, v in params.items() if isinstance(v, (list, tuple)) or (isinstance(v, np.ndarray) and v.ndim)}
+        for k, v in per.items():
+            if not len(v):
+                raise ParameterError(f"params[{k!r}] = {v!r}: an empty per-member list; give one value per "
+                                     "member, or a single value for all")
+            _check_members(len(v), f"params[{k!r}]")
         sizes = {len(v) for v in per.values()} | ({n_members} if n_members else set())
         if len(sizes) > 1:
             raise ParameterError(f"params: per-member lists of different lengths, {sorted(sizes)} (with the "
                                  "initial states' columns); give one value per member, or a single value")
         B = sizes.pop() if sizes else 1
+        per = {k: list(v) for k, v in per.items()}
         return [{k: (per[k][i] if k in per else v) for k, v in params.items()} for i in range(B)], B
     if isinstance(params, (str, bytes)) or not hasattr(params, "__iter__"):
         raise ParameterError(f"params = {params!r}: must be a dict or a list of dicts, one per member")
-    members = list(params)
+    members = list(itertools.islice(params, MAX_MEMBERS + 1))     # a generator: no more than the limit read
+    _check_members(len(members), "params")
     for i, m in enumerate(members):
         if not isinstance(m, Mapping):
             raise ParameterError(f"params[{i}] = {m!r}: must be a dict of parameter values")
         check_params(known, m, f"params[{i}]")
-    if not members or (n_members and len(members) != n_members):
+    if not members:
+        raise ParameterError("params: 0 members (an empty list); give one dict per member, or a dict")
+    if n_members and len(members) != n_members:
         raise ParameterError(f"params: {len(members)} members, but the initial states have {n_members} columns")
     return members, len(members)
 
@@ -250,8 +280,15 @@ def run_kernels(plan_, x0, times, record=None, params=None, finite=False):
         states, the same parameter values) is recorded once and given as a read-only broadcast view.
         With ``finite``, the pair ``(dict, ndarray of shape (B,))``.
     """
+    if not isinstance(plan_, Plan):
+        raise ParameterError(f"run_kernels(plan_={type(plan_).__name__}): expected a Plan (mrcontrol.plan(loop))")
+    x0 = _initial(x0, plan_, (2,), finite=False)
+    times = _times(plan_, times, discrete=False)
+    if params is not None and (isinstance(params, (str, bytes, Mapping)) or not hasattr(params, "__len__")
+                               or not all(isinstance(m, Mapping) for m in params)):
+        raise ParameterError(f"params = {_short(params)}: must be a list of dicts, one per member")
     bases = [lab.split("[")[0] for lab in plan_.output_labels]
-    keep = sorted(set(bases)) if record is None else list(record)
+    keep = sorted(set(bases)) if record is None else _record(record, empty=False)
     rows = {b: [i for i, lab in enumerate(bases) if lab == b] for b in keep}
     for b, r in rows.items():
         if not r:
@@ -355,7 +392,36 @@ class _Records:
         return np.stack(rows)
 
 
-def _program(plan_, sel, params, times):
+def _timeline(rec, times, p):
+    # a source's outputs at every time, (n_outputs, n_t) real numbers, or refused naming the block
+    y = rec.kernel.timeline(times, p)
+    table = np.asarray(y) if y is not None else np.asarray(None)
+    want = (len(rec.kernel.outputs), len(times))
+    if table.dtype.kind not in "buif" or table.shape != want:
+        raise ParameterError(f"block {rec.name!r}: timeline returned {type(y).__name__} of shape "
+                             f"{np.shape(table)}; expected real numbers of shape {want}: one row per output, "
+                             "one column per time")
+    return table.astype(float, copy=False)
+
+
+def _checking(function, block, what, rows, B):
+    # ``function`` whose result is checked (the first step's calls: the shapes do not change after)
+    def call(t, x, u, p):
+        return check_result(function(t, x, u, p), block, what, rows, B)
+    return call
+
+
+def _check_bytes(B, n_t, rows):
+    # the runner's arrays for B members, n_t samples and ``rows`` recorded rows, refused past the limit
+    need = 8 * B * n_t * max(rows, 1)
+    if need > MAX_BATCH_BYTES:
+        raise ParameterError(f"batch of {B} members × {n_t} samples × {rows} recorded rows: needs about "
+                             f"{need / 2**30:.4g} GiB (limit {MAX_BATCH_BYTES / 2**30:.4g} GiB, "
+                             "mrcontrol.limits.MAX_BATCH_BYTES); run fewer members at once, record fewer "
+                             "signals or a shorter time")
+
+
+def _program(plan_, sel, params, times, B):
     """The blocks that run, with their prepared parameters and input readers; whether each block of the
     plan is a source every member shares (its output, tried at the first time, has one column); and the
     tabulated outputs (rows, (n, n_t)) of the shared sources whose kernels have a ``timeline``."""
@@ -366,11 +432,12 @@ def _program(plan_, sel, params, times):
         source = same and not rec.kernel.inputs and not rec.kernel.states
         if source and on:
             with np.errstate(all="ignore"):
-                source = np.shape(rec.kernel.output(float(times[0]), None, None, p))[-1:] == (1,)
+                y = rec.kernel.output(float(times[0]), None, None, p)
+            source = check_result(y, rec.name, "output", len(rec.kernel.outputs), B).shape[1] == 1
         shared.append(bool(source))
         if on and source and rec.kernel.timeline is not None:
             with np.errstate(all="ignore"):
-                tables.append((rec.out, np.asarray(rec.kernel.timeline(times, p), dtype=float)))
+                tables.append((rec.out, _timeline(rec, times, p)))
         elif on:
             blocks.append((rec, p, _reader(rec.gather, plan_.connect_map[rec.inp])))
     return blocks, shared, _merged(tables)
@@ -430,12 +497,18 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
     B, n_t = x0.shape[1], len(times)
     if params is not None and len(params) != B:
         raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
-    blocks, shared, tables = _program(plan_, sel, params, times)
+    _check_bytes(B, n_t, len(sel) + (plan_.n_states if states else 0))
+    blocks, shared, tables = _program(plan_, sel, params, times, B)
     rec_ = _Records(plan_, sel, shared, B, n_t, [len(sel)] if groups is None else groups)
     outputs = [(rec.kernel.output, j, rec.out, _output_reader(rec, read, B), p)
                for j, (rec, p, read) in enumerate(blocks)]
     updates = [(rec.kernel.update, j, rec.state, read, p) for j, (rec, p, read) in enumerate(blocks)
                if rec.kernel.update is not None]
+    names = [rec.name for rec, _, _ in blocks]
+    outs = [(_checking(f, names[j], "output", rows.stop - rows.start, B), j, rows, read, p)
+            for f, j, rows, read, p in outputs]
+    upds = [(_checking(f, names[j], "update", rows.stop - rows.start, B), j, rows, read, p)
+            for f, j, rows, read, p in updates]
     xs = np.empty((plan_.n_states, B, n_t)) if states else None
     Y = np.zeros((plan_.n_outputs, B))
     x = [x0[rec.state] for rec, _, _ in blocks]
@@ -446,11 +519,12 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
                     xs[rows, :, k] = x[j]
             for rows, table in tables:                       # shared sources, tabulated
                 Y[rows] = table[k]
-            for output, j, rows, read, p in outputs:
+            for output, j, rows, read, p in outs:
                 Y[rows] = output(t, x[j], read(Y), p)
             rec_.record(k, Y)
-            for update, j, rows, read, p in updates:         # each reads its own state only
+            for update, j, rows, read, p in upds:            # each reads its own state only
                 x[j] = _state(update(t, x[j], read(Y), p), rows, B, Y)
+            outs, upds = outputs, updates                    # the first step checked the results' shapes
     return rec_.take, xs
 
 
@@ -501,9 +575,7 @@ def loop_response(loop, timepts, initial_state, params=None):
     """
     from .simulation import response_data
     plan_ = plan(loop)
-    x0 = np.asarray(initial_state, dtype=float)
-    if x0.shape != (plan_.n_states,):
-        raise ParameterError(f"initial_state of shape {x0.shape}: must be ({plan_.n_states},), the loop's states")
+    x0 = _initial(initial_state, plan_, (1,))
     members, _ = _members(params, 1, plan_.params)
     t = _times(plan_, timepts)
     n_y = len(plan_.output_labels)
@@ -570,11 +642,33 @@ def _scalar(v):
     return v.item() if v.ndim == 0 else v.tolist()
 
 
-def _times(plan_, timepts):
-    t = np.asarray(timepts, dtype=float)
+def _real_array(value, what):
+    # value as a float array, or refused naming ``what`` (strings, complex numbers, objects)
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError):                   # a ragged list, say
+        a = np.asarray(None)
+    if a.dtype.kind not in "buif":
+        raise ParameterError(f"{what} = {_short(value)}: must be an array of real numbers")
+    return a.astype(float, copy=False)
+
+
+def _short(value):
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _times(plan_, timepts, discrete=True):
+    # the sample times as floats; ``discrete``: the loop must be discrete-time and they spaced by its dt
+    t = _real_array(timepts, "timepts")
     dt = plan_.dt
     if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
         raise ParameterError(f"timepts: must be a non-empty 1-D array of finite times, got shape {t.shape}")
+    if t.size > MAX_STEPS + 1:
+        raise ParameterError(f"timepts: {t.size} samples; at most {MAX_STEPS + 1} (mrcontrol.limits.MAX_STEPS "
+                             "periods)")
+    if not discrete:                          # run_kernels: the caller's times, as they are
+        return t
     if dt in (None, 0) or dt is True:
         raise ParameterError(f"loop.dt = {dt!r}: the batched runner steps discrete-time loops (dt = the "
                              "controller period); build the plant with mrcontrol.sampled_plant")
@@ -615,7 +709,11 @@ def batch_response(loop, timepts, initial_state, params=None, record=None):
     UnknownKeyError
         For a parameter name the loop does not have.
     ParameterError
-        For a block without a kernel, an open loop, times not spaced by ``dt``, or sizes that disagree.
+        For a block without a kernel, an open loop, times not spaced by ``dt``, sizes that disagree, an
+        empty or non-finite initial state, an empty per-member list or ``record``, more members than
+        :data:`~mrcontrol.limits.MAX_MEMBERS` or arrays past :data:`~mrcontrol.limits.MAX_BATCH_BYTES`,
+        or a kernel whose ``output`` or ``update`` returns anything but real numbers of its shape
+        (checked at the first step; :func:`~mrcontrol.blocks.kernel.check_result`).
 
     Examples
     --------
@@ -628,15 +726,29 @@ def batch_response(loop, timepts, initial_state, params=None, record=None):
     ((1, 2, 51), {'controller.Gbar': [0.0006, 0.001]})
     """
     plan_ = plan(loop)
-    x0 = np.asarray(initial_state, dtype=float)
-    if x0.ndim not in (1, 2) or x0.shape[0] != plan_.n_states:
-        raise ParameterError(f"initial_state of shape {x0.shape}: must be ({plan_.n_states},) or "
-                             f"({plan_.n_states}, B), the loop's states")
+    x0 = _initial(initial_state, plan_, (1, 2))
+    record = None if record is None else _record(record, empty=False)
     members, B = _members(params, x0.shape[1] if x0.ndim == 2 else 0, plan_.params)
     x0 = np.broadcast_to(x0.reshape(plan_.n_states, -1), (plan_.n_states, B))
     t = _times(plan_, timepts)
-    return BatchResult(t, run_kernels(plan_, x0, t, None if record is None else _record(record), members),
-                       {}, None, members)
+    return BatchResult(t, run_kernels(plan_, x0, t, record, members), {}, None, members)
+
+
+def _initial(initial_state, plan_, ndims, finite=True):
+    """The initial states as a float array of ``ndims`` dimensions, (n_states,) or (n_states, B), with at
+    least one member and (``finite``) finite, or refused. run_kernels, the plumbing, steps an infinite
+    state as python-control would; the entry points refuse one."""
+    x0, n = _real_array(initial_state, "initial_state"), plan_.n_states
+    if x0.ndim not in ndims or x0.shape[0] != n:
+        shapes = " or ".join(f"({n},)" if d == 1 else f"({n}, B)" for d in ndims)
+        raise ParameterError(f"initial_state of shape {x0.shape}: must be {shapes}, the loop's states")
+    if x0.ndim == 2 and not x0.shape[1]:
+        raise ParameterError(f"initial_state of shape {x0.shape}: no members; give at least one column")
+    if x0.ndim == 2:
+        _check_members(x0.shape[1], "initial_state")
+    if finite and not np.all(np.isfinite(x0)):
+        raise ParameterError(f"initial_state: must be finite, got {_short(x0.tolist())}")
+    return x0
 
 
 def _structure(sc):
@@ -650,6 +762,8 @@ def _check_batch(scenarios):
     if not scenarios:
         raise ParameterError("scenarios = []: need at least one scenario")
     first = _structure(scenarios[0])
+    sim = scenarios[0].simulation
+    _check_bytes(len(scenarios), sim.n_steps + 1, 3 * scenarios[0].n_axes)   # p, p_d, u_sat at least
     for i, sc in enumerate(scenarios[1:], 1):
         if _structure(sc) != first:
             raise ParameterError(
@@ -662,9 +776,10 @@ def _scenarios(scenarios):
     # One Scenario, or a non-empty sequence of them; anything else is refused by name.
     if isinstance(scenarios, Scenario):
         return [scenarios]
-    if isinstance(scenarios, (str, bytes)) or not hasattr(scenarios, "__iter__"):
-        raise ParameterError(f"scenarios = {scenarios!r}: must be a Scenario or a list of them")
-    members = list(scenarios)             # an empty list is refused with the structure checks
+    if isinstance(scenarios, (str, bytes, Mapping)) or not hasattr(scenarios, "__iter__"):
+        raise ParameterError(f"scenarios = {_short(scenarios)}: must be a Scenario or a list of them")
+    members = list(itertools.islice(scenarios, MAX_MEMBERS + 1))   # empty: refused with the structure checks
+    _check_members(len(members), "scenarios")
     for i, s in enumerate(members):
         if not isinstance(s, Scenario):
             raise ParameterError(f"scenarios[{i}] = {s!r}: must be a Scenario (read a TOML file with "
@@ -673,14 +788,20 @@ def _scenarios(scenarios):
     return members
 
 
-def _record(record):
-    # Signal base names; a single string would be split into its characters.
-    if isinstance(record, str) or not hasattr(record, "__iter__"):
+def _record(record, empty=True):
+    # Signal base names; a single string would be split into its characters. ``empty``: whether no
+    # name at all is allowed (simulate_batch always records what its metrics read).
+    if isinstance(record, str):
         raise ParameterError(f"record = {record!r}: must be a list of signal names, e.g. [{record!r}]")
+    if isinstance(record, (bytes, Mapping)) or not hasattr(record, "__iter__"):
+        raise ParameterError(f"record = {record!r}: must be a list of signal names, e.g. ['p']")
     record = list(record)
     for r in record:
         if not isinstance(r, str):
             raise ParameterError(f"record = {record!r}: must be a list of signal names (strings)")
+    if not record and not empty:
+        raise ParameterError("record = []: names no signal, so nothing would be recorded; name the loop "
+                             "outputs to keep, or leave record out for all of them")
     return record
 
 

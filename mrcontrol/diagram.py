@@ -22,6 +22,7 @@ estimate and of the limit, the vessel's orientation) is not a parameter: it shap
 
 import functools
 import operator
+from collections.abc import Mapping
 
 import control
 import numpy as np
@@ -38,6 +39,7 @@ from .blocks.kernel import Kernel, io_block, vector_labels
 from .blocks.plant import plant_acceleration, plant_constants, plant_parameters, sampled_plant
 from .blocks.sensor import sensor_block, sensor_noise_source
 from .blocks.trajectory import trajectory_source
+from ._validate import integer
 from .errors import ParameterError, UnknownKeyError
 from .scenario import Scenario
 from .scheduling import ordered
@@ -53,6 +55,19 @@ KALMAN_OUTPUTS = ("p_hat", "v_hat", "a_hat")
 ESTIMATORS = {"kalman": (KALMAN_NAME, KALMAN_OUTPUTS), "observer": (OBSERVER_NAME, OBSERVER_OUTPUTS)}
 
 
+def _scenario(scenario, where):
+    # the scenario argument of a public function, or refused naming the function
+    if not isinstance(scenario, Scenario):
+        raise ParameterError(f"{where}(scenario={_short(scenario)}): must be a Scenario (read a TOML file "
+                             "with mrcontrol.load_scenario first)")
+    return scenario
+
+
+def _short(value):
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def error_kernel(n_axes):
     """Kernel of :func:`error_block`.
 
@@ -61,6 +76,7 @@ def error_kernel(n_axes):
     n_axes : int
         Number of modelled axes.
     """
+    n_axes = integer("n_axes", n_axes, ge=1)
     def output(t, x, u, p=None):
         return u[:n_axes] - u[n_axes:]
 
@@ -111,7 +127,15 @@ def scenario_params(scenario, names):
     >>> scenario_params(Scenario(), ["controller.Gbar", "blood.flow.mean", "actuator.u_max"])
     {'controller.Gbar': 0.001, 'blood.flow.mean': 0.045, 'actuator.u_max': None}
     """
-    return {name: getattr(section(scenario), field) for name, (section, field) in _fields(tuple(names)).items()}
+    _scenario(scenario, "scenario_params")
+    if isinstance(names, (str, bytes)) or not hasattr(names, "__iter__"):
+        raise ParameterError(f"scenario_params(names={_short(names)}): must be a list of parameter names, "
+                             "e.g. loop.params")
+    names = tuple(names)
+    for name in names:
+        if not isinstance(name, str):
+            raise ParameterError(f"scenario_params: parameter name {name!r} must be a str, e.g. 'controller.Gbar'")
+    return {name: getattr(section(scenario), field) for name, (section, field) in _fields(names).items()}
 
 
 @functools.lru_cache(maxsize=64)
@@ -160,7 +184,7 @@ def build_blocks(scenario):
     >>> {name: b.dt for name, b in blocks.items() if b.dt is not None}
     {'ctrl': 0.002, 'plant': 0.002}
     """
-    sc, sim = scenario, scenario.simulation
+    sc, sim = _scenario(scenario, "build_blocks"), scenario.simulation
     n, L, f = sc.n_axes, sim.sample_time, sc.filter
     blocks = [
         trajectory_source(sc.trajectory), flow_source(sc.flow, sc.flow_direction, dt=L),
@@ -226,7 +250,7 @@ def build_loop(scenario=None):
         and ``err``, plus ``yfilt`` (feedback filter), ``ufilt`` (command filter), ``kf`` (Kalman
         estimator) or ``obs`` (disturbance observer) by ``scenario.filter.placement``.
     """
-    scenario = Scenario() if scenario is None else scenario
+    scenario = Scenario() if scenario is None else _scenario(scenario, "build_loop")
     n = scenario.n_axes
     blocks = build_blocks(scenario)
     names = loop_outputs(scenario)
@@ -252,6 +276,7 @@ def loop_outputs(scenario):
     >>> loop_outputs(Scenario().updated({"filter.placement": "observer"}))[-4:]
     ['p_hat', 'v_hat', 'a_hat', 'd_hat']
     """
+    _scenario(scenario, "loop_outputs")
     return list(LOOP_OUTPUTS) + list(ESTIMATORS.get(scenario.filter.placement, ("", ()))[1])
 
 
@@ -292,12 +317,34 @@ def rest_acceleration(scenario):
     >>> [round(float(a), 4) for a in rest_acceleration(Scenario().updated({"blood.flow.mean": 0.0}))]
     [-8.5102]
     """
-    sc = scenario
+    sc = _scenario(scenario, "rest_acceleration")
     k = plant_parameters(plant_constants(sc.bead, sc.blood, sc.up)).constants
     v_f = (np.asarray(sc.flow(0.0), dtype=float) * sc.flow_direction)[:, None]
     d = (disturbance_force(0.0, sc.disturbance.force, sc.disturbance.start) * sc.up)[:, None]
     zero = np.zeros_like(v_f)
     return plant_acceleration(zero, zero, v_f, d, k)[:, 0]
+
+
+def _extra(extra, loop):
+    # the extra initial states: a dict of a block of the loop → finite numbers
+    if extra is None:
+        return {}
+    if not isinstance(extra, Mapping):
+        raise ParameterError(f"initial_state(extra={_short(extra)}): must be a dict of block name → its state")
+    names = [sys.name for sys in loop.syslist]
+    out = {}
+    for name, value in extra.items():
+        if name not in names:
+            raise ParameterError(f"initial_state: extra names {name!r}, not a block of the loop; its blocks are "
+                                 f"{', '.join(map(str, names))}")
+        try:
+            v = np.asarray(value)
+        except (ValueError, TypeError):
+            v = np.asarray(None)
+        if v.dtype.kind not in "buif" or not np.all(np.isfinite(v)):
+            raise ParameterError(f"initial_state: extra[{name!r}] = {_short(value)}: must be finite real numbers")
+        out[name] = v.astype(float).reshape(-1)
+    return out
 
 
 def initial_state(scenario, loop, extra=None):
@@ -323,8 +370,11 @@ def initial_state(scenario, loop, extra=None):
     ParameterError
         For a block with states whose initial state is not known, or an ``extra`` of the wrong length.
     """
-    parts = {**_initial_parts(scenario), **{k: np.asarray(v, dtype=float).reshape(-1)
-                                            for k, v in (extra or {}).items()}}
+    _scenario(scenario, "initial_state")
+    if not isinstance(loop, control.InterconnectedSystem):
+        raise ParameterError(f"initial_state(loop={_short(loop)}): must be a control.InterconnectedSystem, "
+                             "e.g. mrcontrol.build_loop(scenario)")
+    parts = {**_initial_parts(scenario), **_extra(extra, loop)}
     unknown = [sys.name for sys in loop.syslist if sys.nstates and sys.name not in parts]
     if unknown:
         raise ParameterError(f"initial_state: no initial state known for block(s) {', '.join(unknown)}; "

@@ -47,6 +47,8 @@ def direct_inputs(sys):
     >>> direct_inputs(control.ss([[-1.0]], [[1.0, 0.0]], [[1.0]], [[0.0, 2.0]]))
     [1]
     """
+    if not isinstance(sys, control.InputOutputSystem):
+        raise ParameterError(f"direct_inputs(sys={type(sys).__name__}): must be a control.InputOutputSystem")
     kernel = getattr(sys, "kernel", None)
     if kernel is not None:
         return list(kernel.direct_inputs())
@@ -76,6 +78,9 @@ def output_owners(outputs, n_outputs):
     """
     owner = np.empty(n_outputs, dtype=int)
     for j, rows in enumerate(outputs):
+        if not isinstance(rows, slice) or not 0 <= (rows.start or 0) <= (rows.stop or 0) <= n_outputs:
+            raise ParameterError(f"output_owners: block {j}'s rows {rows!r} are not a slice within the "
+                                 f"{n_outputs} outputs")
         owner[rows] = j
     return owner
 
@@ -103,6 +108,12 @@ def feedthrough_order(direct, inputs, outputs, connect_map, names):
     AlgebraicLoopError
         If direct-feedthrough blocks form a cycle, naming them.
     """
+    connect_map = np.asarray(connect_map)
+    if not len(direct) == len(inputs) == len(outputs) == len(names) or connect_map.ndim != 2 or \
+            connect_map.shape[0] != sum(r.stop - r.start for r in inputs):
+        raise ParameterError(f"feedthrough_order: {len(direct)} direct lists, {len(inputs)} input slices, "
+                             f"{len(outputs)} output slices and {len(names)} names, and a connect_map of "
+                             f"shape {connect_map.shape}: give one of each per block, the map (inputs × outputs)")
     owner = output_owners(outputs, connect_map.shape[1])
     deps = []
     for d, rows in zip(direct, inputs):
@@ -147,6 +158,10 @@ def signal_layout(outputs, sources):
     >>> signal_layout([slice(0, 2), slice(2, 3), slice(3, 4)], [None, None, [2, 0, 1]])
     [1, 0, 2]
     """
+    if isinstance(outputs, (str, bytes)) or not hasattr(outputs, "__len__") or not hasattr(sources, "__len__") \
+            or len(outputs) != len(sources) or not all(isinstance(r, slice) for r in outputs):
+        raise ParameterError("signal_layout: give per block its output rows (a slice) and its sources (a list "
+                             "or None), two sequences of the same length")
     start = {rows.start: j for j, rows in enumerate(outputs) if rows.stop > rows.start}
     after, before = {}, {}
     for src in sorted((s for s in sources if s is not None and len(s)), key=len, reverse=True):

@@ -53,6 +53,11 @@ def run_summary(metrics, scenario, n_samples):
     >>> run_summary(m, Scenario(), 2501)
     '5 s on z (2501 samples): peak |e| 0.2875 mm, max |u| 91.4 mT/m, wall contact False, diverged False'
     """
+    missing = [k for k in ("peak_abs_error_mm", "max_abs_u", "wall_contact", "diverged")
+               if not isinstance(metrics, dict) or k not in metrics]
+    if missing or not isinstance(scenario, Scenario):
+        raise ParameterError(f"run_summary: needs a run's metrics (missing {', '.join(missing) or 'none'}) and "
+                             f"its Scenario (got {type(scenario).__name__})")
     return (f"{num(scenario.simulation.duration)} s on {', '.join(scenario.axes)} ({n_samples} samples): "
             f"peak |e| {num(metrics['peak_abs_error_mm'])} mm, max |u| {num(metrics['max_abs_u'] * 1e3)} mT/m, "
             f"wall contact {bool(metrics['wall_contact'])}, diverged {bool(metrics['diverged'])}")
@@ -73,12 +78,22 @@ def signal(response, name):
     UnknownKeyError
         If the response has no output of that name.
     """
+    _check_response(response, "signal")
+    if not isinstance(name, str):
+        raise ParameterError(f"signal(name={name!r}): must be an output's base name (str), e.g. 'p'")
     labels = list(response.output_labels)
     rows = [i for i, lab in enumerate(labels) if lab.startswith(name + "[")]
     if not rows:
         bases = sorted({lab.split("[")[0] for lab in labels})
         raise UnknownKeyError(f"signal {name!r}: not an output of the response; outputs are {', '.join(bases)}")
     return np.asarray(response.outputs)[rows]
+
+
+def _check_response(response, where):
+    # a response by what it has: output labels and outputs (a control.TimeResponseData, or alike)
+    if not (hasattr(response, "output_labels") and hasattr(response, "outputs")):
+        raise ParameterError(f"{where}(response={type(response).__name__}): must be a control.TimeResponseData, "
+                             "e.g. mrcontrol.simulate(scenario).response")
 
 
 def scenario_metrics(scenarios, t, p_d, p, u_sat):
@@ -102,7 +117,11 @@ def scenario_metrics(scenarios, t, p_d, p, u_sat):
         As :func:`~mrcontrol.metrics.compute_metrics`.
     """
     batch = not isinstance(scenarios, Scenario)
-    scs = list(scenarios) if batch else [scenarios]
+    scs = list(scenarios) if batch and not isinstance(scenarios, (str, bytes)) and hasattr(scenarios, "__iter__") \
+        else [scenarios]
+    if not scs or not all(isinstance(s, Scenario) for s in scs):
+        raise ParameterError(f"scenario_metrics(scenarios={type(scenarios).__name__}): must be a Scenario or a "
+                             "non-empty list of them")
     sc0 = scs[0]
     col = (lambda v: np.asarray(v, dtype=float)[:, None]) if batch else (lambda v: v[0])   # noqa: E731
     point, unit = sc0.geometry
@@ -198,6 +217,8 @@ def response_data(loop, time, outputs, states, inputs=None, params=None):
     params : dict, optional
         The parameters the run was given.
     """
+    if not isinstance(loop, control.InputOutputSystem):
+        raise ParameterError(f"response_data(loop={type(loop).__name__}): must be a control.InputOutputSystem")
     inputs = np.zeros((loop.ninputs, len(time))) if inputs is None else inputs
     return _time_response(time, outputs, states, inputs, params, loop.issiso(), loop.output_labels,
                           loop.input_labels, loop.state_labels, loop.name)
@@ -224,6 +245,7 @@ def finite_part(resp):
     (control.TimeResponseData, bool)
         ``resp`` itself and True when every output is finite.
     """
+    _check_response(resp, "finite_part")
     y = np.asarray(resp.outputs).reshape(len(resp.output_labels), -1)
     ok = np.all(np.isfinite(y), axis=0)
     if ok.all():

@@ -235,7 +235,7 @@ def test_scenarios_that_are_not_scenarios_are_refused(scenarios, pattern):
 
 @pytest.mark.parametrize("record, pattern", [
     ("p", r"^record = 'p': must be a list of signal names, e\.g\. \['p'\]$"),
-    (None, r"^record = None: must be a list of signal names, e\.g\. \[None\]$"),
+    (None, r"^record = None: must be a list of signal names, e\.g\. \['p'\]$"),
     (["p", 3], r"^record = \['p', 3\]: must be a list of signal names \(strings\)$"),
     ("generator", r"^record = \['y', None\]: must be a list of signal names \(strings\)$"),
 ], ids=["str", "none", "number-in-list", "none-in-generator"])

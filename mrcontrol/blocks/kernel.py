@@ -20,6 +20,7 @@ A block of one's own needs nothing more: write ``output`` (and ``update`` for a 
 :func:`mrcontrol.batch_response` alike.
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from numbers import Number
 
@@ -28,8 +29,8 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["Kernel", "io_block", "vector_labels", "subsystem_labels", "stack_members", "section_params",
-           "section_from_params"]
+__all__ = ["Kernel", "io_block", "check_result", "vector_labels", "subsystem_labels", "stack_members",
+           "section_params", "section_from_params"]
 
 
 def vector_labels(base, n):
@@ -92,7 +93,10 @@ class Kernel:
         Signal and state labels (``"u[0]"``, …).
     output : callable
         ``output(t, x, u, p) -> y`` with ``x`` of shape (n_states, B), ``u`` of shape (n_inputs, B);
-        returns (n_outputs, B) or (n_outputs, 1) (broadcast to B).
+        returns (n_outputs, B) or (n_outputs, 1) (broadcast to B). Anything else (another shape, a
+        scalar, a 1-D array, complex numbers, None) is refused with a
+        :class:`~mrcontrol.errors.ParameterError` naming the block, the function and both shapes
+        (:func:`check_result`): by the batched runner at the first step, by :func:`io_block` at every call.
     update : callable or None
         ``update(t, x, u, p) -> x_next`` (or the derivative for ``dt=0``), same shapes; None for a
         static block.
@@ -138,6 +142,25 @@ class Kernel:
     timeline: object = None
     prepare_batch: object = None
 
+    def __post_init__(self):
+        # refuse a kernel that cannot run rather than fail inside a run (or run wrongly: a string of
+        # labels would be read as its characters); sequences of labels become tuples
+        for what in ("inputs", "outputs", "states"):
+            object.__setattr__(self, what, _labels(getattr(self, what), what))
+        if self.direct is not None:
+            object.__setattr__(self, "direct", _labels(self.direct, "direct"))
+        for what in ("output", "update", "prepare", "timeline", "prepare_batch"):
+            value = getattr(self, what)
+            if value is not None and not callable(value):
+                raise ParameterError(f"Kernel({what}={value!r}): must be a function or None")
+        if self.states and self.update is None:
+            raise ParameterError(f"Kernel(states={self.states!r}, update=None): a block with states needs "
+                                 "update(t, x, u, p) -> x_next; a static block has states=()")
+        if not isinstance(self.params, Mapping) or not all(isinstance(k, str) for k in self.params):
+            raise ParameterError(f"Kernel(params={self.params!r}): must be a dict of parameter name (str) → "
+                                 "default value")
+        object.__setattr__(self, "params", dict(self.params))
+
     def direct_inputs(self):
         """Indices of the inputs with direct feedthrough to the outputs."""
         if self.direct is None:
@@ -156,7 +179,78 @@ class Kernel:
         merged = dict(self.params)
         if values:
             merged.update((k, values[k]) for k in self.params if k in values)
-        return merged if self.prepare is None else self.prepare(merged)
+        if self.prepare is None:
+            return merged
+        p = self.prepare(merged)
+        if p is None:
+            raise ParameterError(f"Kernel.prepare ({getattr(self.prepare, '__qualname__', self.prepare)!r}, "
+                                 f"outputs {', '.join(self.outputs) or 'none'}) returned None: it must return "
+                                 "what output and update read as p (a missing return statement?)")
+        return p
+
+
+def _labels(value, what):
+    """Signal labels as a tuple of str, or :class:`ParameterError` naming the Kernel field."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        example = "('u',), base names" if what == "direct" else "('u[0]',)"
+        raise ParameterError(f"Kernel({what}={value!r}): must be a tuple of labels (str), e.g. {example}")
+    labels = tuple(value)
+    if not all(isinstance(lab, str) for lab in labels):
+        raise ParameterError(f"Kernel({what}={labels!r}): every label must be a str, e.g. 'u[0]'")
+    return labels
+
+
+def check_result(y, block, function, rows, members):
+    """A kernel's ``output`` or ``update`` result as a float array of shape (rows, members) or (rows, 1).
+
+    Parameters
+    ----------
+    y : object
+        What the kernel function returned.
+    block : str
+        The block's name, for the message.
+    function : {"output", "update"}
+        Which function returned it.
+    rows : int
+        Its outputs (for ``output``) or states (for ``update``).
+    members : int
+        B, the batch's members (1 in python-control).
+
+    Returns
+    -------
+    ndarray of float64
+
+    Raises
+    ------
+    ParameterError
+        For anything but real numbers (bools and ints are taken as floats) of a shape (rows, B) or
+        (rows, 1), naming the block, the function, the shape expected and the shape returned.
+
+    Examples
+    --------
+    >>> check_result([[1, 2]], "gain", "output", 1, 2).tolist()
+    [[1.0, 2.0]]
+    >>> check_result(np.zeros((2, 2)), "gain", "output", 1, 2)
+    Traceback (most recent call last):
+    ...
+    mrcontrol.errors.ParameterError: block 'gain': output returned an array of shape (2, 2); expected (1, 2) or (1, 1): one row per output, one column per member (or one for all)
+    """
+    rows_of = "output" if function == "output" else "state"
+    try:
+        a = np.asarray(y)
+    except (ValueError, TypeError):              # ragged lists, say
+        a = np.asarray(None)
+    if y is None or a.dtype.kind not in "buif":
+        kind = "None" if y is None else f"{type(y).__name__} of dtype {a.dtype}" if isinstance(y, np.ndarray) \
+            else type(y).__name__
+        raise ParameterError(f"block {block!r}: {function} returned {kind}; expected real numbers, an array of "
+                             f"shape ({rows}, {members}): one row per {rows_of}, one column per member")
+    if a.ndim != 2 or a.shape[0] != rows or a.shape[1] not in (members, 1):
+        what = "a scalar" if a.ndim == 0 else f"an array of shape {a.shape}"
+        want = f"({rows}, {members}) or ({rows}, 1)" if members != 1 else f"({rows}, 1)"
+        raise ParameterError(f"block {block!r}: {function} returned {what}; expected {want}: one row per "
+                             f"{rows_of}, one column per member (or one for all)")
+    return a.astype(float, copy=False)
 
 
 def _same(a, b):
@@ -222,9 +316,16 @@ def io_block(kernel, *, name, dt):
     >>> sys.params, sys.output(0.0, [], [1.5]).tolist(), sys.output(0.0, [], [1.5], {"gain.k": 3.0}).tolist()
     ({'gain.k': 2.0}, [3.0], [4.5])
     """
+    if not isinstance(kernel, Kernel):
+        raise ParameterError(f"io_block(kernel={type(kernel).__name__}): expected a mrcontrol.Kernel")
+    if kernel.output is None:
+        raise ParameterError(f"io_block: the kernel of {name!r} has output=None; give it output(t, x, u, p) -> y")
     prepared = _Prepared(kernel)
 
     n_out = len(kernel.outputs)
+
+    n_x = len(kernel.states)
+    one, update = (n_out, 1), (n_x, 1)
 
     def outfcn(t, x, u, params):
         # one column; t as a Python float, as the batched runner passes it (the same bits, and the
@@ -232,14 +333,19 @@ def io_block(kernel, *, name, dt):
         x = np.asarray(x, dtype=float).reshape(-1, 1)
         u = np.asarray(u, dtype=float).reshape(-1, 1)
         p = prepared.p if params is prepared.source else prepared(params)     # the same dict: no call
-        y = np.asarray(kernel.output(float(t), x, u, p), dtype=float)
-        return y.reshape(n_out, -1)[:, 0] if n_out else np.zeros(0)        # a block may have no outputs
+        y = kernel.output(float(t), x, u, p)
+        if type(y) is not np.ndarray or y.shape != one or y.dtype != np.float64:   # the one test a call
+            y = check_result(y, name, "output", n_out, 1)
+        return y[:, 0]                                   # a block may have no outputs: shape (0,)
 
     def updfcn(t, x, u, params):
         x = np.asarray(x, dtype=float).reshape(-1, 1)
         u = np.asarray(u, dtype=float).reshape(-1, 1)
         p = prepared.p if params is prepared.source else prepared(params)
-        return np.asarray(kernel.update(float(t), x, u, p), dtype=float)[:, 0]
+        x = kernel.update(float(t), x, u, p)
+        if type(x) is not np.ndarray or x.shape != update or x.dtype != np.float64:
+            x = check_result(x, name, "update", n_x, 1)
+        return x[:, 0]
 
     kwargs = dict(inputs=list(kernel.inputs), outputs=list(kernel.outputs), dt=dt, name=name,
                   params=dict(kernel.params))
