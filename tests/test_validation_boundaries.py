@@ -26,19 +26,22 @@ from mrcontrol.errors import ParameterError
 from mrcontrol.scenario_toml import key_descriptions
 
 #: Keys whose documented range is not a bound of the value itself, with the reason.
-NOT_A_VALUE_BOUND = {"simulation.duration": "its range counts periods (duration / sample_time), checked below"}
+NOT_A_VALUE_BOUND = {
+    "simulation.duration": "its range counts periods (duration / sample_time), checked below",
+    "trajectory.start": "a position per axis: at ±1 m the path also leaves the vessel (tests/test_hostile.py)",
+    "trajectory.segments": "the moves: their fields are the keys trajectory.segments.*",
+    "trajectory.segments.to": "a position per axis, as trajectory.start",
+    "vessel.point": "a position per axis, as trajectory.start",
+}
 
 
 def _constant(text):
-    """A bound as written: a number, ``2**63 - 1``, or a constant of the package."""
+    """A bound as written: a number, ``2**63 - 1``, or a constant of the package (any loaded module)."""
+    import sys
     text = text.strip()
     if re.fullmatch(r"[A-Z_][A-Z0-9_]*", text):
-        import mrcontrol.blocks.physics as physics
-        import mrcontrol.blocks.sensor as sensor
-        import mrcontrol.blocks.trajectory as trajectory
-        import mrcontrol.scenario as scenario
-        for mod in (limits, scenario, physics, sensor, trajectory, mr):
-            if hasattr(mod, text):
+        for name, mod in sorted(sys.modules.items()):
+            if (name == "mrcontrol" or name.startswith("mrcontrol.")) and hasattr(mod, text):
                 return getattr(mod, text)
         raise AssertionError(f"the documented bound {text} is not a constant of the package")
     if re.fullmatch(r"[0-9.eE+\-* ]+", text):
@@ -48,7 +51,7 @@ def _constant(text):
 
 def documented_bounds(doc):
     """[(limit, inclusive, side)] from a key's documentation; side -1 for a lower bound, +1 for upper."""
-    for m in re.finditer(r"\(([^()]*)\)", doc):
+    for m in re.finditer(r"\(([^()]*(?:\([^()]*\)[^()]*)*)\)", doc):      # one level of nested (...)
         inner = m.group(1)
         if inner.startswith((">=", ">")):
             value = _constant(re.split(r"[,;]", inner.lstrip(">= "), maxsplit=1)[0])
@@ -73,6 +76,8 @@ def _past(value, side):
 def _context(key, value):
     if key == "simulation.sample_time":
         return {"simulation.duration": 10 * float(value), "blood.flow.frequency": 0.1}   # under 1/(2 L)
+    if key == "blood.flow.frequency":
+        return {"blood.flow.amplitude": 0.0}           # a steady flow: no Nyquist frequency to stay under
     return {}
 
 
@@ -96,6 +101,12 @@ for _key, _doc in key_descriptions().items():
     for _limit, _inclusive, _side in documented_bounds(_doc):
         CASES.append((_key, _limit, _inclusive, _side))
 IDS = [f"{k}-{'min' if s < 0 else 'max'}" for k, _, _, s in CASES]
+
+
+def test_every_key_whose_documentation_states_a_range_is_checked():
+    for key, doc in key_descriptions().items():
+        if any(s in doc for s in ("(>", " to ", "in (", "in [")) and key not in NOT_A_VALUE_BOUND:
+            assert documented_bounds(doc), f"{key}: its documented range is not read: {doc}"
 
 
 def test_the_bounds_are_read_from_the_documentation():
@@ -139,14 +150,19 @@ PARAM_IDS = [f"{p}-{k}-{'min' if s < 0 else 'max'}" for p, k, _, _, s in PARAM_C
 def test_a_loop_parameter_at_the_limit_and_one_ulp_past(placement, key, limit, inclusive, side):
     sc, loop, x0 = LOOPS[placement]
     T = sc.simulation.times
+    ctx = {k: v for k, v in _context(key, limit).items() if k in loop.params}
+
+    def run(value):
+        return mr.batch_response(loop, T, x0, params={**ctx, key: value})
+
     with np.errstate(all="ignore"):
         if inclusive:
-            mr.batch_response(loop, T, x0, params={key: limit})
+            run(limit)
         else:
             with pytest.raises(ParameterError, match=_name_pattern(key)):
-                mr.batch_response(loop, T, x0, params={key: limit})
+                run(limit)
         with pytest.raises(ParameterError, match=_name_pattern(key)):
-            mr.batch_response(loop, T, x0, params={key: _past(limit, side)})
+            run(_past(limit, side))
 
 
 def test_every_loop_parameter_with_a_bound_is_checked_through_params():

@@ -79,7 +79,7 @@ def observer_input_gain(input_gain, Gbar):
         g = list(Gbar) if isinstance(Gbar, tuple) else Gbar
         raise ParameterError(f"controller.Gbar = {g!r}: the observer's b̄ = 1/Gbar overflows; give "
                              "filter.input_gain, or a Gbar of at least 5.563e-309")
-    return b[:, None] if isinstance(Gbar, tuple) else float(b)
+    return b[:, None] if np.ndim(b) else float(b)        # per axis: a tuple, or a list through params
 
 
 def observer_step(x, P, y, u_prev, F, Q, R, b, dt):
