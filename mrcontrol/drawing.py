@@ -479,6 +479,12 @@ def _layout(g):
     return _Layout(g, layer, row, width / 2, height / 2, width + gap, height + 0.75, text)
 
 
+def _shown(text):
+    """A block's or signal's name as matplotlib draws it literally, line by line (no mathtext)."""
+    from .plotting import _literal
+    return "\n".join(_literal(line) for line in str(text).split("\n"))
+
+
 def _draw_box(ax, lay, v):
     from matplotlib.patches import FancyBboxPatch
     x, y = lay.xy(v)
@@ -487,9 +493,9 @@ def _draw_box(ax, lay, v):
     ax.add_patch(box)
     name, lines = lay.text[v]
     name_y = y + 0.1 * len(lines)
-    ax.text(x, name_y, name, ha="center", va="center", fontsize=10, weight="bold", color=_INK, zorder=3)
+    ax.text(x, name_y, _shown(name), ha="center", va="center", fontsize=10, weight="bold", color=_INK, zorder=3)
     if lines:
-        ax.text(x, name_y - 0.15, "\n".join(lines), ha="center", va="top", fontsize=7, color="#4a5a6a",
+        ax.text(x, name_y - 0.15, _shown("\n".join(lines)), ha="center", va="top", fontsize=7, color="#4a5a6a",
                 linespacing=1.1, zorder=3)
     return box
 
@@ -504,7 +510,7 @@ def _arrow(ax, color, verts=None, **kw):
 
 def _label(ax, xy, text, color, boxed):
     bbox = dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.9) if boxed else None
-    ax.text(*xy, text, fontsize=8, family="monospace", color=color, ha="center", zorder=4,
+    ax.text(*xy, _shown(text), fontsize=8, family="monospace", color=color, ha="center", zorder=4,
             va="center" if boxed else "bottom", linespacing=1.1, bbox=bbox)
 
 
@@ -533,7 +539,7 @@ def _self_loop(ax, lay, v, text):
     side = 1 if lay.free(v, 1) else -1
     y0, y1 = y + side * lay.h2, y + side * (lay.h2 + 0.4)
     _arrow(ax, _INK, [(x + 0.3, y0), (x + 0.3, y1), (x - 0.3, y1), (x - 0.3, y0)])
-    ax.text(x, y1 + side * 0.05, text, fontsize=8, family="monospace", color=_INK, ha="center",
+    ax.text(x, y1 + side * 0.05, _shown(text), fontsize=8, family="monospace", color=_INK, ha="center",
             va="bottom" if side > 0 else "top", zorder=4)
     return [(x - 0.6, y1 + side * 0.35), (x + 0.6, y1 + side * 0.35)]
 

@@ -315,3 +315,23 @@ def test_failing_dot_program(tmp_path, monkeypatch):
     assert "<dc:description>" in drawing.diagram_svg(_loop("hand"))            # auto: falls back to matplotlib
     with pytest.raises(mr.MrcontrolError, match="dot -Tsvg failed: syntax error"):
         drawing.diagram_svg(_loop("hand"), engine="dot")
+
+
+@pytest.mark.parametrize("block, signal", [
+    ("blk$\\frac$", "y$\\frac$"),          # before: a mathtext ParseSyntaxException when drawn
+    ("g$x^2$", "a$b$"),                    # before: an italic x² and b
+    ("two\nlines$", "s_1^2"),
+])
+def test_user_names_are_drawn_as_written(block, signal):
+    import matplotlib
+    matplotlib.use("Agg")
+    a = ct.nlsys(None, lambda t, x, u, p: u, inputs=["u"], outputs=[signal], name=block, dt=True)
+    b = ct.nlsys(None, lambda t, x, u, p: -u, inputs=[signal], outputs=["u"], name="gain", dt=True)
+    ax = mr.draw_diagram(ct.interconnect([a, b], inputs=[], outputs=[]))
+    ax.figure.canvas.draw()                                 # mathtext is parsed here
+    texts = [t for t in ax.texts if t.get_text()]
+    shown = {t.get_text().replace("\\$", "$") for t in texts}
+    assert block in shown and signal in shown, shown
+    assert not any(t._preprocess_math(t.get_text())[1] for t in texts)   # no text is drawn as mathtext
+    import matplotlib.pyplot as plt
+    plt.close(ax.figure)
