@@ -143,8 +143,7 @@ def _cmd_sweep(args):
     mark = None
     if len(keys) == 2:                    # the scenario's own point, starred on the heat map
         vals = [sc.value(k) for k in keys]
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals)
-        mark = tuple(vals) if numeric else None
+        mark = tuple(vals)                # a point off the grid is named in the legend, not dropped
     write_sweep(table, args.out, metric=args.metric, mark=mark)
     n_div = int(sum(r["diverged"] for r in table))
     print(f"{len(table)} runs ({n_div} diverged) -> {args.destination}")

@@ -10,7 +10,10 @@ same scenario with ``simulation.seed = s``.
 """
 
 import contextlib
+import csv
+import io
 import itertools
+import json
 import math
 import os
 from collections.abc import Mapping
@@ -22,6 +25,7 @@ from tqdm.auto import tqdm
 from .. import _io
 from .. import _pool
 from .. import _validate as _v
+from .._format import num
 from ..errors import ParameterError, UnknownKeyError
 from ..metrics import METRIC_KEYS
 from ..scenario import Scenario
@@ -67,6 +71,15 @@ class SweepTable:
         return len(self.rows)
 
     def __getitem__(self, i):
+        """Row ``i`` (a dict; negative counts from the end), or a list of rows for a slice."""
+        if isinstance(i, slice):
+            return self.rows[i]
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+            hint = "; a column is table.column(name)" if isinstance(i, str) else ""
+            raise ParameterError(f"SweepTable[{i!r}]: a row index must be an integer{hint}")
+        if not -len(self.rows) <= i < len(self.rows):
+            raise _RowIndexError(f"SweepTable[{i}]: out of range; the table has {len(self.rows)} row(s)"
+                                 + (f", 0 to {len(self.rows) - 1}" if self.rows else ""))
         return self.rows[i]
 
     def __iter__(self):
@@ -79,16 +92,24 @@ class SweepTable:
         return np.array([r[name] for r in self.rows])
 
     def to_csv(self):
-        """CSV text with a header row."""
-        def cell(v):
-            if isinstance(v, bool):
-                return "true" if v else "false"
-            if isinstance(v, float):
-                return "" if math.isnan(v) else repr(v)
-            return str(v)
-        lines = [",".join(self.columns)]
-        lines += [",".join(cell(r[c]) for c in self.columns) for r in self.rows]
-        return "\n".join(lines) + "\n"
+        """CSV text with a header row, one cell per column in every row.
+
+        Floats keep every digit (``repr``), NaN is an empty cell, booleans are ``true``/``false``, and a
+        per-axis value is its JSON list, ``"[100.0, 200.0]"``, quoted like any cell holding a comma or a
+        quote (RFC 4180, as the ``csv`` module and pandas read it).
+
+        Examples
+        --------
+        >>> print(SweepTable([{"controller.Kp": [100.0, 200.0], "rms_u": 0.5}], ["controller.Kp", "rms_u"]).to_csv())
+        controller.Kp,rms_u
+        "[100.0, 200.0]",0.5
+        <BLANKLINE>
+        """
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(self.columns)
+        writer.writerows([_csv_cell(r[c]) for c in self.columns] for r in self.rows)
+        return buf.getvalue()
 
     def to_records(self):
         """The rows as plain dicts (JSON-ready)."""
@@ -115,6 +136,29 @@ class SweepTable:
             return self.to_pandas()._repr_html_()
         except ImportError:
             return None
+
+
+class _RowIndexError(ParameterError, IndexError):
+    """A row index past the table's end (an IndexError too, as Python's sequences raise)."""
+
+
+def _csv_cell(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    if isinstance(v, (list, tuple)):
+        return json.dumps([_json_value(x) for x in v])
+    return str(v)
+
+
+def _json_value(v):
+    # a list item as JSON takes it: NaN and inf as JSON has no number for them (null, "inf", "-inf")
+    if isinstance(v, (list, tuple)):
+        return [_json_value(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
 
 
 def _number(key, text):
@@ -306,7 +350,7 @@ def _seeds(seeds, grid):
     if "simulation.seed" in grid:
         raise ParameterError(f"seeds = {seeds!r} and grid simulation.seed both set the seed; give only one "
                              "(without seeds, each member runs its grid seed)")
-    return seed_list(seeds)
+    return seed_list(seeds, most=None)        # a sweep's seeds are bounded by MAX_MEMBERS (_check_count)
 
 
 def _check_count(lists, seeds):
@@ -350,7 +394,29 @@ def sweep_members(scenario, grid, seeds=None):
         for s in seeds:
             sc = base if s is None else base.updated({"simulation.seed": s})
             members.append((values, sc.simulation.seed, sc))
+    _check_read(keys, members)
     return members
+
+
+#: The filter settings each placement reads; with no member's placement among them, a grid over the
+#: setting would run the same loop for every value.
+_FILTER_READERS = {
+    "filter.time_constant": ("feedback", "command", "velocity", "acceleration"),
+    "filter.measurement_variance": ("kalman", "observer"), "filter.process_noise": ("kalman", "observer"),
+    "filter.initial_covariance": ("kalman", "observer"), "filter.input_gain": ("observer",),
+    "filter.prior": ("observer",),
+}
+
+
+def _check_read(keys, members):
+    """Refuse a grid key that no member's loop reads (a filter setting without that filter)."""
+    placements = {sc.filter.placement for _, _, sc in members}
+    for key in keys:
+        readers = _FILTER_READERS.get(key)
+        if readers is not None and not placements & set(readers):
+            raise ParameterError(f"grid {key}: no member's loop reads it (filter.placement = "
+                                 f"{', '.join(sorted(placements))}); it is read with filter.placement = "
+                                 f"{' or '.join(readers)}: set one, or sweep it too")
 
 
 def run_members(scenarios):
@@ -475,70 +541,190 @@ def _store(results, chunk, metrics):
         results[i] = {k: (bool(v[j]) if isinstance(v[j], bool) else float(v[j])) for k, v in metrics.items()}
 
 
-def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=None):
+#: Units of the metrics, for the colour bar (a fraction or a flag has none).
+_METRIC_UNITS = {"error_min_mm": "mm", "error_max_mm": "mm", "transient_peak_mm": "mm", "hold_min_mm": "mm",
+                 "hold_max_mm": "mm", "peak_abs_error_mm": "mm", "max_abs_u": "T/m", "rms_u": "T/m",
+                 "u_total_variation": "T/m", "min_wall_clearance_mm": "mm"}
+#: Units of the scenario keys most often swept, for the axis labels (SI, as the scenario file).
+_KEY_UNITS = {"controller.Gbar": "(T/m)/(m/s²)", "controller.Kd": "1/s", "controller.Kp": "1/s²",
+              "bead.radius": "m", "bead.density": "kg/m³", "bead.magnetization": "A/m", "blood.viscosity": "Pa s",
+              "blood.density": "kg/m³", "blood.flow.mean": "m/s", "blood.flow.amplitude": "m/s",
+              "blood.flow.frequency": "Hz", "actuator.u_max": "T/m", "sensor.amplitude": "m",
+              "filter.time_constant": "s", "simulation.duration": "s", "simulation.sample_time": "s",
+              "disturbance.force": "N", "disturbance.start": "s", "vessel.radius": "m"}
+
+
+def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=None,
+            mark_label="scenario's own point"):
     """A heat map of the median of ``metric`` over seeds on the grid ``x`` × ``y``.
 
     Cells where any seed diverged are hatched and marked ``D``; cells with wall contact in any seed are
-    outlined and marked ``W``. ``mark`` = (x value, y value) draws a star (e.g. the thesis's gains).
+    outlined and marked ``W``. A key whose values are numbers is a numeric axis; any other (a string
+    such as ``sensor.noise``, a per-axis list) is categorical, one labelled column or row per value in
+    the grid's order. ``mark`` = (x value, y value) draws a star labelled ``mark_label``; a point off
+    the grid is named in the legend instead. A cell whose median is infinite is grey and labelled inf.
 
     Parameters
     ----------
     table : SweepTable
         A sweep over (at least) the keys ``x`` and ``y``.
     x, y : str
-        The swept keys on the axes.
+        Two different swept keys, on the axes.
     metric : str
-        The metric coloured (its median over seeds).
-    mark : tuple of float, optional
+        The metric coloured (its median over seeds), one of :data:`~mrcontrol.metrics.METRIC_KEYS`.
+    mark : tuple, optional
         ``(x value, y value)`` marked with a star.
     title : str, optional
         The title (default names the metric and the marks).
     ax : matplotlib Axes, optional
         The Axes to draw into (default: a new figure).
+    mark_label : str
+        The legend's name of the mark.
 
     Returns
     -------
     matplotlib.figure.Figure
+
+    Raises
+    ------
+    ParameterError
+        For a table that is not a SweepTable, a key not swept in it, ``x == y``, an unknown metric, or a
+        ``mark`` that is not a pair.
     """
+    import matplotlib.pyplot as plt
+
     from ..plotting import _axes
+    _check_heatmap(table, x, y, metric, mark)
     xs, ys, Z, div, wall = _cells(table, x, y, metric)
+    (xe, xpos, xticks), (ye, ypos, yticks) = _axis(xs), _axis(ys)
     fig, (ax,) = _axes(ax, 1, (8, 6))
     shown = np.where(div, np.nan, Z)
-    finite = shown[np.isfinite(shown) & (shown > 0)]
-    norm = None
-    if finite.size and finite.max() / finite.min() > 20:         # a log scale keeps the good cells apart
-        from matplotlib.colors import LogNorm
-        norm = LogNorm(finite.min(), finite.max())
-    im = ax.pcolormesh(_edges(xs), _edges(ys), shown, shading="flat", cmap="viridis", norm=norm)
-    fig.colorbar(im, ax=ax, label=f"median {metric}")
-    for i, vy in enumerate(ys):
-        for j, vx in enumerate(xs):
+    cmap = plt.get_cmap("viridis").with_extremes(over="C3", under="C0", bad="0.85")
+    im = ax.pcolormesh(xe, ye, shown, shading="flat", cmap=cmap, norm=_norm(shown))
+    unit = _METRIC_UNITS.get(metric)
+    fig.colorbar(im, ax=ax, label=f"median {metric}" + (f" ({unit})" if unit else "") + " over seeds")
+    for i, vy in enumerate(ypos):
+        for j, vx in enumerate(xpos):
             if div[i, j]:
                 ax.text(vx, vy, "D", ha="center", va="center", fontsize=7, color="C3")
+            elif np.isinf(Z[i, j]):
+                ax.text(vx, vy, num(Z[i, j]), ha="center", va="center", fontsize=7, color="k")
             elif wall[i, j]:
-                ax.text(vx, vy, "W", ha="center", va="center", fontsize=7, color="w")
+                ax.text(vx, vy, "W", ha="center", va="center", fontsize=7, color=_text_colour(im, Z[i, j]))
+    for axis, pos, ticks in ((ax.xaxis, xpos, xticks), (ax.yaxis, ypos, yticks)):
+        if ticks is not None:
+            axis.set_ticks(range(len(ticks)), ticks)
+        elif len(pos) <= 12:                  # a few values: a tick at each
+            axis.set_ticks(pos, [num(v) for v in pos])
+    if xticks is not None and max(len(t) for t in xticks) * len(xticks) > 60:
+        ax.tick_params(axis="x", labelrotation=30)
     if mark is not None:
-        ax.plot([mark[0]], [mark[1]], marker="*", ms=16, color="C1", mec="k", label="thesis's gains")
-        ax.legend(loc="upper right", fontsize=8)
-    ax.set(xlabel=x, ylabel=y, title=title or f"{metric}: D diverged, W wall contact")
+        _mark(ax, mark, (xs, ys), (xticks, yticks), (x, y), mark_label)
+    ax.set(xlabel=_label(x), ylabel=_label(y),
+           title=title or f"{metric}: D a seed diverged, W a seed touched the wall")
     return fig
 
 
+def _check_heatmap(table, x, y, metric, mark):
+    if not isinstance(table, SweepTable):
+        raise ParameterError(f"table = {table!r}: must be a SweepTable (what mrcontrol.sweep returns)")
+    keys = [c for c in table.columns if c != "seed" and c not in METRIC_KEYS]
+    for name, key in (("x", x), ("y", y)):
+        if key not in keys:
+            raise ParameterError(f"heatmap {name} = {key!r}: not a swept key of the table; its keys are "
+                                 f"{', '.join(keys) or '(none)'}")
+    if x == y:
+        raise ParameterError(f"heatmap x = y = {x!r}: give two different swept keys")
+    if metric not in METRIC_KEYS or metric not in table.columns:
+        raise ParameterError(f"heatmap metric = {metric!r}: must be one of {', '.join(METRIC_KEYS)}")
+    if not len(table):
+        raise ParameterError("heatmap: the table has no rows")
+    if mark is not None and (isinstance(mark, (str, bytes)) or not hasattr(mark, "__len__") or len(mark) != 2):
+        raise ParameterError(f"heatmap mark = {mark!r}: must be a pair (x value, y value)")
+
+
+def _numeric(values):
+    return all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+               and math.isfinite(v) for v in values)
+
+
+def _axis(values):
+    """Cell edges, cell centres and tick labels (None: the values themselves) of one heat-map axis: at
+    the values for evenly spaced numbers, else one equal cell per value (a string, a per-axis list, or
+    numbers unevenly spaced, whose narrow cells would vanish beside a wide one)."""
+    if _numeric(values):
+        v = np.asarray(values, dtype=float)
+        if v.size < 3 or np.allclose(np.diff(v), v[1] - v[0], rtol=1e-6, atol=0):
+            return _edges(values), v.tolist(), None
+    n = len(values)
+    return np.arange(n + 1) - 0.5, list(range(n)), [v if isinstance(v, str) else num(v) for v in values]
+
+
+def _text_colour(im, value):
+    # black on the bright end of the colour map, white on the dark end
+    r, g, b, _ = im.cmap(im.norm(value)) if np.isfinite(value) else (0.85, 0.85, 0.85, 1)
+    return "k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w"
+
+
+def _norm(shown):
+    # The colour scale of the finite cells (an infinite one is drawn grey and labelled inf), on a
+    # log scale when they are all positive and span more than 20x: it keeps the good cells apart.
+    from matplotlib.colors import LogNorm, Normalize
+    finite = shown[np.isfinite(shown)]
+    if not finite.size:
+        return None
+    lo, hi = float(finite.min()), float(finite.max())
+    return LogNorm(lo, hi) if lo > 0 and hi / lo > 20 else Normalize(lo, hi)
+
+
+def _label(key):
+    unit = _KEY_UNITS.get(key)
+    if not unit:
+        return key
+    return f"{key} [{unit}]" if "(" in unit else f"{key} ({unit})"
+
+
+def _mark(ax, mark, values, ticks, keys, label):
+    """The star at ``mark``: at its value on a numeric axis, at its category on a categorical one."""
+    at = []
+    for v, vals, tick in zip(mark, values, ticks):
+        if tick is None:                    # numeric: on the grid when within its cells' edges
+            edges = _edges(vals)
+            at.append(float(v) if _numeric([v]) and edges[0] <= v <= edges[-1] else None)
+        else:
+            frozen = [_frozen(c) for c in vals]
+            at.append(frozen.index(_frozen(v)) if _frozen(v) in frozen else None)
+    if None in at:
+        where = ", ".join(f"{k} = {v if isinstance(v, str) else num(v)}" for k, v in zip(keys, mark))
+        ax.plot([], [], marker="*", ls="", ms=12, color="C1", mec="k", label=f"{label}, not on the grid:\n{where}")
+    else:
+        ax.plot([at[0]], [at[1]], marker="*", ls="", ms=16, color="C1", mec="k", label=label)
+    ax.legend(loc="upper right", fontsize=8)
+
+
 def _cells(table, x, y, metric):
-    """The grid values of ``x`` and ``y`` and, per cell, the median of ``metric`` and whether any seed
-    diverged or touched the wall."""
-    xs = sorted(set(table.column(x).tolist()))
-    ys = sorted(set(table.column(y).tolist()))
+    """The grid values of ``x`` and ``y`` (sorted numbers, or categories in the grid's order) and, per
+    cell, the median of ``metric`` and whether any seed diverged or touched the wall."""
+    def values(key):
+        seen = {}
+        for r in table:
+            seen.setdefault(_frozen(r[key]), r[key])
+        vals = list(seen.values())
+        return sorted(vals) if _numeric(vals) else vals
+
+    xs, ys = values(x), values(y)
+    xi = {_frozen(v): j for j, v in enumerate(xs)}
+    yi = {_frozen(v): i for i, v in enumerate(ys)}
     Z = np.full((len(ys), len(xs)), np.nan)
     div = np.zeros_like(Z, bool)
     wall = np.zeros_like(Z, bool)
     cells = {}
     for r in table:
-        cells.setdefault((r[x], r[y]), []).append(r)
-    for (vx, vy), rows in cells.items():
-        i, j = ys.index(vy), xs.index(vx)
+        cells.setdefault((yi[_frozen(r[y])], xi[_frozen(r[x])]), []).append(r)
+    for (i, j), rows in cells.items():
         vals = np.array([r[metric] for r in rows], dtype=float)
-        Z[i, j] = percentiles(vals, (50,))[0]
+        known = vals[~np.isnan(vals)]       # percentiles' median is of finite values; an infinite stays
+        Z[i, j] = percentiles(vals, (50,), empty=float(np.median(known)) if known.size else math.nan)[0]
         div[i, j] = any(r["diverged"] for r in rows)
         wall[i, j] = any(r["wall_contact"] for r in rows)
     return xs, ys, Z, div, wall
@@ -547,7 +733,8 @@ def _cells(table, x, y, metric):
 def _edges(v):
     v = np.asarray(v, dtype=float)
     if v.size == 1:
-        return np.array([v[0] - 0.5, v[0] + 0.5]) if v[0] == 0 else np.array([v[0] * 0.95, v[0] * 1.05])
+        half = 0.5 if v[0] == 0 else 0.05 * abs(v[0])
+        return np.array([v[0] - half, v[0] + half])
     mid = (v[1:] + v[:-1]) / 2
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
 
