@@ -593,7 +593,7 @@ def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=N
     """
     import matplotlib.pyplot as plt
 
-    from ..plotting import _axes
+    from ..plotting import _axes, _literal
     _check_heatmap(table, x, y, metric, mark)
     xs, ys, Z, div, wall = _cells(table, x, y, metric)
     (xe, xpos, xticks), (ye, ypos, yticks) = _axis(xs), _axis(ys)
@@ -613,15 +613,15 @@ def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=N
                 ax.text(vx, vy, "W", ha="center", va="center", fontsize=7, color=_text_colour(im, Z[i, j]))
     for axis, pos, ticks in ((ax.xaxis, xpos, xticks), (ax.yaxis, ypos, yticks)):
         if ticks is not None:
-            axis.set_ticks(range(len(ticks)), ticks)
+            axis.set_ticks(range(len(ticks)), [_literal(t) for t in ticks])
         elif len(pos) <= 12:                  # a few values: a tick at each
             axis.set_ticks(pos, [num(v) for v in pos])
     if xticks is not None and max(len(t) for t in xticks) * len(xticks) > 60:
         ax.tick_params(axis="x", labelrotation=30)
     if mark is not None:
-        _mark(ax, mark, (xs, ys), (xticks, yticks), (x, y), mark_label)
+        _mark(ax, mark, (xs, ys), (xticks, yticks), (x, y), _literal(mark_label))
     ax.set(xlabel=_label(x), ylabel=_label(y),
-           title=title or f"{metric}: D a seed diverged, W a seed touched the wall")
+           title=_literal(title) if title else f"{metric}: D a seed diverged, W a seed touched the wall")
     return fig
 
 
@@ -695,7 +695,9 @@ def _mark(ax, mark, values, ticks, keys, label):
             frozen = [_frozen(c) for c in vals]
             at.append(frozen.index(_frozen(v)) if _frozen(v) in frozen else None)
     if None in at:
-        where = ", ".join(f"{k} = {v if isinstance(v, str) else num(v)}" for k, v in zip(keys, mark))
+        from ..plotting import _literal
+        where = ", ".join(f"{k} = {_literal(v) if isinstance(v, str) else num(v)}"
+                          for k, v in zip(keys, mark))
         ax.plot([], [], marker="*", ls="", ms=12, color="C1", mec="k", label=f"{label}, not on the grid:\n{where}")
     else:
         ax.plot([at[0]], [at[1]], marker="*", ls="", ms=16, color="C1", mec="k", label=label)

@@ -240,3 +240,19 @@ def test_records_and_pandas_hold_the_same_rows(numeric):
     pytest.importorskip("pandas")
     assert _same_rows(numeric.to_records(), numeric.rows) and numeric.to_records()[0] is not numeric.rows[0]
     assert _same_rows(numeric.to_pandas().to_dict("records"), numeric.rows)
+
+
+def test_a_heat_maps_user_text_is_drawn_as_written():
+    # Before: a title or mark label with a $ pair was parsed as mathtext (a ParseSyntaxException on draw).
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    sc = mr.Scenario().updated({"simulation.duration": 0.02})
+    table = mr.sweep(sc, {"controller.Gbar": [5e-4, 1e-3], "sensor.noise": ["gaussian", "uniform"]})
+    fig = mr.studies.sweep.heatmap(table, "controller.Gbar", "sensor.noise", title="run $\\frac$ 1",
+                                   mark=(1e-3, "uniform"), mark_label="my $x^2$ point")
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    assert ax.get_title().replace("\\$", "$") == "run $\\frac$ 1"
+    assert [t.get_text().replace("\\$", "$") for t in ax.get_legend().get_texts()] == ["my $x^2$ point"]
+    plt.close(fig)
