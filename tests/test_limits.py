@@ -1,6 +1,7 @@
 """Every size and count limit of mrcontrol.limits is enforced, at the limit and one past it, before any work."""
 
 import ast
+import math
 import pathlib
 import re
 
@@ -9,6 +10,8 @@ import pytest
 import mrcontrol
 import mrcontrol.batch
 from mrcontrol import limits
+from mrcontrol.blocks.environment import FlowProfile
+from mrcontrol.blocks.trajectory import Segment
 from mrcontrol.cli import main
 from mrcontrol.errors import MrcontrolError, ParameterError
 from mrcontrol.scenario import Scenario, scenario_from_dict
@@ -134,6 +137,22 @@ def _file_text(tmp_path, text):
     return mrcontrol.load_scenario(str(f))
 
 
+def _changed(key, value):
+    return lambda: Scenario().updated({key: value})
+
+
+def _segment(duration):
+    return lambda: Segment(to=(0.0,), duration=duration)
+
+
+def _up(x):
+    return math.nextafter(x, math.inf)
+
+
+def _down(x):
+    return math.nextafter(x, 0.0)
+
+
 L = limits
 LIMITS = {   # name -> (a call at the limit, accepted; a call one past it, refused; the message's regex)
     "MAX_SEED": (lambda: seed_list([L.MAX_SEED]), lambda: seed_list([L.MAX_SEED + 1]), r"<= 9223372036854775807"),
@@ -167,6 +186,23 @@ LIMITS = {   # name -> (a call at the limit, accepted; a call one past it, refus
                         lambda: analysis_report._arguments(None, 1, [0.0] * 101, None, False), r"at most 100"),
     "MAX_SCENARIO_BYTES": (_file(L.MAX_SCENARIO_BYTES), _file(L.MAX_SCENARIO_BYTES + 1), r"larger than 1048576 bytes"),
     "MAX_KEY_PARTS": (None, _key_parts(33), r"32"),
+    "MAX_POSITION": (_changed("trajectory.start", [L.MAX_POSITION]),
+                     _changed("trajectory.start", [_up(L.MAX_POSITION)]), r"start\[0\] = 1.0000000000000002: .*<= 1$"),
+    "MIN_SEGMENT_DURATION": (_segment(L.MIN_SEGMENT_DURATION), _segment(_down(L.MIN_SEGMENT_DURATION)),
+                             r"duration = 9.999999999999997e-07: must be >= 1e-06"),
+    "MAX_SEGMENT_DURATION": (_segment(L.MAX_SEGMENT_DURATION), _segment(_up(L.MAX_SEGMENT_DURATION)),
+                             r"duration = 1000000.0000000001: .*<= 1e\+06$"),
+    "MIN_DENSITY": (_changed("bead.density", L.MIN_DENSITY), _changed("blood.density", _down(L.MIN_DENSITY)),
+                    r"blood.density = 0.0009999999999999998: must be >= 0.001"),
+    "MAX_DENSITY": (_changed("blood.density", L.MAX_DENSITY), _changed("bead.density", _up(L.MAX_DENSITY)),
+                    r"bead.density = 100000.00000000001: .*<= 100000$"),
+    "MIN_VISCOSITY": (_changed("blood.viscosity", L.MIN_VISCOSITY), _changed("blood.viscosity", _down(L.MIN_VISCOSITY)),
+                      r"viscosity = 9.999999999999997e-07: must be >= 1e-06"),
+    "MAX_VISCOSITY": (_changed("blood.viscosity", L.MAX_VISCOSITY), _changed("blood.viscosity", _up(L.MAX_VISCOSITY)),
+                      r"viscosity = 1000000.0000000001: .*<= 1e\+06$"),
+    "MAX_FLOW_FREQUENCY": (lambda: FlowProfile(frequency=L.MAX_FLOW_FREQUENCY),
+                           lambda: FlowProfile(frequency=_up(L.MAX_FLOW_FREQUENCY)),
+                           r"frequency = 500000.00000000006: .*<= 500000$"),
 }
 
 
