@@ -3,6 +3,8 @@
 import math
 from numbers import Integral, Real
 
+import numpy as np
+
 from .errors import ParameterError
 from .limits import MAX_SEED  # noqa: F401  (its home is mrcontrol.limits; kept importable here)
 
@@ -97,3 +99,58 @@ def vector(name, value, *, length=None):
     if not out:
         raise ParameterError(f"{name} = []: must not be empty")
     return out
+
+
+def real_array(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
+    """``value`` as a float ndarray (a number as a 0-d array), each element checked like :func:`real`.
+
+    Refused with a :class:`ParameterError` naming ``name`` (and the index of the first bad element):
+    anything that is not a number or a rectangular array of real numbers (bools, strings, bytes, None,
+    complex numbers, objects, ragged lists, integers past the largest float), NaN, ±inf unless
+    ``allow_inf``, and values outside ``gt``/``ge``/``lt``/``le``.
+    """
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError, OverflowError):          # a ragged list
+        raise ParameterError(f"{name} = {_short(value)}: must be a real number or a rectangular array of "
+                             "them") from None
+    if a.dtype.kind == "O":                                 # Python ints past int64, or not numbers at all
+        a = _object_reals(name, a)
+    elif a.dtype.kind not in "iuf":
+        raise ParameterError(f"{name} = {_short(value)}: must be a real number or a rectangular array of them")
+    with np.errstate(over="ignore", invalid="ignore"):      # a long double past the largest float is inf
+        a = a.astype(float, copy=False)
+        ok = ~np.isnan(a) if allow_inf else np.isfinite(a)
+        for bound, holds in ((gt, np.greater), (ge, np.greater_equal), (lt, np.less), (le, np.less_equal)):
+            if bound is not None:
+                ok &= holds(a, bound)
+    if not ok.all():
+        index = tuple(int(i) for i in np.argwhere(~ok)[0])
+        x = float(a[index])
+        allowed = "finite" if math.isnan(x) or (math.isinf(x) and not allow_inf) else _allowed(gt, ge, lt, le)
+        raise ParameterError(f"{_indexed(name, index)} = {x!r}: must be {allowed}")
+    return a
+
+
+def _object_reals(name, a):
+    # An object array's elements as floats: each must be a real number (not a bool) within the floats
+    out = np.empty(a.shape)
+    for index in np.ndindex(a.shape):
+        x = a[index]
+        if isinstance(x, bool) or not isinstance(x, Real):
+            raise ParameterError(f"{_indexed(name, index)} = {_short(x)}: must be a real number")
+        try:
+            out[index] = float(x)
+        except OverflowError:
+            raise ParameterError(f"{_indexed(name, index)} = {shown(x)}: must be finite (at most 1.798e+308)") from None
+    return out
+
+
+def _indexed(name, index):
+    return f"{name}[{', '.join(map(str, index))}]" if index else name
+
+
+def _short(value, width=60):
+    # shown(value), cut to width characters: a message stays one short line
+    text = shown(value).replace("\n", " ")
+    return text if len(text) <= width else text[:width - 3] + "..."

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
+from ..errors import ParameterError
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = ["Actuator", "saturate", "saturation_kernel", "saturation_block"]
@@ -56,9 +57,9 @@ def saturate(u, u_max, norm=False):
     Parameters
     ----------
     u : array_like, shape (n_axes, *batch)
-        Command, T/m.
+        Command, T/m, finite. A number is one axis.
     u_max : float or array_like, shape batch
-        Limit, T/m; ``inf`` for none.
+        Limit, T/m (> 0); ``inf`` for none. An array has one limit per member (``u``'s trailing axes).
     norm : bool
         Scale the vector to norm ``u_max`` instead of clipping each axis.
 
@@ -67,6 +68,12 @@ def saturate(u, u_max, norm=False):
     ndarray, shape of ``u``
         u*, T/m.
 
+    Raises
+    ------
+    ParameterError
+        If ``u`` is not finite real numbers, ``u_max`` is not > 0 (NaN included) or does not broadcast
+        against ``u``'s members, or ``norm`` is not a bool.
+
     Examples
     --------
     >>> saturate([[0.1], [-0.02]], 0.07).tolist()
@@ -74,6 +81,36 @@ def saturate(u, u_max, norm=False):
     >>> [round(x, 12) for x in saturate([0.3, 0.4], 0.05, norm=True).tolist()]
     [0.03, 0.04]
     """
+    u = _v.real_array("saturate: u", u)
+    u_max = _v.real_array("saturate: u_max", u_max, gt=0, allow_inf=True)
+    if not isinstance(norm, (bool, np.bool_)):
+        raise ParameterError(f"saturate: norm = {_v.shown(norm)}: must be True or False")
+    batch = u.shape[1:]
+    try:
+        fits = np.broadcast_shapes(u_max.shape, batch) == batch
+    except ValueError:
+        fits = False
+    if not fits:
+        members = f" or of shape {batch}, one limit per member" if batch else ""
+        raise ParameterError(f"saturate: u_max has shape {u_max.shape}: must be a number{members} "
+                             f"(u has shape {u.shape})")
+    if not norm:
+        return _saturate(u, u_max, False)
+    if u.ndim == 0:                                      # one axis: its norm is its size
+        return _saturate(u[None], u_max, True)[0]
+    size = np.abs(u)
+    if np.any(size > _SQUARES_OVERFLOW) or np.any((size < 1 / _SQUARES_OVERFLOW) & (size > 0)):
+        return _saturate_scaled_norm(u, u_max)
+    return _saturate(u, u_max, True)
+
+
+#: Above this size (or below its inverse, but not 0) the norm mode scales each member before it squares:
+#: the plain squares would come near over- or underflow (2**1024, 2**-1022) and lose the norm.
+_SQUARES_OVERFLOW = 2.0**500
+
+
+def _saturate(u, u_max, norm):
+    # eq. 2-31, unchecked: the kernel's per-step path
     u = np.asarray(u, dtype=float)
     if norm:
         size = np.sqrt(np.sum(u * u, axis=0))
@@ -83,6 +120,17 @@ def saturate(u, u_max, norm=False):
             scale = np.where(size <= u_max, 1.0, u_max / size)
             return u * scale
     return np.minimum(np.maximum(u, -u_max), u_max)      # np.clip's values, without its wrapper's cost
+
+
+def _saturate_scaled_norm(u, u_max):
+    # The norm mode for commands whose squares over- or underflow: each member is divided by its
+    # largest |u_i| first, so that its norm is computed in [1, sqrt(n_axes)].
+    peak = np.max(np.abs(u), axis=0)
+    peak = np.where(peak > 0, peak, 1.0)
+    w = u / peak
+    r = np.sqrt(np.sum(w * w, axis=0))
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        return np.where(peak * r <= u_max, u, w * (u_max / r))
 
 
 def saturation_kernel(actuator, n_axes):
@@ -112,7 +160,7 @@ def saturation_kernel(actuator, n_axes):
         return section_from_params(Actuator, "actuator", values, _PARAMS, limit=mode).limit_value
 
     def output(t, x, u, p=actuator.limit_value):
-        return saturate(u, p, norm)
+        return _saturate(u, p, norm)
 
     return Kernel(inputs=tuple(vector_labels("u", n_axes)), outputs=tuple(vector_labels("u_sat", n_axes)),
                   output=output, params=section_params("actuator", actuator, _PARAMS), prepare=prepare)

@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _validate as _v
+from ..errors import ParameterError
 from ..limits import MAX_DENSITY, MAX_VISCOSITY, MIN_DENSITY, MIN_VISCOSITY
 
 __all__ = [
@@ -70,12 +71,12 @@ class Bead:
     @property
     def volume(self):
         """Bead volume V = 4/3 π r³, m³."""
-        return bead_volume(self.radius)
+        return _volume(self.radius)
 
     @property
     def mass(self):
         """Bead mass m = ρ_r V, kg."""
-        return bead_mass(self.radius, self.density)
+        return self.density * _volume(self.radius)
 
     @property
     def tdc_gain(self):
@@ -116,18 +117,28 @@ def bead_volume(radius):
     Parameters
     ----------
     radius : float or array_like, shape batch
-        Bead radius r, m.
+        Bead radius r, m (>= :data:`MIN_BEAD_RADIUS`, as :class:`Bead`).
 
     Returns
     -------
     ndarray
         V, m³.
 
+    Raises
+    ------
+    ParameterError
+        If the radius is out of its range or not real numbers, or V overflows.
+
     Examples
     --------
     >>> round(float(bead_volume(300e-6)), 15)
     1.13097e-10
     """
+    radius = _radius("bead_volume", radius)
+    return _result("bead_volume", "V", lambda: _volume(radius))
+
+
+def _volume(radius):
     return 4.0 / 3.0 * np.pi * np.asarray(radius, dtype=float) ** 3
 
 
@@ -137,21 +148,29 @@ def bead_mass(radius, density):
     Parameters
     ----------
     radius : float or array_like, shape batch
-        Bead radius r, m.
+        Bead radius r, m (>= :data:`MIN_BEAD_RADIUS`).
     density : float or array_like, shape batch
-        Bead density ρ_r, kg/m³.
+        Bead density ρ_r, kg/m³ (:data:`~mrcontrol.limits.MIN_DENSITY` to
+        :data:`~mrcontrol.limits.MAX_DENSITY`, as :class:`Bead`).
 
     Returns
     -------
     ndarray
         m, kg.
 
+    Raises
+    ------
+    ParameterError
+        If an argument is out of its range or not real numbers, the shapes do not broadcast, or m overflows.
+
     Examples
     --------
     >>> round(float(bead_mass(300e-6, 8000.0)), 13)
     9.047787e-07
     """
-    return density * bead_volume(radius)
+    radius, density = _radius("bead_mass", radius), _density("bead_mass", "density", density)
+    _broadcast("bead_mass", radius=radius, density=density)
+    return _result("bead_mass", "m", lambda: density * _volume(radius))
 
 
 def apparent_weight(radius, bead_density, fluid_density, g=GRAVITY):
@@ -160,25 +179,39 @@ def apparent_weight(radius, bead_density, fluid_density, g=GRAVITY):
     Parameters
     ----------
     radius : float or array_like, shape batch
-        Bead radius r, m.
+        Bead radius r, m (>= :data:`MIN_BEAD_RADIUS`).
     bead_density : float or array_like, shape batch
-        ρ_r, kg/m³.
+        ρ_r, kg/m³ (:data:`~mrcontrol.limits.MIN_DENSITY` to :data:`~mrcontrol.limits.MAX_DENSITY`).
     fluid_density : float or array_like, shape batch
-        ρ_f, kg/m³.
-    g : float
-        Gravity, m/s². Default :data:`GRAVITY`.
+        ρ_f, kg/m³ (the same range).
+    g : float or array_like, shape batch
+        Gravity, m/s² (>= 0, finite). Default :data:`GRAVITY`.
 
     Returns
     -------
     ndarray
         W_a, N; positive means it pulls down.
 
+    Raises
+    ------
+    ParameterError
+        If an argument is out of its range or not real numbers, the shapes do not broadcast, or W_a
+        overflows.
+
     Examples
     --------
     >>> round(float(apparent_weight(300e-6, 8000.0, 1060.0)) * 1e6, 3)
     7.7
     """
-    return bead_volume(radius) * (bead_density - fluid_density) * g
+    f = "apparent_weight"
+    args = dict(radius=_radius(f, radius), bead_density=_density(f, "bead_density", bead_density),
+                fluid_density=_density(f, "fluid_density", fluid_density), g=_v.real_array(f"{f}: g", g, ge=0))
+    _broadcast(f, **args)
+    return _result(f, "W_a", lambda: _apparent_weight(**args))
+
+
+def _apparent_weight(radius, bead_density, fluid_density, g):
+    return _volume(radius) * (bead_density - fluid_density) * g
 
 
 def reynolds_number(speed, radius, fluid_density, viscosity):
@@ -190,25 +223,34 @@ def reynolds_number(speed, radius, fluid_density, viscosity):
     Parameters
     ----------
     speed : float or array_like
-        Relative speed |Δv|, m/s (its absolute value is taken).
+        Relative speed |Δv|, m/s, finite (its absolute value is taken).
     radius : float or array_like
-        Bead radius r, m.
+        Bead radius r, m (>= :data:`MIN_BEAD_RADIUS`).
     fluid_density : float or array_like
-        ρ_f, kg/m³.
+        ρ_f, kg/m³ (:data:`~mrcontrol.limits.MIN_DENSITY` to :data:`~mrcontrol.limits.MAX_DENSITY`).
     viscosity : float or array_like
-        η, Pa·s.
+        η, Pa·s (:data:`~mrcontrol.limits.MIN_VISCOSITY` to :data:`~mrcontrol.limits.MAX_VISCOSITY`).
 
     Returns
     -------
     float or ndarray
         Re, dimensionless.
 
+    Raises
+    ------
+    ParameterError
+        If an argument is out of its range or not real numbers, the shapes do not broadcast, or Re overflows.
+
     Examples
     --------
     >>> round(float(reynolds_number(0.1, 300e-6, 1060.0, 5e-3)), 6)
     12.72
     """
-    return 2.0 * fluid_density * np.abs(speed) * radius / viscosity
+    f = "reynolds_number"
+    speed, radius = _v.real_array(f"{f}: speed", speed), _radius(f, radius)
+    fluid_density, viscosity = _density(f, "fluid_density", fluid_density), _viscosity(f, viscosity)
+    _broadcast(f, speed=speed, radius=radius, fluid_density=fluid_density, viscosity=viscosity)
+    return _result(f, "Re", lambda: 2.0 * fluid_density * np.abs(speed) * radius / viscosity)
 
 
 class DragCoefficients(NamedTuple):
@@ -309,16 +351,24 @@ def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
     Parameters
     ----------
     dv : array_like, shape (n_axes, *batch)
-        Relative velocity v - v_f of the bead with respect to the blood, m/s.
+        Relative velocity v - v_f of the bead with respect to the blood, m/s, finite. A number is one axis.
     radius, fluid_density, viscosity : float or array_like, shape batch
-        r (m), ρ_f (kg/m³), η (Pa·s).
+        r (m, >= :data:`MIN_BEAD_RADIUS`), ρ_f (kg/m³, :data:`~mrcontrol.limits.MIN_DENSITY` to
+        :data:`~mrcontrol.limits.MAX_DENSITY`), η (Pa·s, :data:`~mrcontrol.limits.MIN_VISCOSITY` to
+        :data:`~mrcontrol.limits.MAX_VISCOSITY`): the ranges of :class:`Bead` and :class:`Blood`.
     drag_scale : float or array_like, shape batch
-        Factor on the whole force.
+        Factor on the whole force (>= 0, finite).
 
     Returns
     -------
     ndarray, shape (n_axes, *batch)
         The drag force, pointing along ``dv`` (the force *opposes* motion: the plant subtracts it).
+
+    Raises
+    ------
+    ParameterError
+        If an argument is out of its range or not real numbers, the parameters do not broadcast against
+        ``dv``'s members (its trailing axes), or the force overflows.
 
     Examples
     --------
@@ -331,8 +381,13 @@ def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
     with ``Re = 2 ρ_f |Δv| r / η`` the 24/Re term is exactly Stokes drag 6 π η r Δv. The force is odd,
     finite and monotone in Δv. The speed is the norm of ``dv`` over the axes.
     """
-    dv = np.asarray(dv, dtype=float)
-    return drag_from_coefficients(dv, drag_coefficients(radius, fluid_density, viscosity, drag_scale))
+    f = "drag_force"
+    dv = _v.real_array(f"{f}: dv", dv)
+    args = dict(radius=_radius(f, radius), fluid_density=_density(f, "fluid_density", fluid_density),
+                viscosity=_viscosity(f, viscosity), drag_scale=_v.real_array(f"{f}: drag_scale", drag_scale, ge=0))
+    _broadcast(f, batch=dv.shape[1:], **args)
+    axes = dv.reshape((1,) * (dv.ndim == 0) + dv.shape)          # a number is one axis
+    return _result(f, "the force", lambda: drag_from_coefficients(axes, drag_coefficients(**args)).reshape(dv.shape))
 
 
 def magnetic_force(u, volume, magnetization):
@@ -343,20 +398,71 @@ def magnetic_force(u, volume, magnetization):
     Parameters
     ----------
     u : array_like, shape (n_axes, *batch)
-        Field gradient, T/m.
+        Field gradient, T/m, finite.
     volume : float or array_like, shape batch
-        Bead volume V, m³.
+        Bead volume V, m³ (> 0, finite).
     magnetization : float or array_like, shape batch
-        Magnetization M, A/m.
+        Magnetization M, A/m (> 0, finite, as :class:`Bead`).
 
     Returns
     -------
     ndarray, shape of ``u``
         F_m, N.
 
+    Raises
+    ------
+    ParameterError
+        If an argument is out of its range or not real numbers, ``volume`` and ``magnetization`` do not
+        broadcast against ``u``'s members (its trailing axes), or F_m overflows.
+
     Examples
     --------
     >>> round(float(magnetic_force(0.0635, bead_volume(300e-6), 1.95e6)) * 1e6, 3)
     14.004
     """
+    f = "magnetic_force"
+    u = _v.real_array(f"{f}: u", u)
+    volume = _v.real_array(f"{f}: volume", volume, gt=0)
+    magnetization = _v.real_array(f"{f}: magnetization", magnetization, gt=0)
+    _broadcast(f, batch=u.shape[1:], volume=volume, magnetization=magnetization)
+    return _result(f, "F_m", lambda: _magnetic_force(u, volume, magnetization))
+
+
+def _magnetic_force(u, volume, magnetization):
+    # F_m = V M u, unchecked: the plant's per-period path
     return volume * magnetization * np.asarray(u, dtype=float)
+
+
+def _radius(f, radius):
+    return _v.real_array(f"{f}: radius", radius, ge=MIN_BEAD_RADIUS)
+
+
+def _density(f, name, density):
+    return _v.real_array(f"{f}: {name}", density, ge=MIN_DENSITY, le=MAX_DENSITY)
+
+
+def _viscosity(f, viscosity):
+    return _v.real_array(f"{f}: viscosity", viscosity, ge=MIN_VISCOSITY, le=MAX_VISCOSITY)
+
+
+def _broadcast(f, batch=None, **arrays):
+    # The arguments' shapes broadcast together (and, given a batch shape, into it), or ParameterError
+    shapes = {name: np.shape(a) for name, a in arrays.items()}
+    try:
+        shape = np.broadcast_shapes(*shapes.values(), *([batch] if batch is not None else []))
+        fits = batch is None or shape == batch
+    except ValueError:
+        fits = False
+    if not fits:
+        listed = ", ".join(f"{name} {shape}" for name, shape in shapes.items())
+        into = f" into the members' shape {batch}" if batch is not None else ""
+        raise ParameterError(f"{f}: the shapes {listed} do not broadcast{into}")
+
+
+def _result(f, what, compute):
+    # compute(), or ParameterError if it overflowed (its arguments were checked finite)
+    with np.errstate(over="ignore", invalid="ignore"):
+        value = compute()
+    if not np.all(np.isfinite(value)):
+        raise ParameterError(f"{f}: {what} overflows (past 1.798e+308): the arguments are too large")
+    return value

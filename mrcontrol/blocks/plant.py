@@ -17,8 +17,8 @@ import numpy as np
 
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from .physics import (
-    GRAVITY, Bead, Blood, DragCoefficients, apparent_weight, drag_coefficients, drag_from_coefficients,
-    magnetic_force,
+    GRAVITY, Bead, Blood, DragCoefficients, _magnetic_force, apparent_weight, drag_coefficients,
+    drag_from_coefficients,
 )
 
 __all__ = [
@@ -146,7 +146,7 @@ def _held_acceleration(u, d, force_gain, weight, inv_mass):
     # The forces that do not depend on v, summed once per period and divided by the mass:
     # (V M u - W_a ẑ + d) / m. The magnetic force is physics.magnetic_force with V M already multiplied
     # out (force_gain), so its magnetization is 1.
-    return (magnetic_force(u, force_gain, 1.0) - weight + d) * inv_mass
+    return (_magnetic_force(u, force_gain, 1.0) - weight + d) * inv_mass     # unchecked: once per period
 
 
 def _acceleration(v, held, v_f, drag_per_mass):

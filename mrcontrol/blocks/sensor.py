@@ -10,7 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
-from ..limits import MAX_POSITION
+from ..errors import ParameterError
+from ..limits import MAX_POSITION, MAX_STEPS
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = ["Sensor", "SENSOR_PARAMS", "noise_table", "noise_kernel", "sensor_noise_kernel", "sensor_kernel",
@@ -51,8 +52,11 @@ def noise_table(sensor, n_samples, n_axes, rng):
     ----------
     sensor : Sensor
         The noise kind and amplitude (reading 17).
-    n_samples, n_axes : int
-        Table size.
+    n_samples : int
+        Samples per axis, 1 to ``MAX_STEPS + 1`` (:data:`~mrcontrol.limits.MAX_STEPS`: a run's periods
+        and its first sample).
+    n_axes : int
+        Axes, 1 to 3 (x, y, z: ``len(mrcontrol.scenario.AXES)``).
     rng : numpy.random.Generator
         The only source of randomness; the same seed gives the same table.
 
@@ -61,17 +65,36 @@ def noise_table(sensor, n_samples, n_axes, rng):
     ndarray, shape (n_axes, n_samples)
         Noise, m.
 
+    Raises
+    ------
+    ParameterError
+        If ``sensor`` is not a :class:`Sensor`, a size is not an integer in its range, or ``rng`` is not a
+        :class:`numpy.random.Generator`.
+
     Examples
     --------
     >>> t = noise_table(Sensor("uniform", 1e-4), 1000, 1, np.random.default_rng(0))
     >>> t.shape, bool(np.abs(t).max() <= 1e-4)
     ((1, 1000), True)
     """
+    _check_table(sensor, n_samples, n_axes, rng)
     if sensor.noise == "uniform":
         return rng.uniform(-sensor.amplitude, sensor.amplitude, size=(n_axes, n_samples))
     if sensor.noise == "gaussian":
         return rng.normal(0.0, sensor.amplitude, size=(n_axes, n_samples))
     return np.zeros((n_axes, n_samples))
+
+
+def _check_table(sensor, n_samples, n_axes, rng):
+    # noise_table's arguments, each refused in one line naming it
+    from ..scenario import AXES                      # (scenario imports this module)
+    if not isinstance(sensor, Sensor):
+        raise ParameterError(f"noise_table: sensor = {_v.shown(sensor)}: must be a Sensor")
+    _v.integer("noise_table: n_samples", n_samples, ge=1, le=MAX_STEPS + 1)
+    _v.integer("noise_table: n_axes", n_axes, ge=1, le=len(AXES))
+    if not isinstance(rng, np.random.Generator):
+        raise ParameterError(f"noise_table: rng = {_v.shown(rng)}: must be a numpy.random.Generator "
+                             "(numpy.random.default_rng(seed))")
 
 
 def noise_kernel(table, dt):

@@ -42,23 +42,50 @@ def quintic_coefficients(p0, pf, tf, v0=0.0, vf=0.0, a0=0.0, af=0.0):
     Parameters
     ----------
     p0, pf : float or array_like
-        Start and end positions, m.
+        Start and end positions, m, each within ±:data:`~mrcontrol.limits.MAX_POSITION` (1 m), as
+        :class:`Segment`'s.
     tf : float
-        Segment duration, s (> 0).
+        Segment duration, s (:data:`~mrcontrol.limits.MIN_SEGMENT_DURATION` to
+        :data:`~mrcontrol.limits.MAX_SEGMENT_DURATION`, 1e-6 to 1e6).
     v0, vf, a0, af : float or array_like
-        Start and end velocities (m/s) and accelerations (m/s²).
+        Start and end velocities (m/s) and accelerations (m/s²), finite.
 
     Returns
     -------
     ndarray, shape (6, *broadcast shape)
         ``a[k]`` multiplies ``t**k``.
 
+    Raises
+    ------
+    ParameterError
+        If an argument is out of its range or not real numbers, the shapes do not broadcast, or a
+        coefficient overflows (velocities or accelerations too large for the duration).
+
     Examples
     --------
     >>> [round(float(a), 6) for a in quintic_coefficients(0.0, 0.01, 1.5)]
     [0.0, 0.0, 0.0, 0.02963, -0.02963, 0.007901]
     """
-    p0, pf, v0, vf, a0, af = np.broadcast_arrays(*(np.asarray(x, float) for x in (p0, pf, v0, vf, a0, af)))
+    f = "quintic_coefficients"
+    tf = _v.real(f"{f}: tf", tf, ge=MIN_SEGMENT_DURATION, le=MAX_SEGMENT_DURATION)
+    ends = {name: _v.real_array(f"{f}: {name}", x, ge=-MAX_POSITION, le=MAX_POSITION) for name, x in
+            (("p0", p0), ("pf", pf))}
+    rates = {name: _v.real_array(f"{f}: {name}", x) for name, x in (("v0", v0), ("vf", vf), ("a0", a0), ("af", af))}
+    try:
+        args = np.broadcast_arrays(*ends.values(), *rates.values())
+    except ValueError:
+        shapes = ", ".join(f"{name} {x.shape}" for name, x in {**ends, **rates}.items())
+        raise ParameterError(f"{f}: the shapes {shapes} do not broadcast") from None
+    with np.errstate(over="ignore", invalid="ignore"):
+        a = _quintic_coefficients(*args, tf)
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"{f}: a coefficient overflows (past 1.798e+308): v0, vf, a0 or af is too large "
+                             f"for tf = {tf!r}")
+    return a
+
+
+def _quintic_coefficients(p0, pf, v0, vf, a0, af, tf):
+    # eqs. 3-7 to 3-12 on checked, broadcast arrays
     a_0 = p0
     a_1 = v0
     a_2 = a0 / 2.0
@@ -259,12 +286,18 @@ def evaluate_trajectory(traj, t):
     traj : Trajectory
         The desired path.
     t : float or array_like, shape (n_t,)
-        Time, s. Before 0 the trajectory is at its start; after the end it holds its last point.
+        Time, s, not NaN. Before 0 (down to -inf) the trajectory is at its start; after the end (up to
+        inf) it holds its last point.
 
     Returns
     -------
     p_d, v_d, a_d : ndarray, shape (n_axes,) or (n_axes, n_t)
         In m, m/s and m/s².
+
+    Raises
+    ------
+    ParameterError
+        If ``traj`` is not a :class:`Trajectory` or ``t`` is not real numbers (NaN included).
 
     Examples
     --------
@@ -272,7 +305,9 @@ def evaluate_trajectory(traj, t):
     >>> round(float(p_d[0]), 9), round(float(v_d[0]), 9), round(float(a_d[0]), 9)
     (0.005, 0.0125, 0.0)
     """
-    t = np.asarray(t, dtype=float)
+    if not isinstance(traj, Trajectory):
+        raise ParameterError(f"evaluate_trajectory: traj = {_v.shown(traj)}: must be a Trajectory")
+    t = _v.real_array("evaluate_trajectory: t", t, allow_inf=True)
     if t.ndim == 0:                                  # one time point: Python floats, the same bits
         p, v, a = _at(traj, float(t))
         return np.array(p), np.array(v), np.array(a)
