@@ -1,5 +1,5 @@
-"""Apply each named mutation (issue 11's nine, and two of the parameter mechanism) to a copy of the package
-and run its module's unit tests.
+"""Apply each named mutation (issue 11's nine, two of the parameter mechanism, and issue 21's realistic
+one-line bugs) to a copy of the package and run the unit tests that must catch it.
 
 Each mutation is one textual patch of one source file; the script copies ``mrcontrol/``, ``tests/`` and
 ``pyproject.toml`` into a temporary folder, applies the patch there (the working tree is never touched),
@@ -12,7 +12,7 @@ code moved: update the patch, don't drop it).
 
 Run from the repository root::
 
-    python benchmarks/named_mutations.py            # all eleven, about 5 minutes on 2 cores
+    python benchmarks/named_mutations.py            # all of them, about 15 minutes on 2 cores
     python benchmarks/named_mutations.py --only tsm
     python benchmarks/named_mutations.py --only bead --no-baseline
 """
@@ -28,6 +28,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 BATCH_TESTS = ("tests/test_batch.py", "tests/test_batch_members.py", "tests/test_batch_diagrams.py")
+DERIVED = "tests/test_derived_params.py::test_every_parameter_per_member_equals_the_rebuilt_loop"
+DERIVED_IO = "tests/test_derived_params.py::test_every_parameter_through_python_control_equals_the_rebuilt_loop"
+FILTER_MEMBERS = "tests/blocks/test_filters_members.py"
+CROSSOVERS = "tests/studies/test_margin_crossovers.py::test_frequency_margins_choose_the_documented_crossover"
+SMALLEST = ("tests/studies/test_margin_crossovers.py::"
+            "test_the_smallest_over_breaks_reports_each_margin_with_its_own_break_and_crossover")
+BOUNDARIES = "tests/test_validation_boundaries.py"
 
 #: name → (what it breaks, file, original text, mutated text, the tests that must catch it)
 MUTATIONS = {
@@ -69,6 +76,80 @@ MUTATIONS = {
     "saturated-2pc": ("samples within 2 % of the limit counted as saturated", "mrcontrol/metrics.py",
                       "np.any(np.abs(u_sat) >= lim * (1 - 1e-12), axis=0)",
                       "np.any(np.abs(u_sat) >= lim * 0.98, axis=0)", ("tests/test_metrics.py",)),
+    # Issue 21: realistic one-line bugs of the kinds the suite missed. A value another block derives from
+    # a key, read from the build-time scenario instead of the member's parameters:
+    "observer-gbar-built": ("the observer's b̄ from the build-time Ḡ, not the member's controller.Gbar",
+                            "mrcontrol/blocks/observer.py",
+                            'gbar = values.get("controller.Gbar", gbar_fixed)', "gbar = gbar_fixed",
+                            (FILTER_MEMBERS, DERIVED)),
+    "kalman-r-sensor": ("the Kalman R from the build-time sensor, not the member's sensor.*",
+                        "mrcontrol/blocks/filters.py",
+                        's = sensor and section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)\n'
+                        "        return kalman_noise",
+                        "s = sensor\n        return kalman_noise", (FILTER_MEMBERS, DERIVED)),
+    "observer-r-sensor": ("the observer's R from the build-time sensor, not the member's sensor.*",
+                          "mrcontrol/blocks/observer.py",
+                          's = sensor and section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)',
+                          "s = sensor", (FILTER_MEMBERS, DERIVED)),
+    "ctrl-tc-built": ("the filtered differentiator's T_c from the build-time filter.time_constant",
+                      "mrcontrol/blocks/controller.py",
+                      'return control_gains(c), _time_constant(mode, values.get("filter.time_constant"))',
+                      "return control_gains(c), tc", (DERIVED,)),
+    "sat-umax-built": ("the actuator's limit from the build-time actuator.u_max", "mrcontrol/blocks/actuator.py",
+                       'return section_from_params(Actuator, "actuator", values, _PARAMS, limit=mode).limit_value',
+                       "return actuator.limit_value", (DERIVED,)),
+    # a derived value cached across params dicts: python-control's adapter re-prepares a block only when
+    # its first parameter changes
+    "prepared-first": ("a block re-prepared only when its first parameter changes (python-control engine)",
+                       "mrcontrol/blocks/kernel.py",
+                       "values = tuple(params[n] if n in params else self.kernel.params[n] for n in self.names)",
+                       "values = tuple(params[n] if n in params else self.kernel.params[n] for n in self.names[:1])"
+                       " + self.values[1:]", (DERIVED_IO,)),
+    "r-gaussian-third": ("the Gaussian sensor's R taken as σ²/3, the uniform formula", "mrcontrol/blocks/filters.py",
+                         "        r = sensor.amplitude**2\n", "        r = sensor.amplitude**2 / 3.0\n",
+                         (FILTER_MEMBERS,)),
+    # which crossover a margin is chosen from
+    "margin-pm-first": ("the phase margin at the first gain crossover, not the smallest in magnitude",
+                        "mrcontrol/studies/linear_analysis.py",
+                        "pm = min(pms, key=lambda p: abs(p[0]), default=(None, None))",
+                        "pm = pms[0] if pms else (None, None)", (CROSSOVERS,)),
+    "margin-gm-first": ("the gain margin at the first phase crossover with k > 1, not the smallest",
+                        "mrcontrol/studies/linear_analysis.py",
+                        "up = min((g for g in gms if g[0] > 1.0), default=(None, None))",
+                        "up = next((g for g in gms if g[0] > 1.0), (None, None))", (CROSSOVERS,)),
+    "margin-grm-min": ("the gain-reduction margin the smallest k < 1, not the largest",
+                       "mrcontrol/studies/linear_analysis.py",
+                       "down = max((g for g in gms if g[0] < 1.0), default=(None, None))",
+                       "down = min((g for g in gms if g[0] < 1.0), default=(None, None))", (CROSSOVERS,)),
+    "smallest-wg": ("'smallest' gives the phase crossover of the break with the smallest phase margin",
+                    "mrcontrol/studies/linear_analysis.py",
+                    '"phase_crossover_rad_s": records[g]["phase_crossover_rad_s"] if g else None',
+                    '"phase_crossover_rad_s": records[p]["phase_crossover_rad_s"] if p else None', (SMALLEST,)),
+    # an axis index off by one in a path of two or more axes (the same in 1-D)
+    "margin-axis-shift": ("the per-axis break directions shifted by one axis (x broken along z)",
+                          "mrcontrol/studies/linear_analysis.py",
+                          "axes = {a: np.eye(n)[i] for i, a in enumerate(scenario.axes)}",
+                          "axes = {a: np.eye(n)[i - 1] for i, a in enumerate(scenario.axes)}",
+                          ("tests/studies/test_linear_analysis_multiaxis.py::"
+                           "test_gain_margin_is_where_the_loop_with_that_command_scaled_goes_unstable",)),
+    # a value exactly at a limit (the messages unchanged)
+    "tc-floor-le": ("filter.time_constant exactly at its floor (sample_time x 1e-6) refused", "mrcontrol/scenario.py",
+                    "if self.filter.time_constant < low:", "if self.filter.time_constant <= low:", (BOUNDARIES,)),
+    "real-le-strict": ("every <= bound refuses the limit itself", "mrcontrol/_validate.py",
+                       "(le is not None and not value <= le)", "(le is not None and not value < le)", (BOUNDARIES,)),
+    "integer-le-strict": ("an integer at its upper limit (MAX_SUBSTEPS, the largest seed) refused",
+                          "mrcontrol/_validate.py",
+                          "(le is not None and value > le)", "(le is not None and value >= le)", (BOUNDARIES,)),
+    "drag-scale-gt": ("blood.drag_scale = 0 (documented >= 0) refused", "mrcontrol/blocks/physics.py",
+                      '_v.real("blood.drag_scale", self.drag_scale, ge=0)',
+                      '_v.real("blood.drag_scale", self.drag_scale, gt=0)', (BOUNDARIES,)),
+    "lowpass-tc-ge": ("filter.time_constant = 0 accepted through params by the low-pass (documented > 0)",
+                      "mrcontrol/blocks/filters.py",
+                      'values["filter.time_constant"], gt=0)', 'values["filter.time_constant"], ge=0)', (BOUNDARIES,)),
+    "flow-frequency-gt": ("blood.flow.frequency = 0 (a steady flow, documented 0 to ...) refused",
+                          "mrcontrol/blocks/environment.py",
+                          '_v.real("blood.flow.frequency", self.frequency, ge=0,',
+                          '_v.real("blood.flow.frequency", self.frequency, gt=0,', (BOUNDARIES,)),
 }
 
 

@@ -183,3 +183,15 @@ def test_the_duration_at_one_period_and_at_max_steps(sample_time):
         == limits.MAX_STEPS
     with pytest.raises(ParameterError, match=r"simulation\.duration = "):
         base.updated({"simulation.sample_time": L, "simulation.duration": (limits.MAX_STEPS + 1) * L})
+
+
+@pytest.mark.parametrize("sample_time", [0.002, 1e-6])
+def test_the_filter_time_constant_at_its_floor_of_sample_times(sample_time):
+    # the floor is relative to the period (scenario.MIN_TIME_CONSTANT_PERIODS), not a documented constant
+    from mrcontrol.scenario import MIN_TIME_CONSTANT_PERIODS
+    base = {"simulation.sample_time": sample_time, "simulation.duration": 10 * sample_time,
+            "blood.flow.frequency": 0.1}
+    low = sample_time * MIN_TIME_CONSTANT_PERIODS
+    assert mr.Scenario().updated({**base, "filter.time_constant": low}).filter.time_constant == low
+    with pytest.raises(ParameterError, match=r"filter\.time_constant = " + re.escape(repr(math.nextafter(low, 0)))):
+        mr.Scenario().updated({**base, "filter.time_constant": math.nextafter(low, 0)})
