@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import _validate as _v
 from ..errors import ParameterError
-from ..limits import MAX_POSITION, MAX_STEPS
+from ..limits import MAX_POSITION, MAX_SAMPLE_TIME, MAX_STEPS, MIN_SAMPLE_TIME
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = ["Sensor", "SENSOR_PARAMS", "noise_table", "noise_kernel", "sensor_noise_kernel", "sensor_kernel",
@@ -103,26 +103,37 @@ def noise_kernel(table, dt):
     Parameters
     ----------
     table : array_like, shape (n_axes, n_samples)
-        Noise, m.
+        Noise, m, finite; 1 to 3 axes, at least one sample.
     dt : float
-        Sample period, s.
+        Sample period, s (:data:`~mrcontrol.limits.MIN_SAMPLE_TIME` to :data:`~mrcontrol.limits.MAX_SAMPLE_TIME`).
 
     Returns
     -------
     Kernel
         ``p`` is the table with a member axis, shape (n_axes, n_samples, 1) (batched: B).
 
+    Raises
+    ------
+    ParameterError
+        If the table is not finite real numbers of that shape, or ``dt`` is out of its range.
+
     Examples
     --------
     >>> noise_kernel([[1e-5, 2e-5]], 0.002).output(0.002, None, None).tolist()
     [[2e-05]]
     """
-    table = np.array(table, dtype=float)[:, :, None]
+    from ..scenario import AXES                      # (scenario imports this module)
+    table = np.array(_v.real_array("noise_kernel: table", table))
+    if table.ndim != 2 or not 1 <= table.shape[0] <= len(AXES) or table.shape[1] < 1:
+        raise ParameterError(f"noise_kernel: table has shape {table.shape}: must be (n_axes, n_samples), "
+                             f"1 to {len(AXES)} axes and at least one sample")
+    table = table[:, :, None]
     table.setflags(write=False)
     return _playback(table, dt, {}, lambda values: table)
 
 
 def _playback(table, dt, params, prepare, prepare_batch=None):
+    dt = _v.real("noise source: dt", dt, ge=MIN_SAMPLE_TIME, le=MAX_SAMPLE_TIME)
     n_axes, n_samples = table.shape[:2]
 
     def output(t, x, u, p=table):
@@ -146,7 +157,7 @@ def sensor_noise_kernel(sensor, n_samples, n_axes, dt, seed=0):
     n_samples, n_axes : int
         Table size (structure: the run's length and axes).
     dt : float
-        Sample period, s.
+        Sample period, s (:data:`~mrcontrol.limits.MIN_SAMPLE_TIME` to :data:`~mrcontrol.limits.MAX_SAMPLE_TIME`).
     seed : int
         Seed of ``numpy.random.default_rng`` that draws the table.
 
@@ -214,7 +225,7 @@ def noise_source(table, dt, *, name="noise"):
     table : ndarray, shape (n_axes, n_samples)
         From :func:`noise_table`. Past its end the last column is held.
     dt : float
-        Sample period, s.
+        Sample period, s (:data:`~mrcontrol.limits.MIN_SAMPLE_TIME` to :data:`~mrcontrol.limits.MAX_SAMPLE_TIME`).
     name : str
         System name.
 
@@ -264,7 +275,7 @@ def sensor_noise_source(sensor, n_samples, n_axes, dt, *, seed=0, name="noise"):
     n_samples, n_axes : int
         Table size; past its end the last sample is held.
     dt : float
-        Sample period, s.
+        Sample period, s (:data:`~mrcontrol.limits.MIN_SAMPLE_TIME` to :data:`~mrcontrol.limits.MAX_SAMPLE_TIME`).
     seed : int
         Seed of ``numpy.random.default_rng``.
     name : str

@@ -68,6 +68,14 @@ REFUSED = [
     ("noise-seed-as-rng", lambda: mc.noise_table(mc.Sensor(), 3, 1, 7), r"noise_table: rng = 7: must be a numpy"),
     ("noise-sensor-str", lambda: mc.noise_table("uniform", 3, 1, rng()), r"noise_table: sensor = 'uniform': must be "
      r"a Sensor"),
+    ("noise-source-dt-zero", lambda: mc.noise_source(np.array([[1e-5]]), 0.0), r"noise source: dt = 0\.0: "
+     r"must be >= 1e-06 and <= 1"),
+    ("noise-kernel-dt-past", lambda: mc.sensor_noise_kernel(mc.Sensor(), 3, 1, math.nextafter(1.0, 2)),
+     r"noise source: dt = 1\.0000000000000002"),
+    ("noise-kernel-1d", lambda: mc.noise_kernel([1e-5], 0.002), r"noise_kernel: table has shape \(1,\): must be "
+     r"\(n_axes, n_samples\), 1 to 3 axes and at least one sample"),
+    ("noise-kernel-empty", lambda: mc.noise_kernel(np.zeros((1, 0)), 0.002), r"noise_kernel: table has shape \(1, 0\)"),
+    ("noise-kernel-nan", lambda: mc.noise_kernel([[0.0, NAN]], 0.002), r"noise_kernel: table\[0, 1\] = nan"),
     # quintic_coefficients: the duration within the segment limits, the ends within MAX_POSITION
     ("quintic-zero", lambda: mc.quintic_coefficients(0.0, 0.0, 0.0), r"quintic_coefficients: tf = 0\.0: "
      r"must be >= 1e-06 and <= 1e\+06"),
@@ -174,6 +182,8 @@ ACCEPTED = [
      mc.reynolds_number(0.1, R, RHO_F, ETA)),
     ("noise-largest", lambda: mc.noise_table(mc.Sensor("gaussian", 1.0), limits.MAX_STEPS + 1, 1, rng()).shape,
      (1, limits.MAX_STEPS + 1)),
+    ("noise-kernel-limits", lambda: mc.noise_kernel(np.zeros((3, 1)), limits.MIN_SAMPLE_TIME).output(
+        limits.MAX_SAMPLE_TIME, None, None)[:, 0], [0.0, 0.0, 0.0]),
     ("noise-three-axes-one-sample", lambda: mc.noise_table(mc.Sensor("uniform"), 1, np.int8(3), rng()).shape, (3, 1)),
 ]
 
