@@ -9,7 +9,9 @@ import warnings
 
 import numpy as np
 
+from ._validate import real_array
 from .blocks.physics import Bead
+from .errors import ParameterError
 from .vessel import Vessel
 
 __all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "tracking_error", "finite_prefix", "compute_metrics"]
@@ -109,6 +111,60 @@ def _member_sums(x, counts):
     return np.array(sums, dtype=float).reshape(x.shape[1:-1])
 
 
+def _samples(name, value):
+    """A rectangular array of real numbers as floats. NaN and inf are data here (a run that blew up),
+    and so is None, read as NaN: a run read back from JSON, or a member's u_max meaning no limit."""
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError, OverflowError):          # a ragged list
+        a = np.asarray([object()])
+    if a.dtype.kind == "O":
+        flat = [math.nan if v is None else v for v in a.ravel()]
+        if flat and not any(isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer,
+                                                                                np.floating)) for v in flat):
+            with np.errstate(over="ignore"):
+                return np.array(flat, dtype=float).reshape(a.shape)
+    elif a.dtype.kind in "iuf":
+        with np.errstate(over="ignore"):
+            return a.astype(float, copy=False)
+    raise ParameterError(f"compute_metrics: {name} = {_short(value)}: must be a number or a rectangular array "
+                         "of real numbers (None read as NaN)")
+
+
+def _short(value):
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _checked(t, p_d, p, u_sat, bounds, u_max, clearance):
+    """The arguments of :func:`compute_metrics` as float arrays, their shapes checked against ``p``'s."""
+    t = real_array("compute_metrics: t", t)
+    p = _samples("p", p)
+    if t.ndim != 1 or not t.size:
+        raise ParameterError(f"compute_metrics: t of shape {t.shape}: must be a non-empty 1-D array of times")
+    if not (p.ndim >= 2 and 1 <= p.shape[0] <= 3 and p.shape[-1] == t.size):
+        raise ParameterError(f"compute_metrics: p of shape {p.shape}: must be (n_axes, *batch, n_t) with 1 to 3 "
+                             f"axes and n_t = {t.size} samples, as t")
+    out = [t]
+    for name, value, shape in (("p_d", p_d, p.shape), ("p", p, p.shape), ("u_sat", u_sat, p.shape),
+                               ("u_max", u_max, p.shape[1:-1]), ("clearance", clearance, p.shape[1:])):
+        a = None if value is None else _samples(name, value)
+        if a is not None and _broadcast(a.shape, shape) != shape:
+            raise ParameterError(f"compute_metrics: {name} of shape {a.shape}: must broadcast to {shape}")
+        out.append(a)
+    bounds = real_array("compute_metrics: bounds", bounds, allow_inf=True)
+    if bounds.ndim != 1:
+        raise ParameterError(f"compute_metrics: bounds of shape {bounds.shape}: must be a 1-D array of times")
+    return out[0], out[1], out[2], out[3], bounds, out[4], out[5]
+
+
+def _broadcast(a, b):
+    try:
+        return np.broadcast_shapes(a, b)
+    except ValueError:
+        return None
+
+
 def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clearance=None):
     """The ``metrics.json`` values of one run, or of a batch of runs.
 
@@ -141,8 +197,7 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clea
         whose position or command turns non-finite is scored over the samples before that
         (:func:`finite_prefix`) and marked ``diverged``.
     """
-    t = np.asarray(t, dtype=float)
-    p = np.asarray(p, dtype=float)
+    t, p_d, p, u_sat, bounds, u_max, clearance = _checked(t, p_d, p, u_sat, bounds, u_max, clearance)
     valid = finite_prefix(p, u_sat)                        # (*batch, n_t)
     u_sat = np.where(valid, np.asarray(u_sat, dtype=float), np.nan)
     e = np.where(valid, tracking_error(p_d, p) * 1e3, np.nan)       # mm, (*batch, n_t)

@@ -355,3 +355,39 @@ def test_single_precision_records_are_scored_in_double_precision():
                              BOUNDS, 0.07, clearance=c.astype(float))
     for key in METRIC_KEYS:
         assert single[key] == pytest.approx(double[key], rel=1e-15, abs=0.0), key
+
+
+# --------------------------------------------------------------------------------------------------
+# Arguments that mean nothing: refused naming the argument (before: IndexError, numpy's "duplicate value
+# in 'axis'", broadcasting errors)
+# --------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("changes, message", [
+    ({"p": 0.0, "p_d": 0.0, "u_sat": 0.0}, r"p of shape \(\): must be \(n_axes, \*batch, n_t\) .* n_t = 7"),
+    ({"p": np.zeros((1, 6))}, r"p of shape \(1, 6\): must be .*n_t = 7 samples"),
+    ({"p": np.zeros((4, 7)), "p_d": np.zeros((4, 7)), "u_sat": np.zeros((4, 7))}, r"1 to 3 axes"),
+    ({"u_sat": np.zeros((1, 3))}, r"u_sat of shape \(1, 3\): must broadcast to \(1, 7\)"),
+    ({"p_d": np.zeros((2, 7))}, r"p_d of shape \(2, 7\): must broadcast to \(1, 7\)"),
+    ({"clearance": np.zeros(3)}, r"clearance of shape \(3,\): must broadcast to \(7,\)"),
+    ({"u_max": [0.07, 0.07]}, r"u_max of shape \(2,\): must broadcast to \(\)"),
+    ({"u_max": "0.07"}, r"u_max = '0.07': must be a number or a rectangular array"),
+    ({"p": [[0.0] * 6 + ["x"]]}, r"p = .*: must be a number or a rectangular array of real numbers"),
+    ({"p": [[0.0] * 7, [0.0]]}, r"p = .*rectangular"),
+    ({"u_sat": U.astype(complex)}, r"u_sat = .*real numbers"),
+    ({"t": T[:, None]}, r"t of shape \(7, 1\): must be a non-empty 1-D array"),
+    ({"t": np.array([0.0, math.nan, 1, 1.5, 2, 2.5, 3])}, r"t\[1\] = nan: must be finite"),
+    ({"bounds": [[0.0, 1.0]]}, r"bounds of shape \(1, 2\): must be a 1-D array"),
+])
+def test_meaningless_arguments_are_refused(changes, message):
+    from mrcontrol.errors import ParameterError
+    args = {"t": T, "p_d": P_D, "p": P, "u_sat": U, "bounds": BOUNDS, **changes}
+    with pytest.raises(ParameterError, match=message):
+        compute_metrics(**args)
+
+
+def test_a_member_without_a_limit_and_one_with():
+    # u_max per member, None meaning none: the member without one is never saturated
+    p, pd, u = (np.stack([a, a], axis=1) for a in (P, P_D, U))
+    got = compute_metrics(T, pd, p, u, BOUNDS, u_max=[0.03, None])
+    assert got["saturated_fraction"].tolist() == [compute_metrics(T, P_D, P, U, BOUNDS, u_max=0.03)
+                                                  ["saturated_fraction"], 0.0]
