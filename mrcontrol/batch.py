@@ -32,7 +32,7 @@ from .errors import ParameterError, UnknownKeyError
 from .diagram import build_loop, initial_state, scenario_params
 from .drawing import _check as _check_loop
 from .limits import MAX_BATCH_BYTES, MAX_MEMBERS, MAX_STEPS
-from .scheduling import feedthrough_order, output_owners, signal_layout
+from .scheduling import _FixedSum, feedthrough_order, output_owners, signal_layout
 from .simulation import scenario_metrics
 from .scenario import Scenario
 
@@ -46,7 +46,7 @@ class _Block(NamedTuple):
     inp: slice      # rows of the subsystem inputs in the interconnection's input list
     out: slice      # rows of its outputs in the output list
     state: slice    # rows of its states in the state vector
-    gather: object  # (source rows, gains) when each input has one source, else None
+    gather: object  # (source rows, gains) when each input has one source, else None (a _FixedSum)
     params: dict    # its parameters' values in this loop: the block's, then the loop's params
 
 
@@ -62,6 +62,9 @@ class Plan(NamedTuple):
     output_labels: tuple
     params: dict = {}    #: every parameter of the loop with its value (``loop.params`` resolved)
     dt: object = None
+    #: the loop's own index of each column of ``connect_map`` (the runner lays its signal rows out in
+    #: another order; a sum over several sources keeps the loop's order); None: the loop's order
+    columns: object = None
 
 
 def _no_kernel(sys):
@@ -122,7 +125,8 @@ def plan(loop, kernels=None):
 
 def _gather(rows):
     """How to read signals through ``rows`` of a map: a slice, an index array (with gains), or None
-    (a general matrix product) when a row sums several sources."""
+    (each row's fixed-order sum over its sources, :class:`~mrcontrol.scheduling._FixedSum`) when a row
+    sums several sources or has none."""
     if not rows.size or not np.all(np.count_nonzero(rows, axis=1) == 1):
         return None
     src = np.argmax(rows != 0, axis=1)
@@ -134,12 +138,14 @@ def _gather(rows):
     return (src, gain[:, None])
 
 
-def _reader(gather, matrix):
-    """A function ``Z -> rows`` reading signals as :func:`_gather` says (a view for a slice)."""
+def _reader(gather, matrix, order=None):
+    """A function ``Z -> rows`` reading signals as :func:`_gather` says (a view for a slice). A sum
+    adds its sources in ``order`` (:class:`~mrcontrol.scheduling._FixedSum`: not a matrix product,
+    whose last bits follow the batch's width), as :class:`~mrcontrol.scheduling.OrderedLoop` does."""
     if not matrix.shape[0]:                  # a source: no inputs
         return lambda Z, empty=np.zeros((0, 1)): empty
     if gather is None:
-        return matrix.__matmul__
+        return _FixedSum(matrix, order)
     if isinstance(gather, tuple):
         src, gain = gather
         return lambda Z: Z[src] * gain
@@ -341,11 +347,13 @@ class _Records:
         if self.matrix is None:
             g = _gather(omap[:, :n_out])
             src = (np.arange(n_out)[g] if g is not None and not isinstance(g, tuple) else None)
-        if src is None:                        # gains, sums or probes: every row in full
-            self.matrix = omap if self.matrix is None else self.matrix
+        if src is None:                        # gains, sums or probes: every row in full, summed in order
+            cols = np.arange(n_out) if plan_.columns is None else np.asarray(plan_.columns)
+            order = np.concatenate([cols, n_out + np.arange(omap.shape[1] - n_out)])
+            self.matrix = _FixedSum(omap, order)
             src, shared = np.arange(len(sel)), np.zeros(len(sel), dtype=bool)
             by_input = sorted(plan_.blocks, key=lambda rec: rec.inp.start)     # the input list's order
-            self.inputs = [_reader(rec.gather, plan_.connect_map[rec.inp]) for rec in by_input
+            self.inputs = [_reader(rec.gather, plan_.connect_map[rec.inp], plan_.columns) for rec in by_input
                            if rec.inp.stop > rec.inp.start]                # a source adds no rows
         else:
             owner = output_owners([rec.out for rec in plan_.blocks], n_out)
@@ -370,7 +378,7 @@ class _Records:
             bad = ~np.all(np.isfinite(Y[self.watch]), axis=0) & (self.finite > k)
             self.finite[bad] = k
         if self.matrix is not None:
-            Y = self.matrix @ np.concatenate([Y] + [read(Y) for read in self.inputs])
+            Y = self.matrix(np.concatenate([Y] + [read(Y) for read in self.inputs]))
         for out, rows in self.writes:
             out[k] = Y[rows]
         if self.once.shape[1]:
@@ -439,7 +447,7 @@ def _program(plan_, sel, params, times, B):
             with np.errstate(all="ignore"):
                 tables.append((rec.out, _timeline(rec, times, p)))
         elif on:
-            blocks.append((rec, p, _reader(rec.gather, plan_.connect_map[rec.inp])))
+            blocks.append((rec, p, _reader(rec.gather, plan_.connect_map[rec.inp], plan_.columns)))
     return blocks, shared, _merged(tables)
 
 
@@ -478,7 +486,8 @@ def _laid_out(plan_):
         blocks.append(rec._replace(out=out, gather=_gather(cm[rec.inp])))
     om = plan_.output_map
     om = np.concatenate([om[:, :plan_.n_outputs][:, perm], om[:, plan_.n_outputs:]], axis=1)
-    return plan_._replace(blocks=tuple(blocks), connect_map=cm, output_map=om)
+    columns = perm if plan_.columns is None else np.asarray(plan_.columns)[perm]
+    return plan_._replace(blocks=tuple(blocks), connect_map=cm, output_map=om, columns=columns)
 
 
 def _step(plan_, x0, times, sel, params, states=False, groups=None):

@@ -201,6 +201,57 @@ def _closes(after, pairs):
     return False
 
 
+class _FixedSum:
+    """A map (destination rows × source columns) applied as, for each row, the sum over its nonzero
+    columns in a fixed order of gain × column: plain elementwise products and sums. A column of the
+    result has the same bits alone or beside any others, where a matrix product (BLAS) sums in an
+    order, blocked and with fused multiply-adds, that follows the number of columns. The batched runner
+    (:mod:`mrcontrol.batch`) and :class:`OrderedLoop` apply maps with it, so a batch member and its
+    single run sum alike.
+
+    Parameters
+    ----------
+    matrix : ndarray, shape (n_rows, n_columns)
+        The map (python-control's ``connect_map``, ``output_map`` or their rows).
+    order : ndarray of int, shape (n_columns,), optional
+        Each column's rank in the summing order (the loop's own column index when the batched runner has
+        laid its columns out otherwise); default the column index.
+    """
+
+    __slots__ = ("n", "steps", "gather")
+
+    def __init__(self, matrix, order=None):
+        matrix = np.asarray(matrix, dtype=float)
+        rank = np.arange(matrix.shape[1]) if order is None else np.asarray(order)
+        per_row = []
+        for row in matrix:
+            cols = np.nonzero(row)[0]
+            per_row.append(cols[np.argsort(rank[cols], kind="stable")])
+        self.n, steps = matrix.shape[0], []
+        for k in range(max(map(len, per_row), default=0)):      # step k: every row's k-th term
+            rows = np.array([r for r, cols in enumerate(per_row) if len(cols) > k], dtype=int)
+            src = np.array([per_row[r][k] for r in rows], dtype=int)
+            gain = matrix[rows, src]
+            whole = len(rows) == self.n                          # every row: a slice, a view to write
+            steps.append((slice(0, self.n) if whole else rows, src, None if np.all(gain == 1.0) else gain))
+        self.steps = tuple(steps)
+        one = len(steps) == 1 and isinstance(steps[0][0], slice) and steps[0][2] is None
+        self.gather = steps[0][1] if one else None               # each row one source, gain 1: a copy
+
+    def __call__(self, Z):
+        """The map applied to ``Z``, shape (n_columns,) or (n_columns, B): shape (n_rows,) or (n_rows, B)."""
+        if self.gather is not None:
+            return Z[self.gather]
+        out = np.zeros((self.n,) + Z.shape[1:])
+        for k, (rows, src, gain) in enumerate(self.steps):
+            term = Z[src] if gain is None else Z[src] * (gain if Z.ndim == 1 else gain[:, None])
+            if k:
+                out[rows] += term
+            else:
+                out[rows] = term
+        return out
+
+
 def _slices(counts):
     edges = np.concatenate([[0], np.cumsum(counts)]).astype(int)
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
@@ -211,9 +262,15 @@ class OrderedLoop(control.InterconnectedSystem):
 
     It is an ``InterconnectedSystem`` in every other respect: ``control.input_output_response``,
     ``control.linearize``, ``control.find_operating_point`` and ``control.interconnect`` take it as they
-    take any. Its signals equal python-control's own sweep to the last bit
-    (``tests/test_scheduling.py``); a loop whose blocks cannot be ordered (a cycle through blocks that
-    declare no feedthrough) falls back to python-control's sweep. Make one with :func:`ordered`.
+    take any. It sums each input and loop output over its sources in a fixed order (:class:`_FixedSum`),
+    as the batched runner does, so a run of it and the batched runner's member have the same bits. Its
+    signals equal python-control's own sweep to the last bit (``tests/test_scheduling.py``) wherever each
+    input and output reads one source (with any gain) or sums two with gains ±1; a sum of three or more,
+    or of two with other gains, may differ in the last bits (python-control's matrix product sums in
+    another order, with fused multiply-adds), and a non-finite signal reaches only what is wired to it
+    (in the product, 0 × inf is NaN in every input). A loop whose blocks cannot be ordered (a cycle
+    through blocks that declare no feedthrough) falls back to python-control's sweep. Make one with
+    :func:`ordered`.
     """
 
     def _schedule(self):
@@ -227,9 +284,12 @@ class OrderedLoop(control.InterconnectedSystem):
                                           np.asarray(self.connect_map), [s.name for s in self.syslist])
             except AlgebraicLoopError:
                 order = None
+            cm, im = np.asarray(self.connect_map), np.asarray(self.input_map)
+            inputs = im.shape[1] > 0               # without external inputs there is nothing to add
             sched = () if order is None else tuple(
-                (self.syslist[j], states[j], outs[j], self.connect_map[ins[j]], self.input_map[ins[j]])
+                (self.syslist[j], states[j], outs[j], _FixedSum(cm[ins[j]]), im[ins[j]] if inputs else None)
                 for j in order)
+            self._mr_maps = (_FixedSum(cm), im if inputs else None, _FixedSum(self.output_map))
             self._mr_schedule, self._mr_last = sched, None
         return sched
 
@@ -249,11 +309,20 @@ class OrderedLoop(control.InterconnectedSystem):
         ylist = np.zeros(n_out + n_in)
         y = ylist[:n_out]
         for sys, xs, ys, cm, im in sched:            # its direct inputs are final when it runs
-            ylist[ys] = sys._out(t, x[xs], cm @ y + np.dot(im, u)).reshape(-1)
-        ulist = self.connect_map @ y + np.dot(self.input_map, u)    # python-control's final inputs
+            ylist[ys] = sys._out(t, x[xs], cm(y) if im is None else cm(y) + np.dot(im, u)).reshape(-1)
+        cm, im, _ = self._mr_maps                    # the final inputs, summed as the batched runner sums
+        ulist = cm(y) if im is None else cm(y) + np.dot(im, u)
         ylist[n_out:] = ulist
         self._mr_last = (key, (ulist, ylist))
         return ulist, ylist
+
+    def _out(self, t, x, u):
+        # the loop outputs from [outputs; inputs], summed as the batched runner sums (python-control's
+        # own: output_map @ ylist); a loop it cannot order keeps python-control's
+        if not self._schedule():
+            return super()._out(t, x, u)
+        _, ylist = self._compute_static_io(t, np.array(x, ndmin=1), np.array(u, ndmin=1))
+        return self._mr_maps[2](ylist)
 
 
 def ordered(loop):
