@@ -101,13 +101,14 @@ def vector(name, value, *, length=None):
     return out
 
 
-def real_array(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
+def real_array(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False, allow_nan=False):
     """``value`` as a float ndarray (a number as a 0-d array), each element checked like :func:`real`.
 
     Refused with a :class:`ParameterError` naming ``name`` (and the index of the first bad element):
     anything that is not a number or a rectangular array of real numbers (bools, strings, bytes, None,
     complex numbers, objects, ragged lists, integers past the largest float), NaN, ±inf unless
-    ``allow_inf``, and values outside ``gt``/``ge``/``lt``/``le``.
+    ``allow_inf``, and values outside ``gt``/``ge``/``lt``/``le``. With ``allow_nan`` a NaN passes (a
+    command that blew up is data, not a mistake).
     """
     try:
         a = np.asarray(value)
@@ -120,10 +121,12 @@ def real_array(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=Fal
         raise ParameterError(f"{name} = {_short(value)}: must be a real number or a rectangular array of them")
     with np.errstate(over="ignore", invalid="ignore"):      # a long double past the largest float is inf
         a = a.astype(float, copy=False)
-        ok = ~np.isnan(a) if allow_inf else np.isfinite(a)
+        nan = np.isnan(a)
+        ok = ~np.isinf(a) | allow_inf
+        ok &= ~nan | allow_nan
         for bound, holds in ((gt, np.greater), (ge, np.greater_equal), (lt, np.less), (le, np.less_equal)):
             if bound is not None:
-                ok &= holds(a, bound)
+                ok &= holds(a, bound) | (nan & allow_nan)
     if not ok.all():
         index = tuple(int(i) for i in np.argwhere(~ok)[0])
         x = float(a[index])

@@ -57,7 +57,8 @@ def saturate(u, u_max, norm=False):
     Parameters
     ----------
     u : array_like, shape (n_axes, *batch)
-        Command, T/m, finite. A number is one axis.
+        Command, T/m, finite, or NaN where it blew up (NaN stays NaN; under ``norm`` the whole vector
+        turns NaN). A number is one axis.
     u_max : float or array_like, shape batch
         Limit, T/m (> 0); ``inf`` for none. An array has one limit per member (``u``'s trailing axes).
     norm : bool
@@ -71,7 +72,7 @@ def saturate(u, u_max, norm=False):
     Raises
     ------
     ParameterError
-        If ``u`` is not finite real numbers, ``u_max`` is not > 0 (NaN included) or does not broadcast
+        If ``u`` is not real numbers (finite or NaN), ``u_max`` is not > 0 (NaN included) or does not broadcast
         against ``u``'s members, or ``norm`` is not a bool.
 
     Examples
@@ -81,7 +82,7 @@ def saturate(u, u_max, norm=False):
     >>> [round(x, 12) for x in saturate([0.3, 0.4], 0.05, norm=True).tolist()]
     [0.03, 0.04]
     """
-    u = _v.real_array("saturate: u", u)
+    u = _v.real_array("saturate: u", u, allow_nan=True)    # a command that blew up stays NaN
     u_max = _v.real_array("saturate: u_max", u_max, gt=0, allow_inf=True)
     if not isinstance(norm, (bool, np.bool_)):
         raise ParameterError(f"saturate: norm = {_v.shown(norm)}: must be True or False")

@@ -40,7 +40,7 @@ REFUSED = [
     ("sat-limit--inf", lambda: mc.saturate(0.1, -INF), r"saturate: u_max = -inf: must be > 0"),
     ("sat-limit-str", lambda: mc.saturate(0.1, "0.07"), r"saturate: u_max = '0\.07': must be a real number"),
     ("sat-limit-bool", lambda: mc.saturate(0.1, True), r"saturate: u_max = True: must be a real number"),
-    ("sat-u-nan", lambda: mc.saturate([0.1, NAN], 0.07), r"saturate: u\[1\] = nan: must be finite"),
+    ("sat-u-inf", lambda: mc.saturate([0.1, INF], 0.07), r"saturate: u\[1\] = inf: must be finite"),
     ("sat-u-inf", lambda: mc.saturate([[INF]], 0.07, norm=True), r"saturate: u\[0, 0\] = inf: must be finite"),
     ("sat-u-complex", lambda: mc.saturate([1j], 0.07), r"saturate: u = \[1j\]: must be a real number"),
     ("sat-u-object", lambda: mc.saturate([0.1, None], 0.07), r"saturate: u\[1\] = None: must be a real number"),
@@ -211,6 +211,13 @@ def test_saturate_minus_zero_keeps_its_sign():
 ])
 def test_saturate_gives_the_kernels_bits(u, u_max, norm):
     np.testing.assert_array_equal(mc.saturate(u, u_max, norm), actuator._saturate(u, u_max, norm))
+
+
+def test_saturate_keeps_nan_for_a_diverged_command():
+    # a command that blew up is data: NaN stays NaN per axis, and turns the whole vector NaN under the norm
+    got = mc.saturate([0.1, NAN], 0.07)
+    assert got[0] == 0.07 and np.isnan(got[1])
+    assert np.isnan(mc.saturate([0.1, NAN], 0.07, norm=True)).all()
 
 
 def test_the_saturation_kernel_keeps_nan_for_a_diverged_command():
