@@ -350,6 +350,8 @@ def _seeds(seeds, grid):
     if "simulation.seed" in grid:
         raise ParameterError(f"seeds = {seeds!r} and grid simulation.seed both set the seed; give only one "
                              "(without seeds, each member runs its grid seed)")
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > MAX_MEMBERS:
+        return range(seeds)                   # too many members: _check_count says so, with the count
     return seed_list(seeds, most=None)        # a sweep's seeds are bounded by MAX_MEMBERS (_check_count)
 
 
