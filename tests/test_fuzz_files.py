@@ -347,7 +347,7 @@ def test_output_folder_cases(make, place, tmp_path):
         assert snapshot(place) == before, "refused, but the place changed"
         return
     assert err == "", repr(err)
-    real = os.path.realpath(out)
+    real = os.fsdecode(os.path.realpath(out))      # a bytes --out (a name that is not UTF-8) lists as str
     assert OUTPUTS["simulate"] <= set(os.listdir(real)), sorted(os.listdir(real))
     for name in OUTPUTS["simulate"]:
         with open(os.path.join(real, name), "rb") as f:
