@@ -152,6 +152,13 @@ def _reader(gather, matrix, order=None):
     return lambda Z: Z[gather]
 
 
+def _zeros(n, B):
+    # a reader of inputs no loop output reads: zeros (never read by the output map's sums)
+    zeros = np.zeros((n, B))
+    zeros.setflags(write=False)
+    return lambda Z: zeros
+
+
 def check_params(known, params, where="params"):
     """Refuse parameter names a loop does not have (python-control would ignore them silently).
 
@@ -353,8 +360,10 @@ class _Records:
             self.matrix = _FixedSum(omap, order)
             src, shared = np.arange(len(sel)), np.zeros(len(sel), dtype=bool)
             by_input = sorted(plan_.blocks, key=lambda rec: rec.inp.start)     # the input list's order
-            self.inputs = [_reader(rec.gather, plan_.connect_map[rec.inp], plan_.columns) for rec in by_input
-                           if rec.inp.stop > rec.inp.start]                # a source adds no rows
+            probed = np.any(omap[:, n_out:] != 0, axis=0)                   # the inputs an output reads
+            self.inputs = [_reader(rec.gather, plan_.connect_map[rec.inp], plan_.columns)
+                           if probed[rec.inp].any() else _zeros(rec.inp.stop - rec.inp.start, B)
+                           for rec in by_input if rec.inp.stop > rec.inp.start]    # a source adds no rows
         else:
             owner = output_owners([rec.out for rec in plan_.blocks], n_out)
             shared = np.array([shared[owner[r]] for r in src], dtype=bool)

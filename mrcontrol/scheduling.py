@@ -218,7 +218,7 @@ class _FixedSum:
         laid its columns out otherwise); default the column index.
     """
 
-    __slots__ = ("n", "steps", "gather")
+    __slots__ = ("n", "steps", "gather", "fill", "dense")
 
     def __init__(self, matrix, order=None):
         matrix = np.asarray(matrix, dtype=float)
@@ -232,24 +232,52 @@ class _FixedSum:
             rows = np.array([r for r, cols in enumerate(per_row) if len(cols) > k], dtype=int)
             src = np.array([per_row[r][k] for r in rows], dtype=int)
             gain = matrix[rows, src]
-            whole = len(rows) == self.n                          # every row: a slice, a view to write
-            steps.append((slice(0, self.n) if whole else rows, src, None if np.all(gain == 1.0) else gain))
+            gains = None if np.all(gain == 1.0) else (gain, gain[:, None])   # for (n,) and (n, B)
+            steps.append((_run(rows), _run(src), gains))
         self.steps = tuple(steps)
-        one = len(steps) == 1 and isinstance(steps[0][0], slice) and steps[0][2] is None
-        self.gather = steps[0][1] if one else None               # each row one source, gain 1: a copy
+        first = steps[0][0] if steps else None
+        whole = isinstance(first, slice) and first == slice(0, self.n)   # every row has a source
+        self.gather = steps[0][1] if whole and len(steps) == 1 and steps[0][2] is None else None  # a copy
+        self.fill = np.empty if whole else np.zeros                # a row without a source is 0
+        self.dense = None                                          # rows of K >= 2 terms each: one gather
+        if len(steps) >= 2 and all(isinstance(r, slice) and r == slice(0, self.n) for r, _, _ in steps):
+            src = np.concatenate([np.arange(s.start, s.stop) if isinstance(s, slice) else s for _, s, _ in steps])
+            gain = np.concatenate([np.ones(self.n) if g is None else g[0] for _, _, g in steps])
+            self.dense = (src, None if np.all(gain == 1.0) else (gain, gain[:, None]), len(steps))
 
     def __call__(self, Z):
         """The map applied to ``Z``, shape (n_columns,) or (n_columns, B): shape (n_rows,) or (n_rows, B)."""
         if self.gather is not None:
-            return Z[self.gather]
-        out = np.zeros((self.n,) + Z.shape[1:])
-        for k, (rows, src, gain) in enumerate(self.steps):
-            term = Z[src] if gain is None else Z[src] * (gain if Z.ndim == 1 else gain[:, None])
-            if k:
-                out[rows] += term
+            return Z[self.gather].copy() if isinstance(self.gather, slice) else Z[self.gather]
+        two = Z.ndim - 1
+        if self.dense is not None:                  # the terms, k-major: each row's k-th at k n + row
+            src, gains, K = self.dense
+            terms, n = (Z[src] if gains is None else Z[src] * gains[two]), self.n
+            out = terms[:n] + terms[n:2 * n]
+            for k in range(2, K):
+                out += terms[k * n:(k + 1) * n]
+            return out
+        out = self.fill((self.n,) + Z.shape[1:])
+        for k, (rows, src, gains) in enumerate(self.steps):
+            if not k:
+                if gains is None:
+                    out[rows] = Z[src]
+                elif isinstance(rows, slice):
+                    np.multiply(Z[src], gains[two], out=out[rows])
+                else:
+                    out[rows] = Z[src] * gains[two]
+            elif gains is None:
+                out[rows] += Z[src]
             else:
-                out[rows] = term
+                out[rows] += Z[src] * gains[two]
         return out
+
+
+def _run(idx):
+    # consecutive indices as a slice (a view to read and write), else the index array
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
 
 
 def _slices(counts):
