@@ -20,7 +20,6 @@ import contextlib
 import io
 import os
 import shutil
-import signal
 import stat
 import sys
 import tempfile
@@ -32,6 +31,7 @@ from hypothesis import strategies as st
 
 import mrcontrol as mc
 from mrcontrol.cli import main
+from test_fuzz_scenario import time_limit
 
 FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=30, report_multiple_bugs=False,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
@@ -44,25 +44,12 @@ OUTPUTS = {"simulate": {"metrics.json", "plot.png", "timeseries.csv"},
 SHORT = "[simulation]\nduration = 0.02\n"
 
 
-@contextlib.contextmanager
-def time_limit(seconds=SECONDS):
-    def fail(signum, frame):
-        raise TimeoutError(f"a command ran for more than {seconds} s")
-    old = signal.signal(signal.SIGALRM, fail)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
-
-
 def cli(*argv):
     """``main(argv)`` in this process: (exit status, stdout, stderr). Standard output and error are
     strict UTF-8 streams, as on a UTF-8 terminal (a name that is not UTF-8 must still print)."""
     out = io.TextIOWrapper(io.BytesIO(), encoding="utf-8", write_through=True)
     err = io.TextIOWrapper(io.BytesIO(), encoding="utf-8", write_through=True)
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), time_limit():
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), time_limit(SECONDS):
         rc = main([os.fsdecode(a) if isinstance(a, bytes) else str(a) for a in argv])
     return rc, out.buffer.getvalue().decode("utf-8"), err.buffer.getvalue().decode("utf-8")
 
