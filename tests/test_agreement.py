@@ -5,8 +5,9 @@
   states, labels and metrics.
 * A member of a batch equals ``control.input_output_response``'s run within 1e-9 m in position and
   1e-9 T/m in command: noise figures run as a two-member batch (seeds 0 and 1) and member 1 is compared,
-  so that batching members with different noise is covered too. (A batch of several members may differ
-  from one member in the last bit: BLAS sums a matrix product of another shape in another order.)
+  so that batching members with different noise is covered too. (A member equals its own batch of one
+  to the bit, whatever else is in its batch: ``tests/test_member_identity.py`` and
+  ``tests/test_member_identity_diagrams.py``.)
 
 What this proves, and what it does not: the engines call the same kernels and score them with the
 same metrics, so their agreement proves the scheduling, the signal routing and the adapters (the

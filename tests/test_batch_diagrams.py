@@ -173,7 +173,7 @@ def _sum_diagram(sources):
 def test_an_input_summed_from_two_sources(sources):
     sys = _sum_diagram(sources)
     s_rec = next(r for r in plan(sys).blocks if r.name == "s")
-    assert s_rec.gather is None                              # the runner's matrix-product branch
+    assert s_rec.gather is None                              # the runner's fixed-order-sum branch
     ref = _check_equal(sys, X0_SUM)
     g = 1.0 if isinstance(sources[1], str) else sources[1][2]
     np.testing.assert_allclose(ref[3], ref[0] + g * ref[1], rtol=0, atol=TOL)   # s.v = a.y + g b.y
