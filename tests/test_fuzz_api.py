@@ -18,7 +18,6 @@ import datetime
 import math
 import os
 import resource
-import signal
 import sys
 
 import numpy as np
@@ -29,6 +28,7 @@ from hypothesis.extra import numpy as hnp
 
 import mrcontrol as mc
 from mrcontrol import MrcontrolError
+from test_fuzz_scenario import time_limit
 
 # report_multiple_bugs=False: while a defect is open, hypothesis shrinks one failure per test, not every
 # distinct one (minutes for compute_metrics), so that a failing run stays within CI's time.
@@ -43,9 +43,6 @@ SECONDS, EXTRA_BYTES = 20, 1_500_000_000
 @contextlib.contextmanager
 def bounded():
     """At most :data:`SECONDS` of wall time and :data:`EXTRA_BYTES` more address space than now."""
-    def fail(signum, frame):
-        raise TimeoutError(f"a call ran for more than {SECONDS} s")
-    old_handler = signal.signal(signal.SIGALRM, fail)
     old_limit = resource.getrlimit(resource.RLIMIT_AS)
     if os.path.exists("/proc/self/statm"):            # Linux: cap the address space (elsewhere, time only)
         with open("/proc/self/statm") as f:
@@ -54,13 +51,11 @@ def bounded():
         if old_limit[1] != resource.RLIM_INFINITY:
             cap = min(cap, old_limit[1])
         resource.setrlimit(resource.RLIMIT_AS, (cap, old_limit[1]))
-    signal.alarm(SECONDS)
     try:
-        yield
+        with time_limit(SECONDS):
+            yield
     finally:
-        signal.alarm(0)
         resource.setrlimit(resource.RLIMIT_AS, old_limit)
-        signal.signal(signal.SIGALRM, old_handler)
 
 
 @contextlib.contextmanager
