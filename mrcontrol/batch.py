@@ -623,22 +623,55 @@ class BatchResult(NamedTuple):
         cols = {k: [m.get(k) for m in self.params] for k in names}
         return {k: v for k, v in cols.items() if any(repr(x) != repr(v[0]) for x in v[1:])}
 
+    def summary(self):
+        """Of each recorded signal row, per member: its last value and its largest magnitude.
+
+        Returns
+        -------
+        dict
+            ``"<label> final"`` and ``"<label> peak |.|"`` → array (B,), in the signal's own unit, for each
+            row label ``name[i]`` of :attr:`signals` (a member that diverged has nan or inf there).
+        """
+        out = {}
+        for name, rows in self.signals.items():
+            for i, row in enumerate(np.asarray(rows)):
+                out[f"{name}[{i}] final"] = row[:, -1]
+                with np.errstate(invalid="ignore"):
+                    out[f"{name}[{i}] peak |.|"] = np.max(np.abs(row), axis=1)
+        return out
+
     def to_records(self):
-        """One dict per member: its varying parameters, then its metrics."""
+        """One dict per member: its varying parameters, then its metrics (:func:`simulate_batch`) or, for a
+        result without metrics (:func:`batch_response`), its :meth:`summary`."""
         vary = self.varying()
-        return [{**{k: v[i] for k, v in vary.items()}, **{k: _scalar(m[i]) for k, m in self.metrics.items()}}
+        cols = self.metrics or self.summary()
+        return [{**{k: v[i] for k, v in vary.items()}, **{k: _scalar(m[i]) for k, m in cols.items()}}
                 for i in range(self.n_members)]
 
-    def to_pandas(self):
-        """A ``pandas.DataFrame``, one row per member: varying parameters and metrics
-        (``pip install 'mrcontrol[tables]'``).
+    def to_pandas(self, signals=False):
+        """A ``pandas.DataFrame`` (``pip install 'mrcontrol[tables]'``).
+
+        Parameters
+        ----------
+        signals : bool
+            False: one row per member, as :meth:`to_records`. True: the time series, one row per member
+            and sample, like ``control.TimeResponseData.to_pandas``: ``member``, ``time`` (s), then a
+            column per recorded signal row (``p[0]``, …).
 
         Raises
         ------
         ImportError
             Without pandas, naming the extra that installs it.
         """
-        return _io.pandas_module().DataFrame(self.to_records())
+        pd = _io.pandas_module()
+        if not signals:
+            return pd.DataFrame(self.to_records())
+        B, n_t = self.n_members, len(self.time)
+        cols = {"member": np.repeat(np.arange(B), n_t), "time": np.tile(self.time, B)}
+        for name, rows in self.signals.items():
+            for i, row in enumerate(np.asarray(rows)):
+                cols[f"{name}[{i}]"] = row.reshape(-1)
+        return pd.DataFrame(cols)
 
     def __repr__(self):
         t = self.time

@@ -135,7 +135,26 @@ def test_batch_response_result_has_no_metrics_and_says_so():
     assert res.metrics == {} and res.scenarios is None
     assert repr(res) == ("<BatchResult 2 members × 80 samples (0–3.95 s); signals w, y; 0 metrics; "
                          "varying: fb.k>")
-    assert res.to_records() == [{"fb.k": 0.1}, {"fb.k": 0.2}]
+    w, y = res.signals["w"], res.signals["y"]
+    rec = res.to_records()
+    assert [r["fb.k"] for r in rec] == [0.1, 0.2]
+    assert list(rec[0]) == ["fb.k", "w[0] final", "w[0] peak |.|", "y[0] final", "y[0] peak |.|"]
+    for m in range(2):                       # the summary, by hand from the signals
+        assert rec[m]["y[0] final"] == y[0, m, -1]
+        assert rec[m]["y[0] peak |.|"] == max(abs(v) for v in y[0, m])
+        assert rec[m]["w[0] peak |.|"] == max(abs(v) for v in w[0, m])
+
+
+def test_batch_response_to_pandas_holds_the_summary_and_the_signals():
+    pytest.importorskip("pandas")
+    res = mr.batch_response(_loop(), T, [0.0, 0.0], params={"fb.k": [0.1, 0.2]})
+    df = res.to_pandas()
+    assert df.shape == (2, 5) and df["y[0] final"].tolist() == res.signals["y"][0, :, -1].tolist()
+    long = res.to_pandas(signals=True)
+    assert list(long.columns) == ["member", "time", "w[0]", "y[0]"] and long.shape == (2 * len(T), 4)
+    second = long[long["member"] == 1]
+    assert second["time"].tolist() == res.time.tolist()
+    assert second["y[0]"].tolist() == res.signals["y"][0, 1].tolist()
 
 
 def test_to_pandas_without_pandas_names_the_extra(monkeypatch):
