@@ -268,7 +268,7 @@ def _default(func, name):
 
 def _parser():
     from . import __version__
-    p = _Parser(prog="mrcontrol", description=__doc__.splitlines()[0])
+    p = _Parser(prog="mrcontrol", description=__doc__.splitlines()[0].replace("``", ""))
     p.add_argument("--version", action="version", version=f"mrcontrol {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add in (_add_simulate, _add_reproduce, _add_analyze, _add_sweep, _add_tune, _add_compare_filters,

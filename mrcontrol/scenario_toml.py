@@ -102,9 +102,34 @@ def _parameters(doc):
 
 
 def _plain(text):
-    # reST roles and literals as plain text: :data:`~a.B` -> B, ``x`` -> x.
+    # reST as a TOML reader reads it: a limit's name as its value (:data:`~a.MAX_X` -> 1e6), a range the
+    # text then gives twice once, a module by its dotted name, other roles by their last part, ``x`` -> x.
+    text = re.sub(r":data:`~?(?:[\w.]+\.)?([A-Z][A-Z0-9_]*)`", lambda m: _limit(m.group(1)), text)
+    text = re.sub(r"\(([^,()]+) to ([^,()]+), ([^,()]+) to ([^,()]+)\)", _once, text)
+    text = re.sub(r", :func:`[^`]+`", "", text)     # the Python function that checks it: no TOML reader's
+    text = re.sub(r":mod:`~?([\w.]+)`", r"\1", text)
     text = re.sub(r":\w+:`~?(?:[\w.]+\.)?([^`]+)`", r"\1", text)
     return text.replace("``", "")
+
+
+def _limit(name):
+    # the value of the limit ``name`` (mrcontrol.limits, or the bead's radius floor), as 1e6 or 0.5
+    from .blocks import physics
+    from . import limits
+
+    value = getattr(limits, name, getattr(physics, name, None))
+    if not isinstance(value, (int, float)):
+        return name
+    return re.sub(r"e([+-])0*(\d)", lambda m: "e" + m.group(1).replace("+", "") + m.group(2), f"{value:.4g}")
+
+
+def _once(m):
+    # "(1e-3 to 1e5, 0.001 to 1e+05)": the same range twice, given once
+    try:
+        same = float(m.group(1)) == float(m.group(3)) and float(m.group(2)) == float(m.group(4))
+    except ValueError:
+        same = False
+    return f"({m.group(3)} to {m.group(4)})" if same else m.group(0)
 
 
 def _comment(text):

@@ -28,7 +28,7 @@ class Vessel:
     Parameters
     ----------
     radius : float
-        Inner radius R, m (> 0, at most :data:`~mrcontrol.limits.MAX_POSITION`, 1 m). Default 1e-3 (a 2 mm vessel).
+        Inner radius R, m (> 0, at most :data:`~mrcontrol.limits.MAX_POSITION`). Default 1e-3 (a 2 mm vessel).
     direction : tuple of float or None
         Direction of the centre line in the model's axes, pointing up the vessel (the flow runs the
         other way). None (default): along the desired path when the model has two or three axes and

@@ -111,8 +111,8 @@ class Filter:
     Parameters
     ----------
     placement : {"none", "feedback", "command", "velocity", "acceleration", "kalman", "observer"}
-        Default "none". ``observer`` is the input-aware disturbance observer of
-        :mod:`mrcontrol.blocks.observer`.
+        Default "none". ``observer`` is the input-aware disturbance observer
+        (:mod:`mrcontrol.blocks.observer`).
     time_constant : float
         T_c of the low-pass filter or the filtered differentiator, s (> 0). Default 0.01 (§3.4).
     measurement_variance : float or None

@@ -32,7 +32,7 @@ class Sensor:
         ``uniform``: i.i.d. on [-amplitude, +amplitude] (the thesis's ±0.1 mm, reading 17);
         ``gaussian``: i.i.d. normal with standard deviation ``amplitude``. Default "none".
     amplitude : float
-        Half-width or standard deviation, m (0 to :data:`~mrcontrol.limits.MAX_POSITION`, 1 m; -0.0 is 0).
+        Half-width or standard deviation, m (0 to :data:`~mrcontrol.limits.MAX_POSITION`; -0.0 is 0).
         Default 1e-4.
     """
 
