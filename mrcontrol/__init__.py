@@ -12,74 +12,63 @@ import types as _types
 import warnings as _warnings
 from importlib.metadata import PackageNotFoundError, version as _version
 
-# Errors
-from .errors import AlgebraicLoopError, MrcontrolError, ParameterError, ScenarioFileError, UnknownKeyError
-
-# Kernels: one copy of each block's math, wrapped as python-control blocks
-from .blocks.kernel import Kernel, io_block, section_from_params, section_params, stack_members, vector_labels
-
-# Physics and parameters
-from .blocks.physics import (
-    GRAVITY, Bead, Blood, apparent_weight, bead_mass, bead_volume, drag_force, magnetic_force,
-    reynolds_number,
-)
-
-# Sources: trajectory, blood flow, disturbance
-from .blocks.trajectory import (
-    TRAJECTORY_PRESETS, Segment, Trajectory, evaluate_trajectory, quintic_coefficients,
-    trajectory_kernel, trajectory_preset, trajectory_source,
-)
-from .blocks.environment import (
-    Disturbance, FlowProfile, disturbance_force, disturbance_kernel, disturbance_source, flow_kernel,
-    flow_source, flow_speed,
-)
-
-# Plant
-from .blocks.plant import (
-    DEFAULT_SUBSTEPS, PlantConstants, PlantParameters, continuous_plant, plant_acceleration, plant_constants,
-    plant_kernel, plant_parameters, rk4_hold_step, sampled_plant,
-)
-
-# Controller, actuator, sensor
-from .blocks.controller import (
-    CONTROLLER_STATES, ESTIMATION_MODES, ControlGains, Controller, control_gains, controller_block,
-    controller_estimates, controller_initial_state, controller_kernel, controller_law,
-)
-from .blocks.actuator import Actuator, saturate, saturation_block, saturation_kernel
-from .blocks.sensor import (
-    Sensor, noise_kernel, noise_source, noise_table, sensor_block, sensor_kernel, sensor_noise_kernel,
-    sensor_noise_source,
-)
-
-# Filters and estimators
-from .blocks.filters import (
-    PLACEMENTS, Filter, filtered_derivative, kalman_block, kalman_design, kalman_initial_state, kalman_kernel,
-    kalman_noise, kalman_step, lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
-)
-
-from .blocks.observer import observer_block, observer_initial_state, observer_kernel, observer_step
-
-# Vessel geometry
-from .vessel import Vessel, centreline_distance, path_direction, vessel_geometry, wall_clearance
-
-# Scenario, loop, metrics
-from .scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
-from .scenario_toml import default_scenario_toml, scenario_toml
-from .diagram import LOOP_OUTPUTS, build_blocks, build_loop, error_block, initial_state, scenario_params
-from .compose import insert_block, replace_block
-from .scheduling import OrderedLoop, ordered
-
-# Drawing a diagram: the connection listing, DOT, Mermaid and a picture of any interconnection.
-# (``mrcontrol.diagram`` is the function; the module that builds Fig. 3-1 stays importable as
-# ``from mrcontrol.diagram import build_loop``.)
-from .drawing import Connection, Connections, Diagram, connections, diagram, diagram_dot, diagram_mermaid, draw_diagram
-from .simulation import ENGINES, SimulationResult, signal, simulate
-from .batch import BatchResult, batch_response, check_params, loop_response, plan, run_kernels, simulate_batch
-from .studies.sweep import SweepTable, sweep
-
-# Named gain sets and scenarios (the thesis's, the noise case, the tuned sets): mrcontrol.presets
-from . import presets
-from .metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, finite_prefix, tracking_error
+# The public API, module by module in the order of Fig. 3-1, imported on first use (PEP 562): ``import
+# mrcontrol`` does not import python-control, scipy or matplotlib until a name that needs them is read.
+_PUBLIC = {
+    # errors
+    "errors": ("AlgebraicLoopError", "MrcontrolError", "ParameterError", "ScenarioFileError", "UnknownKeyError"),
+    # kernels: one copy of each block's math, wrapped as python-control blocks
+    "blocks.kernel": ("Kernel", "io_block", "section_from_params", "section_params", "stack_members",
+                      "vector_labels"),
+    # physics and parameters
+    "blocks.physics": ("GRAVITY", "Bead", "Blood", "apparent_weight", "bead_mass", "bead_volume", "drag_force",
+                       "magnetic_force", "reynolds_number"),
+    # sources: trajectory, blood flow, disturbance
+    "blocks.trajectory": ("TRAJECTORY_PRESETS", "Segment", "Trajectory", "evaluate_trajectory",
+                          "quintic_coefficients", "trajectory_kernel", "trajectory_preset", "trajectory_source"),
+    "blocks.environment": ("Disturbance", "FlowProfile", "disturbance_force", "disturbance_kernel",
+                           "disturbance_source", "flow_kernel", "flow_source", "flow_speed"),
+    # plant
+    "blocks.plant": ("DEFAULT_SUBSTEPS", "PlantConstants", "PlantParameters", "continuous_plant",
+                     "plant_acceleration", "plant_constants", "plant_kernel", "plant_parameters", "rk4_hold_step",
+                     "sampled_plant"),
+    # controller, actuator, sensor
+    "blocks.controller": ("CONTROLLER_STATES", "ESTIMATION_MODES", "ControlGains", "Controller", "control_gains",
+                          "controller_block", "controller_estimates", "controller_initial_state",
+                          "controller_kernel", "controller_law"),
+    "blocks.actuator": ("Actuator", "saturate", "saturation_block", "saturation_kernel"),
+    "blocks.sensor": ("Sensor", "noise_kernel", "noise_source", "noise_table", "sensor_block", "sensor_kernel",
+                      "sensor_noise_kernel", "sensor_noise_source"),
+    # filters and estimators
+    "blocks.filters": ("PLACEMENTS", "Filter", "filtered_derivative", "kalman_block", "kalman_design",
+                       "kalman_initial_state", "kalman_kernel", "kalman_noise", "kalman_step", "lowpass_alpha",
+                       "lowpass_block", "lowpass_kernel", "measurement_variance"),
+    "blocks.observer": ("observer_block", "observer_initial_state", "observer_kernel", "observer_step"),
+    # vessel geometry
+    "vessel": ("Vessel", "centreline_distance", "path_direction", "vessel_geometry", "wall_clearance"),
+    # scenario, loop, metrics
+    "scenario": ("AXES", "Scenario", "Simulation", "load_scenario", "scenario_from_dict"),
+    "scenario_toml": ("default_scenario_toml", "scenario_toml"),
+    "diagram": ("LOOP_OUTPUTS", "build_blocks", "build_loop", "error_block", "initial_state", "scenario_params"),
+    "compose": ("insert_block", "replace_block"),
+    "scheduling": ("OrderedLoop", "ordered"),
+    # drawing a diagram: the connection listing, DOT, Mermaid and a picture of any interconnection
+    # (``mrcontrol.diagram`` is the function; the module that builds Fig. 3-1 stays importable as
+    # ``from mrcontrol.diagram import build_loop``)
+    "drawing": ("Connection", "Connections", "Diagram", "connections", "diagram", "diagram_dot", "diagram_mermaid",
+                "draw_diagram"),
+    "simulation": ("ENGINES", "SimulationResult", "signal", "simulate"),
+    # the batched runner
+    "batch": ("BatchResult", "batch_response", "check_params", "loop_response", "plan", "run_kernels",
+              "simulate_batch"),
+    "studies.sweep": ("SweepTable", "sweep"),
+    "metrics": ("DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "finite_prefix",
+                "tracking_error"),
+}
+#: Public name → the module (relative to the package) that holds it.
+_WHERE = {name: module for module, names in _PUBLIC.items() for name in names}
+#: Submodules that are public names themselves: the named gain sets and scenarios (mrcontrol.presets).
+_SUBMODULES = ("presets",)
 
 try:
     __version__ = _version("mrcontrol")
@@ -99,6 +88,8 @@ _BUILD_KERNELS_MOVED = (
 def _bound_kernel(kernel, members, name):
     # A kernel with the members' prepared parameter values stacked and bound in: output(t, x, u) and
     # update(t, x, u), as the first releases' kernels took them (a p passed by the runner is ignored).
+    from .blocks.kernel import Kernel, stack_members
+
     p = stack_members([kernel.prepared(values) for values in members], f"parameters of block {name!r}")
 
     def output(t, x, u, _p=None):
@@ -134,6 +125,7 @@ def _build_kernels(scenarios):
         If ``scenarios`` is not a Scenario or a non-empty list of structurally equal ones.
     """
     from .batch import _scenarios
+    from .diagram import build_loop, scenario_params
 
     members = _scenarios(scenarios)
     loop = build_loop(members[0])
@@ -194,10 +186,36 @@ if not any(isinstance(f, _MovedModuleFinder) for f in _sys.meta_path):
 
 
 def __getattr__(name):
-    if name == "build_kernels":
+    # A public name on first use (then kept in the module's namespace); a deprecated name with its warning.
+    if name in _WHERE:
+        value = getattr(_importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+    elif name in _SUBMODULES:
+        value = _importlib.import_module(f"{__name__}.{name}")
+    elif name == "build_kernels":
         _warnings.warn(_BUILD_KERNELS_MOVED, DeprecationWarning, stacklevel=2)
         return _build_kernels
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
+
+class _Package(_types.ModuleType):
+    """The package's module: the import system sets a submodule as an attribute of its package when it is
+    first imported, but ``mrcontrol.diagram`` is the drawing function, not the module that builds
+    Fig. 3-1 (``sys.modules["mrcontrol.diagram"]`` still is that module)."""
+
+    def __setattr__(self, name, value):
+        if name in _WHERE and isinstance(value, _types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+_sys.modules[__name__].__class__ = _Package
 
 
 __all__ = [

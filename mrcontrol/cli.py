@@ -23,9 +23,7 @@ from . import _io
 from . import _validate as _v
 from ._format import num, percent
 from .errors import MrcontrolError, ParameterError
-from .diagram import LOOP_OUTPUTS
 from .limits import MAX_MAXITER, MAX_SEEDS
-from .simulation import ENGINES, signal
 
 __all__ = ["main", "timeseries_csv"]
 
@@ -40,6 +38,9 @@ def timeseries_csv(result):
     result : SimulationResult
         What :func:`mrcontrol.simulate` returns.
     """
+    from .diagram import LOOP_OUTPUTS
+    from .simulation import signal
+
     resp = result.response
     cols, names = [resp.time], ["t"]
     for s in LOOP_OUTPUTS:
@@ -301,6 +302,7 @@ def _out_and_quiet(cmd, out):
 
 
 def _add_simulate(sub):
+    from .simulation import ENGINES
     s = sub.add_parser("simulate", help="run one scenario TOML file")
     s.add_argument("scenario", help="scenario TOML file (SI units)")
     s.add_argument("--out", default="mrcontrol-out", help="output directory (default: %(default)s)")
@@ -457,6 +459,11 @@ def main(argv=None):
     argv : list of str, optional
         The arguments after ``mrcontrol`` (default: ``sys.argv[1:]``).
     """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:             # without the commands' parsers, which import python-control
+        from . import __version__
+        print(f"mrcontrol {__version__}")
+        return 0
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:             # --help (0) or a usage error, already reported in one line (2)
