@@ -24,7 +24,7 @@ from mrcontrol.limits import MAX_WORKERS
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc, uses prctl")
 
 LONG_RUN = "[simulation]\nduration = 5.0\n"
-SWEEP_RUN = "[simulation]\nduration = 2.0\n"
+SWEEP_RUN = "[simulation]\nduration = 20.0\n"   # about 2 s of work: the signals land mid-run
 SHORT_RUN = "[simulation]\nduration = 0.02\n"
 #: 500 members: two batches of 250, so two workers both have work
 GRID = ["--grid", "controller.Gbar=0.0005:0.002:500"]
