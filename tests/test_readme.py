@@ -3,6 +3,7 @@
 import re
 
 import numpy as np
+import pytest
 from pathlib import Path
 
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
@@ -39,3 +40,20 @@ def test_params_example_runs_and_equals_the_rebuilt_scenario(capsys):
     assert np.array_equal(mr.signal(namespace["resp"], "p"), mr.signal(ref, "p"))      # "to the last bit"
     assert capsys.readouterr().out.startswith("<BatchResult 3 members × 2501 samples (0–5 s); ")
     assert namespace["runs"].varying() == {"bead.radius": [2e-4, 3e-4, 4e-4]}
+
+
+def test_python_control_s_own_response_needs_plot_inputs_false_as_the_readme_says():
+    import control
+    import matplotlib.pyplot as plt
+
+    import mrcontrol as mr
+    sc = mr.Scenario().updated({"simulation.duration": 0.02})
+    loop = mr.build_loop(sc)
+    resp = control.input_output_response(loop, sc.simulation.times, 0, mr.initial_state(sc, loop))
+    with pytest.raises(ValueError, match="input plotting requested but no inputs"):
+        resp.plot()
+    assert resp.plot(plot_inputs=False).axes.shape == (len(loop.output_labels), 1)
+    ours = mr.simulate(sc).response
+    assert ours.plot().axes.shape == (len(loop.output_labels), 1)      # plain plot(), marked without inputs
+    plt.close("all")
+    assert "pass `plot_inputs=False`" in README
