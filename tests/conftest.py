@@ -11,6 +11,8 @@ group (and those using ``thesis_run`` another), so such a session fixture is com
 rather than once per worker. ``pytest -n 0`` runs in a single process.
 """
 
+import os
+
 import pytest
 from hypothesis import settings
 
@@ -42,12 +44,41 @@ def reproduced(tmp_path_factory):
 SHARED_SESSION_FIXTURES = ("reproduced", "thesis_run")
 
 
+#: Set to 1 to run the tests marked slow too (``.ci/run`` does); ``-m`` chooses for itself.
+SLOW_ENV = "MRCONTROL_SLOW"
+
+
+#: Session fixtures so costly that every test using one is marked slow: the whole ``mrcontrol reproduce``.
+SLOW_FIXTURES = ("reproduced",)
+
+
+def _deselect_slow(config, items):
+    # Plain ``pytest`` leaves out the tests marked slow unless MRCONTROL_SLOW=1 or a -m expression is given.
+    for item in items:
+        if any(f in getattr(item, "fixturenames", ()) for f in SLOW_FIXTURES):
+            item.add_marker(pytest.mark.slow)
+    if config.getoption("markexpr") or os.environ.get(SLOW_ENV) == "1":
+        return
+    slow = [item for item in items if item.get_closest_marker("slow") is not None]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if item.get_closest_marker("slow") is None]
+
+
+def pytest_report_header(config):
+    if not config.getoption("markexpr") and os.environ.get(SLOW_ENV) != "1":
+        return f"tests marked slow left out: run them with {SLOW_ENV}=1 pytest (CI does), or pytest -m slow"
+    return None
+
+
 def pytest_collection_modifyitems(config, items):
-    """One ``xdist_group`` per module, or per costly session fixture (see the module docstring).
+    """Leave out the slow tests (see :data:`SLOW_ENV`); one ``xdist_group`` per module, or per costly
+    session fixture (see the module docstring).
 
     A test's own ``xdist_group`` mark is kept. Without the plugin (``-p no:xdist``) nothing is marked; with
     ``-n 0`` the marks are inert.
     """
+    _deselect_slow(config, items)
     if not config.pluginmanager.hasplugin("xdist"):
         return
     group = {}

@@ -43,7 +43,13 @@ def _same_metrics(a, b):
         assert a[k] == b[k] or (np.isnan(a[k]) and np.isnan(b[k])), k
 
 
-@pytest.mark.parametrize("fig", figure_ids())
+#: One figure per structure the thesis runs (plain TDC, TDC + TSM, the limit, noise, each filter placement,
+#: 2-D) in plain ``pytest``; the rest of the figures are marked slow (CI runs them).
+EVERY_STRUCTURE = ("3-4a", "3-5b", "3-10a", "3-12b", "3-14a", "3-15b", "3-16a", "3-17b", "3-19d-f")
+
+
+@pytest.mark.parametrize("fig", [f if f in EVERY_STRUCTURE else pytest.param(f, marks=pytest.mark.slow)
+                                 for f in figure_ids()])
 def test_both_engines_and_a_batch_member_agree(fig):
     seed = 1 if fig in SEEDED else None
     sc = figure_scenario(fig, seed=seed) if seed is not None else figure_scenario(fig)

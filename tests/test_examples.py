@@ -91,6 +91,7 @@ def test_examples_found():
     assert len(EXAMPLES) >= 3, f"expected at least 3 examples in {EXAMPLES_DIR}, found {EXAMPLES}"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", EXAMPLES, ids=[p.stem for p in EXAMPLES])
 def test_example_runs(script, run_example):
     proc, png = run_example(script.stem)
@@ -258,6 +259,7 @@ def test_quickstart_notebook_is_committed_without_outputs():
     assert all(c.outputs == [] and c.execution_count is None for c in code)
 
 
+@pytest.mark.slow
 def test_quickstart_notebook_runs_and_shows_the_thesis_numbers():
     import nbclient
     import nbformat

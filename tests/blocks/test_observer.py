@@ -157,6 +157,7 @@ def test_the_kernel_refuses_to_guess_its_gain_or_its_variance():
         observer_kernel(1, L, Filter(input_gain=250.0))
 
 
+@pytest.mark.slow
 def test_analyze_reports_the_observer_loop_and_says_where_its_gbar_limit_comes_from():
     import mrcontrol.studies.analysis_report as an
     sc = mr.load_scenario(str(__import__("pathlib").Path(__file__).resolve().parents[2]
