@@ -11,10 +11,15 @@ the search is one batched run: every candidate × every tuning seed. Constraints
 by how far they are violated, so an infeasible candidate always scores worse than a feasible one.
 
 The result is then judged, with the thesis's reference sets beside it, on a disjoint *held-out* set of
-seeds (default 1000 … 1999) that the search never saw; those are the numbers the summary quotes.
+seeds (default 1000 … 1999) that the search never saw; those are the numbers the summary quotes. A scenario
+given (``mrcontrol tune FILE``) is its own *starting point*: the search starts from its settings, the
+default TV bound is its median on the tuning seeds, and it is judged on the held-out seeds beside the
+result, which the report compares with it. Without one, the start and the bound are Fig. 3-12b's.
 """
 
 import os
+import re
+import unicodedata
 
 import numpy as np
 from scipy.optimize import differential_evolution
@@ -208,8 +213,9 @@ def _check_margin(margin):
     return float(margin)
 
 
-def _search(scenario, seeds, bounds, score, maxiter, popsize, seed, bar):
-    """Run ``differential_evolution``; returns the best gains, its score and the candidate count."""
+def _search(scenario, seeds, bounds, score, maxiter, popsize, seed, bar, start=None):
+    """Run ``differential_evolution`` from ``start`` (dotted key → value, clipped to the bounds; default
+    Fig. 3-12b's); returns the best gains, its score and the candidate count."""
     keys = list(bounds)
     logs = [k in LOG_KEYS and bounds[k][0] > 0 for k in keys]
     count = {"evaluations": 0}
@@ -225,8 +231,8 @@ def _search(scenario, seeds, bounds, score, maxiter, popsize, seed, bar):
         count["evaluations"] += len(sets)
         return np.array([score(r) for r in evaluate_gains(scenario, sets, seeds)])
 
-    start = {k: float(np.clip(REFERENCE_SETS["Fig. 3-12b"].get(k, 0.5 * (lo + hi)), lo, hi))
-             for k, (lo, hi) in bounds.items()}
+    given = REFERENCE_SETS["Fig. 3-12b"] if start is None else start
+    start = {k: float(np.clip(given.get(k, 0.5 * (lo + hi)), lo, hi)) for k, (lo, hi) in bounds.items()}
     x0 = [np.log10(start[k]) if lg else start[k] for k, lg in zip(keys, logs)]
     search = [tuple(np.log10(bounds[k])) if lg else bounds[k] for k, lg in zip(keys, logs)]
     def callback(*args, **kwargs):       # returns None: a true value would stop the search
@@ -260,24 +266,30 @@ def _judged(metrics, seeds):
 
 
 def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=None,
-         wall_margin_mm=WALL_MARGIN_MM, maxiter=25, popsize=10, seed=0, progress=True):
-    """Search the gains of ``scenario`` on the tuning seeds; judge them and the thesis's on held-out seeds.
+         wall_margin_mm=WALL_MARGIN_MM, maxiter=25, popsize=10, seed=0, progress=True, source=None):
+    """Search the gains of ``scenario`` on the tuning seeds; judge them, the starting point and the thesis's
+    on held-out seeds.
 
     Parameters
     ----------
     scenario : Scenario, optional
-        The scenario whose gains are searched; default the thesis's noise case
-        (:data:`mrcontrol.presets.NOISE_CASE` on the default gains).
+        The scenario whose gains are searched. Given, its own settings are the *starting point*: the search
+        starts from them (see ``bounds``; inside the bounds the result never scores worse than them on the
+        tuning seeds), the default TV bound is theirs, and they are judged on the held-out seeds beside the
+        result. Default the thesis's noise case (:data:`mrcontrol.presets.NOISE_CASE` on the default
+        gains), started from Fig. 3-12b's gains.
     seeds : int or sequence of int
         Tuning seeds every candidate is evaluated on (a count N means 0 … N-1).
     validation_seeds : int or sequence of int
         Held-out seeds the result is judged on, none of ``seeds`` (a count N means 1000 … 999 + N; the
         default 1000 … 1999 resolves a 1 % wall-contact rate to about ±0.3 %).
     bounds : dict, optional
-        Dotted key → (low, high); default :data:`DEFAULT_BOUNDS`.
+        Dotted key → (low, high); default :data:`DEFAULT_BOUNDS`, widened to hold a given scenario's own
+        values (given bounds are kept, and the start is clipped to them).
     tv_bound : float, optional
-        Upper bound on the median ``u_total_variation`` (T/m, > 0); default Fig. 3-12b's on the tuning
-        seeds (as calm as the thesis's best noise setting; a higher bound buys wall distance with chattering).
+        Upper bound on the median ``u_total_variation`` (T/m, > 0); default the starting point's on the
+        tuning seeds (``scenario`` as given; without it Fig. 3-12b's, as calm as the thesis's best noise
+        setting; a higher bound buys wall distance with chattering).
     wall_margin_mm : float
         Margin (mm, >= 0) that the normal 1st percentile of the tuning seeds' wall clearance (mean - 2.326
         standard deviations) must keep from the wall.
@@ -290,54 +302,108 @@ def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=N
         ``differential_evolution``'s random seed, 0 to :data:`~mrcontrol.limits.MAX_SEARCH_SEED`.
     progress : bool
         Show a progress bar on stderr.
+    source : str, bytes or path-like, optional
+        The file ``scenario`` was read from, named in the report (any bytes: an undecodable name prints
+        with U+FFFD).
 
     Returns
     -------
     dict
         ``gains`` (dotted keys), ``dynamics`` (ζ and ω_n of the tuned K_d, K_p), ``validation`` (the
         result on the held-out seeds: ``seeds``, the :func:`evaluate_gains` metrics, ``meets_wall_goal``,
-        ``references``), ``tuning_set`` (the same on the tuning seeds, with ``score`` and ``tv_bound``),
-        ``wall_goal``, ``wall_margin_mm``, ``evaluations`` and ``scenario`` (the tuned scenario as a dict).
+        ``references`` and, with a scenario, ``start``), ``tuning_set`` (the same on the tuning seeds, with
+        ``score``, ``tv_bound`` and ``tv_bound_from``: ``"tv_bound"``, ``"starting point"`` or
+        ``"Fig. 3-12b"``), ``start`` (None without a scenario, else ``file``, the printable ``source`` or
+        None, ``gains``, the starting point's values of the searched keys, ``search_start``, where the
+        search started, and ``widened``, key → the widened bounds), ``wall_goal``,
+        ``wall_margin_mm``, ``evaluations`` and ``scenario`` (the tuned scenario as a dict).
 
     Raises
     ------
     ParameterError
         For a bad seed set, bound, margin, TV bound, or a count out of its range (every one before any run).
     """
+    own = scenario is not None
     scenario = Scenario().updated(NOISE_CASE) if scenario is None else scenario
     if not isinstance(scenario, Scenario):
         raise ParameterError(f"scenario = {scenario!r}: must be a Scenario")
     check_search(maxiter, popsize, seed)
     _v.boolean("progress", progress)
     seeds, held = seed_sets(seeds, validation_seeds)
-    bounds, wall_margin_mm = _check_bounds(bounds), _check_margin(wall_margin_mm)
-    refs, tv_bound = _references(scenario, seeds, tv_bound)
+    widen, bounds, wall_margin_mm = bounds is None, _check_bounds(bounds), _check_margin(wall_margin_mm)
+    start, bounds = _starting_point(scenario, bounds, source, widen) if own else (None, bounds)
+    refs, tv_bound, tv_from = _references(scenario, seeds, tv_bound, own)
+    begin = None if start is None else start["search_start"]
     with tqdm(total=maxiter + 2, desc="tune", unit="gen", disable=not progress, leave=False) as bar:
         best, score, n = _search(scenario, seeds, bounds, lambda r: _score(r, tv_bound, wall_margin_mm),
-                                 maxiter, popsize, seed, bar)
+                                 maxiter, popsize, seed, bar, start=begin)
         bar.set_postfix_str("held-out seeds")
         r = _judge(scenario, best, seeds, held, refs, bar)
-    r["tuning_set"].update(score=score, tv_bound=tv_bound)
+    r["tuning_set"].update(score=score, tv_bound=tv_bound, tv_bound_from=tv_from)
     final = r.pop("scenario")
-    return {**r, "wall_goal": WALL_GOAL, "wall_margin_mm": float(wall_margin_mm), "evaluations": n,
-            "scenario": final}
+    return {**r, "start": start, "wall_goal": WALL_GOAL, "wall_margin_mm": float(wall_margin_mm),
+            "evaluations": n, "scenario": final}
 
 
-def _references(scenario, seeds, tv_bound):
-    """The thesis's reference sets on the tuning seeds, and the TV bound (checked, default Fig. 3-12b's)."""
+def _printable(name):
+    """A file name as text any report can print: undecodable bytes and control characters become U+FFFD.
+
+    Examples
+    --------
+    >>> _printable(b"caf\\xe9.toml"), _printable("a\\nb.toml")
+    ('caf\ufffd.toml', 'a\ufffdb.toml')
+    """
+    text = os.fsencode(name).decode("utf-8", errors="replace")
+    return "".join("\ufffd" if unicodedata.category(c) == "Cc" else c for c in text)
+
+
+def _starting_point(scenario, bounds, source, widen):
+    """The starting point and the search bounds.
+
+    Returns ``({"file", "gains", "search_start", "widened"}, bounds)``: the printable ``source``, the
+    scenario's own values of the searched keys, the search's start from them (a per-axis gain by its mean)
+    and the keys whose bounds were widened to hold it (with ``widen``, for the default bounds; otherwise the
+    start is clipped to the bounds).
+    """
+    gains = {k: scenario.value(k) for k in bounds}
+    mean = {k: float(np.mean(v)) for k, v in gains.items() if v is not None}
+    if widen:
+        wide = {k: (min(lo, mean.get(k, lo)), max(hi, mean.get(k, hi))) for k, (lo, hi) in bounds.items()}
+        widened, bounds = [k for k in bounds if wide[k] != tuple(bounds[k])], wide
+    else:
+        widened = []
+    begin = {k: float(np.clip(x, *bounds[k])) for k, x in mean.items()}
+    start = {"file": None if source is None else _printable(source), "gains": gains, "search_start": begin,
+             "widened": {k: list(bounds[k]) for k in widened}}
+    return start, bounds
+
+
+def _references(scenario, seeds, tv_bound, own):
+    """The thesis's reference sets (and, with ``own``, the scenario as given under ``"start"``) on the
+    tuning seeds; the TV bound (checked; default the starting point's, else Fig. 3-12b's) and its origin."""
     _check_tv_bound(tv_bound)
-    refs = dict(zip(REFERENCE_SETS, evaluate_gains(scenario, list(REFERENCE_SETS.values()), seeds)))
-    return refs, refs["Fig. 3-12b"]["median_u_total_variation"] if tv_bound is None else tv_bound
+    sets = {**REFERENCE_SETS, **({"start": {}} if own else {})}
+    refs = dict(zip(sets, evaluate_gains(scenario, list(sets.values()), seeds)))
+    if tv_bound is not None:
+        return refs, tv_bound, "tv_bound"
+    name = "start" if own else "Fig. 3-12b"
+    return refs, refs[name]["median_u_total_variation"], "starting point" if own else name
 
 
 def _judge(scenario, best, seeds, held, refs, bar):
-    """The tuned gains judged on the held-out seeds (with the references) and on the tuning seeds."""
-    tuned, *held_refs = evaluate_gains(scenario, [best, *REFERENCE_SETS.values()], held)
+    """The tuned gains judged on the held-out seeds (with the references and the starting point, if any)
+    and on the tuning seeds; ``refs`` (the tuning seeds' references) keeps its ``"start"`` apart."""
+    refs = dict(refs)
+    start = refs.pop("start", None)
+    sets = [best, *REFERENCE_SETS.values()] + ([{}] if start is not None else [])
+    tuned, *others = evaluate_gains(scenario, sets, held)
     bar.update(1)
     final = scenario.updated(best)
-    return {"gains": best, "dynamics": _dynamics(final),
-            "validation": {**_judged(tuned, held), "references": dict(zip(REFERENCE_SETS, held_refs))},
-            "tuning_set": {**_judged(evaluate_gains(scenario, [best], seeds)[0], seeds), "references": refs},
+    v = {**_judged(tuned, held), "references": dict(zip(REFERENCE_SETS, others))}
+    t = {**_judged(evaluate_gains(scenario, [best], seeds)[0], seeds), "references": refs}
+    if start is not None:
+        v["start"], t["start"] = _judged(others[-1], held), _judged(start, seeds)
+    return {"gains": best, "dynamics": _dynamics(final), "validation": v, "tuning_set": t,
             "scenario": final.to_dict()}
 
 
@@ -386,8 +452,10 @@ def _table(r):
     lines = ["| gains | " + " | ".join(k.split(".")[-1] for k in keys) + " | p95 peak (mm) | p99 peak (mm) | "
              "median peak (mm) | median TV (T/m) | median rms u (mT/m) | saturated | wall contact | diverged |",
              "|---" * (len(keys) + 9) + "|"]
-    rows = [("tuned", r["gains"], v)] + [(name, REFERENCE_SETS.get(name, {}), m)
-                                         for name, m in v["references"].items()]
+    rows = [("tuned", r["gains"], v)]
+    if r.get("start") is not None:
+        rows.append(("starting point", r["start"]["gains"], v["start"]))
+    rows += [(name, REFERENCE_SETS.get(name, {}), m) for name, m in v["references"].items()]
     for name, g, m in rows:
         lines.append(
             f"| {name} | " + " | ".join(num(g.get(k, float("nan"))) for k in keys) + " | "
@@ -398,8 +466,89 @@ def _table(r):
     return lines
 
 
+def _code(text):
+    """``text`` as a markdown code span, fenced with more backticks than its longest run of them."""
+    fence = "`" * (1 + max([0] + [len(m) for m in re.findall("`+", text)]))
+    pad = " " if text[:1] in ("`", " ") or text[-1:] in ("`", " ") else ""
+    return f"{fence}{pad}{text}{pad}{fence}"
+
+
+def _start_notes(s):
+    """How the search's start differs from the starting point as given, as a parenthesis (or "")."""
+    notes, per_axis, moved = [], [], []
+    for k, x in s["search_start"].items():
+        given = s["gains"][k]
+        if isinstance(given, (list, tuple)):
+            per_axis.append(f"{k.split('.')[-1]} = {num(given)} -> {num(x)}")
+        elif x != given:
+            moved.append(f"{k.split('.')[-1]} = {num(given)} -> {num(x)}")
+    if per_axis:
+        notes.append(f"a per-axis gain by its mean: {', '.join(per_axis)}")
+    if moved:
+        notes.append(f"moved into the search bounds: {', '.join(moved)}")
+    wide = [f"{k.split('.')[-1]} to [{num(lo)}, {num(hi)}]" for k, (lo, hi) in s.get("widened", {}).items()]
+    if wide:
+        notes.append(f"the default search bounds widened to hold them: {', '.join(wide)}")
+    return f" ({'; '.join(notes)})" if notes else ""
+
+
+def _origin(r):
+    """Where the scenario and the start came from, and the TV bound with its origin (two paragraphs)."""
+    s, t = r.get("start"), r["tuning_set"]
+    if s is None:
+        where = ("Scenario: the thesis's noise case (70 mT/m); the search started from Fig. 3-12b's gains, and "
+                 "the rows Fig. 3-12a/b/c are the thesis's settings.")
+    else:
+        name = "the scenario given (no file named)" if s["file"] is None else _code(s["file"])
+        where = (f"Scenario: {name}. Its own settings are the **starting point**: the search started from "
+                 f"them{_start_notes(s)}, and the row *starting point* is the scenario as given, on the same "
+                 "held-out seeds; the rows Fig. 3-12a/b/c are the thesis's gains on this scenario.")
+    frm = t.get("tv_bound_from", "Fig. 3-12b")
+    bound = f"**TV bound:** median u_total_variation <= {num(t['tv_bound'])} T/m on the tuning seeds: "
+    if frm == "tv_bound":
+        bound += "given (`--tv-bound`, `tv_bound`)."
+    elif frm == "starting point":
+        bound += "the starting point's own median there (the scenario as given)."
+    else:
+        bound += "Fig. 3-12b's median there (the thesis's setting; no scenario file was given)."
+    return [where, "", bound]
+
+
+def _verdict(r):
+    """The result against its yardstick on the held-out seeds: the starting point if any, else Fig. 3-12b.
+
+    Differences within 1e-9 (relative) count as none: the search sees its start through its own (log)
+    scaling, a few ulps off, and the same gains can differ in the last bits between members of one batch.
+    """
+    v, s = r["validation"], r.get("start")
+    b, name = (v["start"], "the starting point") if s else (v["references"]["Fig. 3-12b"], "Fig. 3-12b")
+    better = b["p95_peak_abs_error_mm"] - v["p95_peak_abs_error_mm"]
+    better = 0.0 if abs(better) <= 1e-9 * abs(b["p95_peak_abs_error_mm"]) else better
+    ratio = b["median_u_total_variation"] / v["median_u_total_variation"]
+    ratio = 1.0 if abs(ratio - 1.0) <= 1e-9 else ratio
+    gain = "equal" if better == 0 else f"{num(abs(better))} mm {'better' if better > 0 else 'worse'}"
+    calm = ("equal" if ratio == 1 else f"{num(ratio)}x lower" if ratio > 1 else f"{num(1 / ratio)}x higher")
+    kept = ("The search kept the starting point (to 9 digits): no other candidate scored better on the tuning "
+            "seeds. " if _kept(r) else "")
+    return (f"{kept}Against {name} on the same held-out seeds: p95 peak {num(v['p95_peak_abs_error_mm'])} vs "
+            f"{num(b['p95_peak_abs_error_mm'])} mm ({gain}), chattering {calm}, "
+            f"wall contact {percent(v['wall_contact_fraction'])} vs {percent(b['wall_contact_fraction'])}. "
+            f"**{'At least as good on both.' if better >= 0 and ratio >= 1 else 'Not better on both.'}**")
+
+
+def _kept(r):
+    """Whether the tuned gains are the starting point's as given (to 9 digits)."""
+    s = r.get("start")
+    if s is None or s["search_start"] != s["gains"] or set(r["gains"]) != set(s["gains"]):
+        return False
+    return all(np.isclose(x, s["gains"][k], rtol=1e-9, atol=0) for k, x in r["gains"].items())
+
+
 def tuning_markdown(r):
     """The ``tuning.md`` text of a :func:`tune` result: held-out numbers only.
+
+    It names the scenario file (if any), says which TV bound the search kept and where it came from, and
+    judges the result against the starting point (the scenario as given) or, without one, Fig. 3-12b.
 
     Parameters
     ----------
@@ -411,10 +560,9 @@ def tuning_markdown(r):
     str
     """
     v, t, d = r["validation"], r["tuning_set"], r["dynamics"]
-    b = v["references"]["Fig. 3-12b"]
     gains = ", ".join(f"{k.split('.')[-1]} = {num(x)}" for k, x in r["gains"].items())
     lines = [
-        "# mrcontrol tune", "",
+        "# mrcontrol tune", "", *_origin(r), "",
         f"Tuned on {len(t['seeds'])} seeds ({_describe(t['seeds'])}); **every number below is on "
         f"{len(v['seeds'])} held-out seeds ({_describe(v['seeds'])}) the search never saw**, the thesis's "
         "sets included.", "",
@@ -426,16 +574,7 @@ def tuning_markdown(r):
         f"Tuned gains: {gains}; desired dynamics s^2 + K_d s + K_p with zeta = {num(d['damping_ratio'])}, "
         f"omega_n = {num(d['natural_frequency_rad_s'])} rad/s.", "",
     ]
-    lines += _table(r)
-    better = b["p95_peak_abs_error_mm"] - v["p95_peak_abs_error_mm"]
-    ratio = b["median_u_total_variation"] / v["median_u_total_variation"]
-    verdict = better >= 0 and ratio >= 1
-    calm = f"{num(ratio)}x lower" if ratio >= 1 else f"{num(1 / ratio)}x higher"
-    lines += ["", f"Against Fig. 3-12b on the same held-out seeds: p95 peak {num(v['p95_peak_abs_error_mm'])} vs "
-              f"{num(b['p95_peak_abs_error_mm'])} mm ({better:+.4g} mm better), chattering {calm}, "
-              f"wall contact {percent(v['wall_contact_fraction'])} vs {percent(b['wall_contact_fraction'])}. "
-              f"**{'At least as good on both.' if verdict else 'Not better on both.'}**", ""]
-    return "\n".join(lines)
+    return "\n".join(lines + _table(r) + ["", _verdict(r), ""])
 
 
 def write_tuning(r, out):

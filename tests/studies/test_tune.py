@@ -115,9 +115,11 @@ def test_small_search_never_loses_to_its_start(small):
     for k, v in small["gains"].items():
         lo, hi = DEFAULT_BOUNDS[k]
         assert lo <= v <= hi
-    t = small["tuning_set"]
-    assert t["score"] <= _score(t["references"]["Fig. 3-12b"], t["tv_bound"], small["wall_margin_mm"])
-    assert t["tv_bound"] == t["references"]["Fig. 3-12b"]["median_u_total_variation"]
+    t = small["tuning_set"]          # a scenario given: its own gains (all inside the bounds) are the start
+    assert small["start"]["search_start"] == {k: SHORT.value(k) for k in DEFAULT_BOUNDS}
+    assert t["score"] <= _score(t["start"], t["tv_bound"], small["wall_margin_mm"])
+    assert t["tv_bound"] == t["start"]["median_u_total_variation"] and t["tv_bound_from"] == "starting point"
+    assert t["tv_bound"] != pytest.approx(t["references"]["Fig. 3-12b"]["median_u_total_variation"])
     assert t["seeds"] == [0, 1, 2] and small["validation"]["seeds"] == [500, 501, 502, 503]
 
 
@@ -212,6 +214,9 @@ def test_cli_tune_says_when_the_wall_goal_is_missed(tmp_path, capsys):
     assert set(data["gains"]) == set(DEFAULT_BOUNDS) and "Fig. 3-12b" in data["validation"]["references"]
     assert data["validation"]["seeds"] == [1000, 1001, 1002] and data["tuning_set"]["seeds"] == [0, 1]
     assert data["tuning_set"]["tv_bound"] == 30.0 and data["wall_margin_mm"] == 0.01
+    assert data["tuning_set"]["tv_bound_from"] == "tv_bound"
+    assert ("**TV bound:** median u_total_variation <= 30 T/m on the tuning seeds: given (`--tv-bound`"
+            in (out / "tuning.md").read_text())
     assert data["validation"]["wall_contact_fraction"] == 1.0 and data["validation"]["meets_wall_goal"] is False
     assert "**WALL GOAL NOT MET:** 100 % of the held-out seeds (3 of 3)" in (out / "tuning.md").read_text()
     printed = capsys.readouterr().out
