@@ -77,7 +77,7 @@ def test_a_heat_map_of_a_per_axis_and_a_string_key_labels_each_category(per_axis
     assert _labels(ax.yaxis) == ["gaussian", "uniform"]
     star = [line for line in ax.lines if line.get_marker() == "*"][0]
     assert (star.get_xdata()[0], star.get_ydata()[0]) == (1, 1)
-    assert star.get_label() == "scenario's own point"
+    assert star.get_label() == "your scenario's Kp and sensor.noise"      # not the thesis's: Kp per axis
     assert ax.get_xlabel() == "controller.Kp (1/s²)"
 
 
@@ -94,8 +94,8 @@ def test_a_heat_map_over_filter_placements_has_a_column_per_placement(sc):
 
 def test_a_mark_off_a_categorical_grid_is_named_in_the_legend(per_axis):
     fig = heatmap(per_axis, "controller.Kp", "sensor.noise", mark=([100.0, 100.0], "none"))
-    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert texts == ["scenario's own point, not on the grid:\ncontroller.Kp = [100, 100], sensor.noise = none"]
+    assert _legend_texts(fig)[0] == ("your scenario's Kp and sensor.noise, not on the grid:\n"
+                                     "controller.Kp = [100, 100], sensor.noise = none")
 
 
 def test_write_sweep_draws_the_heat_map_of_a_string_grid(per_axis, tmp_path):
@@ -155,15 +155,22 @@ def test_a_heat_map_of_one_value_per_axis_has_one_cell_around_it(sc, gbar, ktsm)
     assert lo < ktsm < hi
 
 
+def _legend_texts(fig):
+    # the heat map's legend is the figure's, below the map, off its cells
+    (legend,) = fig.legends
+    return [t.get_text() for t in legend.get_texts()]
+
+
 def test_the_scenarios_point_on_a_numeric_map_is_labelled_as_such(numeric):
-    ax = heatmap(numeric, "controller.Gbar", "controller.Ktsm", mark=(1e-3, 120.0)).axes[0]
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["scenario's own point"]
+    fig = heatmap(numeric, "controller.Gbar", "controller.Ktsm", mark=(1e-3, 120.0))
+    assert _legend_texts(fig)[0] == "the thesis's Gbar and Ktsm"           # the thesis's defaults
 
 
 def test_a_point_off_a_numeric_grid_is_named_not_drawn_far_away(numeric):
-    ax = heatmap(numeric, "controller.Gbar", "controller.Ktsm", mark=(1e-3, 300.0)).axes[0]
-    assert ax.get_ylim()[1] < 300.0
-    assert ax.get_legend().get_texts()[0].get_text().endswith("not on the grid:\ncontroller.Gbar = 0.001, controller.Ktsm = 300")
+    fig = heatmap(numeric, "controller.Gbar", "controller.Ktsm", mark=(1e-3, 300.0))
+    assert fig.axes[0].get_ylim()[1] < 300.0
+    assert _legend_texts(fig)[0] == ("your scenario's Gbar and Ktsm, not on the grid:\n"
+                                     "controller.Gbar = 0.001, controller.Ktsm = 300")
 
 
 @pytest.mark.parametrize("grid, seeds, error, message", [
@@ -254,5 +261,5 @@ def test_a_heat_maps_user_text_is_drawn_as_written():
     fig.canvas.draw()
     ax = fig.axes[0]
     assert ax.get_title().replace("\\$", "$") == "run $\\frac$ 1"
-    assert [t.get_text().replace("\\$", "$") for t in ax.get_legend().get_texts()] == ["my $x^2$ point"]
+    assert [t.replace("\\$", "$") for t in _legend_texts(fig)][0] == "my $x^2$ point"
     plt.close(fig)
