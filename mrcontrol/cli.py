@@ -163,16 +163,17 @@ def _cmd_tune(args):
         raise ParameterError(f"--wall-margin = {args.wall_margin}: must be a finite number >= 0 (mm)")
     sc = _load(args.scenario) if args.scenario is not None else None
     r = tune(sc, seeds=seeds, validation_seeds=held, tv_bound=args.tv_bound, wall_margin_mm=args.wall_margin,
-             maxiter=args.maxiter, progress=not args.quiet)
+             maxiter=args.maxiter, progress=not args.quiet, source=args.scenario)
     write_tuning(r, args.out)
     v, d = r["validation"], r["dynamics"]
-    b = v["references"]["Fig. 3-12b"]
+    b, name = (v["start"], "start") if r["start"] is not None else (v["references"]["Fig. 3-12b"], "Fig. 3-12b")
     gains = " ".join(f"{k.split('.')[-1]}={num(x)}" for k, x in r["gains"].items())
     print(f"tuned {gains} (zeta {num(d['damping_ratio'])}, omega_n {num(d['natural_frequency_rad_s'])} rad/s); "
-          f"on {len(held)} held-out seeds: p95 peak {num(v['p95_peak_abs_error_mm'])} mm (Fig. 3-12b "
-          f"{num(b['p95_peak_abs_error_mm'])}), wall contact {percent(v['wall_contact_fraction'])} (Fig. 3-12b "
-          f"{percent(b['wall_contact_fraction'])}), median TV {num(v['median_u_total_variation'])} T/m (Fig. 3-12b "
-          f"{num(b['median_u_total_variation'])}) -> {_shown(args, 'tuning.md')}, "
+          f"on {len(held)} held-out seeds: p95 peak {num(v['p95_peak_abs_error_mm'])} mm ({name} "
+          f"{num(b['p95_peak_abs_error_mm'])}), wall contact {percent(v['wall_contact_fraction'])} ({name} "
+          f"{percent(b['wall_contact_fraction'])}), median TV {num(v['median_u_total_variation'])} T/m ({name} "
+          f"{num(b['median_u_total_variation'])}; bound {num(r['tuning_set']['tv_bound'])}, "
+          f"{r['tuning_set']['tv_bound_from']}) -> {_shown(args, 'tuning.md')}, "
           f"{_shown(args, 'tuned.toml')}")
     if not v["meets_wall_goal"]:
         print(f"WALL GOAL NOT MET: {percent(v['wall_contact_fraction'])} of the held-out seeds touch the wall"
@@ -351,17 +352,21 @@ def _add_tune(sub):
     from .studies.tune import tune
     t = sub.add_parser("tune", help="search the gains with scipy.optimize over batched runs, judged on "
                                     "held-out seeds")
-    t.add_argument("scenario", nargs="?", help="scenario TOML file (default: the thesis's noise case, 70 mT/m)")
+    t.add_argument("scenario", nargs="?", help="scenario TOML file; its own settings are the starting point: the "
+                   "search starts from them, the default --tv-bound is theirs, and tuning.md judges the result "
+                   "against them (default: the thesis's noise case, 70 mT/m, from Fig. 3-12b's gains)")
     t.add_argument("--seeds", type=int, default=_default(tune, "seeds"),
                    help="tuning seeds 0..N-1 per candidate (default: %(default)s)")
     t.add_argument("--validation-seeds", type=int, default=_default(tune, "validation_seeds"),
-                   help="held-out seeds 1000..999+N the result and the thesis's sets are judged on "
+                   help="held-out seeds 1000..999+N the result, the starting point and the thesis's sets are "
+                        "judged on "
                         "(default: %(default)s)")
     t.add_argument("--wall-margin", type=float, default=_default(tune, "wall_margin_mm"),
                    help="margin (mm) the tuning seeds' normal 1st percentile of the wall clearance must keep "
                         "(default: %(default)s)")
     t.add_argument("--tv-bound", type=float, default=_default(tune, "tv_bound"),
-                   help="largest median u_total_variation (T/m) allowed (default: Fig. 3-12b's on the tuning seeds)")
+                   help="largest median u_total_variation (T/m) allowed (default: the starting point's on the "
+                        "tuning seeds: the scenario file's own settings, or Fig. 3-12b's without a file)")
     t.add_argument("--maxiter", type=int, default=_default(tune, "maxiter"),
                    help=f"generations of the search, 0 (the first population only) to {MAX_MAXITER} "
                         "(default: %(default)s)")

@@ -207,3 +207,17 @@ def test_printable_name(name, printed):
 ])
 def test_file_name_as_a_code_span(text, span):
     assert _code(text) == span
+
+
+def test_cli_tune_names_the_file(tmp_path, capsys):
+    path = _file(str(tmp_path))                                   # NAME: not UTF-8
+    out = tmp_path / "o"
+    assert main(["tune", path, "--seeds", "2", "--validation-seeds", "2", "--maxiter", "0", "--quiet",
+                 "--out", str(out)]) == 0
+    md = (out / "tuning.md").read_text(encoding="utf-8")
+    assert f"Scenario: `{_printable(path)}`." in md and _printable(path).endswith("heavy caf\ufffd.toml")
+    data = json.loads((out / "tuning.json").read_text())
+    v, t = data["validation"], data["tuning_set"]
+    printed = capsys.readouterr().out
+    assert f"p95 peak {v['p95_peak_abs_error_mm']:.4g} mm (start {v['start']['p95_peak_abs_error_mm']:.4g})" in printed
+    assert f"(start {v['start']['median_u_total_variation']:.4g}; bound {t['tv_bound']:.4g}, starting point)" in printed
