@@ -1,7 +1,7 @@
 """Compare the filter placements of §3.4 (and a Kalman estimator) on one noisy scenario over many seeds.
 
 :func:`compare_filters` runs a scenario once per placement (``none``, ``feedback``, ``command``,
-``velocity``, ``acceleration``, ``kalman``) over the noise seeds ``0 … N-1`` (the same seeds for every
+``velocity``, ``acceleration``, ``kalman``, ``observer``) over the noise seeds ``0 … N-1`` (the same seeds for every
 placement), with one :func:`~mrcontrol.batch.simulate_batch` call per placement. It reports per
 placement, over the seeds:
 
@@ -9,7 +9,8 @@ placement, over the seeds:
 * ``u_total_variation`` (Σ|Δu*|, the chattering measure), ``rms_u`` and ``saturated_fraction``:
   median and the 5–95 % range;
 * the wall-contact rate (fraction of seeds with max |e| >= 0.7 mm) and the diverged rate;
-* the goal verdict: the ratio of the **baseline**'s median total variation to the placement's, and
+* the goal verdict: the ratio of the **baseline**'s median total variation to the placement's (above 1:
+  the placement chatters less, below 1: more; :func:`tv_ratio_words` says which in words), and
   whether it is at least :data:`GOAL_TV_RATIO` (3) while the 95th-percentile peak error stays under
   :data:`GOAL_PEAK_MM` (0.7 mm, the wall). The baseline is the ``none`` placement with the settings the
   ``none`` row gets (run even when ``none`` is not among the placements), on the same scenario and seeds.
@@ -23,7 +24,8 @@ controller and filter settings (gains, ``filter.time_constant``, ``filter.proces
 :mod:`mrcontrol.presets`; this module re-exports them under their old names) replace them per
 placement only when asked for: ``"thesis"`` uses the thesis's gain set for each placement it gives one for
 (:data:`THESIS_SETTINGS`: Figs. 3-12b, 3-15a, 3-15b, 3-17a, 3-18c; the Kalman estimator, which the thesis
-lacks, keeps the scenario's own), ``"tuned"`` adds the tuned Kalman set (:data:`PLACEMENT_SETTINGS`). A
+lacks, keeps the scenario's own), ``"tuned"`` adds the tuned Kalman set and the tuned disturbance observer's
+(:data:`PLACEMENT_SETTINGS`), so under ``"tuned"`` the ``kalman`` and ``observer`` rows change too. A
 preset sets only the keys it names; every other key is the scenario's. Every row records where its
 settings came from (``source``), the keys that were replaced (``overrides``) and every controller and
 filter value that ran (``settings``).
@@ -59,7 +61,7 @@ from ._stats import percentiles, summary
 __all__ = [
     "NOISE_SCENARIO", "NOISE_SCENARIO_LABEL", "BASELINE_SETTINGS", "THESIS_SETTINGS", "TUNED_SETTINGS",
     "PLACEMENT_SETTINGS", "SETTINGS_PRESETS", "GOAL_TV_RATIO", "GOAL_PEAK_MM", "SUMMARY_METRICS",
-    "compare_filters", "write_comparison", "comparison_markdown", "plot_comparison",
+    "compare_filters", "write_comparison", "comparison_markdown", "plot_comparison", "tv_ratio_words",
 ]
 
 #: The goal: cut the median total variation at least this many times below the baseline's …
@@ -102,7 +104,45 @@ def _effective(sc):
     return {f"{sec}.{k}": v for sec in _SETTING_SECTIONS for k, v in d[sec].items()}
 
 
-def _summarise(metrics, baseline_tv):
+def tv_ratio_words(ratio, is_baseline=False, short=False):
+    """A TV ratio (baseline median TV / the row's) in words a reader reads right at a glance.
+
+    A ratio above 1 means the row chatters less than the baseline (better), below 1 more (worse); the
+    factor printed is always at least 1, to 4 significant digits.
+
+    Parameters
+    ----------
+    ratio : float
+        The baseline's median ``u_total_variation`` over the row's (dimensionless).
+    is_baseline : bool
+        The row is the baseline itself: it says ``"baseline"`` rather than a ratio.
+    short : bool
+        The short form of a table cell (``"8.614× better (below)"``).
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> tv_ratio_words(8.6137), tv_ratio_words(1 / 2.5241), tv_ratio_words(1.0, is_baseline=True)
+    ('8.614× better than (below) the baseline', '2.524× worse than (above) the baseline', 'baseline')
+    >>> tv_ratio_words(0.25, short=True), tv_ratio_words(1.00001), tv_ratio_words(float("nan"))
+    ('4.000× worse (above)', 'the same as the baseline', 'no ratio (median TV not finite or 0)')
+    """
+    if is_baseline:
+        return "baseline"
+    ratio = float(ratio)
+    if not (math.isfinite(ratio) and ratio > 0):
+        return "no ratio" if short else "no ratio (median TV not finite or 0)"
+    factor = ratio if ratio >= 1 else 1.0 / ratio
+    if _num(factor) == "1.000":
+        return "same" if short else "the same as the baseline"
+    word, side = ("better", "below") if ratio > 1 else ("worse", "above")
+    return f"{_num(factor)}× {word} ({side})" if short else f"{_num(factor)}× {word} than ({side}) the baseline"
+
+
+def _summarise(metrics, baseline_tv, is_baseline=False):
     out = {k: summary(metrics[k]) for k in SUMMARY_METRICS}
     out["wall_contact_rate"] = float(np.mean(np.asarray(metrics["wall_contact"], dtype=bool)))
     out["diverged_rate"] = float(np.mean(np.asarray(metrics["diverged"], dtype=bool)))
@@ -111,7 +151,8 @@ def _summarise(metrics, baseline_tv):
     ratio = baseline_tv / tv if tv > 0 and math.isfinite(tv) else float("nan")
     meets_tv = bool(math.isfinite(ratio) and ratio >= GOAL_TV_RATIO)
     meets_peak = bool(math.isfinite(p95) and p95 < GOAL_PEAK_MM)
-    out["goal"] = {"tv_ratio": ratio, "p95_peak_mm": p95, "meets_tv_ratio": meets_tv,
+    out["goal"] = {"tv_ratio": ratio, "tv_vs_baseline": tv_ratio_words(ratio, is_baseline), "is_baseline": is_baseline,
+                   "p95_peak_mm": p95, "meets_tv_ratio": meets_tv,
                    "meets_peak": meets_peak, "meets_goal": meets_tv and meets_peak and out["diverged_rate"] == 0}
     return out
 
@@ -219,7 +260,9 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
         criterion and the baseline: its label, settings and median total variation), ``placements``
         (placement → ``source``, ``overrides``, ``settings`` (every controller and filter value that
         ran), the summaries of :data:`SUMMARY_METRICS` as ``{"median", "p5", "p95"}``,
-        ``wall_contact_rate``, ``diverged_rate``, ``goal`` and ``raw``, the per-seed metrics) and
+        ``wall_contact_rate``, ``diverged_rate``, ``goal`` (``tv_ratio``, the same in words as
+        ``tv_vs_baseline`` (:func:`tv_ratio_words`), ``is_baseline`` (true for ``none``), ``p95_peak_mm`` and
+        the verdicts) and ``raw``, the per-seed metrics) and
         ``runtime_s``.
 
     Raises
@@ -236,16 +279,16 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
     jobs = _jobs(base, settings, label, run)     # validates every key before the first simulation
     raw = _run_jobs(jobs, seeds, progress)
     baseline_tv = summary(raw["none"]["u_total_variation"])["median"]
-    out = {p: _row(jobs[p], raw[p], baseline_tv) for p in run}
+    out = {p: _row(jobs[p], raw[p], baseline_tv, p == "none") for p in run}
     return {"scenario": base.to_dict(), "scenario_label": label, "seeds": seeds,
             "goal": _goal(jobs["none"], raw["none"], baseline_tv, [p for p in run if out[p]["goal"]["meets_goal"]]),
             "placements": out, "runtime_s": time.perf_counter() - t0}
 
 
-def _row(job, raw, baseline_tv):
+def _row(job, raw, baseline_tv, is_baseline):
     """One placement's row: where its settings came from, what ran, its summaries and raw metrics."""
     return {"source": job["source"], "overrides": job["overrides"], "settings": _effective(job["scenario"]),
-            **_summarise(raw, baseline_tv), "raw": {k: v.tolist() for k, v in raw.items()}}
+            **_summarise(raw, baseline_tv, is_baseline), "raw": {k: v.tolist() for k, v in raw.items()}}
 
 
 def _run_jobs(jobs, seeds, progress):
@@ -279,13 +322,18 @@ def _fmt_range(s, scale=1.0):
     return f"{_num(s['median'] * scale)} [{_num(s['p5'] * scale)}–{_num(s['p95'] * scale)}]"
 
 
+def _ratio_cell(goal):
+    """The table cell of a row's TV ratio: ``baseline``, ``8.614× better (below)``, ``3.162× worse (above)``."""
+    return tv_ratio_words(goal["tv_ratio"], goal.get("is_baseline", False), short=True)
+
+
 def _verdict(r, g):
     gl = r["goal"]
     if gl["meets_goal"]:
         return "**met**"
     why = []
     if not gl["meets_tv_ratio"]:
-        why.append(f"TV ratio < {g['tv_ratio_at_least']:g}")
+        why.append(f"median TV not {g['tv_ratio_at_least']:g}× below the baseline")
     if not gl["meets_peak"]:
         why.append(f"p95 peak >= {g['p95_peak_below_mm']:g} mm")
     if r["diverged_rate"] > 0:
@@ -345,7 +393,7 @@ def comparison_markdown(result):
         "",
         "| placement | settings from | peak median (mm) | peak p95 (mm) | TV (T/m) median [5–95 %] "
         "| rms u (mT/m) median [5–95 %] | saturated fraction median [5–95 %] | wall contact | diverged "
-        "| TV ratio vs baseline | goal |",
+        "| median TV vs the baseline | goal |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p, r in result["placements"].items():
@@ -353,7 +401,7 @@ def comparison_markdown(result):
             f"| {p} | {r['source']} | {_num(r['peak_abs_error_mm']['median'])} | {_num(r['peak_abs_error_mm']['p95'])} "
             f"| {_fmt_range(r['u_total_variation'])} | {_fmt_range(r['rms_u'], 1e3)} "
             f"| {_fmt_range(r['saturated_fraction'])} | {r['wall_contact_rate']:.0%} "
-            f"| {r['diverged_rate']:.0%} | {_num(r['goal']['tv_ratio'])}× | {_verdict(r, g)} |")
+            f"| {r['diverged_rate']:.0%} | {_ratio_cell(r['goal'])} | {_verdict(r, g)} |")
     met = g["met_by"]
     lines += ["", ("**Verdict**: the goal is met by " + ", ".join(f"`{p}`" for p in met) + ".") if met
               else "**Verdict**: no placement meets the goal on these seeds.", ""]
@@ -362,8 +410,77 @@ def comparison_markdown(result):
     return "\n".join(lines)
 
 
+#: One marker per placement, so the points read apart without colour (matplotlib's filled markers).
+_MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h")
+
+
+#: Ticks per decade of a plain log axis, densest first: the densest whose labels do not touch is used.
+_LOG_SUBS = (tuple(range(1, 10)), (1.0, 2.0, 3.0, 5.0), (1.0, 2.0, 5.0), (1.0,))
+
+
+def _plain_log_axis(axis):
+    """A log ``axis`` with ticks as plain numbers (2, 5, 10, 20; 0.3, 0.4, …), never ``6×10⁰``.
+
+    Call it once the view limits are final. The ticks per decade are the densest of 1–9, 1-2-3-5, 1-2-5
+    and 1 whose labels keep a label's width (height, on a y axis) apart at the axis's present length; a
+    span too narrow for two of them gets evenly spaced ticks. Minor ticks are unlabelled.
+
+    Parameters
+    ----------
+    axis : matplotlib.axis.Axis
+        ``ax.xaxis`` or ``ax.yaxis`` of an Axes on a log scale.
+    """
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, MaxNLocator, NullFormatter
+
+    lo, hi = sorted(axis.get_view_interval())
+    if not 0 < lo < hi:
+        return
+    ax, label = axis.axes, (lambda v: f"{v:.4g}")
+    horizontal = axis is ax.xaxis
+    size = FontProperties(size=_rc(f"{'x' if horizontal else 'y'}tick.labelsize")).get_size_in_points()
+    w, h = ax.figure.get_size_inches()
+    length = 72.0 * (ax.get_position().width * w if horizontal else ax.get_position().height * h)   # points
+    per_decade = length / math.log10(hi / lo)
+    ticks = []
+    for subs in _LOG_SUBS:
+        ticks = [t for t in LogLocator(base=10, subs=subs, numticks=99).tick_values(lo, hi) if lo <= t <= hi]
+        if len(ticks) < 2:
+            continue
+        need = (1.0 + 0.62 * max(len(label(t)) for t in ticks)) * size if horizontal else 1.8 * size
+        if min(np.diff(np.log10(ticks))) * per_decade >= need:
+            break
+    if len(ticks) < 2:                            # narrower than two of the 1-9 ticks: evenly spaced ones
+        ticks = [t for t in MaxNLocator(nbins=4).tick_values(lo, hi) if lo <= t <= hi and t > 0]
+    axis.set_major_locator(FixedLocator(ticks))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: label(v)))
+    axis.set_minor_locator(LogLocator(base=10, subs=tuple(range(2, 10)), numticks=99))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def _rc(key):
+    """``matplotlib.rcParams[key]``, imported late (the module imports without matplotlib)."""
+    import matplotlib
+
+    return matplotlib.rcParams[key]
+
+
+def _title(first, *rest, width=110):
+    """A title (or legend entry) of ``first`` and the lines ``rest`` (user text, shown literally), each
+    wrapped to ``width`` characters so that none is clipped."""
+    import textwrap
+
+    from ..plotting import _literal
+
+    return "\n".join(_literal(w) for line in (first, *rest) for w in textwrap.wrap(line, width))
+
+
 def plot_comparison(result, ax=None):
     """Tracking error against chattering: one point per placement (median, 5–95 % bars); a Figure.
+
+    Both axes are logarithmic with plain-number ticks; each placement has its own colour and marker, named
+    with its settings' source in the legend below the axes; the 0.7 mm wall target and the goal's TV bound
+    are reference lines.
 
     Parameters
     ----------
@@ -376,18 +493,18 @@ def plot_comparison(result, ax=None):
     -------
     matplotlib.figure.Figure
     """
-    from ..plotting import _axes, _literal
+    from ..plotting import _axes
 
     fig, (ax,) = _axes(ax, 1, (8.0, 6.8))
     g = result["goal"]
     for i, (p, r) in enumerate(result["placements"].items()):
         tv, pk = r["u_total_variation"], r["peak_abs_error_mm"]
         x, y = tv["median"], pk["median"]
-        if not (math.isfinite(x) and math.isfinite(y)):
+        if not (math.isfinite(x) and math.isfinite(y) and x > 0 and y > 0):
             continue
         ax.errorbar([x], [y], xerr=[[x - tv["p5"]], [tv["p95"] - x]], yerr=[[y - pk["p5"]], [pk["p95"] - y]],
-                    fmt="o", color=f"C{i}", capsize=3, label=_literal(f"{p} ({r['source']})"))
-        ax.annotate(p, (x, y), textcoords="offset points", xytext=(6, 6), fontsize=8, color=f"C{i}")
+                    fmt=_MARKERS[i % len(_MARKERS)], ms=7, color=f"C{i}", capsize=3, zorder=3,
+                    label=_title(f"{p} ({r['source']})", width=60))
     ax.axhline(g["p95_peak_below_mm"], color="C3", ls=":", lw=1.2, label=f"wall target {g['p95_peak_below_mm']:g} mm")
     goal_tv = g["baseline_tv_median"] / g["tv_ratio_at_least"]
     if math.isfinite(goal_tv) and goal_tv > 0:
@@ -395,11 +512,16 @@ def plot_comparison(result, ax=None):
                    label=f"goal: TV ≤ baseline/{g['tv_ratio_at_least']:g} = {_num(goal_tv)} T/m")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.autoscale_view()
+    _plain_log_axis(ax.xaxis)
+    _plain_log_axis(ax.yaxis)
     ax.set_xlabel("u total variation Σ|Δu*| (T/m), median and 5–95 % over seeds")
     ax.set_ylabel("peak |e| (mm), median and 5–95 % over seeds")
-    ax.set_title(_literal(f"Tracking error against chattering, scenario {result.get('scenario_label', '(unnamed)')}, "
-                          f"{len(result['seeds'])} seeds; baseline {g['baseline']}"), fontsize=9)
-    ax.grid(True, which="both", alpha=0.3)
+    ax.set_title(_title("Tracking error against chattering",
+                        f"scenario {result.get('scenario_label', '(unnamed)')}, {len(result['seeds'])} seeds",
+                        f"baseline: {g['baseline']}"), fontsize=9)
+    ax.grid(True, which="major", alpha=0.3)
+    ax.grid(True, which="minor", alpha=0.12)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, frameon=False)
     return fig
 

@@ -255,8 +255,39 @@ def test_goal_rule(tv, peaks, diverged, meets):
                                      "settings": {"filter.placement": "kalman"}, **s}}}
     md = comparison_markdown(res)
     row = next(line for line in md.splitlines() if line.startswith("| kalman |"))
-    assert f"| {compare._num(10.0 / tv)}× |" in row
+    assert f"| {compare._num(10.0 / tv)}× better (below) |" in row          # every tv here is under 10
     assert ("**met**" in row) is meets and ("not met" in row) is (not meets)
+
+
+@pytest.mark.parametrize("ratio, is_baseline, words, short", [
+    (8.61369, False, "8.614× better than (below) the baseline", "8.614× better (below)"),
+    (1 / 2.5241, False, "2.524× worse than (above) the baseline", "2.524× worse (above)"),
+    (0.31623, False, "3.162× worse than (above) the baseline", "3.162× worse (above)"),
+    (3.0, False, "3.000× better than (below) the baseline", "3.000× better (below)"),
+    (1.0, True, "baseline", "baseline"),                               # the baseline row: no ratio
+    (1.00004, False, "the same as the baseline", "same"),             # 1.000 to 4 digits, not the baseline
+    (1 / 1.00004, False, "the same as the baseline", "same"),
+    (float("nan"), False, "no ratio (median TV not finite or 0)", "no ratio"),
+    (0.0, False, "no ratio (median TV not finite or 0)", "no ratio"),
+])
+def test_tv_ratio_words(ratio, is_baseline, words, short):
+    """A ratio below 1 prints its inverse as 'worse', so no row reads '0.3162x below' for 3.162 times above."""
+    assert compare.tv_ratio_words(ratio, is_baseline) == words
+    assert compare.tv_ratio_words(ratio, is_baseline, short=True) == short
+
+
+def test_rows_say_their_ratio_in_words(result, tmp_path):
+    """Each row's goal carries the words the command line prints; only the none row is the baseline."""
+    for p, r in result["placements"].items():
+        g = r["goal"]
+        assert g["is_baseline"] is (p == "none")
+        assert g["tv_vs_baseline"] == compare.tv_ratio_words(g["tv_ratio"], p == "none")
+    assert result["placements"]["none"]["goal"]["tv_vs_baseline"] == "baseline"
+    # the observer on the Fig. 3-12b gains chatters more than the baseline: its words say worse
+    obs = result["placements"]["observer"]["goal"]
+    assert obs["tv_ratio"] < 1 and obs["tv_vs_baseline"].endswith("× worse than (above) the baseline")
+    data = json.loads(open(write_comparison(result, tmp_path / "o")["json"]).read())
+    assert data["placements"]["observer"]["goal"]["tv_vs_baseline"] == obs["tv_vs_baseline"]
 
 
 @pytest.mark.parametrize("x, text", [(1.0, "1.000"), (22.2069, "22.21"), (0.64678, "0.6468"), (7.29, "7.290"),
@@ -272,9 +303,13 @@ def test_markdown_shows_the_verdict_and_source_of_every_row(result, tuned):
     assert f"baseline (placement none, scenario short, on the same seeds: median {tv} T/m" in md
     assert "Fig. 3-12b" not in md                 # the default run claims no thesis settings …
     assert "Tuned settings were found" not in md  # … and no tuned ones
+    assert "| median TV vs the baseline |" in md and "TV ratio" not in md
     for p, r in result["placements"].items():
         row = next(line for line in md.splitlines() if line.startswith(f"| {p} | scenario short |"))
-        assert f"| {compare._num(r['goal']['tv_ratio'])}× |" in row
+        ratio = r["goal"]["tv_ratio"]
+        cell = ("baseline" if p == "none" else f"{compare._num(ratio)}× better (below)" if ratio > 1
+                else f"{compare._num(1 / ratio)}× worse (above)")
+        assert f"| {cell} |" in row, (p, ratio, row)
         assert f"| {compare._num(r['peak_abs_error_mm']['p95'])} |" in row
         assert ("**met**" in row) is r["goal"]["meets_goal"]
         assert f"- **{p}** (scenario short): the scenario's own settings" in md

@@ -159,3 +159,61 @@ def test_cli_frontier_writes_its_files(tmp_path, capsys):
     r = json.loads((out / "frontier.json").read_text())
     assert len(r["held_out_seeds"]) == MIN_HELD_OUT and r["scenario_label"] == "short.toml"
     assert "frontier.md" in capsys.readouterr().out
+
+
+def _made(rows):
+    """A frontier-shaped result of hand-made points (label, kind, placement, cap, TV, p95, wall, set id)."""
+    points, metrics = [], []
+    for label, kind, placement, cap, tv, p95, wall, set_id in rows:
+        points.append({"label": label, "kind": kind, "placement": placement, "cap_mm": cap, "source": label,
+                       "settings": {"filter.placement": placement, "set": set_id}, "tuning": None})
+        metrics.append({"median_u_total_variation": tv, "p95_peak_abs_error_mm": p95, "median_peak_abs_error_mm": p95,
+                        "wall_contact_fraction": wall, "diverged_fraction": 0.0})
+    rows, fronts, base = fr._rows(points, metrics)
+    return {"points": rows, "fronts": fronts, "baseline": base, "tuning_seeds": [0, 1, 2], "budget": 10,
+            "evaluations": 3, "held_out_seeds": list(range(1000, 1200)), "scenario_label": "made",
+            "observer_prior": "none", "runtime_s": 1.0}
+
+
+# the frontier run of the issue: three observer caps kept one set (printed three times before)
+MADE = [
+    ("observer cap 0.45 mm", "tuned", "observer", 0.45, 11.07, 0.5115, 0.0, 10),
+    ("observer cap 0.55 mm", "tuned", "observer", 0.55, 1.937, 0.4703, 0.0, 11),
+    ("observer cap 0.65 mm", "tuned", "observer", 0.65, 1.937, 0.4703, 0.0, 11),
+    ("observer cap 0.75 mm", "tuned", "observer", 0.75, 1.937, 0.4703, 0.0, 11),
+    ("kalman cap 0.45 mm", "tuned", "kalman", 0.45, 41.99, 0.4522, 0.0, 8),
+    ("baseline (Fig. 3-12b)", "baseline", "none", None, 22.17, 0.7821, 0.345, 12),
+    ("thesis command (Fig. 3-15b)", "thesis", "command", None, 50.0, 3.99, 1.0, 14),
+]
+
+
+def test_pareto_lines_print_each_distinct_point_once():
+    r = _made(MADE)
+    assert [p["label"] for p in r["points"] if p["pareto"]] == [
+        "observer cap 0.55 mm", "observer cap 0.65 mm", "observer cap 0.75 mm", "kalman cap 0.45 mm"]
+    lines = fr.pareto_lines(r)
+    assert lines == [
+        "Pareto: observer caps 0.55, 0.65, 0.75 mm  p95 peak 0.4703 mm, median TV 1.937 T/m, "
+        "11.45× better than (below) the baseline, wall contact 0 %",
+        "Pareto: kalman cap 0.45 mm                 p95 peak 0.4522 mm, median TV 41.99 T/m, "
+        "1.894× worse than (above) the baseline, wall contact 0 %"]
+    assert len(set(lines)) == len(lines)
+
+
+def test_pareto_lines_name_the_baseline_as_baseline():
+    r = _made([MADE[5], ("none cap 0.45 mm", "tuned", "none", 0.45, 64.0, 0.53, 0.0, 0)])
+    assert fr.pareto_lines(r) == [                                       # in the order of the points
+        "Pareto: baseline (Fig. 3-12b)              p95 peak 0.7821 mm, median TV 22.17 T/m, baseline, "
+        "wall contact 34.5 %",
+        "Pareto: none cap 0.45 mm                   p95 peak 0.53 mm, median TV 64 T/m, 2.887× worse than (above) "
+        "the baseline, wall contact 0 %"]
+
+
+def test_markdown_words_the_tv_cut_and_merges_one_set():
+    md = frontier_markdown(_made(MADE))
+    assert "| TV vs baseline |" in md and "TV cut" not in md
+    assert "| observer cap 0.55 mm | observer | 0.55 | 0.4703 | 0 % | 1.937 | 11.45× better (below) | **yes** |" in md
+    assert "| kalman cap 0.45 mm | kalman | 0.45 | 0.4522 | 0 % | 41.99 | 1.894× worse (above) | **yes** |" in md
+    assert "| baseline (Fig. 3-12b) | none |  | 0.7821 | 34.5 % | 22.17 | baseline |" in md
+    assert "- **observer**: observer caps 0.55, 0.65, 0.75 mm" in md      # its own front, one set once
+    assert "observer cap 0.45 mm" not in md.split("## Fronts per placement")[1]   # off its own front
