@@ -4,7 +4,9 @@ The functions take a :class:`~mrcontrol.simulation.SimulationResult` or a :class
 (one member is drawn, and for a batch the 5–95 % envelope of the error over the members is shaded) and
 return a matplotlib ``Figure``; nothing is shown. Each takes ``ax=``: the matplotlib Axes to draw into
 (a sequence, one per panel, for the figures of two or three panels), so a plot can go into a user's
-own figure. :func:`save_figure` writes a PNG whole or not at all.
+own figure, and ``zoom=``: a window of time the gradient panel shows in an inset, sample by sample.
+Each legend sits above its panel, outside the axes, so it covers no data and no limit line.
+:func:`save_figure` writes a PNG whole or not at all.
 """
 
 from typing import NamedTuple
@@ -12,6 +14,7 @@ from typing import NamedTuple
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.ticker import MaxNLocator
 
 from ._io import atomic_path
 from ._format import num
@@ -66,7 +69,7 @@ def _axes(ax, n, figsize):
     return axes[0].figure, axes
 
 
-def _gradient_axis(ax, tr):
+def _gradient_axis(ax, tr, zoom=None):
     u = tr.u_sat * 1e3
     for i, name in enumerate(tr.scenario.axes):
         ax.plot(tr.time, u[i], lw=0.9, label=f"∇B {name}" if len(tr.scenario.axes) > 1 else None)
@@ -76,10 +79,67 @@ def _gradient_axis(ax, tr):
             ax.axhline(s * u_max * 1e3, color="k", ls="--", lw=1.0,
                        label=f"limit ±{u_max * 1e3:g} mT/m" if s == 1 else None)
     if u_max is not None or len(tr.scenario.axes) > 1:
-        ax.legend(loc="best", fontsize=8)
+        _legend_above(ax)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("field gradient (mT/m)")
     ax.grid(True, alpha=0.3)
+    if zoom is not None:
+        _zoom_inset(ax, tr.time, u, zoom)
+
+
+def _legend_above(ax, fontsize=8):
+    """The legend of ``ax`` above its top edge, outside the axes: it covers no data and no limit line.
+
+    As many columns as fit the axes' width (one row when they all fit); constrained layout makes room
+    for it under the figure's title.
+    """
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return None
+    for ncols in range(len(handles), 0, -1):
+        leg = ax.legend(handles, labels, loc="lower left", bbox_to_anchor=(0.0, 1.01), ncols=ncols,
+                        fontsize=fontsize, frameon=False, borderaxespad=0.0, handlelength=1.8,
+                        columnspacing=1.2)
+        if ncols == 1 or leg.get_window_extent().width <= ax.bbox.width:
+            return leg
+    return leg
+
+
+def _zoom_window(zoom, time):
+    """``zoom`` as the pair ``(t0, t1)`` of floats, s, inside the run's span, or a ParameterError."""
+    try:
+        t0, t1 = (float(v) for v in zoom)
+    except (TypeError, ValueError):
+        raise ParameterError(f"zoom = {zoom!r}: must be a pair (t0, t1) of times in s, or None") from None
+    lo, hi = float(time[0]), float(time[-1])
+    if not (np.isfinite(t0) and np.isfinite(t1) and lo <= t0 < t1 <= hi):
+        raise ParameterError(f"zoom = {zoom!r}: must be (t0, t1) with {num(lo)} <= t0 < t1 <= {num(hi)} s "
+                             "(the run's time span)")
+    return t0, t1
+
+
+def _zoom_inset(ax, t, u, zoom):
+    """An inset in the top half of ``ax`` showing the command ``u`` (mT/m, (n_axes, n_t)) over the window
+    ``zoom`` sample by sample, the window marked on the main axes.
+
+    The main axes' view is raised so that the data fill its lower half and the inset covers none of it;
+    its y ticks stay those of the data's range.
+    """
+    t0, t1 = zoom
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, lo + 2.0 * (hi - lo))
+    ax.set_yticks([v for v in ax.get_yticks() if lo <= v <= hi])
+    inset = ax.inset_axes([0.3, 0.64, 0.45, 0.32])
+    sel = (t >= t0) & (t <= t1)
+    for i in range(u.shape[0]):
+        inset.plot(t[sel], u[i, sel], ".-", lw=0.9, ms=3, color=f"C{i}")
+    inset.set_xlim(t0, t1)
+    inset.xaxis.set_major_locator(MaxNLocator(4))
+    inset.yaxis.set_major_locator(MaxNLocator(3, prune="lower"))    # no y label in the corner of the x ones
+    inset.tick_params(labelsize=7)
+    inset.grid(True, alpha=0.3)
+    ax.indicate_inset_zoom(inset, edgecolor="k", lw=1.0)
+    return inset
 
 
 def _literal(text):
@@ -116,7 +176,7 @@ def _title(fig, title):
     return fig
 
 
-def plot_error_and_gradient(result, title=None, member=0, ax=None):
+def plot_error_and_gradient(result, title=None, member=0, ax=None, zoom=None):
     """Left: position error e = p_d - p in mm, the wall (R - r, ±0.7 mm for the thesis) dotted. Right: ∇B in mT/m.
 
     Parameters
@@ -129,8 +189,12 @@ def plot_error_and_gradient(result, title=None, member=0, ax=None):
         The batch member drawn (ignored for a single run).
     ax : sequence of matplotlib Axes, optional
         The 2 panels to draw into (default: a new figure).
+    zoom : (float, float), optional
+        ``(t0, t1)``, s: an inset of the gradient panel showing that window sample by sample (a command that
+        chatters is a solid block at full scale), the window marked on the main axes.
     """
     tr = trace(result, member)
+    zoom = None if zoom is None else _zoom_window(zoom, tr.time)
     one_axis = tr.scenario.n_axes == 1
     fig, (ax_e, ax_u) = _axes(ax, 2, (11, 3.6))
     e = tracking_error(tr.p_d, tr.p) * 1e3
@@ -139,7 +203,7 @@ def plot_error_and_gradient(result, title=None, member=0, ax=None):
                           label="5–95 % over seeds")
     ax_e.plot(tr.time, e, lw=0.9, color="C0", label=f"seed {tr.scenario.simulation.seed}" if tr.band is not None else None)
     lim = tr.scenario.wall_room * 1e3
-    ax_e.axhline(lim, color="C3", ls=":", lw=0.9, label=f"wall ±{num(lim)} mm")
+    ax_e.axhline(lim, color="C3", ls=":", lw=0.9, label=f"wall {'±' if one_axis else ''}{num(lim)} mm")
     if one_axis:
         ax_e.axhline(-lim, color="C3", ls=":", lw=0.9)
     finite = e[np.isfinite(e)]
@@ -148,13 +212,13 @@ def plot_error_and_gradient(result, title=None, member=0, ax=None):
         ax_e.set_ylim(-top if one_axis else 0, top)
     ax_e.set_xlabel("time (s)")
     ax_e.set_ylabel("position error (mm)" if one_axis else "|position error| (mm)")
-    ax_e.legend(loc="best", fontsize=8)
+    _legend_above(ax_e)
     ax_e.grid(True, alpha=0.3)
-    _gradient_axis(ax_u, tr)
+    _gradient_axis(ax_u, tr, zoom)
     return _title(fig, title)
 
 
-def plot_trajectory_and_gradient(result, title=None, member=0, ax=None):
+def plot_trajectory_and_gradient(result, title=None, member=0, ax=None, zoom=None):
     """Left: desired (solid) and actual (dotted) position in mm. Right: ∇B in mT/m (Fig. 3-4 style).
 
     Parameters
@@ -167,21 +231,25 @@ def plot_trajectory_and_gradient(result, title=None, member=0, ax=None):
         The batch member drawn (ignored for a single run).
     ax : sequence of matplotlib Axes, optional
         The 2 panels to draw into (default: a new figure).
+    zoom : (float, float), optional
+        ``(t0, t1)``, s: an inset of the gradient panel showing that window sample by sample (a command that
+        chatters is a solid block at full scale), the window marked on the main axes.
     """
     tr = trace(result, member)
+    zoom = None if zoom is None else _zoom_window(zoom, tr.time)
     fig, (ax_p, ax_u) = _axes(ax, 2, (11, 3.6))
     for i, name in enumerate(tr.scenario.axes):
         ax_p.plot(tr.time, tr.p_d[i] * 1e3, "k-", lw=1.0, label=f"desired {name}")
         ax_p.plot(tr.time, tr.p[i] * 1e3, ":", lw=1.6, color=f"C{i}", label=f"actual {name}")
     ax_p.set_xlabel("time (s)")
     ax_p.set_ylabel("position (mm)")
-    ax_p.legend(loc="best", fontsize=8)
+    _legend_above(ax_p)
     ax_p.grid(True, alpha=0.3)
-    _gradient_axis(ax_u, tr)
+    _gradient_axis(ax_u, tr, zoom)
     return _title(fig, title)
 
 
-def plot_plane(result, title=None, member=0, ax=None):
+def plot_plane(result, title=None, member=0, ax=None, zoom=None):
     """Fig. 3-19 style for a 2-axis run: the path in the plane with the vessel walls and the bead drawn
     at its true radius where the error is largest; the error over time; both axes' field gradients.
 
@@ -195,8 +263,12 @@ def plot_plane(result, title=None, member=0, ax=None):
         The batch member drawn (ignored for a single run).
     ax : sequence of matplotlib Axes, optional
         The 3 panels to draw into (default: a new figure).
+    zoom : (float, float), optional
+        ``(t0, t1)``, s: an inset of the gradient panel showing that window sample by sample (a command that
+        chatters is a solid block at full scale), the window marked on the main axes.
     """
     tr = trace(result, member)
+    zoom = None if zoom is None else _zoom_window(zoom, tr.time)
     sc = tr.scenario
     if sc.n_axes != 2:
         from .errors import ParameterError
@@ -220,7 +292,7 @@ def plot_plane(result, title=None, member=0, ax=None):
     ax_p.set_aspect("equal", adjustable="datalim")
     ax_p.set_xlabel(f"{sc.axes[0]} (mm)")
     ax_p.set_ylabel(f"{sc.axes[1]} (mm)")
-    ax_p.legend(loc="best", fontsize=7)
+    _legend_above(ax_p, fontsize=7)
     ax_p.grid(True, alpha=0.3)
     if tr.band is not None:
         ax_e.fill_between(tr.time, tr.band[0] * 1e3, tr.band[1] * 1e3, color="C0", alpha=0.25, lw=0,
@@ -230,13 +302,13 @@ def plot_plane(result, title=None, member=0, ax=None):
     ax_e.axhline(room, color="C3", ls=":", lw=0.9, label=f"R - r = {room:.2g} mm")
     ax_e.set_xlabel("time (s)")
     ax_e.set_ylabel("|position error| (mm)")
-    ax_e.legend(loc="best", fontsize=8)
+    _legend_above(ax_e)
     ax_e.grid(True, alpha=0.3)
-    _gradient_axis(ax_u, tr)
+    _gradient_axis(ax_u, tr, zoom)
     return _title(fig, title)
 
 
-def plot_run(result, title=None, kind="error", member=0, ax=None):
+def plot_run(result, title=None, kind="error", member=0, ax=None, zoom=None):
     """``kind="error"`` → :func:`plot_error_and_gradient`; ``"trajectory"`` → the Fig. 3-4 style;
     ``"plane"`` → :func:`plot_plane`.
 
@@ -252,11 +324,14 @@ def plot_run(result, title=None, kind="error", member=0, ax=None):
         The batch member drawn (ignored for a single run).
     ax : sequence of matplotlib Axes, optional
         The panels to draw into: 2, or 3 for ``"plane"`` (default: a new figure).
+    zoom : (float, float), optional
+        ``(t0, t1)``, s: an inset of the gradient panel showing that window sample by sample (a command that
+        chatters is a solid block at full scale), the window marked on the main axes.
     """
     kinds = {"error": plot_error_and_gradient, "trajectory": plot_trajectory_and_gradient, "plane": plot_plane}
     if kind not in kinds:
         raise ParameterError(f"kind = {kind!r}: must be one of {', '.join(map(repr, kinds))}")
-    return kinds[kind](result, title, member, ax)
+    return kinds[kind](result, title, member, ax, zoom)
 
 
 def save_figure(fig, path, dpi=120):

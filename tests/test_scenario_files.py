@@ -11,6 +11,7 @@ import pytest
 import mrcontrol as mr
 from mrcontrol.cli import main
 from mrcontrol.scenario_toml import default_scenario_toml, key_descriptions
+from mrcontrol.studies.reproduce import figure_ids, figure_members
 
 FOLDER = Path(__file__).resolve().parent.parent / "examples" / "scenarios"
 _spec = importlib.util.spec_from_file_location("regenerate", FOLDER / "regenerate.py")
@@ -36,6 +37,21 @@ def test_file_loads_to_its_preset_and_says_what_it_is(name):
 
 def _without_none(d):
     return {k: _without_none(v) if isinstance(v, dict) else v for k, v in d.items() if v is not None}
+
+
+FIGURE_FILES = sorted(p.name for p in FOLDER.glob("fig-*.toml"))
+
+
+def test_the_figure_files_are_figures():
+    assert FIGURE_FILES == ["fig-3-12b.toml", "fig-3-5b.toml"]
+    assert {n.removeprefix("fig-").removesuffix(".toml") for n in FIGURE_FILES} <= set(figure_ids())
+
+
+@pytest.mark.parametrize("name", FIGURE_FILES)
+def test_a_figure_file_is_the_run_reproduce_draws_for_it(name):
+    """Issue 22: fig-3-12b.toml added u_max = 70 mT/m (wall contact over 50 seeds 36 %, not the figure's 28 %)."""
+    fig_id = name.removeprefix("fig-").removesuffix(".toml")
+    assert mr.load_scenario(FOLDER / name) == figure_members(fig_id)[0]
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -2,7 +2,9 @@
 
 Run ``python examples/scenarios/regenerate.py`` after a preset changes; ``tests/test_scenario_files.py``
 checks that every file still loads to the scenario :data:`SCENARIOS` builds, and runs each with
-``mrcontrol simulate``.
+``mrcontrol simulate``. A file named after a figure (``fig-<id>.toml``) is exactly the run
+``mrcontrol reproduce`` draws for it (:func:`~mrcontrol.studies.reproduce.figure_members`, its first
+member), nothing added.
 """
 
 from pathlib import Path
@@ -10,7 +12,7 @@ from pathlib import Path
 import mrcontrol as mr
 from mrcontrol.presets import NOISE_SCENARIO, OBSERVER_SETTINGS, TUNED_SETTINGS
 from mrcontrol.scenario_toml import scenario_toml
-from mrcontrol.studies.reproduce import figure_scenario
+from mrcontrol.studies.reproduce import figure_members, figure_scenario
 
 HERE = Path(__file__).resolve().parent
 
@@ -22,9 +24,10 @@ def _noise_case(settings):
 #: file name → (what it is, a function that builds its scenario)
 SCENARIOS = {
     "fig-3-5b.toml": ("Fig. 3-5b: TDC + TSM, noise-free (Gbar = 0.001, Ktsm = 120, gamma = 0.6); the default",
-                      lambda: figure_scenario("3-5b")),
-    "fig-3-12b.toml": ("Fig. 3-12b: the thesis's noise case (uniform +-0.1 mm, u_max = 70 mT/m) with its best "
-                       "gains (Gbar = 0.0002, Ktsm = 370)", lambda: NOISE_SCENARIO),
+                      lambda: figure_members("3-5b")[0]),
+    "fig-3-12b.toml": ("Fig. 3-12b: TDC + TSM under uniform +-0.1 mm sensor noise, no gradient limit, the "
+                       "thesis's best noise gains (Gbar = 0.0002, Ktsm = 370); seed 0 of mrcontrol reproduce's 50",
+                       lambda: figure_members("3-12b")[0]),
     "kalman.toml": ("The Fig. 3-12b noise case with the Kalman estimator and its tuned settings "
                     "(docs/filter-tuning.md)", _noise_case(TUNED_SETTINGS["kalman"])),
     "observer.toml": ("The Fig. 3-12b noise case with the input-aware disturbance observer, model-free start "

@@ -42,8 +42,8 @@ from ..scenario import Scenario
 from ._seeds import batch_members
 from ._stats import summary
 
-__all__ = ["thesis_figures", "figure_ids", "figure_scenario", "extra_metrics", "evaluate_check",
-           "run_figures", "reproduce", "results_markdown"]
+__all__ = ["thesis_figures", "figure_ids", "figure_scenario", "figure_members", "extra_metrics", "evaluate_check",
+           "run_figures", "plot_figure", "reproduce", "results_markdown"]
 
 VERDICTS = ("pass", "pass (measured error)", "FAIL")
 
@@ -118,6 +118,34 @@ def figure_scenario(fig_id, base=None, seed=None):
     if seed is not None:
         changes["simulation.seed"] = seed
     return (base or Scenario()).updated(changes)
+
+
+def figure_members(fig_id, seeds=None):
+    """The scenarios :func:`run_figures` runs for a figure: one for a noise-free figure, else one per seed.
+
+    Parameters
+    ----------
+    fig_id : str
+        A figure id of :func:`figure_ids` (``"3-12b"``).
+    seeds : int, optional
+        The number of seeds of a noise figure (default its row's, 50); ignored for a noise-free figure.
+
+    Returns
+    -------
+    list of Scenario
+        ``[figure_scenario(fig_id)]``, or ``figure_scenario(fig_id, seed=s)`` for s = 0 … seeds - 1; the
+        first is the run a figure's plot draws.
+
+    Examples
+    --------
+    >>> [sc.simulation.seed for sc in figure_members("3-12b", seeds=3)], len(figure_members("3-5b"))
+    ([0, 1, 2], 1)
+    """
+    first = figure_scenario(fig_id)                  # refuses an unknown figure
+    n_seeds = _rows()[fig_id].get("seeds")
+    if not n_seeds:
+        return [first]
+    return [figure_scenario(fig_id, seed=s) for s in range(seeds or n_seeds)]
 
 
 def extra_metrics(t, p_d, p, u_sat, scenario):
@@ -307,16 +335,15 @@ def run_figures(ids, progress=True, seeds=None):
     bar = tqdm(needed, desc="reproduce", unit="fig", disable=not progress, leave=False)
     for i in bar:
         bar.set_postfix_str(f"Fig. {i}")
-        n_seeds = rows[i].get("seeds")
-        if n_seeds:
-            n_seeds = seeds or n_seeds
-            scs = [figure_scenario(i, seed=s) for s in range(n_seeds)]
+        scs = figure_members(i, seeds)
+        if rows[i].get("seeds"):
+            n_seeds = len(scs)
             res = simulate_batch(scs, record=("p", "p_d", "u_sat", "y"))
             values, ranges, mv, mr = _seeded_values(res, scs[0])
             out[i] = {"result": res, "values": values, "ranges": ranges, "measured": mv,
                       "measured_ranges": mr, "seeds": n_seeds}
         else:
-            res = simulate(figure_scenario(i))
+            res = simulate(scs[0])
             r = res.response
             extra = extra_metrics(r.time, signal(r, "p_d"), signal(r, "p"), signal(r, "u_sat"), res.scenario)
             values = {**res.metrics, **{k: float(v) for k, v in extra.items()}}
@@ -446,6 +473,35 @@ _NOTES = (
 )
 
 
+#: Figures whose command chatters (a solid block at full scale): the window, s, that their gradient
+#: panel's inset shows sample by sample (3-4c: a period of about 9 samples, 18 ms).
+ZOOM_WINDOWS = {"3-4c": (2.5, 2.56)}
+
+
+def plot_figure(fig_id, run):
+    """The figure ``reproduce`` writes as ``fig_<id>.png``: the row's plot kind, titled with the figure and
+    its run (for a noise figure, seed 0 drawn over the band of the seeds), a zoom inset where the command
+    chatters (:data:`ZOOM_WINDOWS`).
+
+    Parameters
+    ----------
+    fig_id : str
+        A figure id of :func:`figure_ids`.
+    run : dict
+        Its entry of :func:`run_figures` (``result`` and ``seeds`` are read).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from ..plotting import plot_run
+
+    row = _rows()[fig_id]
+    suffix = f" ({run['seeds']} seeds, seed 0 drawn)" if run["seeds"] else ""
+    return plot_run(run["result"], title=f"Fig. {fig_id}: {row['title']}{suffix}", kind=row["plot"],
+                    zoom=ZOOM_WINDOWS.get(fig_id))
+
+
 def reproduce(figures=None, out=None, progress=True, seeds=None):
     """Rebuild thesis figures, compare with the reported values and optionally write the outputs.
 
@@ -465,7 +521,7 @@ def reproduce(figures=None, out=None, progress=True, seeds=None):
     dict
         Figure id → evaluated row (``metrics``, ``ranges``, ``checks``, ``verdict``, …).
     """
-    from ..plotting import plot_run, save_figure
+    from ..plotting import save_figure
 
     _check_seeds(seeds)
     _v.boolean("progress", progress)
@@ -475,11 +531,8 @@ def reproduce(figures=None, out=None, progress=True, seeds=None):
     if out is not None:
         os.makedirs(out, exist_ok=True)
         data = thesis_figures()
-        rows = _rows()
         for i in ids:
-            suffix = f" ({runs[i]['seeds']} seeds, seed 0 drawn)" if runs[i]["seeds"] else ""
-            fig = plot_run(runs[i]["result"], title=f"Fig. {i}: {rows[i]['title']}{suffix}", kind=rows[i]["plot"])
-            save_figure(fig, os.path.join(out, f"fig_{i}.png"))
+            save_figure(plot_figure(i, runs[i]), os.path.join(out, f"fig_{i}.png"))
         _io.write_json(os.path.join(out, "results.json"), {"source": data["source"], "figures": table})
         _io.write_text(os.path.join(out, "results.md"), results_markdown(table, data["source"]))
     return table

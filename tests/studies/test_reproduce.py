@@ -2,12 +2,19 @@
 
 import json
 
+import matplotlib
+import numpy as np
 import pytest
 
+from figcheck import assert_readable
 from mrcontrol.errors import ParameterError
 from mrcontrol.studies.reproduce import (
-    _expand, evaluate_check, figure_ids, figure_scenario, thesis_figures,
+    ZOOM_WINDOWS, _expand, evaluate_check, figure_ids, figure_members, figure_scenario, plot_figure,
+    run_figures, thesis_figures,
 )
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
 
 ISSUE_FIGURES = ["3-4a", "3-4b", "3-4c", "3-5a", "3-5b", "3-5c", "3-6a", "3-6b", "3-6c",
                  "3-7a", "3-7b", "3-7c", "3-8", "3-10a", "3-10b", "3-10c"]
@@ -188,3 +195,59 @@ def test_seed_range_check(target, lo, hi, passed):
     check = {"metric": "a", "thesis": target, "in_seed_range": True}
     out = evaluate_check(check, {"a": (lo + hi) / 2}, None, {"a": (lo, hi)})
     assert out["passed"] is passed and out["range"] == [lo, hi]
+
+
+# The figures issue 22 found unreadable, one of each plot kind: 3-4c (a chattering command), 3-17a (its
+# legend lay on the data), 3-8 (the limit lines), 3-12b and 3-19d-f (a noise band; two axes, the plane);
+# and 3-5b, which has no inset. Noise figures with 2 seeds, to keep it cheap.
+DRAWN = ["3-4c", "3-17a", "3-8", "3-12b", "3-19d-f", "3-5b"]
+
+
+@pytest.fixture(scope="module")
+def drawn():
+    """``run_figures(DRAWN, seeds=2)``."""
+    return run_figures(DRAWN, progress=False, seeds=2)
+
+
+@pytest.mark.parametrize("fig_id, n_members", [("3-5b", 1), ("3-12b", 2), ("3-19d-f", 2)])
+def test_run_figures_runs_figure_members(drawn, fig_id, n_members):
+    members = figure_members(fig_id, seeds=2)
+    assert len(members) == n_members and members[0] == figure_scenario(fig_id, seed=0)
+    result = drawn[fig_id]["result"]
+    assert (result.scenarios if n_members > 1 else [result.scenario]) == members
+    assert [sc.simulation.seed for sc in figure_members(fig_id)] == list(range(50 if n_members > 1 else 1))
+
+
+def test_figure_members_refuses_an_unknown_figure():
+    with pytest.raises(ParameterError, match="figure '3-99': unknown"):
+        figure_members("3-99")
+
+
+@pytest.mark.parametrize("fig_id", DRAWN)
+def test_figures_are_readable_with_their_legends_above_the_axes(drawn, fig_id):
+    fig = plot_figure(fig_id, drawn[fig_id])
+    assert_readable(fig)
+    assert fig.texts[0].get_text().startswith(f"Fig. {fig_id}: ")
+    legends = [ax for ax in fig.axes if ax.get_legend() is not None]
+    assert legends or fig_id == "3-4c"
+    for ax in legends:
+        assert ax.get_legend().get_window_extent().y0 >= ax.bbox.y1 - 1.0, (fig_id, ax.get_ylabel())
+    plt.close(fig)
+
+
+def test_fig_3_4c_zooms_into_its_chattering_command(drawn):
+    fig = plot_figure("3-4c", drawn["3-4c"])
+    ax_u = fig.axes[1]
+    assert ax_u.get_ylabel() == "field gradient (mT/m)"
+    (inset,) = ax_u.child_axes
+    assert inset.get_xlim() == ZOOM_WINDOWS["3-4c"] == (2.5, 2.56)
+    t, u = inset.get_lines()[0].get_data()
+    assert len(t) == 31                                   # every 2 ms sample of the 60 ms window
+    assert np.count_nonzero(np.diff(np.sign(u))) >= 6     # the switching is visible: 3 periods and more
+    assert np.ptp(u) > 2000.0                             # of more than ±1000 mT/m
+    marks = [c.rectangle for c in ax_u.get_children() if type(c).__name__ == "InsetIndicator"]  # mpl >= 3.10
+    (mark,) = marks or [p for p in ax_u.patches if type(p).__name__ == "Rectangle"]             # before
+    box = mark.get_bbox()                                 # the window marked on the main axes
+    assert (box.x0, box.x1) == pytest.approx((2.5, 2.56))
+    assert not plot_figure("3-5b", drawn["3-5b"]).axes[1].child_axes
+    plt.close("all")
