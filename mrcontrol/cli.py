@@ -140,14 +140,11 @@ def _cmd_sweep(args):
     # with this process, and an error or an interrupt kills them (see mrcontrol._pool)
     with _pool.executor(args.workers, jobs=members, name="--workers") as executor:
         table = sweep(sc, grid, seeds=args.seeds, executor=executor, progress=not args.quiet)
-    keys = list(grid)
-    mark = None
-    if len(keys) == 2:                    # the scenario's own point, starred on the heat map
-        vals = [sc.value(k) for k in keys]
-        mark = tuple(vals)                # a point off the grid is named in the legend, not dropped
-    write_sweep(table, args.out, metric=args.metric, mark=mark)
+    # the scenario's own point marked (off the grid: named in the legend), its limits drawn
+    written = write_sweep(table, args.out, metric=args.metric, scenario=sc)
     n_div = int(sum(r["diverged"] for r in table))
-    print(f"{len(table)} runs ({n_div} diverged) -> {args.destination}")
+    picture = f" -> {_shown(args, written['figure'])}" if written["figure"] else ""
+    print(f"{len(table)} runs ({n_div} diverged) -> {args.destination}; {written['message']}{picture}")
     return 0
 
 
@@ -343,7 +340,9 @@ def _add_sweep(sub):
     w.add_argument("--seeds", type=int, default=None,
                    help="noise seeds 0..N-1 per grid point (default: the scenario's simulation.seed)")
     w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core for large sweeps)")
-    w.add_argument("--metric", default=_default(write_sweep, "metric"), help="metric of the heat map (default: %(default)s)")
+    w.add_argument("--metric", default=_default(write_sweep, "metric"),
+                   help="metric of the picture: a line plot for one --grid key, a heat map for two, heat maps "
+                        "for three or more (default: %(default)s)")
     _out_and_quiet(w, "mrcontrol-sweep")
     w.set_defaults(func=_cmd_sweep)
 

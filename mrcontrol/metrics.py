@@ -14,7 +14,7 @@ from .blocks.physics import Bead
 from .errors import ParameterError
 from .vessel import Vessel
 
-__all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "tracking_error", "finite_prefix", "compute_metrics"]
+__all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "METRIC_LABELS", "tracking_error", "finite_prefix", "compute_metrics"]
 
 #: |e| at or above this (m) touches the wall in the default geometry: R - r, the 1 mm vessel radius less
 #: the 0.3 mm bead radius (§3.1.5); a scenario's own is :attr:`mrcontrol.scenario.Scenario.wall_room`.
@@ -27,6 +27,15 @@ METRIC_KEYS = (
     "peak_abs_error_mm", "max_abs_u", "rms_u", "u_total_variation", "saturated_fraction",
     "min_wall_clearance_mm", "wall_contact", "diverged",
 )
+
+#: What each metric is, as a reader says it, with its unit (a fraction or a flag has none): the label of
+#: every picture's axis or colour bar that shows it.
+METRIC_LABELS = {
+    "error_min_mm": "min e (mm)", "error_max_mm": "max e (mm)", "transient_peak_mm": "transient peak |e| (mm)",
+    "hold_min_mm": "hold min e (mm)", "hold_max_mm": "hold max e (mm)", "peak_abs_error_mm": "peak |e| (mm)",
+    "max_abs_u": "max |u| (T/m)", "rms_u": "rms u (T/m)", "u_total_variation": "total variation Σ|Δu| (T/m)",
+    "saturated_fraction": "fraction of samples saturated", "min_wall_clearance_mm": "min wall clearance (mm)",
+    "wall_contact": "wall contact (0 no, 1 yes)", "diverged": "diverged (0 no, 1 yes)"}
 
 
 def tracking_error(p_d, p):

@@ -64,6 +64,7 @@ def test_executors_give_the_serial_result(serial, make):
         _same(sweep(SHORT, GRID, seeds=[3, 7], executor=ex, batch_size=5), serial)
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_serial_result(serial):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:

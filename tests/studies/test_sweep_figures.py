@@ -268,3 +268,21 @@ def test_a_users_axes_get_the_legend_under_them(two):
     assert not fig.legends and ax.get_legend() is not None
     assert_readable(fig)
 
+
+
+@pytest.mark.parametrize(("grids", "picture", "said"), [
+    (["controller.Gbar=0.0005:0.002:2"], "lineplot.png", "one grid key: line plot of the median peak |e| against "
+                                                         "controller.Gbar"),
+    (["controller.Gbar=0.0005:0.002:2", "controller.Ktsm=0:400:2", "controller.Kp=50:150:2"], "heatmaps.png",
+     "3 grid keys: heat maps of the median peak |e| over controller.Gbar × controller.Ktsm, one panel per "
+     "value of controller.Kp (2 panels)"),
+])
+def test_the_cli_names_the_picture_it_drew_and_why(tmp_path, capsys, grids, picture, said):
+    from mrcontrol.cli import main
+    (tmp_path / "s.toml").write_text("[simulation]\nduration = 0.1\n")
+    args = ["sweep", str(tmp_path / "s.toml"), "--quiet", "--out", str(tmp_path / "o")]
+    for g in grids:
+        args += ["--grid", g]
+    assert main(args) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.endswith(f"; {said} -> {tmp_path / 'o' / picture}") and (tmp_path / "o" / picture).is_file()
