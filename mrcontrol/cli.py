@@ -183,7 +183,7 @@ _FRONTIER_OPTIONS = {"tuning_seeds": "--tuning-seeds", "held_out_seeds": "--held
 
 
 def _cmd_frontier(args):
-    from .studies.frontier import _check_budget, frontier, frontier_seeds, write_frontier
+    from .studies.frontier import _check_budget, frontier, frontier_seeds, pareto_lines, write_frontier
     from .scenario import load_scenario
 
     if args.kalman_low_chatter:
@@ -200,11 +200,8 @@ def _cmd_frontier(args):
     print(f"baseline {source}: p95 peak "
           f"{num(b['p95_peak_abs_error_mm'])} mm, median TV {num(b['median_u_total_variation'])} T/m, wall contact "
           f"{percent(b['wall_contact_fraction'])} on {len(r['held_out_seeds'])} held-out seeds")
-    for p in r["points"]:
-        if p["pareto"]:
-            print(f"Pareto: {p['label']:<34} p95 peak {num(p['p95_peak_mm'])} mm, median TV {num(p['median_tv'])} "
-                  f"T/m (TV cut {num(p['tv_cut'])}x vs the baseline), "
-                  f"wall contact {percent(p['wall_contact_fraction'])}")
+    for line in pareto_lines(r):              # each distinct point once, the caps that kept it named together
+        print(line)
     print(f"{len(r['points'])} points in {num(r['runtime_s'])} s -> {_shown(args, 'frontier.md')}, "
           f"{_shown(args, 'frontier.csv')}, {_shown(args, 'frontier.png')}")
     return 0
@@ -235,7 +232,7 @@ def _cmd_compare_filters(args):
     for name, r in result["placements"].items():
         verdict = "meets the goal" if r["goal"]["meets_goal"] else "goal not met"
         print(f"{name:<13} p95 peak {r['peak_abs_error_mm']['p95']:#.4g} mm, median TV "
-              f"{r['u_total_variation']['median']:#.4g} T/m ({r['goal']['tv_ratio']:#.4g}x below the baseline), "
+              f"{r['u_total_variation']['median']:#.4g} T/m, {r['goal']['tv_vs_baseline']}, "
               f"wall contact {r['wall_contact_rate']:.0%}: {verdict}; settings: {r['source']}")
     print(f"{len(result['seeds'])} seeds x {len(result['placements'])} placements in {result['runtime_s']:#.4g} s "
           f"-> {_shown(args, paths['md'])}")
@@ -388,8 +385,10 @@ def _add_compare_filters(sub):
     c.add_argument("--settings", choices=tuple(SETTINGS_PRESETS), default=_default(compare_filters, "settings"),
                    help="per-placement settings: 'scenario' = the scenario's own for every placement; 'thesis' = "
                    "the thesis's gain set for each placement it gives one for (Figs. 3-12b, 3-15a, 3-15b, 3-17a, "
-                   "3-18c; kalman keeps the scenario's own); 'tuned' = 'thesis' plus the tuned Kalman set "
-                   "(seeds 1000-1249). A set replaces only the keys it names (default: %(default)s)")
+                   "3-18c; kalman and observer keep the scenario's own); 'tuned' = 'thesis' plus the tuned Kalman "
+                   "set (seeds 1000-1249) and the tuned disturbance observer set (grid on seeds 1000-1039, chosen "
+                   "on 2000-2199), so the kalman and observer rows change too. A set replaces only the keys it "
+                   "names (default: %(default)s)")
     c.add_argument("--kalman-low-chatter", action="store_true",
                    help="run the Kalman estimator with the tuned set that cuts the chattering 3x below Fig. 3-12b "
                    "(p95 peak ~0.77 mm), with any --settings")

@@ -296,10 +296,15 @@ def test_tuned_table(tuned, name):
     cells, r = _row(TUNED_TABLE, name), tuned["placements"][PLACEMENT_ROWS[name]]
     assert r["source"].startswith(cells["settings"].removesuffix(")")), (cells["settings"], r["source"])
     assert cells["wall contact"].replace("**", "").endswith(" %")
+    ratio = cells["median TV vs the baseline"].replace("**", "")
+    assert (ratio == "baseline") is (PLACEMENT_ROWS[name] == "none") is r["goal"]["is_baseline"], ratio
+    word = "better (below)" if r["goal"]["tv_ratio"] > 1 else "worse (above)"
+    assert ratio == "baseline" or ratio.endswith(f"× {word}"), (ratio, r["goal"]["tv_ratio"])
+    factor = r["goal"]["tv_ratio"] if r["goal"]["tv_ratio"] > 1 else 1 / r["goal"]["tv_ratio"]
     _check([(f"{name} p95 peak", _bare(cells["p95 peak (mm)"]), r["peak_abs_error_mm"]["p95"]),
             (f"{name} median TV", _bare(cells["median TV (T/m)"]), r["u_total_variation"]["median"]),
-            (f"{name} TV ratio", _bare(cells["TV vs baseline"]), r["goal"]["tv_ratio"]),
-            (f"{name} wall contact %", _bare(cells["wall contact"]), 100 * r["wall_contact_rate"])])
+            (f"{name} wall contact %", _bare(cells["wall contact"]), 100 * r["wall_contact_rate"])]
+           + ([] if ratio == "baseline" else [(f"{name} TV ratio", ratio.split("×")[0], factor)]))
 
 
 @pytest.mark.parametrize("placement", ["feedback", "command", "velocity", "acceleration", "kalman", "observer"])

@@ -540,3 +540,29 @@ def test_cli_bad_input_one_line(tmp_path, capsys, args, text, message):
     assert "Traceback" not in err
     assert re.search(message, err), err
     assert not out.exists()                                    # nothing written
+
+
+def test_cli_words_each_ratio_for_a_reader(tmp_path, capsys):
+    """The baseline row says 'baseline'; a row chattering more says 'worse', never '0.3162x below'."""
+    f = tmp_path / "s.toml"
+    f.write_text(SHORT_TOML)
+    out = tmp_path / "o"
+    assert main(["compare-filters", str(f), "--seeds", "2", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    data = json.loads((out / "comparison.json").read_text())
+    lines = {line.split()[0]: line for line in text.splitlines()[1:-1]}
+    assert "x below" not in text and "1.000" not in lines["none"]
+    assert ", baseline, wall contact" in lines["none"]
+    for p, r in data["placements"].items():
+        ratio = r["goal"]["tv_ratio"]
+        if p != "none":
+            factor = ratio if ratio > 1 else 1 / ratio
+            word = "better than (below)" if ratio > 1 else "worse than (above)"
+            assert f", {factor:#.4g}× {word} the baseline, wall contact" in lines[p], lines[p]
+
+
+def test_cli_help_says_tuned_changes_the_observer_row(capsys):
+    assert main(["compare-filters", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "so the kalman and observer rows change too" in text
+    assert "kalman and observer keep the scenario's own" in text

@@ -149,6 +149,7 @@ def test_cli_refuses_fewer_than_200_held_out_seeds(tmp_path, capsys):
     assert "only with --frontier" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_frontier_writes_its_files(tmp_path, capsys):
     src = tmp_path / "short.toml"
     src.write_text(scenario_toml(SHORT.to_dict()))
@@ -158,7 +159,10 @@ def test_cli_frontier_writes_its_files(tmp_path, capsys):
     assert sorted(os.listdir(out)) == ["frontier.csv", "frontier.json", "frontier.md", "frontier.png"]
     r = json.loads((out / "frontier.json").read_text())
     assert len(r["held_out_seeds"]) == MIN_HELD_OUT and r["scenario_label"] == "short.toml"
-    assert "frontier.md" in capsys.readouterr().out
+    out_text = capsys.readouterr().out
+    assert "frontier.md" in out_text
+    printed = [line for line in out_text.splitlines() if line.startswith("Pareto:")]
+    assert printed == fr.pareto_lines(r) and len(set(printed)) == len(printed)
 
 
 def _made(rows):
