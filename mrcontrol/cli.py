@@ -378,7 +378,7 @@ def _add_compare_filters(sub):
                        "By default every placement runs the scenario's own controller and filter settings; "
                        "only the placement changes. The baseline of the goal is placement none.")
     c.add_argument("scenario", nargs="?", default=None,
-                   help="scenario TOML file (default: the thesis's noise case, +-0.1 mm, u_max = 70 mT/m, whose "
+                   help="scenario TOML file (default: the thesis's noise case, ±0.1 mm, u_max = 70 mT/m, whose "
                    "own controller is Fig. 3-12b's: Gbar 0.0002, Ktsm 370, gamma 0.6, lam 50, Kd 20, Kp 100)")
     c.add_argument("--seeds", type=int, default=_default(compare_filters, "seeds"),
                    help="noise seeds 0..N-1 per placement (default: %(default)s)")
