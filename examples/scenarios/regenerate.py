@@ -25,15 +25,16 @@ def _noise_case(settings):
 SCENARIOS = {
     "fig-3-5b.toml": ("Fig. 3-5b: TDC + TSM, noise-free (Gbar = 0.001, Ktsm = 120, gamma = 0.6); the default",
                       lambda: figure_members("3-5b")[0]),
-    "fig-3-12b.toml": ("Fig. 3-12b: TDC + TSM under uniform +-0.1 mm sensor noise, no gradient limit, the "
+    "fig-3-12b.toml": ("Fig. 3-12b: TDC + TSM under uniform ±0.1 mm sensor noise, no gradient limit, the "
                        "thesis's best noise gains (Gbar = 0.0002, Ktsm = 370); seed 0 of mrcontrol reproduce's 50",
                        lambda: figure_members("3-12b")[0]),
-    "kalman.toml": ("The Fig. 3-12b noise case with the Kalman estimator and its tuned settings "
-                    "(docs/filter-tuning.md)", _noise_case(TUNED_SETTINGS["kalman"])),
-    "observer.toml": ("The Fig. 3-12b noise case with the input-aware disturbance observer, model-free start "
-                      "(benchmarks/observer_goals.py)", _noise_case(OBSERVER_SETTINGS["observer"])),
-    "observer-prior.toml": ("The Fig. 3-12b noise case with the disturbance observer started at the bead's "
-                            "acceleration at rest, a model assumption (benchmarks/observer_goals.py)",
+    "kalman.toml": ("The thesis's noise case (Fig. 3-12b's gains, u_max = 70 mT/m) with the Kalman estimator "
+                    "and its tuned settings (docs/filter-tuning.md)", _noise_case(TUNED_SETTINGS["kalman"])),
+    "observer.toml": ("The thesis's noise case (Fig. 3-12b's gains, u_max = 70 mT/m) with the input-aware "
+                      "disturbance observer, model-free start (benchmarks/observer_goals.py)", _noise_case(OBSERVER_SETTINGS["observer"])),
+    "observer-prior.toml": ("The thesis's noise case (Fig. 3-12b's gains, u_max = 70 mT/m) with the "
+                            "disturbance observer started at the bead's acceleration at rest, a model assumption "
+                            "(benchmarks/observer_goals.py)",
                             _noise_case(OBSERVER_SETTINGS["observer-prior"])),
     "inclined-2d.toml": ("Fig. 3-19 nominal: two axes, a 45-degree vessel, 10 mm up it in 1.5 s, "
                          "u_max = 70 mT/m per axis", lambda: figure_scenario("3-19-nominal")),
