@@ -9,7 +9,10 @@ slowly), so :func:`linearize_loop` linearises the loop with ``K_tsm = 0`` — th
 derivative the TSM term has at the operating point. The TSM's nonlinear effect must be judged by
 simulation. The manifold's integral then feeds nothing back, and states that no other state or output
 depends on (that integral, unused differentiator-filter states) are left out of the eigenvalues: their
-eigenvalue 1 is not a property of the loop.
+eigenvalue 1 is not a property of the loop. :func:`linearize` is ``control.linearize`` with those states
+removed; a noise path's H2 norm is taken over the states the noise reaches and that reach the output
+(:func:`noise_path`), so that no such state, nor an estimator's covariance, puts a mode on the unit
+circle into it.
 
 **Margins with more than one axis.** The loop is broken at one command direction at a time, the
 others closed (:func:`loop_margins`, :func:`multiaxis_margins`, :data:`MARGIN_DEFINITION`): at each
@@ -43,7 +46,8 @@ __all__ = [
     "AnalysisError", "desired_dynamics", "sliding_manifold", "hover_scenario", "trim_command",
     "operating_point", "run_from_operating_point", "linearize_loop", "LinearLoop", "spectral_radius", "gbar_critical",
     "gbar_critical_nonlinear", "perturbation_directions", "open_loop", "MARGIN_DEFINITION", "margin_directions",
-    "loop_margins", "multiaxis_margins", "frequency_margins", "noise_input_loop", "noise_path",
+    "loop_margins", "multiaxis_margins", "frequency_margins", "noise_input_loop", "noise_path", "linearize",
+    "UPDATE_TOLERANCE",
 ]
 
 #: The finite-difference step of ``control.linearize`` (its default 1e-6 is one-sided and the same for
@@ -232,30 +236,73 @@ def _at_trim(scenario, loop, x0, u):
     return x
 
 
+#: The tolerance of an operating point: each state's update ``x_{k+1} - x_k`` within
+#: ``UPDATE_TOLERANCE * max(1, |x_k|)`` in that state's SI unit (|x_k| the smaller of the search's start
+#: and end, see ``_tolerance``). It is absolute (1e-8) for the states of order one or below (positions
+#: in m, commands in T/m) and relative for the larger ones (an observer's d̂ of order 40, covariance
+#: entries up to 1e4 (m/s²)²), whose update cannot come closer to zero than their rounding: a state of
+#: 6.1e8 is one unit in the last place, 1.2e-7, off its fixed point.
+UPDATE_TOLERANCE = 1e-8
+
+
 def _find(loop, x0, params=None):
-    """The operating point of ``loop`` (with ``params``) searched from ``x0``, or :class:`AnalysisError`."""
-    residual, xeq, message = _search(loop, x0, params)
+    """The operating point of ``loop`` (with ``params``) searched from ``x0``, or :class:`AnalysisError`.
+
+    It is judged by the state update itself (:data:`UPDATE_TOLERANCE`, scaled per state), not by the
+    root finder's flag, whose "converged" means only that its last step was small relative to the state.
+    """
+    best = _search(loop, x0, params)
     for _ in range(2):                    # a search that stalls near the answer is restarted from there
-        if residual <= 1e-8 or residual == float("inf"):
+        if best.ratio <= 1.0 or best.ratio == float("inf"):
             break
-        residual, xeq, message = min((residual, xeq, message), _search(loop, xeq, params), key=lambda r: r[0])
-    if residual > 1e-8:                   # judged by the state update itself, not the solver's flag
-        raise AnalysisError(f"no operating point found for this scenario (the search stopped with a "
-                            f"state update of {residual:.3g}: {message})")
-    return xeq
+        best = min(best, _search(loop, best.state, params, scale=x0), key=lambda r: r.ratio)
+    if best.ratio > 1.0:
+        raise AnalysisError(f"no operating point found for this scenario: {_unconverged(loop, best)}")
+    return best.state
 
 
-def _search(loop, x0, params=None):
-    """One ``find_operating_point`` from ``x0``: (largest state update there, the state, the message)."""
+class _Search(NamedTuple):
+    ratio: float          #: the largest |update| / its tolerance over the states (<= 1: an operating point)
+    state: np.ndarray     #: where the search stopped
+    message: str          #: the root finder's own message
+    worst: int            #: the state of the largest ratio (-1 for a non-finite update)
+    update: float         #: that state's update, in its unit
+
+
+def _search(loop, x0, params=None, scale=None):
+    """One ``find_operating_point`` from ``x0``, judged by the state update there (:class:`_Search`), with
+    the tolerance of :func:`_tolerance` from ``scale`` (default ``x0``: the first search's start)."""
     with np.errstate(all="ignore"):
         try:
             res = control.find_operating_point(loop, x0, [], params=params, return_result=True)
             xeq = np.asarray(res.states, dtype=float)
             step = loop._rhs(0.0, xeq, np.zeros(0)) - xeq       # at the params of the search
         except RuntimeError:               # python-control cannot step a NaN state ("algebraic loop")
-            return float("inf"), x0, "the search reached a non-finite state"
-    residual = float(np.max(np.abs(step))) if np.all(np.isfinite(step)) else float("inf")
-    return residual, xeq, res.result.message.strip()
+            return _Search(float("inf"), x0, "the search reached a non-finite state", -1, float("nan"))
+    message = " ".join(res.result.message.split())
+    if not np.all(np.isfinite(step)):
+        return _Search(float("inf"), xeq, message, -1, float("nan"))
+    ratio = np.abs(step) / _tolerance(x0 if scale is None else scale, xeq)
+    i = int(np.argmax(ratio)) if ratio.size else -1
+    return _Search(float(ratio[i]) if ratio.size else 0.0, xeq, message, i, float(step[i]) if ratio.size else 0.0)
+
+
+def _tolerance(x0, xeq):
+    """Per state, :data:`UPDATE_TOLERANCE` times max(1, the smaller of |x| where the search started and where
+    it stopped): a search that wanders off to large states is not judged more leniently for it."""
+    return UPDATE_TOLERANCE * np.maximum(1.0, np.minimum(np.abs(x0), np.abs(xeq)))
+
+
+def _unconverged(loop, found):
+    """Why ``found`` (a :class:`_Search`) is no operating point, in words."""
+    if found.worst < 0:
+        return f"the search stopped at a state whose update is not finite (root finder: {found.message!r})"
+    i, x = found.worst, float(found.state[found.worst])
+    tol = abs(found.update) / found.ratio
+    return (f"where the search stopped, state {loop.state_labels[i]} = {x:.4g} still moves by "
+            f"{found.update:.4g} per period, more than its tolerance {tol:.4g} (1e-8 × max(1, |x|), |x| the "
+            f"smaller of its size at the start and there); the root finder's own verdict, from the size of its "
+            f"last step only, was {found.message!r}")
 
 
 #: The estimator placements: their block and the label of their first covariance state.
@@ -315,6 +362,70 @@ def _dead_states(A, C):
                 keep.remove(i)
                 changed = True
     return keep
+
+
+def linearize(sys, xeq, ueq=None, t=0, params=None, eps=LINEARIZE_EPS, **kwargs):
+    """``control.linearize`` of ``sys``, without the states it does not use.
+
+    The signature is python-control's (extra keywords such as ``copy_names`` or ``name`` go to
+    ``control.linearize``), except that the finite-difference step defaults to :data:`LINEARIZE_EPS`.
+    States that nothing depends on — no other kept state, no output — are removed, repeatedly (a state
+    read only by a removed one goes too). In the Fig. 3-1 loop those are the filtered differentiator's
+    ``ctrl_zv`` and ``ctrl_za`` when no filter reads them, the sliding manifold's integral when the TSM term
+    is off, and the law's last-command states that only feed them. Each has the eigenvalue 1 (it holds
+    its value) or 0, so ``control.linearize`` of the loop has a spectral radius of exactly 1 that is no
+    property of the loop: the loop's dynamics, and so its stability, are those of the states kept.
+
+    Parameters
+    ----------
+    sys : control.NonlinearIOSystem
+        The system, e.g. :func:`mrcontrol.build_loop` of a scenario (a closed loop has no inputs).
+    xeq : array_like
+        The state to linearise at, shape (sys.nstates,).
+    ueq : array_like, optional
+        The input there, shape (sys.ninputs,) (default zeros).
+    t : float
+        The time, s.
+    params : dict, optional
+        python-control's parameters of ``sys``.
+    eps : float
+        The finite-difference step, in each state's unit (python-control's default is 1e-6).
+    **kwargs
+        Passed to ``control.linearize``.
+
+    Returns
+    -------
+    control.StateSpace
+        The linear system on the states kept, named as in ``sys`` (whatever ``copy_names``); the inputs
+        and outputs are those of ``control.linearize``.
+
+    Examples
+    --------
+    The thesis's hover (Fig. 3-5b gains, Ḡ = 0.001) with the TSM term off (its derivative at the
+    manifold is 0; finite differences see ``h^γ`` instead, see :func:`linearize_loop`):
+
+    >>> import numpy as np, control
+    >>> from mrcontrol import Scenario
+    >>> sc = hover_scenario(Scenario().updated({"controller.Ktsm": 0.0}))
+    >>> loop, xeq = operating_point(sc)
+    >>> plain = control.linearize(loop, xeq, [])          # python-control: all 11 states
+    >>> lin = linearize(loop, xeq, [])
+    >>> plain.nstates, round(float(np.max(np.abs(plain.poles()))), 4)
+    (11, 1.0)
+    >>> lin.nstates, round(float(np.max(np.abs(lin.poles()))), 4)
+    (6, 0.9861)
+    >>> sorted(set(loop.state_labels) - set(lin.state_labels))
+    ['ctrl_a1[0]', 'ctrl_integral[0]', 'ctrl_us1[0]', 'ctrl_za[0]', 'ctrl_zv[0]']
+
+    The spectral radius of the plain linearisation, 1.0, is that of ``ctrl_integral``, ``ctrl_zv`` and
+    ``ctrl_za``; 0.9861 is the loop's (:func:`linearize_loop` gives the same).
+    """
+    full = control.linearize(sys, xeq, ueq, t=t, params=params, eps=eps, **kwargs)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (full.A, full.B, full.C, full.D))
+    keep = _dead_states(A, C)
+    return control.ss(A[np.ix_(keep, keep)], B[keep], C[:, keep], D, full.dt,
+                      states=[sys.state_labels[i] for i in keep], inputs=full.input_labels,
+                      outputs=full.output_labels, name=full.name)
 
 
 def linearize_loop(scenario, start=None):
@@ -774,29 +885,46 @@ def noise_input_loop(scenario):
     return sys, xeq
 
 
-def noise_path(scenario):
+def noise_path(scenario, axis=0):
     """Linear transfers from sensor noise ``n`` to the command ``u_sat`` and to the error ``e = p_d - p``.
+
+    Each transfer is a channel to the command (error) of one axis, on the states that channel uses:
+    those the noise reaches and that reach the output (:func:`_channel`). The
+    rest of the loop — the other axes' filter states, an estimator's covariance, which no measurement
+    moves, unused filter states with their eigenvalue 1 — is no part of the transfer and would only put
+    a spurious mode on the unit circle into the H2 norm.
 
     Parameters
     ----------
     scenario : Scenario
         A hover scenario (see :func:`hover_scenario`). Its sensor's noise sets the variance.
+    axis : int
+        The axis whose noise and outputs are taken, 0 to ``n_axes - 1``.
 
     Returns
     -------
     dict
-        ``to_u``, ``to_e`` (discrete SISO StateSpace, axis 0) and ``var_u``, ``var_e``: the variance each
-        predicts for white noise of the sensor's variance ``noise_variance``, from the H2 norm ``Σ h_k²``
-        of the impulse response. The variance is :func:`~mrcontrol.blocks.filters.measurement_variance`
-        of the sensor (uniform ±a: a²/3, gaussian: a², no noise: its floor of 1e-12 m²), the value the
-        Kalman filter's R defaults to.
+        ``to_u``, ``to_e``: discrete SISO StateSpace from that axis's noise to its command and error.
+        ``var_u`` ((T/m)²), ``var_e`` (m²): the variance of that axis's command and error under
+        independent white noise of the sensor's variance ``noise_variance`` (m²) on every axis, the
+        H2 norm ``Σ_k ‖h_k‖²`` of the channel from all the noise inputs (with one axis, that of ``to_u``,
+        ``to_e``; with more, the other axes' noise reaches this axis through the drag). It is inf only
+        when a mode of the channel itself does not decay. The variance is
+        :func:`~mrcontrol.blocks.filters.measurement_variance` of the sensor
+        (uniform ±a: a²/3, gaussian: a², no noise: its floor of 1e-12 m²), the value the Kalman filter's
+        R defaults to.
     """
-    sys, xeq = noise_input_loop(scenario)
     n = scenario.n_axes
+    if isinstance(axis, bool) or not isinstance(axis, (int, np.integer)) or not 0 <= axis < n:
+        raise AnalysisError(f"axis = {axis!r}: must be an integer from 0 to {n - 1} (the scenario's axes "
+                            f"{', '.join(scenario.axes)})")
+    sys, xeq = noise_input_loop(scenario)
     lin = control.linearize(sys, xeq, np.zeros(n), eps=LINEARIZE_EPS)
-    to_u, to_e = _reduced(lin, 0, 0), _reduced(lin, n, 0)
+    every = list(range(n))
     var = measurement_variance(scenario.sensor)
-    return {"to_u": to_u, "to_e": to_e, "var_u": var * _h2(to_u), "var_e": var * _h2(to_e), "noise_variance": var}
+    return {"to_u": _channel(lin, axis, [axis]), "to_e": _channel(lin, n + axis, [axis]),
+            "var_u": var * _h2(_channel(lin, axis, every)), "var_e": var * _h2(_channel(lin, n + axis, every)),
+            "noise_variance": var}
 
 
 def _reduced(lin, out, inp):
@@ -807,15 +935,50 @@ def _reduced(lin, out, inp):
     return control.ss(A[ix], B[keep][:, [inp]], C[[out]][:, keep], D[[out]][:, [inp]], lin.dt)
 
 
+def _channel(lin, out, inputs):
+    """The channel from the inputs ``inputs`` (a list of indices) to output ``out`` of a linearisation, on
+    the states it uses (:func:`_used_states`)."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (lin.A, lin.B, lin.C, lin.D))
+    keep = _used_states(A, B[:, inputs], C[[out], :])
+    ix = np.ix_(keep, keep)
+    return control.ss(A[ix], B[keep][:, inputs], C[[out]][:, keep], D[[out]][:, inputs], lin.dt)
+
+
+def _used_states(A, B, C):
+    """Indices of the states that the input reaches and that reach the output, through the non-zero
+    entries of ``A``, ``B`` (n × m) and ``C`` (p × n): the structurally controllable and observable part.
+
+    A state outside it contributes nothing to the transfer, whatever its eigenvalue. The test is on
+    exact zeros in the direction that matters: the covariance states of an estimator are moved by no
+    state (their rows are zero), while their couplings into the gains are rounding (6e-18 in the 2-D
+    observer loop), so they are dropped as unreachable even though they "reach" the output.
+    """
+    def closure(start, edges):
+        seen = set(np.nonzero(start)[0].tolist())
+        todo = list(seen)
+        while todo:
+            j = todo.pop()
+            for i in np.nonzero(edges[:, j])[0].tolist():
+                if i not in seen:
+                    seen.add(i)
+                    todo.append(i)
+        return seen
+
+    reached = closure(np.any(B != 0, axis=1), A != 0)              # j → i when x_i depends on x_j
+    reaching = closure(np.any(C != 0, axis=0), (A != 0).T)
+    return sorted(reached & reaching)
+
+
 def _h2(sys, tol=1e-14):
-    """Σ h_k² of a discrete SISO system (its impulse response's energy); inf if it does not decay."""
+    """Σ_k ‖h_k‖² of a discrete system with one output (its impulse responses' energy, summed over the
+    inputs); inf if it does not decay."""
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
     if rho >= 1.0:
         return float("inf")
     n = int(np.ceil(np.log(tol) / np.log(max(rho, 1e-3)))) + 10
-    x, total = B[:, 0].copy(), float(D[0, 0] ** 2)
+    x, total = B.copy(), float(np.sum(D ** 2))
     for _ in range(n):
-        total += float((C @ x)[0] ** 2)
+        total += float(np.sum((C @ x) ** 2))
         x = A @ x
     return total
