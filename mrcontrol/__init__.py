@@ -62,6 +62,8 @@ _PUBLIC = {
     "batch": ("BatchResult", "batch_response", "check_params", "loop_response", "plan", "run_kernels",
               "simulate_batch"),
     "studies.sweep": ("SweepTable", "sweep"),
+    # linear analysis: control.linearize without the states a loop does not use
+    "studies.linear_analysis": ("linearize",),
     "metrics": ("DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "finite_prefix",
                 "tracking_error"),
 }
@@ -260,6 +262,8 @@ __all__ = [
     # batched runner
     "BatchResult", "batch_response", "check_params", "loop_response", "plan", "run_kernels", "simulate_batch",
     "SweepTable", "sweep",
+    # linear analysis
+    "linearize",
     "DIVERGENCE_LIMIT", "METRIC_KEYS", "WALL_LIMIT", "compute_metrics", "finite_prefix", "tracking_error",
     # named gain sets and scenarios
     "presets",

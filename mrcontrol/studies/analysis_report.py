@@ -583,7 +583,7 @@ def _md_margins(r):
     s = m["smallest"]
     pm = ("|L| never crosses 1 at any break: there is no gain crossover and no phase margin"
           if s["phase_margin_deg"] is None else
-          f"the smallest phase margin is {num(s['phase_margin_deg'], '°')} ({s['phase_margin_at']}, at "
+          f"the smallest phase margin is {num(s['phase_margin_deg'], '°')} (broken {_break_name(s['phase_margin_at'])}, at "
           f"{num(s['gain_crossover_rad_s'])} rad/s)")
     if s["gain_margin"] is None:
         gm = "no phase crossover: no gain increase makes kL reach -1, so there is no gain margin"
@@ -595,7 +595,7 @@ def _md_margins(r):
                   "estimate): " + (f"equal within {abs(prod / crit - 1) * 100:.2g} %" if agree else
                                    f"they differ by {_pct(prod, crit)}, so the instability does not cross at the "
                                    "command alone"))
-        gm = (f"the smallest gain margin is {num(s['gain_margin'])} ({s['gain_margin_at']}, at "
+        gm = (f"the smallest gain margin is {num(s['gain_margin'])} (broken {_break_name(s['gain_margin_at'])}, at "
               f"{num(s['phase_crossover_rad_s'])} rad/s); Ḡ = {chk['gbar']:.4g} times it is {num(prod)}, "
               + versus)
     return head + ["", f"At Ḡ = {chk['gbar']:.4g}, {gm}; {pm}. See `bode.png` and `stability.png` (|S|, |T| of "

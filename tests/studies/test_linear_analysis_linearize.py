@@ -111,3 +111,15 @@ def test_every_hover_search_of_the_3d_loop_meets_the_tolerance():
     assert np.all(np.abs(step) <= UPDATE_TOLERANCE * np.maximum(1.0, np.abs(xeq)))
     assert xeq[loop.state_labels.index("ctrl_us1[2]")] == pytest.approx(
         mr.studies.linear_analysis.trim_command(hover_scenario(sc))[2], rel=1e-7)
+
+
+@pytest.mark.parametrize("eps, printed", [(1e-6, 0.9977), (1e-9, 0.9994)])
+def test_with_the_tsm_term_on_finite_differences_see_its_slope(eps, printed):
+    # the README's numbers: K_tsm |x|^γ has derivative 0 at x = 0, but a step h sees h^(γ-1) instead
+    sc = hover_scenario(mr.Scenario())
+    loop, xeq = operating_point(sc)
+    assert round(rho(linearize(loop, xeq, [], eps=eps)), 4) == printed
+
+
+def test_mrcontrol_linearize_is_this_function():
+    assert mr.linearize is linearize and "linearize" in mr.__all__

@@ -200,7 +200,7 @@ def test_no_gain_crossover_is_said_in_words(report_45, tmp_path, monkeypatch, ca
     monkeypatch.setattr(an, "analyze", functools.wraps(an.analyze)(lambda *a, **k: none))
     assert main(["analyze", "--quiet", "--out", str(tmp_path)]) == 0
     line = capsys.readouterr().out
-    assert "PM none (no gain crossover)" in line and "GM 3.496 (across, 417.2 rad/s)" in line
+    assert "PM none (no gain crossover)" in line and "GM 3.496 (broken across the vessel, 417.2 rad/s)" in line
     assert "spectral radius 0.9861 (stable)" in line and "nan" not in line and "inf" not in line
 
 
