@@ -48,8 +48,9 @@ SHARED_SESSION_FIXTURES = ("reproduced", "thesis_run")
 SLOW_ENV = "MRCONTROL_SLOW"
 
 
-#: Session fixtures so costly that every test using one is marked slow: the whole ``mrcontrol reproduce``.
-SLOW_FIXTURES = ("reproduced",)
+#: Fixtures so costly that every test using one is marked slow: the whole ``mrcontrol reproduce``, and each
+#: example script run as a user runs it (tests/test_examples.py).
+SLOW_FIXTURES = ("reproduced", "run_example")
 
 
 def _deselect_slow(config, items):

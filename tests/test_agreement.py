@@ -43,9 +43,9 @@ def _same_metrics(a, b):
         assert a[k] == b[k] or (np.isnan(a[k]) and np.isnan(b[k])), k
 
 
-#: One figure per structure the thesis runs (plain TDC, TDC + TSM, the limit, noise, each filter placement,
-#: 2-D) in plain ``pytest``; the rest of the figures are marked slow (CI runs them).
-EVERY_STRUCTURE = ("3-4a", "3-5b", "3-10a", "3-12b", "3-14a", "3-15b", "3-16a", "3-17b", "3-19d-f")
+#: In plain ``pytest`` a figure for each kind of loop the thesis runs: TDC + TSM with the limit, noise, a
+#: low-pass filter, the filtered differentiator, 2-D with noise. The rest are marked slow (CI runs them).
+EVERY_STRUCTURE = ("3-10a", "3-12b", "3-15b", "3-17b", "3-19d-f")
 
 
 @pytest.mark.parametrize("fig", [f if f in EVERY_STRUCTURE else pytest.param(f, marks=pytest.mark.slow)

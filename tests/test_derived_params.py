@@ -88,7 +88,11 @@ def _case(placement, dim):
     return sc, loop, changes
 
 
-CASES = [(p, d) for p in mr.PLACEMENTS for d in DIMS]
+#: Every placement in 1-D and 2-D; plain ``pytest`` runs the 2-D cases of the estimators only (the observer's
+#: b̄ is derived per axis from Ḡ there), the others are marked slow (CI runs them).
+PAIRS = [(p, d) for p in mr.PLACEMENTS for d in DIMS]
+CASES = [pytest.param(p, d, id=f"{p}-{d}", marks=() if d == "1-D" or p in ("kalman", "observer") else pytest.mark.slow)
+         for p, d in PAIRS]
 
 
 def _same(got, want, what):
@@ -96,7 +100,7 @@ def _same(got, want, what):
                                err_msg=what)
 
 
-@pytest.mark.parametrize("placement, dim", CASES, ids=[f"{p}-{d}" for p, d in CASES])
+@pytest.mark.parametrize("placement, dim", CASES)
 def test_every_parameter_per_member_equals_the_rebuilt_loop(placement, dim):
     sc, loop, changes = _case(placement, dim)
     T = sc.simulation.times
@@ -115,7 +119,7 @@ def test_every_parameter_per_member_equals_the_rebuilt_loop(placement, dim):
         assert differs or key in INERT, f"{what}: the run does not change; make BASE let it act"
 
 
-@pytest.mark.parametrize("placement, dim", CASES, ids=[f"{p}-{d}" for p, d in CASES])
+@pytest.mark.parametrize("placement, dim", CASES)
 def test_every_parameter_through_python_control_equals_the_rebuilt_loop(placement, dim):
     sc, loop, changes = _case(placement, dim)
     T = sc.simulation.times
@@ -145,7 +149,7 @@ def test_the_values_are_chosen_by_type():
 
 
 def test_the_cases_cover_every_placement_and_the_derived_keys():
-    assert {p for p, _ in CASES} == set(mr.PLACEMENTS)
+    assert {p for p, _ in PAIRS} == set(mr.PLACEMENTS)
     keys = {p: set(_case(p, "1-D")[1].params) for p in ("kalman", "observer", "velocity")}
     # the keys another block derives a value from are parameters of the deriving block's loop
     assert {"sensor.noise", "sensor.amplitude", "filter.measurement_variance"} <= keys["kalman"]

@@ -307,6 +307,7 @@ def test_tuned_table(tuned, name):
            + ([] if ratio == "baseline" else [(f"{name} TV ratio", ratio.split("×")[0], factor)]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("placement", ["feedback", "command", "velocity", "acceleration", "kalman", "observer"])
 def test_default_settings_sentence(default, placement):
     text = _find(r"With the default \(every placement on the Fig\. 3-12b gains\) the p95 peak and median TV "

@@ -54,7 +54,11 @@ def test_a_figure_file_is_the_run_reproduce_draws_for_it(name):
     assert mr.load_scenario(FOLDER / name) == figure_members(fig_id)[0]
 
 
-@pytest.mark.parametrize("name", NAMES)
+#: Run by plain ``pytest``: the default scenario and a 2-D one; the other files are marked slow (CI runs them).
+QUICK_FILES = ("fig-3-5b.toml", "inclined-2d.toml")
+
+
+@pytest.mark.parametrize("name", [n if n in QUICK_FILES else pytest.param(n, marks=pytest.mark.slow) for n in NAMES])
 def test_file_runs_with_mrcontrol_simulate(name, tmp_path, capsys):
     assert main(["simulate", str(FOLDER / name), "--out", str(tmp_path / "out")]) == 0
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())

@@ -465,6 +465,7 @@ def test_cli_default_honours_the_file_gains(tmp_path, capsys):
         assert not np.allclose(_tv(runs[50][0], p), _tv(runs[370][0], p)), p
 
 
+@pytest.mark.slow
 def test_cli_each_flag_changes_what_runs(tmp_path, capsys):
     text = _own_toml(50)
     default, _ = _cli(tmp_path, capsys, "s.toml", text)

@@ -44,6 +44,7 @@ def cases():
     return out
 
 
+@pytest.mark.slow
 def test_break_directions_are_the_axes_and_the_vessel_frame(cases):
     axes, frame = margin_directions(cases["60deg"]["hover"])
     assert list(axes) == ["x", "z"] and list(frame) == ["along", "across"]
@@ -53,6 +54,7 @@ def test_break_directions_are_the_axes_and_the_vessel_frame(cases):
     assert list(axes1) == ["z"] and frame1 == {}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, at", [("1d", "axis z"), ("45deg", "across"), ("60deg", "across")])
 def test_smallest_gain_margin_times_gbar_is_the_critical_gbar(cases, name, at):
     c = cases[name]
@@ -156,6 +158,7 @@ def report_45(tmp_path_factory):
     return r, out
 
 
+@pytest.mark.slow
 def test_report_has_per_axis_margins_and_a_pole_table(report_45):
     r, out = report_45
     data = json.loads((out / "analysis.json").read_text())
@@ -175,6 +178,7 @@ def test_report_has_per_axis_margins_and_a_pole_table(report_45):
     assert rows[0].split("|")[3].strip() == f"{data['closed_loop_spectral_radius']:.4g}"
 
 
+@pytest.mark.slow
 def test_report_prose_follows_the_numbers(report_45):
     r, _ = report_45
     h = hover_scenario(scenario_from_dict(SCENARIOS["45deg"]))
@@ -190,6 +194,7 @@ def test_report_prose_follows_the_numbers(report_45):
     assert "not the thesis's 1-D verdict" in md2
 
 
+@pytest.mark.slow
 def test_no_gain_crossover_is_said_in_words(report_45, tmp_path, monkeypatch, capsys):
     r, _ = report_45
     small = {**r["margins"]["smallest"], "phase_margin_deg": None, "gain_crossover_rad_s": None,

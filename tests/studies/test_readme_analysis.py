@@ -240,6 +240,7 @@ def _row_values(c):
             c["critical"], c["nonlinear"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(ROWS))
 @pytest.mark.parametrize("column", range(len(COLUMNS)), ids=[_ascii(c) for c in COLUMNS])
 def test_multiaxis_margins_table(multiaxis, name, column):
@@ -251,12 +252,14 @@ def test_multiaxis_margins_table(multiaxis, name, column):
         assert_printed(value, text, f"{name}, {COLUMNS[column]}")
 
 
+@pytest.mark.slow
 def test_multiaxis_nonlinear_limit_agrees_within_the_quoted_percentage(multiaxis):
     (pct,) = quote(r"it agrees with the\s+linear limit within " + NUM + r" %")
     for name, c in multiaxis.items():
         assert abs(c["nonlinear"] / c["critical"] - 1) * 100 <= to_float(pct), name
 
 
+@pytest.mark.slow
 def test_per_axis_break_lies_between_the_modes_at_45_degrees(multiaxis):
     axis, across, along = quote(r"lies between theirs \(" + NUM + r" at 45°, against " + NUM + r" across and "
                                 + NUM + r" along\)")
@@ -267,6 +270,7 @@ def test_per_axis_break_lies_between_the_modes_at_45_degrees(multiaxis):
     assert_printed(m["vessel_frame"]["along"]["gain_margin"], along, "45°, along")
 
 
+@pytest.mark.slow
 def test_the_60_degree_report_calls_the_thesis_gbar_unstable(multiaxis):
     (rho,) = quote(r"in the 60° vessel it says that Ḡ = 0\.003 is unstable \(ρ = " + NUM + r"\)")
     h = multiaxis["60deg"]["hover"]
