@@ -9,6 +9,7 @@ Each legend sits above its panel, outside the axes, so it covers no data and no 
 :func:`save_figure` writes a PNG whole or not at all.
 """
 
+import math
 from typing import NamedTuple
 
 import matplotlib.pyplot as plt
@@ -21,7 +22,7 @@ from ._format import num
 from .errors import ParameterError
 from .metrics import tracking_error
 
-__all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane",
+__all__ = ["plain_log_axis", "Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane",
            "plot_run", "save_figure", "show_or_save"]
 
 
@@ -373,3 +374,47 @@ def show_or_save(fig, path, dpi=120):
         save_figure(fig, path, dpi)
         print(f"wrote {path}")
     return path
+
+
+#: Ticks per decade that :func:`plain_log_axis` tries, densest first.
+_LOG_SUBS = (tuple(range(1, 10)), (1.0, 2.0, 3.0, 5.0), (1.0, 2.0, 5.0), (1.0,))
+
+
+def plain_log_axis(axis):
+    """A log ``axis`` with ticks as plain numbers (2, 5, 10, 20; 0.3, 0.4, …), never ``6×10⁰``.
+
+    Call it once the view limits are final. The ticks per decade are the densest of 1–9, 1-2-3-5, 1-2-5
+    and 1 whose labels keep a label's width (height, on a y axis) apart at the axis's present length; a
+    span too narrow for two of them gets evenly spaced ticks. Minor ticks are unlabelled.
+
+    Parameters
+    ----------
+    axis : matplotlib.axis.Axis
+        ``ax.xaxis`` or ``ax.yaxis`` of an Axes on a log scale.
+    """
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, NullFormatter
+
+    lo, hi = sorted(axis.get_view_interval())
+    if not 0 < lo < hi:
+        return
+    ax, label = axis.axes, (lambda v: f"{v:.4g}")
+    horizontal = axis is ax.xaxis
+    size = FontProperties(size=plt.rcParams[f"{'x' if horizontal else 'y'}tick.labelsize"]).get_size_in_points()
+    w, h = ax.figure.get_size_inches()
+    length = 72.0 * (ax.get_position().width * w if horizontal else ax.get_position().height * h)   # points
+    per_decade = length / math.log10(hi / lo)
+    ticks = []
+    for subs in _LOG_SUBS:
+        ticks = [t for t in LogLocator(base=10, subs=subs, numticks=99).tick_values(lo, hi) if lo <= t <= hi]
+        if len(ticks) < 2:
+            continue
+        need = (1.0 + 0.62 * max(len(label(t)) for t in ticks)) * size if horizontal else 1.8 * size
+        if min(np.diff(np.log10(ticks))) * per_decade >= need:
+            break
+    if len(ticks) < 2:                            # narrower than two of the 1-9 ticks: evenly spaced ones
+        ticks = [t for t in MaxNLocator(nbins=4).tick_values(lo, hi) if lo <= t <= hi and t > 0]
+    axis.set_major_locator(FixedLocator(ticks))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: label(v)))
+    axis.set_minor_locator(LogLocator(base=10, subs=tuple(range(2, 10)), numticks=99))
+    axis.set_minor_formatter(NullFormatter())

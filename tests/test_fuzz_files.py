@@ -21,7 +21,6 @@ import io
 import os
 import shutil
 import stat
-import sys
 import tempfile
 from pathlib import Path
 

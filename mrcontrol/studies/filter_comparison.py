@@ -415,56 +415,6 @@ _MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h")
 
 
 #: Ticks per decade of a plain log axis, densest first: the densest whose labels do not touch is used.
-_LOG_SUBS = (tuple(range(1, 10)), (1.0, 2.0, 3.0, 5.0), (1.0, 2.0, 5.0), (1.0,))
-
-
-def _plain_log_axis(axis):
-    """A log ``axis`` with ticks as plain numbers (2, 5, 10, 20; 0.3, 0.4, …), never ``6×10⁰``.
-
-    Call it once the view limits are final. The ticks per decade are the densest of 1–9, 1-2-3-5, 1-2-5
-    and 1 whose labels keep a label's width (height, on a y axis) apart at the axis's present length; a
-    span too narrow for two of them gets evenly spaced ticks. Minor ticks are unlabelled.
-
-    Parameters
-    ----------
-    axis : matplotlib.axis.Axis
-        ``ax.xaxis`` or ``ax.yaxis`` of an Axes on a log scale.
-    """
-    from matplotlib.font_manager import FontProperties
-    from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, MaxNLocator, NullFormatter
-
-    lo, hi = sorted(axis.get_view_interval())
-    if not 0 < lo < hi:
-        return
-    ax, label = axis.axes, (lambda v: f"{v:.4g}")
-    horizontal = axis is ax.xaxis
-    size = FontProperties(size=_rc(f"{'x' if horizontal else 'y'}tick.labelsize")).get_size_in_points()
-    w, h = ax.figure.get_size_inches()
-    length = 72.0 * (ax.get_position().width * w if horizontal else ax.get_position().height * h)   # points
-    per_decade = length / math.log10(hi / lo)
-    ticks = []
-    for subs in _LOG_SUBS:
-        ticks = [t for t in LogLocator(base=10, subs=subs, numticks=99).tick_values(lo, hi) if lo <= t <= hi]
-        if len(ticks) < 2:
-            continue
-        need = (1.0 + 0.62 * max(len(label(t)) for t in ticks)) * size if horizontal else 1.8 * size
-        if min(np.diff(np.log10(ticks))) * per_decade >= need:
-            break
-    if len(ticks) < 2:                            # narrower than two of the 1-9 ticks: evenly spaced ones
-        ticks = [t for t in MaxNLocator(nbins=4).tick_values(lo, hi) if lo <= t <= hi and t > 0]
-    axis.set_major_locator(FixedLocator(ticks))
-    axis.set_major_formatter(FuncFormatter(lambda v, _: label(v)))
-    axis.set_minor_locator(LogLocator(base=10, subs=tuple(range(2, 10)), numticks=99))
-    axis.set_minor_formatter(NullFormatter())
-
-
-def _rc(key):
-    """``matplotlib.rcParams[key]``, imported late (the module imports without matplotlib)."""
-    import matplotlib
-
-    return matplotlib.rcParams[key]
-
-
 def _title(first, *rest, width=110):
     """A title (or legend entry) of ``first`` and the lines ``rest`` (user text, shown literally), each
     wrapped to ``width`` characters so that none is clipped."""
@@ -493,7 +443,7 @@ def plot_comparison(result, ax=None):
     -------
     matplotlib.figure.Figure
     """
-    from ..plotting import _axes
+    from ..plotting import _axes, plain_log_axis
 
     fig, (ax,) = _axes(ax, 1, (8.0, 6.8))
     g = result["goal"]
@@ -513,8 +463,8 @@ def plot_comparison(result, ax=None):
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.autoscale_view()
-    _plain_log_axis(ax.xaxis)
-    _plain_log_axis(ax.yaxis)
+    plain_log_axis(ax.xaxis)
+    plain_log_axis(ax.yaxis)
     ax.set_xlabel("u total variation Σ|Δu*| (T/m), median and 5–95 % over seeds")
     ax.set_ylabel("peak |e| (mm), median and 5–95 % over seeds")
     ax.set_title(_title("Tracking error against chattering",

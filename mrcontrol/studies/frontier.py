@@ -569,7 +569,8 @@ def plot_frontier(r, ax=None):
     ParameterError
         For an ``ax`` that is not 2 Axes.
     """
-    from .filter_comparison import _plain_log_axis, _title
+    from ..plotting import plain_log_axis
+    from .filter_comparison import _title
 
     fig, (ax, axw), own = _new_panels(ax)
     colors = {p: f"C{i}" for i, p in enumerate(PLACEMENTS)}
@@ -585,14 +586,14 @@ def plot_frontier(r, ax=None):
     for a in (ax, axw):
         a.autoscale_view()
     axw.set_ylim(-5, 105)
-    _plain_log_axis(ax.xaxis)
-    _plain_log_axis(ax.yaxis)
+    plain_log_axis(ax.xaxis)
+    plain_log_axis(ax.yaxis)
     if axw.get_shared_x_axes().joined(ax, axw):
         ax.tick_params(labelbottom=False)
     else:
         axw.set_xscale("log")
         axw.set_xlim(ax.get_xlim())
-        _plain_log_axis(axw.xaxis)
+        plain_log_axis(axw.xaxis)
     axw.set_xlabel("median u total variation Σ|Δu*| (T/m), held-out seeds")
     ax.set_ylabel("p95 of peak |e| (mm)")
     axw.set_ylabel("wall contact (%)")

@@ -101,18 +101,12 @@ def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=N
 def _colorbar(fig, im, ax, metric):
     """The colour bar, labelled with the metric and its unit; a log scale's ticks as plain numbers."""
     from matplotlib.colors import LogNorm
+
+    from ..plotting import plain_log_axis
     bar = fig.colorbar(im, ax=ax, label=f"median {METRIC_LABELS[metric]}")
     if isinstance(im.norm, LogNorm):
-        _plain_log(bar.ax.yaxis)
+        plain_log_axis(bar.ax.yaxis)
     return bar
-
-
-def _plain_log(axis):
-    """A log axis ticked at 1, 2 and 5 per decade as plain numbers: 0.5, 1, 2, not 5×10⁻¹ or 10⁰."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
-    axis.set_major_formatter(FuncFormatter(lambda v, _: num(v)))
-    axis.set_minor_formatter(NullFormatter())
 
 
 def _map_title(metric, cells):
@@ -601,7 +595,7 @@ def _mark_line(ax, x, mark, xs, pos, ticks, label):
 
 def _line_axes(ax, pos, ticks, med, lo, hi):
     """Ticks at categories; log scales for positive numbers spanning more than 20x (x unevenly spaced)."""
-    from ..plotting import _literal
+    from ..plotting import _literal, plain_log_axis
     if ticks is not None:
         ax.set_xticks(pos, [_literal(t) for t in ticks])
         if max(len(t) for t in ticks) * len(ticks) > 50:
@@ -609,12 +603,12 @@ def _line_axes(ax, pos, ticks, med, lo, hi):
     elif len(pos) >= 3 and pos.min() > 0 and pos.max() / pos.min() > 20 \
             and not np.allclose(np.diff(pos), pos[1] - pos[0], rtol=1e-6, atol=0):
         ax.set_xscale("log")
-        _plain_log(ax.xaxis)
+        plain_log_axis(ax.xaxis)
     y = np.concatenate([med, lo, hi])
     y = y[np.isfinite(y)]
     if y.size and y.min() > 0 and y.max() / y.min() > 20:
         ax.set_yscale("log")
-        _plain_log(ax.yaxis)
+        plain_log_axis(ax.yaxis)
 
 
 #: The picture of a sweep over 1, 2, or 3 or more keys: its file name.

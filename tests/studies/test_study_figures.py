@@ -16,7 +16,8 @@ from figcheck import assert_readable, problems  # noqa: E402
 from mrcontrol.errors import ParameterError  # noqa: E402
 from mrcontrol.presets import NOISE_SCENARIO  # noqa: E402
 from mrcontrol.studies import frontier as fr  # noqa: E402
-from mrcontrol.studies.filter_comparison import _plain_log_axis, compare_filters, plot_comparison  # noqa: E402
+from mrcontrol.plotting import plain_log_axis  # noqa: E402
+from mrcontrol.studies.filter_comparison import compare_filters, plot_comparison  # noqa: E402
 from mrcontrol.studies.frontier import plot_frontier  # noqa: E402
 
 # placement, source, TV median [p5, p95] (T/m), peak median [p5, p95] (mm): --settings tuned, seeds 0-49
@@ -166,7 +167,7 @@ def test_plain_log_ticks(lo, hi, expected):
     fig, ax = plt.subplots()
     ax.set_xscale("log")
     ax.set_xlim(lo, hi)
-    _plain_log_axis(ax.xaxis)
+    plain_log_axis(ax.xaxis)
     fig.canvas.draw()
     assert [t.get_text() for t in ax.get_xticklabels() if t.get_text()] == expected
     assert not problems(fig)

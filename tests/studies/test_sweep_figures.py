@@ -181,7 +181,7 @@ def test_a_log_colour_bar_has_plain_ticks():
     bar = fig.axes[1].yaxis
     lo, hi = bar.get_view_interval()
     ticks = [t.label1.get_text() for t in bar.get_major_ticks() if lo <= t.get_loc() <= hi]
-    assert ticks == ["0.5", "1", "2", "5", "10", "20"]
+    assert ticks == ["0.3", "0.5", "1", "2", "3", "5", "10", "20", "30"]       # 1-2-3-5 per decade: the bar is tall
 
 
 # -- three keys: small multiples ------------------------------------------------------------------------
