@@ -263,15 +263,24 @@ def _default(func, name):
     return inspect.signature(func).parameters[name].default
 
 
-def _parser():
+def _parser(command=None):
+    """The command line's parser; given the ``command`` about to run, with only that command's parser
+    (the others import the modules they describe: python-control, scipy, matplotlib)."""
     from . import __version__
     p = _Parser(prog="mrcontrol", description=__doc__.splitlines()[0].replace("``", ""))
     p.add_argument("--version", action="version", version=f"mrcontrol {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for add in (_add_simulate, _add_reproduce, _add_analyze, _add_sweep, _add_tune, _add_compare_filters,
-                _add_diagram, _add_defaults):
+    commands = _commands()
+    for add in [commands[command]] if command in commands else commands.values():
         add(sub)
     return p
+
+
+def _commands():
+    """Each command's name → the function that adds its parser, in the order ``--help`` lists them."""
+    return {"simulate": _add_simulate, "reproduce": _add_reproduce, "analyze": _add_analyze, "sweep": _add_sweep,
+            "tune": _add_tune, "compare-filters": _add_compare_filters, "diagram": _add_diagram,
+            "defaults": _add_defaults}
 
 
 def _add_diagram(sub):
@@ -469,7 +478,7 @@ def main(argv=None):
         print(f"mrcontrol {__version__}")
         return 0
     try:
-        args = _parser().parse_args(argv)
+        args = _parser(argv[0] if argv else None).parse_args(argv)
     except SystemExit as exc:             # --help (0) or a usage error, already reported in one line (2)
         return exc.code
     from concurrent.futures import BrokenExecutor

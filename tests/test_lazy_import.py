@@ -2,18 +2,20 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 import mrcontrol as mr
 
 HEAVY = ("control", "scipy", "matplotlib")
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _imported_after(code):
     # the heavy packages a fresh interpreter holds after running ``code``
     probe = f"{code}\nimport sys\nprint(' '.join(m for m in {HEAVY!r} if m in sys.modules))"
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT)
     return out.stdout.split("\n")[-2].split()
 
 
@@ -21,6 +23,8 @@ def _imported_after(code):
     ("import mrcontrol", []),
     ("import mrcontrol\nmrcontrol.ParameterError", []),
     ("from mrcontrol.cli import main\nassert main(['--version']) == 0", []),
+    ("from mrcontrol.cli import main\nassert main(['defaults']) == 0", []),
+    ("import mrcontrol\nmrcontrol.load_scenario('examples/scenarios/inclined-2d.toml')", []),
     ("import mrcontrol\nmrcontrol.build_loop", ["control", "scipy", "matplotlib"]),
 ])
 def test_what_an_import_brings_in(code, heavy):

@@ -24,7 +24,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from numbers import Number
 
-import control
 import numpy as np
 
 from ..errors import ParameterError
@@ -79,6 +78,8 @@ def subsystem_labels(system, base, n):
     >>> subsystem_labels("plant", "p", 2)
     ['plant_p[0]', 'plant_p[1]']
     """
+    import control                       # on first use: a scenario alone needs no python-control
+
     delim = control.config.defaults["iosys.state_name_delim"]
     return [f"{system}{delim}{lab}" for lab in vector_labels(base, n)]
 
@@ -351,6 +352,8 @@ def io_block(kernel, *, name, dt):
                   params=dict(kernel.params))
     if kernel.states:
         kwargs["states"] = list(kernel.states)
+    import control
+
     sys = control.NonlinearIOSystem(None if kernel.update is None else updfcn, outfcn, **kwargs)
     sys.kernel = kernel
     return sys
