@@ -200,6 +200,7 @@ def test_simulate_ends_cleanly_on_any_scenario(tables):
             assert not bad, f"non-finite metrics {bad} in a run not marked diverged:\n{text}"
 
 
+@pytest.mark.slow                        # with the fuzzer it follows, which is marked slow
 def test_the_fuzzer_reached_both_endings():
     # Runs after the fuzzer (pytest keeps the file's order): a fuzzer whose every example is refused at
     # the first key would prove nothing about the runs, so both endings must be common.
