@@ -184,13 +184,13 @@ _FRONTIER_OPTIONS = {"tuning_seeds": "--tuning-seeds", "held_out_seeds": "--held
 
 
 def _cmd_frontier(args):
-    from .studies.frontier import _check_budget, frontier, frontier_seeds, pareto_lines, write_frontier
+    from .studies.frontier import check_budget, frontier, frontier_seeds, pareto_lines, write_frontier
     from .scenario import load_scenario
 
     if args.kalman_low_chatter:
         raise ParameterError("--kalman-low-chatter does not apply to --frontier (every placement is tuned)")
     opts = {k: getattr(args, k) if getattr(args, k) is not None else _default(frontier, k) for k in _FRONTIER_OPTIONS}
-    _check_budget(opts["budget"], "--budget")
+    check_budget(opts["budget"], "--budget")
     opts["tuning_seeds"], opts["held_out_seeds"] = frontier_seeds(
         opts["tuning_seeds"], opts["held_out_seeds"], names=("--tuning-seeds", "--held-out-seeds"))
     scenario = load_scenario(args.scenario) if args.scenario is not None else None

@@ -22,8 +22,8 @@ from ._format import num
 from .errors import ParameterError
 from .metrics import tracking_error
 
-__all__ = ["plain_log_axis", "Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane",
-           "plot_run", "save_figure", "show_or_save"]
+__all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane", "plot_run",
+           "save_figure", "show_or_save", "panels", "literal_text", "wrapped_title", "plain_log_axis"]
 
 
 class Trace(NamedTuple):
@@ -58,8 +58,27 @@ def trace(result, member=0):
                  result.scenarios[member], band)
 
 
-def _axes(ax, n, figsize):
-    """The figure and the ``n`` panels to draw into: a new figure (``ax=None``) or the user's Axes."""
+def panels(ax, n, figsize):
+    """The figure and the ``n`` panels to draw into: a new figure (``ax=None``) or the user's Axes.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes, sequence of Axes, or None
+        The user's ``n`` Axes, or None for a new figure of ``n`` panels side by side.
+    n : int
+        Panels needed.
+    figsize : tuple of float
+        Size of a new figure, inches.
+
+    Returns
+    -------
+    (matplotlib.figure.Figure, list of Axes)
+
+    Raises
+    ------
+    ParameterError
+        If ``ax`` is not ``n`` Axes or None.
+    """
     if ax is None:
         fig, axes = plt.subplots(1, n, figsize=figsize, constrained_layout=True)
         return fig, list(np.atleast_1d(axes))
@@ -143,7 +162,7 @@ def _zoom_inset(ax, t, u, zoom):
     return inset
 
 
-def _literal(text):
+def literal_text(text):
     """User text (a file name, a label, a value) as matplotlib shows it literally.
 
     Each ``$`` is escaped, so no pair of them starts mathtext (``a$\\frac$.toml`` would be a mathtext
@@ -163,7 +182,7 @@ def _literal(text):
 
     Examples
     --------
-    >>> _literal("a$b$_^.toml")
+    >>> literal_text("a$b$_^.toml")
     'a\\\\$b\\\\$_^.toml'
     """
     shown = "".join("\ufffd" if "\ud800" <= c <= "\udfff" else c if c.isprintable() else repr(c)[1:-1]
@@ -173,7 +192,7 @@ def _literal(text):
 
 def _title(fig, title):
     if title:
-        fig.suptitle(_literal(title), fontsize=10)
+        fig.suptitle(literal_text(title), fontsize=10)
     return fig
 
 
@@ -197,7 +216,7 @@ def plot_error_and_gradient(result, title=None, member=0, ax=None, zoom=None):
     tr = trace(result, member)
     zoom = None if zoom is None else _zoom_window(zoom, tr.time)
     one_axis = tr.scenario.n_axes == 1
-    fig, (ax_e, ax_u) = _axes(ax, 2, (11, 3.6))
+    fig, (ax_e, ax_u) = panels(ax, 2, (11, 3.6))
     e = tracking_error(tr.p_d, tr.p) * 1e3
     if tr.band is not None:
         ax_e.fill_between(tr.time, tr.band[0] * 1e3, tr.band[1] * 1e3, color="C0", alpha=0.25, lw=0,
@@ -238,7 +257,7 @@ def plot_trajectory_and_gradient(result, title=None, member=0, ax=None, zoom=Non
     """
     tr = trace(result, member)
     zoom = None if zoom is None else _zoom_window(zoom, tr.time)
-    fig, (ax_p, ax_u) = _axes(ax, 2, (11, 3.6))
+    fig, (ax_p, ax_u) = panels(ax, 2, (11, 3.6))
     for i, name in enumerate(tr.scenario.axes):
         ax_p.plot(tr.time, tr.p_d[i] * 1e3, "k-", lw=1.0, label=f"desired {name}")
         ax_p.plot(tr.time, tr.p[i] * 1e3, ":", lw=1.6, color=f"C{i}", label=f"actual {name}")
@@ -274,7 +293,7 @@ def plot_plane(result, title=None, member=0, ax=None, zoom=None):
     if sc.n_axes != 2:
         from .errors import ParameterError
         raise ParameterError(f"plot_plane: needs a 2-axis run, got axes {list(sc.axes)}")
-    fig, (ax_p, ax_e, ax_u) = _axes(ax, 3, (15, 4.2))
+    fig, (ax_p, ax_e, ax_u) = panels(ax, 3, (15, 4.2))
     pd_mm, p_mm = tr.p_d * 1e3, tr.p * 1e3
     ax_p.plot(pd_mm[0], pd_mm[1], "k-", lw=1.0, label="desired")
     ax_p.plot(p_mm[0], p_mm[1], ":", lw=1.6, color="C0", label="actual")
@@ -418,3 +437,36 @@ def plain_log_axis(axis):
     axis.set_major_formatter(FuncFormatter(lambda v, _: label(v)))
     axis.set_minor_locator(LogLocator(base=10, subs=tuple(range(2, 10)), numticks=99))
     axis.set_minor_formatter(NullFormatter())
+
+
+def wrapped_title(first, *rest, width=110):
+    """A title (or legend entry) of ``first`` and the lines ``rest`` (user text, shown literally), each
+    wrapped to ``width`` characters so that none is clipped.
+
+    Parameters
+    ----------
+    first : str
+        The first line.
+    *rest : str
+        Further lines.
+    width : int
+        Characters per line at most.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> print(wrapped_title("a b c", "in $", width=3))
+    a b
+    c
+    in
+    \\$
+    """
+    import textwrap
+
+    return "\n".join(literal_text(w) for line in (first, *rest) for w in textwrap.wrap(line, width))
+
+
+_literal = literal_text      # the name drawing.py still imports; to go when it imports literal_text

@@ -17,7 +17,7 @@ Examples
 
 from .errors import UnknownKeyError
 from .scenario import Scenario
-from .studies.reproduce import thesis_figures
+from .thesis_data import thesis_figures
 
 __all__ = [
     "THESIS_GAINS", "NOISE_CASE", "figure_settings", "THESIS_GBARS", "REFERENCE_SETS", "BASELINE_SETTINGS", "NOISE_SCENARIO",

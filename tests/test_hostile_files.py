@@ -24,7 +24,7 @@ import mrcontrol as mc
 from mrcontrol.cli import main
 from mrcontrol.errors import MrcontrolError, ParameterError, ScenarioFileError, UnknownKeyError
 from mrcontrol.limits import MAX_KEY_PARTS, MAX_SCENARIO_BYTES
-from mrcontrol.plotting import _literal, plot_run
+from mrcontrol.plotting import literal_text, plot_run
 from mrcontrol.scenario import load_scenario
 from mrcontrol.scenario_toml import default_scenario_toml, scenario_toml
 
@@ -237,13 +237,13 @@ NAMES = ["a$b$c_^.toml", "a$\\frac$.toml", "$", "x^2_y.toml", "$\\frac{1}{0}$", 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_literal_text_is_shown_as_written(name):
-    assert _show(_literal(name)) == (name, False)
+    assert _show(literal_text(name)) == (name, False)
 
 
 @settings(max_examples=200, deadline=None, derandomize=True, database=None)
 @given(st.text(alphabet=st.sampled_from(list("$\\^_{}ab é%#\"'")), max_size=30))
 def test_any_printable_text_is_shown_as_written(text):
-    assert _show(_literal(text)) == (text, False)
+    assert _show(literal_text(text)) == (text, False)
 
 
 @pytest.mark.parametrize("text, shown", [
@@ -251,7 +251,7 @@ def test_any_printable_text_is_shown_as_written(text):
     ("a\x1bb", "a\\x1bb"), ("a\nb", "a\\nb"), ("\u202eabc", "\\u202eabc"),
 ])
 def test_characters_that_cannot_be_printed_are_shown_escaped(text, shown):
-    assert _show(_literal(text)) == (shown, False)
+    assert _show(literal_text(text)) == (shown, False)
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from mrcontrol.studies import analysis_report, frontier as frontier_mod, reprodu
 from mrcontrol.studies._seeds import batch_members, seed_list
 from mrcontrol.studies.analysis_report import analyze
 from mrcontrol.studies.filter_comparison import compare_filters
-from mrcontrol.studies.frontier import _check_budget, frontier
+from mrcontrol.studies.frontier import check_budget, frontier
 from mrcontrol.studies.reproduce import reproduce
 from mrcontrol.studies.tune import check_search, tune
 
@@ -177,7 +177,7 @@ LIMITS = {   # name -> (a call at the limit, accepted; a call one past it, refus
                     r"popsize = 101: must be >= 1 and <= 100"),
     "MAX_SEARCH_SEED": (lambda: check_search(0, 1, L.MAX_SEARCH_SEED), lambda: check_search(0, 1, 2**32),
                         r"seed = 4294967296: must be >= 0 and <= 4294967295"),
-    "MAX_BUDGET": (lambda: _check_budget(L.MAX_BUDGET), lambda: _check_budget(L.MAX_BUDGET + 1), r"<= 10000"),
+    "MAX_BUDGET": (lambda: check_budget(L.MAX_BUDGET), lambda: check_budget(L.MAX_BUDGET + 1), r"<= 10000"),
     "MAX_CAPS": (lambda: frontier_mod._check_caps(range(1, 101)), lambda: frontier_mod._check_caps(range(1, 102)),
                  r"101 caps; at most 100"),
     "MIN_HELD_OUT": (lambda: frontier_mod.frontier_seeds(20, L.MIN_HELD_OUT),

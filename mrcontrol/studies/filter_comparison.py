@@ -62,6 +62,7 @@ __all__ = [
     "NOISE_SCENARIO", "NOISE_SCENARIO_LABEL", "BASELINE_SETTINGS", "THESIS_SETTINGS", "TUNED_SETTINGS",
     "PLACEMENT_SETTINGS", "SETTINGS_PRESETS", "GOAL_TV_RATIO", "GOAL_PEAK_MM", "SUMMARY_METRICS",
     "compare_filters", "write_comparison", "comparison_markdown", "plot_comparison", "tv_ratio_words",
+    "check_placements",
 ]
 
 #: The goal: cut the median total variation at least this many times below the baseline's …
@@ -177,7 +178,28 @@ def _base(scenario, label):
     return base, label
 
 
-def _placements(placements):
+def check_placements(placements):
+    """The placements to run, checked: every placement for None, one for a name, else a list of names.
+
+    Parameters
+    ----------
+    placements : str, sequence of str or None
+        Names from :data:`~mrcontrol.blocks.filters.PLACEMENTS`, each at most once.
+
+    Returns
+    -------
+    list of str
+
+    Raises
+    ------
+    ParameterError
+        For an empty list, an unknown name or a name given twice.
+
+    Examples
+    --------
+    >>> check_placements("observer"), len(check_placements(None))
+    (['observer'], 7)
+    """
     if placements is None:
         return list(PLACEMENTS)
     if isinstance(placements, str):
@@ -275,7 +297,7 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
     base, label = _base(scenario, label)
     seeds = list(seed_list(seeds, counts_only=True))
     _v.boolean("progress", progress)
-    run = _placements(placements)
+    run = check_placements(placements)
     jobs = _jobs(base, settings, label, run)     # validates every key before the first simulation
     raw = _run_jobs(jobs, seeds, progress)
     baseline_tv = summary(raw["none"]["u_total_variation"])["median"]
@@ -415,16 +437,6 @@ _MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h")
 
 
 #: Ticks per decade of a plain log axis, densest first: the densest whose labels do not touch is used.
-def _title(first, *rest, width=110):
-    """A title (or legend entry) of ``first`` and the lines ``rest`` (user text, shown literally), each
-    wrapped to ``width`` characters so that none is clipped."""
-    import textwrap
-
-    from ..plotting import _literal
-
-    return "\n".join(_literal(w) for line in (first, *rest) for w in textwrap.wrap(line, width))
-
-
 def plot_comparison(result, ax=None):
     """Tracking error against chattering: one point per placement (median, 5–95 % bars); a Figure.
 
@@ -443,9 +455,9 @@ def plot_comparison(result, ax=None):
     -------
     matplotlib.figure.Figure
     """
-    from ..plotting import _axes, plain_log_axis
+    from ..plotting import panels, plain_log_axis, wrapped_title
 
-    fig, (ax,) = _axes(ax, 1, (8.0, 6.8))
+    fig, (ax,) = panels(ax, 1, (8.0, 6.8))
     g = result["goal"]
     for i, (p, r) in enumerate(result["placements"].items()):
         tv, pk = r["u_total_variation"], r["peak_abs_error_mm"]
@@ -454,7 +466,7 @@ def plot_comparison(result, ax=None):
             continue
         ax.errorbar([x], [y], xerr=[[x - tv["p5"]], [tv["p95"] - x]], yerr=[[y - pk["p5"]], [pk["p95"] - y]],
                     fmt=_MARKERS[i % len(_MARKERS)], ms=7, color=f"C{i}", capsize=3, zorder=3,
-                    label=_title(f"{p} ({r['source']})", width=60))
+                    label=wrapped_title(f"{p} ({r['source']})", width=60))
     ax.axhline(g["p95_peak_below_mm"], color="C3", ls=":", lw=1.2, label=f"wall target {g['p95_peak_below_mm']:g} mm")
     goal_tv = g["baseline_tv_median"] / g["tv_ratio_at_least"]
     if math.isfinite(goal_tv) and goal_tv > 0:
@@ -467,7 +479,7 @@ def plot_comparison(result, ax=None):
     plain_log_axis(ax.yaxis)
     ax.set_xlabel("u total variation Σ|Δu*| (T/m), median and 5–95 % over seeds")
     ax.set_ylabel("peak |e| (mm), median and 5–95 % over seeds")
-    ax.set_title(_title("Tracking error against chattering",
+    ax.set_title(wrapped_title("Tracking error against chattering",
                         f"scenario {result.get('scenario_label', '(unnamed)')}, {len(result['seeds'])} seeds",
                         f"baseline: {g['baseline']}"), fontsize=9)
     ax.grid(True, which="major", alpha=0.3)

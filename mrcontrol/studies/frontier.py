@@ -43,12 +43,12 @@ from ..limits import MAX_BUDGET, MAX_CAPS, MAX_SEARCH_SEED, MIN_HELD_OUT
 from ..metrics import WALL_LIMIT
 from ..presets import BASELINE_SETTINGS, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, THESIS_SETTINGS
 from ..scenario import Scenario
-from .filter_comparison import _placements
-from .tune import DEFAULT_BOUNDS, PENALTY, _search, evaluate_gains, seed_sets
+from .filter_comparison import check_placements
+from .tune import DEFAULT_BOUNDS, PENALTY, search_gains, evaluate_gains, seed_sets
 
 __all__ = ["DEFAULT_CAPS", "MIN_HELD_OUT", "FILTER_BOUNDS", "FIXED_SETTINGS", "POPSIZE", "WALL_MM",
            "pareto_flags", "frontier_seeds", "frontier", "frontier_markdown", "frontier_csv", "plot_frontier",
-           "pareto_lines", "write_frontier"]
+           "pareto_lines", "write_frontier", "check_budget"]
 
 #: Default caps (mm) on the tuning seeds' 95th-percentile peak |e|: one tuned point per cap and placement.
 DEFAULT_CAPS = (0.45, 0.55, 0.65, 0.75)
@@ -116,7 +116,26 @@ def _check_caps(caps):
     return sorted(caps)
 
 
-def _check_budget(budget, name="budget"):
+def check_budget(budget, name="budget"):
+    """``budget``, candidate sets per search, checked: an integer from 1 to
+    :data:`~mrcontrol.limits.MAX_BUDGET`.
+
+    Parameters
+    ----------
+    budget : int
+        The count to check.
+    name : str
+        What to call it in the error (``--budget`` from the command line).
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name``, the value and the range.
+    """
     if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= MAX_BUDGET:
         raise ParameterError(f"{name} = {budget!r}: must be an integer >= 1 and <= {MAX_BUDGET} "
                              "(mrcontrol.limits.MAX_BUDGET; candidate sets per search)")
@@ -209,7 +228,7 @@ def _tune_placement(scenario, placement, caps, tuning, budget, base_tv, plan, se
     for j, cap in enumerate(caps):
         bar.set_postfix_str(f"{placement}, cap {cap:g} mm")
         start = bar.n
-        gains, _, n = _search(sc, tuning, bounds, lambda r, c=cap: _cap_score(r, c, base_tv), maxiter, popsize,
+        gains, _, n = search_gains(sc, tuning, bounds, lambda r, c=cap: _cap_score(r, c, base_tv), maxiter, popsize,
                               seed + j, bar)
         bar.update(start + maxiter - bar.n)
         cands.append({**fixed, **gains})
@@ -338,7 +357,7 @@ def frontier(scenario=None, placements=None, tuning_seeds=20, held_out_seeds=MIN
     if scenario is not None and not isinstance(scenario, Scenario):
         raise ParameterError(f"scenario = {scenario!r}: must be a Scenario")
     base_sc = NOISE_SCENARIO if scenario is None else scenario
-    run, caps, budget = _placements(placements), _check_caps(caps), _check_budget(budget)
+    run, caps, budget = check_placements(placements), _check_caps(caps), check_budget(budget)
     _v.choice("observer_prior", observer_prior, PRIORS)
     _check_seed(seed, caps)
     _v.boolean("progress", progress)
@@ -569,8 +588,7 @@ def plot_frontier(r, ax=None):
     ParameterError
         For an ``ax`` that is not 2 Axes.
     """
-    from ..plotting import plain_log_axis
-    from .filter_comparison import _title
+    from ..plotting import plain_log_axis, wrapped_title
 
     fig, (ax, axw), own = _new_panels(ax)
     colors = {p: f"C{i}" for i, p in enumerate(PLACEMENTS)}
@@ -597,7 +615,7 @@ def plot_frontier(r, ax=None):
     axw.set_xlabel("median u total variation Σ|Δu*| (T/m), held-out seeds")
     ax.set_ylabel("p95 of peak |e| (mm)")
     axw.set_ylabel("wall contact (%)")
-    ax.set_title(_title("Filter placements under noise: p95 peak and wall contact against chattering",
+    ax.set_title(wrapped_title("Filter placements under noise: p95 peak and wall contact against chattering",
                         f"scenario {r['scenario_label']}; {len(r['held_out_seeds'])} held-out seeds, tuned on "
                         f"{len(r['tuning_seeds'])}"), fontsize=9)
     for a in (ax, axw):

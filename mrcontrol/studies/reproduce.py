@@ -22,10 +22,8 @@ the thesis does not say which it plotted. A figure's verdict is ``pass`` when al
 the true error, ``pass (measured error)`` when they pass only on the measured one, else ``FAIL``.
 """
 
-import json
 import os
 import re
-from importlib import resources
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -39,6 +37,7 @@ from ..simulation import signal, simulate
 from ..metrics import tracking_error
 from ..simulation import scenario_metrics
 from ..scenario import Scenario
+from ..thesis_data import thesis_figures
 from ._seeds import batch_members
 from ._stats import summary
 
@@ -46,12 +45,6 @@ __all__ = ["thesis_figures", "figure_ids", "figure_scenario", "figure_members", 
            "run_figures", "plot_figure", "reproduce", "results_markdown"]
 
 VERDICTS = ("pass", "pass (measured error)", "FAIL")
-
-
-def thesis_figures():
-    """The reproduction table: a dict with ``source``, ``common`` and ``figures`` (a list of rows)."""
-    text = resources.files("mrcontrol").joinpath("data/thesis_results.json").read_text("utf-8")
-    return json.loads(text)
 
 
 def figure_ids():

@@ -85,15 +85,15 @@ def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=N
         For a table that is not a SweepTable, a key not swept in it, ``x == y``, an unknown metric, or a
         ``mark`` that is not a pair.
     """
-    from ..plotting import _axes, _literal
+    from ..plotting import panels, literal_text
     _check_heatmap(table, x, y, metric, mark)
     own = ax is None
-    fig, (ax,) = _axes(ax, 1, (8, 6.5))
+    fig, (ax,) = panels(ax, 1, (8, 6.5))
     cells = _cells(table, x, y, metric)
-    label = _mark_label((x, y), mark) if mark_label is None else _literal(mark_label)
+    label = _mark_label((x, y), mark) if mark_label is None else literal_text(mark_label)
     im, handles = _draw_map(ax, cells, (x, y), metric, _norm(_shown_cells(cells)), mark, label)
     _colorbar(fig, im, ax, metric)
-    ax.set(xlabel=_label(x), ylabel=_label(y), title=_literal(title) if title else _map_title(metric, cells))
+    ax.set(xlabel=_label(x), ylabel=_label(y), title=literal_text(title) if title else _map_title(metric, cells))
     _legend_below(fig, ax, handles, own)
     return fig
 
@@ -124,7 +124,7 @@ def _draw_map(ax, cells, keys, metric, norm, mark, label, max_ticks=12):
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    from ..plotting import _literal
+    from ..plotting import literal_text
     xs, ys, Z, div, wall, _ = cells
     (xe, xpos, xticks), (ye, ypos, yticks) = _axis(xs), _axis(ys)
     shown = _shown_cells(cells)
@@ -140,7 +140,7 @@ def _draw_map(ax, cells, keys, metric, norm, mark, label, max_ticks=12):
                 ax.text(vx, vy, "W", ha="center", va="center", fontsize=9, color=_text_colour(im, Z[i, j]))
     for axis, pos, ticks in ((ax.xaxis, xpos, xticks), (ax.yaxis, ypos, yticks)):
         if ticks is not None:
-            axis.set_ticks(range(len(ticks)), [_literal(t) for t in ticks])
+            axis.set_ticks(range(len(ticks)), [literal_text(t) for t in ticks])
         elif len(pos) <= max_ticks:                  # a few values: a tick at each
             axis.set_ticks(pos, [num(v) for v in pos])
     if xticks is not None and max(len(t) for t in xticks) * len(xticks) > 60 * max_ticks / 12:
@@ -185,14 +185,14 @@ def _figure_legend(fig, handles, labels):
 def _mark_label(keys, mark):
     """What the mark is: the thesis's values of ``keys`` when it is the thesis's defaults, else the
     user's scenario's (each key named: ``Gbar`` for a gain, the dotted key otherwise)."""
-    from ..plotting import _literal
+    from ..plotting import literal_text
     if mark is None:
         return ""
     thesis = Scenario()
     own = all(_frozen(_current(k, thesis)) == _frozen(v) for k, v in zip(keys, mark))
     names = [k.split(".", 1)[1] if k.startswith("controller.") else k for k in keys]
     names = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
-    return _literal(f"the thesis's {names}" if own else f"your scenario's {names}")
+    return literal_text(f"the thesis's {names}" if own else f"your scenario's {names}")
 
 
 def _check_heatmap(table, x, y, metric, mark, size=2):
@@ -283,8 +283,8 @@ def _position(v, vals, tick):
 
 
 def _where(keys, values):
-    from ..plotting import _literal
-    return ", ".join(f"{k} = {_literal(v) if isinstance(v, str) else num(v)}" for k, v in zip(keys, values))
+    from ..plotting import literal_text
+    return ", ".join(f"{k} = {literal_text(v) if isinstance(v, str) else num(v)}" for k, v in zip(keys, values))
 
 
 def _values(table, key):
@@ -368,7 +368,7 @@ def heatmap_grid(table, x, y, metric="peak_abs_error_mm", mark=None, max_panels=
     """
     import matplotlib.pyplot as plt
 
-    from ..plotting import _literal
+    from ..plotting import literal_text
     _check_heatmap(table, x, y, metric, mark, size=None)
     keys = _swept(table)
     others = [k for k in keys if k not in (x, y)]
@@ -380,7 +380,7 @@ def heatmap_grid(table, x, y, metric="peak_abs_error_mm", mark=None, max_panels=
     fig, axes = plt.subplots(nrows, ncols, figsize=(3.4 * ncols + 1.6, 2.9 * nrows + 1.6), sharex=True,
                              sharey=True, constrained_layout=True, squeeze=False)
     label = _mark_label(keys, [mark[k] for k in keys]) if mark is not None and mark_label is None \
-        else _literal(mark_label or "")
+        else literal_text(mark_label or "")
     handles, starred, im = {}, False, None
     for ax, combo, c in zip(axes.flat, combos, cells):
         here = mark is not None and all(_frozen(mark[k]) == _frozen(v) for k, v in zip(others, combo))
@@ -398,7 +398,7 @@ def heatmap_grid(table, x, y, metric="peak_abs_error_mm", mark=None, max_panels=
                               label=f"{label}, not in a panel shown:\n{_where(others, [mark[k] for k in others])}")[0]
         handles = {h.get_label(): (h, h.get_label()), **handles}
     _colorbar(fig, im, axes, metric)
-    fig.suptitle(_literal(title) if title else _grid_title(metric, cells, others, len(combos), total), fontsize=11)
+    fig.suptitle(literal_text(title) if title else _grid_title(metric, cells, others, len(combos), total), fontsize=11)
     _legend_below(fig, axes.flat[0], sorted(handles.values(), key=lambda p: not p[1].startswith(label)), True)
     return fig
 
@@ -471,7 +471,7 @@ def lineplot(table, x, metric="peak_abs_error_mm", mark=None, scenario=None, tit
         For a table that is not a SweepTable, a key not swept in it, a table sweeping another key too,
         an unknown metric or a scenario that is not a Scenario.
     """
-    from ..plotting import _axes, _literal
+    from ..plotting import panels, literal_text
     _check_table(table, metric, (("x", x),), "lineplot")
     if len(_swept(table)) > 1:
         raise ParameterError(f"lineplot: the table sweeps {', '.join(_swept(table))}; a line plot is of a sweep "
@@ -479,7 +479,7 @@ def lineplot(table, x, metric="peak_abs_error_mm", mark=None, scenario=None, tit
     scenario = Scenario() if scenario is None else scenario
     _check_scenario(scenario)
     own = ax is None
-    fig, (ax,) = _axes(ax, 1, (7, 4.8))
+    fig, (ax,) = panels(ax, 1, (7, 4.8))
     xs = _values(table, x)
     pos, ticks = _line_positions(xs)
     stats = _point_stats(table, x, xs, metric)
@@ -491,13 +491,13 @@ def lineplot(table, x, metric="peak_abs_error_mm", mark=None, scenario=None, tit
     _flag_points(ax, pos, med, stats)
     _limit_line(ax, metric, x, xs, pos, scenario)
     if mark is not None:
-        _mark_line(ax, x, mark, xs, pos, ticks, _mark_label((x,), (mark,)) if mark_label is None else _literal(mark_label))
+        _mark_line(ax, x, mark, xs, pos, ticks, _mark_label((x,), (mark,)) if mark_label is None else literal_text(mark_label))
     _line_axes(ax, pos, ticks, med, lo, hi)
     if not np.isfinite(med).any():        # nothing finite to autoscale on: the grid's span
         ax.set_xlim(*((pos[0] - 0.5, pos[-1] + 0.5) if ticks is not None else _edges(pos)[[0, -1]]))
     ax.margins(y=0.12)                    # room above the top point for its letter
     ax.set(xlabel=_label(x), ylabel=METRIC_LABELS[metric],
-           title=_literal(title) if title else f"{_name(metric)}: median and {band} over seeds")
+           title=literal_text(title) if title else f"{_name(metric)}: median and {band} over seeds")
     ax.grid(True, alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
     if own:
@@ -595,9 +595,9 @@ def _mark_line(ax, x, mark, xs, pos, ticks, label):
 
 def _line_axes(ax, pos, ticks, med, lo, hi):
     """Ticks at categories; log scales for positive numbers spanning more than 20x (x unevenly spaced)."""
-    from ..plotting import _literal, plain_log_axis
+    from ..plotting import literal_text, plain_log_axis
     if ticks is not None:
-        ax.set_xticks(pos, [_literal(t) for t in ticks])
+        ax.set_xticks(pos, [literal_text(t) for t in ticks])
         if max(len(t) for t in ticks) * len(ticks) > 50:
             ax.tick_params(axis="x", labelrotation=30)
     elif len(pos) >= 3 and pos.min() > 0 and pos.max() / pos.min() > 20 \

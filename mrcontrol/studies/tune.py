@@ -40,7 +40,7 @@ from ._seeds import batch_members, seed_list
 from ._stats import percentiles
 
 __all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "LOG_KEYS", "REFERENCE_SETS", "VALIDATION_START", "WALL_GOAL",
-           "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "check_search", "evaluate_gains", "seed_sets", "tune",
+           "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "check_search", "evaluate_gains", "search_gains", "seed_sets", "tune",
            "tuning_markdown", "scenario_toml", "write_tuning"]
 
 #: The gains the search varies, as dotted scenario keys.
@@ -213,9 +213,34 @@ def _check_margin(margin):
     return float(margin)
 
 
-def _search(scenario, seeds, bounds, score, maxiter, popsize, seed, bar, start=None):
-    """Run ``differential_evolution`` from ``start`` (dotted key → value, clipped to the bounds; default
-    Fig. 3-12b's); returns the best gains, its score and the candidate count."""
+def search_gains(scenario, seeds, bounds, score, maxiter, popsize, seed, bar, start=None):
+    """Run scipy's ``differential_evolution`` over ``bounds`` from ``start``, each generation one batched
+    run of every candidate on every seed (:func:`evaluate_gains`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario the candidates change.
+    seeds : sequence of int
+        Tuning seeds.
+    bounds : dict
+        Dotted key → (low, high); a key of :data:`LOG_KEYS` with low > 0 is searched on a log scale.
+    score : callable
+        ``score(result) -> float`` of a candidate's :func:`evaluate_gains` record; lower is better.
+    maxiter, popsize : int
+        Generations and population size per parameter (scipy's meanings).
+    seed : int
+        Seed of the search.
+    bar : tqdm progress bar
+        Advanced once per generation.
+    start : dict, optional
+        Dotted key → value the first population holds, clipped to the bounds (default Fig. 3-12b's).
+
+    Returns
+    -------
+    tuple
+        (the best gains as a dict, its score, the number of candidates run).
+    """
     keys = list(bounds)
     logs = [k in LOG_KEYS and bounds[k][0] > 0 for k in keys]
     count = {"evaluations": 0}
@@ -335,7 +360,7 @@ def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=N
     refs, tv_bound, tv_from = _references(scenario, seeds, tv_bound, own)
     begin = None if start is None else start["search_start"]
     with tqdm(total=maxiter + 2, desc="tune", unit="gen", disable=not progress, leave=False) as bar:
-        best, score, n = _search(scenario, seeds, bounds, lambda r: _score(r, tv_bound, wall_margin_mm),
+        best, score, n = search_gains(scenario, seeds, bounds, lambda r: _score(r, tv_bound, wall_margin_mm),
                                  maxiter, popsize, seed, bar, start=begin)
         bar.set_postfix_str("held-out seeds")
         r = _judge(scenario, best, seeds, held, refs, bar)
