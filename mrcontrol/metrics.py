@@ -14,7 +14,7 @@ from .blocks.physics import Bead
 from .errors import ParameterError
 from .vessel import Vessel
 
-__all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "METRIC_LABELS", "tracking_error", "finite_prefix", "compute_metrics"]
+__all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "METRIC_LABELS", "metric_name", "tracking_error", "finite_prefix", "compute_metrics"]
 
 #: |e| at or above this (m) touches the wall in the default geometry: R - r, the 1 mm vessel radius less
 #: the 0.3 mm bead radius (§3.1.5); a scenario's own is :attr:`mrcontrol.scenario.Scenario.wall_room`.
@@ -36,6 +36,27 @@ METRIC_LABELS = {
     "max_abs_u": "max |u| (T/m)", "rms_u": "rms u (T/m)", "u_total_variation": "total variation Σ|Δu| (T/m)",
     "saturated_fraction": "fraction of samples saturated", "min_wall_clearance_mm": "min wall clearance (mm)",
     "wall_contact": "wall contact (0 no, 1 yes)", "diverged": "diverged (0 no, 1 yes)"}
+
+
+def metric_name(metric):
+    """A metric's label without its unit, as a title says it.
+
+    Parameters
+    ----------
+    metric : str
+        A key of :data:`METRIC_LABELS`.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> metric_name("peak_abs_error_mm"), metric_name("saturated_fraction")
+    ('peak |e|', 'fraction of samples saturated')
+    """
+    label = METRIC_LABELS[metric]
+    return label.rsplit(" (", 1)[0] if label.endswith(")") else label
 
 
 def tracking_error(p_d, p):

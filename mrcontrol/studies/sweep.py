@@ -28,11 +28,11 @@ from .. import _io
 from .. import _pool
 from .. import _validate as _v
 from ..errors import ParameterError, UnknownKeyError
-from ..metrics import METRIC_KEYS, METRIC_LABELS  # noqa: F401 - METRIC_LABELS: importable here as before
+from ..metrics import METRIC_KEYS, METRIC_LABELS, metric_name  # noqa: F401 - METRIC_LABELS: importable here as before
 from ..scenario import Scenario
 from ._seeds import seed_list
-from .sweep_figures import PANELS, _name, _swept, heatmap, heatmap_grid, lineplot
-from .sweep_table import SweepTable, _check_scenario, _current, _frozen
+from .sweep_figures import PANELS, heatmap, heatmap_grid, lineplot
+from .sweep_table import SweepTable, check_scenario, current_value, hashable, swept_keys
 
 __all__ = ["SweepTable", "parse_grid_spec", "sweep", "sweep_members", "run_members", "heatmap", "heatmap_grid",
            "lineplot", "write_sweep"]
@@ -143,7 +143,7 @@ def parse_grid_spec(spec, scenario=None):
 
 
 def _check_key(key, scenario, where):
-    if isinstance(_current(key, scenario), dict):
+    if isinstance(current_value(key, scenario), dict):
         raise ParameterError(f"{where} {key}: a section, not a key; name a value in it, e.g. controller.Gbar")
     try:
         scenario.updated({key: _probe(key, scenario)})
@@ -156,12 +156,12 @@ def _check_key(key, scenario, where):
 
 
 def _probe(key, scenario):
-    node = _current(key, scenario)
+    node = current_value(key, scenario)
     return node if isinstance(node, (int, float)) and not isinstance(node, bool) else 1.0
 
 
 def _is_integer_key(key, scenario):
-    node = _current(key, scenario)
+    node = current_value(key, scenario)
     return isinstance(node, int) and not isinstance(node, bool)
 
 
@@ -177,7 +177,7 @@ def _duplicate(values):
     """The first value that appears twice in ``values``, as a 1-tuple, or None."""
     seen = set()
     for v in values:
-        f = _frozen(v)
+        f = hashable(v)
         if f in seen:
             return (v,)
         seen.add(f)
@@ -254,7 +254,7 @@ def sweep_members(scenario, grid, seeds=None):
     -------
     list of tuple
     """
-    _check_scenario(scenario)
+    check_scenario(scenario)
     keys, lists = _grid(scenario, grid)
     seeds = _seeds(seeds, grid)
     _check_count(lists, seeds)
@@ -319,10 +319,10 @@ def _check_options(executor, batch_size, progress):
 
 def _chunks(members, batch_size):
     """Batches of member indices; members of equal structure together (a structural key splits them)."""
-    from ..batch import _structure
+    from ..batch import structure_key
     groups = {}
     for i, (_, _, sc) in enumerate(members):
-        groups.setdefault(repr(_structure(sc)), []).append(i)
+        groups.setdefault(repr(structure_key(sc)), []).append(i)
     return [idx[j:j + batch_size] for idx in groups.values() for j in range(0, len(idx), batch_size)]
 
 
@@ -446,9 +446,9 @@ def write_sweep(table, out, metric="peak_abs_error_mm", mark=None, scenario=None
     """
     from ..plotting import save_figure
     os.makedirs(out, exist_ok=True)
-    keys = _swept(table)
+    keys = swept_keys(table)
     if mark is None and scenario is not None:
-        _check_scenario(scenario)
+        check_scenario(scenario)
         mark = tuple(scenario.value(k) for k in keys)
     if mark is not None and (isinstance(mark, (str, bytes)) or not hasattr(mark, "__len__") or len(mark) != len(keys)):
         raise ParameterError(f"write_sweep mark = {mark!r}: must hold one value per swept key ({', '.join(keys)})")
@@ -465,7 +465,7 @@ def write_sweep(table, out, metric="peak_abs_error_mm", mark=None, scenario=None
 
 def _picture(table, keys, metric, mark, scenario):
     """The figure of a sweep over ``keys`` and the line that says what it is (no keys: no figure)."""
-    what = _name(metric)
+    what = metric_name(metric)
     if not keys:
         return None, "no grid key, so no picture (the seeds' metrics are in sweep.csv)"
     if len(keys) == 1:
@@ -474,7 +474,7 @@ def _picture(table, keys, metric, mark, scenario):
     if len(keys) == 2:
         return heatmap(table, keys[0], keys[1], metric, mark), (f"two grid keys: heat map of the median {what} "
                                                                 f"over {keys[0]} × {keys[1]}")
-    panels = len({tuple(_frozen(r[k]) for k in keys[2:]) for r in table})
+    panels = len({tuple(hashable(r[k]) for k in keys[2:]) for r in table})
     shown = f"the first {PANELS} of {panels}; sweep.csv has every point" if panels > PANELS else f"{panels}"
     fig = heatmap_grid(table, keys[0], keys[1], metric, None if mark is None else dict(zip(keys, mark)))
     return fig, (f"{len(keys)} grid keys: heat maps of the median {what} over {keys[0]} × {keys[1]}, one "

@@ -16,10 +16,10 @@ import numpy as np
 from .. import _validate as _v
 from .._format import num
 from ..errors import ParameterError
-from ..metrics import METRIC_KEYS, METRIC_LABELS
+from ..metrics import METRIC_KEYS, METRIC_LABELS, metric_name
 from ..scenario import Scenario
 from ._stats import percentiles
-from .sweep_table import SweepTable, _check_scenario, _current, _frozen
+from .sweep_table import SweepTable, check_scenario, current_value, hashable, swept_keys
 
 __all__ = ["heatmap", "heatmap_grid", "lineplot"]
 
@@ -40,11 +40,6 @@ _BAND_SEEDS = 10
 #: The metrics with a limit a reader compares them to: the wall (R - r, mm), the wall contact (0 mm), the
 #: actuator's limit (T/m).
 _WALL_METRICS = ("peak_abs_error_mm", "transient_peak_mm", "error_max_mm", "hold_max_mm")
-
-
-def _name(metric):
-    """A metric's label without its unit: ``peak |e|``."""
-    return METRIC_LABELS[metric].rsplit(" (", 1)[0] if METRIC_LABELS[metric].endswith(")") else METRIC_LABELS[metric]
 
 
 def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=None, mark_label=None):
@@ -111,7 +106,7 @@ def _colorbar(fig, im, ax, metric):
 
 def _map_title(metric, cells):
     n = cells[5]
-    return f"{_name(metric)}, median over {n} seed{'s' if n != 1 else ''} per cell"
+    return f"{metric_name(metric)}, median over {n} seed{'s' if n != 1 else ''} per cell"
 
 
 def _shown_cells(cells):
@@ -189,7 +184,7 @@ def _mark_label(keys, mark):
     if mark is None:
         return ""
     thesis = Scenario()
-    own = all(_frozen(_current(k, thesis)) == _frozen(v) for k, v in zip(keys, mark))
+    own = all(hashable(current_value(k, thesis)) == hashable(v) for k, v in zip(keys, mark))
     names = [k.split(".", 1)[1] if k.startswith("controller.") else k for k in keys]
     names = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
     return literal_text(f"the thesis's {names}" if own else f"your scenario's {names}")
@@ -207,7 +202,7 @@ def _check_heatmap(table, x, y, metric, mark, size=2):
 def _check_table(table, metric, named_keys, where):
     if not isinstance(table, SweepTable):
         raise ParameterError(f"table = {table!r}: must be a SweepTable (what mrcontrol.sweep returns)")
-    keys = _swept(table)
+    keys = swept_keys(table)
     for name, key in named_keys:
         if key not in keys:
             raise ParameterError(f"{where} {name} = {key!r}: not a swept key of the table; its keys are "
@@ -216,10 +211,6 @@ def _check_table(table, metric, named_keys, where):
         raise ParameterError(f"{where} metric = {metric!r}: must be one of {', '.join(METRIC_KEYS)}")
     if not len(table):
         raise ParameterError(f"{where}: the table has no rows")
-
-
-def _swept(table):
-    return [c for c in table.columns if c != "seed" and c not in METRIC_KEYS]
 
 
 def _numeric(values):
@@ -278,8 +269,8 @@ def _position(v, vals, tick):
     if tick is None:
         edges = _edges(vals)
         return float(v) if _numeric([v]) and edges[0] <= v <= edges[-1] else None
-    frozen = [_frozen(c) for c in vals]
-    return frozen.index(_frozen(v)) if _frozen(v) in frozen else None
+    frozen = [hashable(c) for c in vals]
+    return frozen.index(hashable(v)) if hashable(v) in frozen else None
 
 
 def _where(keys, values):
@@ -291,7 +282,7 @@ def _values(table, key):
     """The grid values of ``key``: sorted numbers, or categories in the grid's order."""
     seen = {}
     for r in table:
-        seen.setdefault(_frozen(r[key]), r[key])
+        seen.setdefault(hashable(r[key]), r[key])
     vals = list(seen.values())
     return sorted(vals) if _numeric(vals) else vals
 
@@ -300,14 +291,14 @@ def _cells(table, x, y, metric):
     """The grid values of ``x`` and ``y`` and, per cell, the median of ``metric`` and whether any seed
     diverged or touched the wall; last, the most seeds of a cell."""
     xs, ys = _values(table, x), _values(table, y)
-    xi = {_frozen(v): j for j, v in enumerate(xs)}
-    yi = {_frozen(v): i for i, v in enumerate(ys)}
+    xi = {hashable(v): j for j, v in enumerate(xs)}
+    yi = {hashable(v): i for i, v in enumerate(ys)}
     Z = np.full((len(ys), len(xs)), np.nan)
     div = np.zeros_like(Z, bool)
     wall = np.zeros_like(Z, bool)
     cells = {}
     for r in table:
-        cells.setdefault((yi[_frozen(r[y])], xi[_frozen(r[x])]), []).append(r)
+        cells.setdefault((yi[hashable(r[y])], xi[hashable(r[x])]), []).append(r)
     for (i, j), rows in cells.items():
         Z[i, j] = _median([r[metric] for r in rows])
         div[i, j] = any(r["diverged"] for r in rows)
@@ -370,7 +361,7 @@ def heatmap_grid(table, x, y, metric="peak_abs_error_mm", mark=None, max_panels=
 
     from ..plotting import literal_text
     _check_heatmap(table, x, y, metric, mark, size=None)
-    keys = _swept(table)
+    keys = swept_keys(table)
     others = [k for k in keys if k not in (x, y)]
     _check_grid_args(keys, others, mark, max_panels)
     combos, cells, total = _panels(table, x, y, others, metric, max_panels)
@@ -383,7 +374,7 @@ def heatmap_grid(table, x, y, metric="peak_abs_error_mm", mark=None, max_panels=
         else literal_text(mark_label or "")
     handles, starred, im = {}, False, None
     for ax, combo, c in zip(axes.flat, combos, cells):
-        here = mark is not None and all(_frozen(mark[k]) == _frozen(v) for k, v in zip(others, combo))
+        here = mark is not None and all(hashable(mark[k]) == hashable(v) for k, v in zip(others, combo))
         im, hs = _draw_map(ax, c, (x, y), metric, norm, (mark[x], mark[y]) if here else None, label, max_ticks=6)
         starred |= here
         for h, lab in hs:
@@ -408,10 +399,10 @@ def _panels(table, x, y, others, metric, max_panels):
     panel's :func:`_cells`, and the number of combinations in the table."""
     subsets = {}
     for r in table:
-        subsets.setdefault(tuple(_frozen(r[k]) for k in others), []).append(r)
+        subsets.setdefault(tuple(hashable(r[k]) for k in others), []).append(r)
     combos = [c for c in itertools.product(*(_values(table, k) for k in others))
-              if tuple(_frozen(v) for v in c) in subsets][:max_panels]
-    cells = [_cells(SweepTable(subsets[tuple(_frozen(v) for v in c)], table.columns), x, y, metric) for c in combos]
+              if tuple(hashable(v) for v in c) in subsets][:max_panels]
+    cells = [_cells(SweepTable(subsets[tuple(hashable(v) for v in c)], table.columns), x, y, metric) for c in combos]
     return combos, cells, len(subsets)
 
 
@@ -427,7 +418,7 @@ def _check_grid_args(keys, others, mark, max_panels):
 
 def _grid_title(metric, cells, others, shown, total):
     n = max(c[5] for c in cells)
-    head = f"{_name(metric)}, median over {n} seed{'s' if n != 1 else ''} per cell; one panel per {', '.join(others)}"
+    head = f"{metric_name(metric)}, median over {n} seed{'s' if n != 1 else ''} per cell; one panel per {', '.join(others)}"
     return head + (f"\n(the first {shown} of {total} panels)" if shown < total else "")
 
 
@@ -473,11 +464,11 @@ def lineplot(table, x, metric="peak_abs_error_mm", mark=None, scenario=None, tit
     """
     from ..plotting import panels, literal_text
     _check_table(table, metric, (("x", x),), "lineplot")
-    if len(_swept(table)) > 1:
-        raise ParameterError(f"lineplot: the table sweeps {', '.join(_swept(table))}; a line plot is of a sweep "
+    if len(swept_keys(table)) > 1:
+        raise ParameterError(f"lineplot: the table sweeps {', '.join(swept_keys(table))}; a line plot is of a sweep "
                              f"over x = {x!r} alone, its seeds the band (two keys: heatmap, more: heatmap_grid)")
     scenario = Scenario() if scenario is None else scenario
-    _check_scenario(scenario)
+    check_scenario(scenario)
     own = ax is None
     fig, (ax,) = panels(ax, 1, (7, 4.8))
     xs = _values(table, x)
@@ -497,7 +488,7 @@ def lineplot(table, x, metric="peak_abs_error_mm", mark=None, scenario=None, tit
         ax.set_xlim(*((pos[0] - 0.5, pos[-1] + 0.5) if ticks is not None else _edges(pos)[[0, -1]]))
     ax.margins(y=0.12)                    # room above the top point for its letter
     ax.set(xlabel=_label(x), ylabel=METRIC_LABELS[metric],
-           title=literal_text(title) if title else f"{_name(metric)}: median and {band} over seeds")
+           title=literal_text(title) if title else f"{metric_name(metric)}: median and {band} over seeds")
     ax.grid(True, alpha=0.3)
     handles, labels = ax.get_legend_handles_labels()
     if own:
@@ -518,12 +509,12 @@ def _point_stats(table, x, xs, metric):
     """Per value of ``x``: median, band low, band high, (any diverged, any wall contact), seeds."""
     groups = {}
     for r in table:
-        groups.setdefault(_frozen(r[x]), []).append(r)
+        groups.setdefault(hashable(r[x]), []).append(r)
     n = max(len(rows) for rows in groups.values())
     qs = (0, 100) if n < _BAND_SEEDS else (5, 95)
     out = []
     for v in xs:
-        rows = groups[_frozen(v)]
+        rows = groups[hashable(v)]
         vals = np.array([r[metric] for r in rows], dtype=float)
         finite = vals[np.isfinite(vals)]
         lo, hi = percentiles(finite, qs) if finite.size else (math.nan, math.nan)

@@ -16,7 +16,7 @@ from ..errors import ParameterError, UnknownKeyError
 from ..metrics import METRIC_KEYS
 from ..scenario import Scenario
 
-__all__ = ["SweepTable"]
+__all__ = ["SweepTable", "swept_keys", "hashable", "current_value", "check_scenario"]
 
 
 class SweepTable:
@@ -135,17 +135,41 @@ def _json_value(v):
     return v
 
 
-def _current(key, scenario):
-    """The key's value in the scenario (:meth:`~mrcontrol.scenario.Scenario.value`), or None."""
+def current_value(key, scenario):
+    """The key's value in the scenario (:meth:`~mrcontrol.scenario.Scenario.value`), or None.
+
+    Parameters
+    ----------
+    key : str
+        A dotted scenario key.
+    scenario : Scenario
+        The scenario to read.
+    """
     try:
         return scenario.value(key)
     except UnknownKeyError:
         return None
 
 
-def _frozen(v):
+def hashable(v):
+    """A grid value as a dict key or set member: lists as tuples, an unhashable value as its repr.
+
+    Parameters
+    ----------
+    v : object
+        A grid value (a number, a string, a list of numbers, ...).
+
+    Returns
+    -------
+    object
+
+    Examples
+    --------
+    >>> hashable([0.001, [1, 2]])
+    (0.001, (1, 2))
+    """
     if isinstance(v, (list, tuple)):
-        return tuple(_frozen(x) for x in v)
+        return tuple(hashable(x) for x in v)
     try:
         hash(v)
     except TypeError:
@@ -153,7 +177,34 @@ def _frozen(v):
     return v
 
 
-def _check_scenario(scenario):
+def check_scenario(scenario):
+    """Refuse anything but a :class:`~mrcontrol.scenario.Scenario`, naming the fix.
+
+    Parameters
+    ----------
+    scenario : object
+        What a sweep was given as its scenario.
+
+    Raises
+    ------
+    ParameterError
+        If it is not a Scenario (a file name, say).
+    """
     if not isinstance(scenario, Scenario):
         raise ParameterError(f"scenario = {scenario!r}: must be a mrcontrol.Scenario; load a TOML file with "
                              "mrcontrol.load_scenario first")
+
+
+def swept_keys(table):
+    """The grid's keys of a sweep table: every column but ``seed`` and the metrics, in the table's order.
+
+    Parameters
+    ----------
+    table : SweepTable
+        A sweep's table.
+
+    Returns
+    -------
+    list of str
+    """
+    return [c for c in table.columns if c != "seed" and c not in METRIC_KEYS]
