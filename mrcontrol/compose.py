@@ -1,6 +1,6 @@
 """Edit a loop: replace one of its blocks, or insert a block on one of its wires.
 
-Both functions read the loop only through :func:`mrcontrol.drawing.connections` (the records of its
+Both functions read the loop only through :func:`mrcontrol.wiring.connections` (the records of its
 ``connect_map``, ``input_map`` and ``output_map``, with their gains), edit those records and build a
 new loop with :func:`control.interconnect`. They work on the loop of
 :func:`~mrcontrol.diagram.build_loop` and on any loop a user wired with :func:`control.interconnect`.
@@ -20,9 +20,9 @@ import control
 from control.iosys import common_timebase
 from control.statesp import LinearICSystem
 
-from .drawing import Connection, _block_names, _check, connections
 from .errors import ParameterError
 from .scheduling import ordered
+from .wiring import Connection, block_names, check_interconnection, connections
 
 __all__ = ["insert_block", "replace_block"]
 
@@ -45,19 +45,20 @@ def _check_block(block, what="block"):
 
 
 def _records(loop):
-    """The loop's connection records with block indices (``syslist`` positions) instead of names.
+    """The loop's :func:`~mrcontrol.wiring.connections`, ends named by :func:`~mrcontrol.wiring.block_names`.
 
-    Output records whose source is a block input get kind ``"probe"``.
+    Output records whose source is a block input get kind ``"probe"`` (the one kind the records here
+    add to those of :class:`~mrcontrol.wiring.Connection`): python-control's maps hold such a source in
+    a column of its own.
     """
     conns = connections(loop)
     index = {name: i for i, name in enumerate(conns.blocks)}
     n_out = sum(s.noutputs for s in loop.syslist)
     out, claimed = [], set()
     for c in conns:
-        src = None if c.source is None else index[c.source]
-        dst = None if c.destination is None else index[c.destination]
         kind = c.kind
         if kind == "output":                 # which column of output_map: the block's output or input?
+            src = index[c.source]
             sys, o = loop.syslist[src], loop.output_labels.index(c.destination_signal)
             cols = [(loop.output_offset[src] + sys.output_index[c.source_signal], "output")
                     if c.source_signal in sys.output_index else None,
@@ -66,20 +67,22 @@ def _records(loop):
             col, kind = next(cc for cc in cols if cc and (o, cc[0]) not in claimed
                              and loop.output_map[o, cc[0]] == c.gain)
             claimed.add((o, col))
-        out.append(Connection(src, c.source_signal, dst, c.destination_signal, c.gain, kind))
+        out.append(c._replace(kind=kind))
     return out
 
 
-def _rebuild(syslist, records, inputs, outputs, *, name, dt):
-    """A new loop from ``syslist`` and records whose ends are ``syslist`` positions.
+def _rebuild(syslist, names, records, inputs, outputs, *, name, dt):
+    """A new loop from ``syslist`` and records whose ends are block names (``names``, one per block).
 
     ``inputs`` and ``outputs`` are the loop's signal labels; an input record's ``source_signal`` and an
     output (or probe) record's ``destination_signal`` name one of them. Gains of connections and
     outputs go in the specs ``(subsystem, signal, gain)``; gains of inputs (``interconnect`` allows
     none) and probes (which it resolves by subsystem *name*) are written into the maps afterwards.
     """
+    at = {block: i for i, block in enumerate(names)}
+    records = [c._replace(source=at.get(c.source), destination=at.get(c.destination)) for c in records]
     wires, inplist, outlist = {}, [[] for _ in inputs], [[] for _ in outputs]
-    for c in records:
+    for c in records:                        # from here on, the ends are syslist positions
         if c.kind == "connection":
             d_idx = syslist[c.destination].input_index[c.destination_signal]
             wires.setdefault((c.destination, d_idx), []).append(
@@ -111,7 +114,7 @@ def _rebuild(syslist, records, inputs, outputs, *, name, dt):
 
 
 def _find_block(loop, name, what="name"):
-    names = _block_names(loop)
+    names = block_names(loop)
     if name not in names:
         raise ParameterError(f"{what} = {name!r}: the loop {loop.name!r} has no block of that name; its "
                              f"blocks are {', '.join(names)}")
@@ -138,7 +141,7 @@ def replace_block(loop, block, *, name=None):
         block that the loop connects (inputs fed, outputs read, inputs exposed as loop outputs); any
         other input it has reads 0.
     name : str, optional
-        The block to replace (as :func:`~mrcontrol.drawing.connections` names it). Default:
+        The block to replace (as :func:`~mrcontrol.wiring.connections` names it). Default:
         ``block.name``.
 
     Returns
@@ -162,20 +165,21 @@ def replace_block(loop, block, *, name=None):
     >>> new.syslist.index(slow), bool((new.connect_map == loop.connect_map).all())
     (5, True)
     """
-    _check(loop)
+    check_interconnection(loop)
     _check_block(block)
     name = block.name if name is None else name
     i = _find_block(loop, name)
-    others = [n for j, n in enumerate(_block_names(loop)) if j != i]
+    names = block_names(loop)
+    others = [n for j, n in enumerate(names) if j != i]
     taken = set(others) | {s.name for j, s in enumerate(loop.syslist) if j != i}
     if block.name != loop.syslist[i].name and block.name in taken:
         raise ParameterError(f"block.name = {block.name!r}: another block of the loop has that name; give "
                              f"the new block a name not in {', '.join(others)}")
     _check_timebase(loop, block)
     records = _records(loop)
-    missing = [c.destination_signal for c in records if c.destination == i and c.destination_signal not in
+    missing = [c.destination_signal for c in records if c.destination == names[i] and c.destination_signal not in
                block.input_index]
-    missing += [c.source_signal for c in records if c.source == i and c.source_signal not in
+    missing += [c.source_signal for c in records if c.source == names[i] and c.source_signal not in
                 (block.input_index if c.kind == _PROBE else block.output_index)]
     if missing:
         raise ParameterError(f"block {block.name!r} lacks the signal(s) {', '.join(dict.fromkeys(missing))} "
@@ -183,7 +187,7 @@ def replace_block(loop, block, *, name=None):
                              f"(it has inputs {block.input_labels}, outputs {block.output_labels})")
     syslist = list(loop.syslist)
     syslist[i] = block
-    return _rebuild(syslist, records, list(loop.input_labels), list(loop.output_labels),
+    return _rebuild(syslist, names, records, list(loop.input_labels), list(loop.output_labels),
                     name=loop.name, dt=loop.dt)
 
 
@@ -221,18 +225,18 @@ def _port(block, base, labels, what):
 
 def _sink_wires(loop, records, sinks, src, src_labels):
     """Per sink label, the indices of the records feeding it from the source, with their position k."""
-    names = _block_names(loop)
+    names = block_names(loop)
     found = []
     for sink in sinks:
         blk, sig = _split(sink, "sink")
         d = _find_block(loop, blk, "sink block")
         for lbl in _signal_labels(loop.syslist[d].input_labels, sig, "sink", f"block {blk!r}", repr(sink)):
             feeds = [(r, c) for r, c in enumerate(records)
-                     if c.kind in ("connection", "input") and c.destination == d and c.destination_signal == lbl]
+                     if c.kind in ("connection", "input") and c.destination == names[d] and c.destination_signal == lbl]
             hits = [(r, src_labels.index(c.source_signal)) for r, c in feeds
-                    if c.source == src and c.source_signal in src_labels]
+                    if c.source == names[src] and c.source_signal in src_labels]
             if not hits:
-                reads = ", ".join(f"{'input ' if c.source is None else names[c.source] + '.'}{c.source_signal}"
+                reads = ", ".join(f"{'input ' if c.source is None else c.source + '.'}{c.source_signal}"
                                   for _, c in feeds) or "nothing"
                 raise ParameterError(f"sink = {blk}.{lbl}: it does not read {names[src]}."
                                      f"{'/'.join(src_labels)} in the loop {loop.name!r} (it reads {reads}); "
@@ -285,9 +289,9 @@ def insert_block(loop, block, source, sink, *, input=None, output=None, expose=F
     >>> [str(c) for c in mr.connections(new) if "coil" in (c.source, c.destination)]
     ['sat.u_sat[0] -> coil.u[0]', 'coil.u_c[0] -> plant.u[0]']
     """
-    _check(loop)
+    check_interconnection(loop)
     _check_block(block)
-    names = _block_names(loop)
+    names = block_names(loop)
     if block.name in names:
         raise ParameterError(f"block.name = {block.name!r}: the loop already has a block of that name; "
                              f"rename it (e.g. block.copy(name=...)) to one not in {', '.join(names)}")
@@ -309,20 +313,19 @@ def insert_block(loop, block, source, sink, *, input=None, output=None, expose=F
                              "or a list of such strings")
     records = _records(loop)
     hits = _sink_wires(loop, records, sinks, s, src_labels)
-    at = s + 1
-    shift = lambda i: i if i is None or i < at else i + 1        # noqa: E731
-    new = [c._replace(source=shift(c.source), destination=shift(c.destination)) for c in records]
+    new = list(records)
     for r, k in hits:
-        new[r] = new[r]._replace(source=at, source_signal=outs[k])
-    new += [Connection(s, lbl, at, ins[k], 1.0) for k, lbl in enumerate(src_labels)]
+        new[r] = new[r]._replace(source=block.name, source_signal=outs[k])
+    new += [Connection(names[s], lbl, block.name, ins[k], 1.0) for k, lbl in enumerate(src_labels)]
     outputs = list(loop.output_labels)
     if expose:
         taken = sorted(set(block.output_labels) & set(outputs))
         if taken:
             raise ParameterError(f"expose=True: block {block.name!r}'s output(s) {', '.join(taken)} are already "
                                  "outputs of the loop; rename the block's outputs")
-        new += [Connection(at, lbl, None, lbl, 1.0, "output") for lbl in block.output_labels]
+        new += [Connection(block.name, lbl, None, lbl, 1.0, "output") for lbl in block.output_labels]
         outputs += list(block.output_labels)
     syslist = list(loop.syslist)
-    syslist.insert(at, block)
-    return _rebuild(syslist, new, list(loop.input_labels), outputs, name=loop.name, dt=loop.dt)
+    syslist.insert(s + 1, block)
+    names.insert(s + 1, block.name)
+    return _rebuild(syslist, names, new, list(loop.input_labels), outputs, name=loop.name, dt=loop.dt)

@@ -29,23 +29,22 @@ import numpy as np
 
 from .blocks.actuator import saturation_block
 from .blocks.controller import controller_block, controller_initial_state
+from .blocks.error import error_block, error_kernel
 from .blocks.environment import disturbance_force, disturbance_source, flow_source
 from .blocks.filters import (
     KALMAN_NAME, PLACEMENT_ESTIMATES, kalman_block, kalman_design, kalman_initial_state, lowpass_block,
     measurement_variance,
 )
 from .blocks.observer import OBSERVER_NAME, OBSERVER_OUTPUTS, observer_block, observer_initial_state
-from .blocks.kernel import Kernel, io_block, vector_labels
 from .blocks.plant import plant_acceleration, plant_constants, plant_parameters, sampled_plant
 from .blocks.sensor import sensor_block, sensor_noise_source
 from .blocks.trajectory import trajectory_source
-from ._validate import integer
 from .errors import ParameterError, UnknownKeyError
 from .scenario import Scenario
 from .scheduling import ordered
 
 __all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "ESTIMATORS", "rest_acceleration", "build_blocks", "build_loop", "error_block", "error_kernel",
-           "initial_state", "loop_outputs", "scenario_params"]
+           "initial_state", "loop_connections", "loop_outputs", "scenario_kalman_design", "scenario_params"]
 
 #: Output signals of the closed loop, each a vector over the axes (``p[0]``, …).
 LOOP_OUTPUTS = ("p", "v", "p_d", "e", "u", "u_sat", "y")
@@ -66,41 +65,6 @@ def _scenario(scenario, where):
 def _short(value):
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
-
-
-def error_kernel(n_axes):
-    """Kernel of :func:`error_block`.
-
-    Parameters
-    ----------
-    n_axes : int
-        Number of modelled axes.
-    """
-    n_axes = integer("n_axes", n_axes, ge=1)
-    def output(t, x, u, p=None):
-        return u[:n_axes] - u[n_axes:]
-
-    return Kernel(inputs=tuple(vector_labels("p_d", n_axes) + vector_labels("p", n_axes)),
-                  outputs=tuple(vector_labels("e", n_axes)), output=output)
-
-
-def error_block(n_axes, *, name="err"):
-    """Summing junction ``e = p_d - p``: static, inputs ``p_d[i]``, ``p[i]``; outputs ``e[i]`` (m).
-
-    Parameters
-    ----------
-    n_axes : int
-        Number of modelled axes.
-    name : str
-        System name.
-
-    Examples
-    --------
-    >>> err = error_block(2)
-    >>> err.input_labels, err.output(0.0, [], [0.01, 0.01, 0.0, 0.0025]).tolist()
-    (['p_d[0]', 'p_d[1]', 'p[0]', 'p[1]'], [0.01, 0.0075])
-    """
-    return io_block(error_kernel(n_axes), name=name, dt=None)
 
 
 def scenario_params(scenario, names):
@@ -159,7 +123,27 @@ def _flow_section(scenario):
     return scenario.flow
 
 
-def _kalman(sc):
+def scenario_kalman_design(scenario):
+    """The Kalman design of a scenario's estimator: the one ``kf`` and ``obs`` start from (``P``: its P_0).
+
+    :func:`~mrcontrol.blocks.filters.kalman_design` for the scenario's sample time, the measurement
+    variance its sensor and filter give, ``filter.process_noise`` and ``filter.initial_covariance``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    filterpy.kalman.KalmanFilter
+        One axis's filter, as :func:`~mrcontrol.blocks.filters.kalman_design` returns it.
+
+    Examples
+    --------
+    >>> scenario_kalman_design(Scenario().updated({"filter.placement": "kalman"})).P.shape
+    (3, 3)
+    """
+    sc = _scenario(scenario, "scenario_kalman_design")
     f = sc.filter
     return kalman_design(sc.simulation.sample_time, measurement_variance(sc.sensor, f), f.process_noise,
                          f.initial_covariance and np.array(f.initial_covariance))
@@ -205,7 +189,26 @@ def build_blocks(scenario):
     return {b.name: b for b in blocks}
 
 
-def _connections(placement):
+def loop_connections(placement):
+    """The signal connections of Fig. 3-1 for a filter placement, as :func:`control.interconnect` takes them.
+
+    Parameters
+    ----------
+    placement : str
+        ``scenario.filter.placement``, one of :data:`~mrcontrol.blocks.filters.PLACEMENTS`:
+        ``"feedback"`` adds the filter ``yfilt``, ``"command"`` ``ufilt``, ``"kalman"`` ``kf``,
+        ``"observer"`` ``obs``; the others wire the loop without a filter block.
+
+    Returns
+    -------
+    list of list of str
+        ``[destination, source]`` pairs of ``"block.signal"`` names, e.g. ``["plant.u", "sat.u_sat"]``.
+
+    Examples
+    --------
+    >>> [c for c in loop_connections("feedback") if c[0].startswith(("ctrl.y", "yfilt"))]
+    [['ctrl.y', 'yfilt.y_f'], ['yfilt.y', 'sensor.y']]
+    """
     feed = {"feedback": "yfilt.y_f", "kalman": "kf.p_hat", "observer": "obs.p_hat"}.get(placement, "sensor.y")
     cmd = "ufilt.u_f" if placement == "command" else "ctrl.u"
     conns = [
@@ -226,6 +229,10 @@ def _connections(placement):
             conns.append(["obs.u_sat", "sat.u_sat"])
     return conns
 
+
+#: The old private names of :func:`loop_connections` and :func:`scenario_kalman_design`, kept while
+#: mrcontrol.studies imports them.
+_connections, _kalman = loop_connections, scenario_kalman_design
 
 _OUTPUT_SOURCES = {"p": "plant.p", "v": "plant.v", "p_d": "traj.p_d", "e": "err.e",
                    "u": "ctrl.u", "u_sat": "sat.u_sat", "y": "sensor.y"}
@@ -257,7 +264,7 @@ def build_loop(scenario=None):
     est, outs = ESTIMATORS.get(scenario.filter.placement, ("", ()))
     sources = {**_OUTPUT_SOURCES, **{s: f"{est}.{s}" for s in outs}}
     return ordered(control.interconnect(
-        list(blocks.values()), connections=_connections(scenario.filter.placement), inplist=[],
+        list(blocks.values()), connections=loop_connections(scenario.filter.placement), inplist=[],
         outlist=[sources[s] for s in names], outputs=[f"{s}[{i}]" for s in names for i in range(n)],
         name="loop"))
 
@@ -295,10 +302,10 @@ def _initial_parts(scenario):
     p0 = np.asarray(scenario.trajectory.start, dtype=float)
     parts = dict(_rest_parts(tuple(p0.tolist())))
     if scenario.filter.placement == "kalman":
-        parts["kf"] = kalman_initial_state(p0, _kalman(scenario).P)
+        parts["kf"] = kalman_initial_state(p0, scenario_kalman_design(scenario).P)
     elif scenario.filter.placement == "observer":
         d0 = rest_acceleration(scenario) if scenario.filter.prior == "model" else 0.0
-        parts[OBSERVER_NAME] = observer_initial_state(p0, _kalman(scenario).P, d0)
+        parts[OBSERVER_NAME] = observer_initial_state(p0, scenario_kalman_design(scenario).P, d0)
     return parts
 
 

@@ -489,3 +489,52 @@ def test_insert_block_can_expose_the_blocks_outputs():
     with pytest.raises(ParameterError, match=r"output\(s\) p\[0\], v\[0\] are already outputs"):
         insert_block(loop, two, "sat.u_sat", "plant.u", output="p", expose=True)
 
+
+
+def _named_chain(*names):
+    """Static gains 2, 3, 4, … in a chain (block i's y feeds block i+1's u, wired by position)."""
+    blocks = [ct.nlsys(None, lambda t, x, u, p, k=k: k * u, inputs=["u[0]"], outputs=["y[0]"], name=n)
+              for k, n in enumerate(names, start=2)]
+    return ct.interconnect(blocks, connections=[[(i + 1, "u[0]"), (i, "y[0]")] for i in range(len(blocks) - 1)],
+                           inplist=[(0, "u[0]")], inputs=["r"], outlist=[(len(blocks) - 1, "y[0]")], outputs=["z"],
+                           name="chain", warn_duplicate=False)
+
+
+def _wires(loop):
+    return [str(c) for c in mr.connections(loop)]
+
+
+def test_the_records_compose_edits_name_their_blocks():
+    # Connection.source / .destination are block names (or None), as documented, also inside compose.
+    from mrcontrol.compose import _records
+    records = _records(_loop("kalman")[1])
+    names = set(mr.connections(_loop("kalman")[1]).blocks) | {None}
+    assert {c.source for c in records} <= names and {c.destination for c in records} <= names
+    assert ("sat", "u_sat[0]", "plant", "u[0]") in [(c.source, c.source_signal, c.destination,
+                                                      c.destination_signal) for c in records]
+
+
+def _pass(name, k=1.0, out="w"):
+    return ct.nlsys(None, lambda t, x, u, p: k * u, inputs=["u[0]"], outputs=[f"{out}[0]"], name=name)
+
+
+@pytest.mark.parametrize("edit, wires, gain", [
+    (lambda loop: insert_block(loop, _pass("tap"), "g_1.y", "h.u"),
+     ["input r -> g.u[0]", "g.y[0] -> g_1.u[0]", "g_1.y[0] -> tap.u[0]", "tap.w[0] -> h.u[0]",
+      "h.y[0] -> output z"], 2 * 3 * 1 * 4),
+    (lambda loop: insert_block(loop, _pass("tap", 5.0), "g.y", "g_1.u"),
+     ["input r -> g.u[0]", "g.y[0] -> tap.u[0]", "tap.w[0] -> g_1.u[0]", "g_1.y[0] -> h.u[0]",
+      "h.y[0] -> output z"], 2 * 5 * 3 * 4),
+    (lambda loop: replace_block(loop, _pass("k", 7.0, out="y"), name="g"),
+     ["input r -> k.u[0]", "k.y[0] -> g.u[0]", "g.y[0] -> h.u[0]", "h.y[0] -> output z"], 7 * 3 * 4),
+    (lambda loop: replace_block(loop, _pass("g", 7.0, out="y"), name="g_1"),
+     ["input r -> g.u[0]", "g.y[0] -> g_1.u[0]", "g_1.y[0] -> h.u[0]", "h.y[0] -> output z"], 2 * 7 * 4),
+])
+def test_edits_of_a_loop_with_repeated_block_names(edit, wires, gain):
+    # g, g, h (gains 2, 3, 4): the second g is g_1; replacing the first by k makes it g, and each wire
+    # follows its blocks.
+    loop = _named_chain("g", "g", "h")
+    assert _wires(loop) == ["input r -> g.u[0]", "g.y[0] -> g_1.u[0]", "g_1.y[0] -> h.u[0]", "h.y[0] -> output z"]
+    new = edit(loop)
+    assert _wires(new) == wires
+    np.testing.assert_allclose(new.output(0.0, [], [1.0]), [gain])

@@ -1,5 +1,7 @@
 """The Fig. 3-1 closed loop: wiring, signals, determinism, and the thesis's Fig. 3-5b numbers."""
 
+import importlib
+
 import numpy as np
 import pytest
 
@@ -185,3 +187,41 @@ def test_diverging_run_is_reported_not_raised():
     assert res.metrics["diverged"] is True
     assert res.metrics["wall_contact"] is True
     assert res.metrics["peak_abs_error_mm"] > 10.0
+
+
+def test_error_block_lives_in_blocks_and_diagram_re_exports_it():
+    diagram = importlib.import_module("mrcontrol.diagram")    # mrcontrol.diagram is also a function
+    from mrcontrol.blocks import error
+    assert (diagram.error_block, diagram.error_kernel) == (error.error_block, error.error_kernel)
+    err = error.error_block(2, name="e2")
+    assert (err.name, err.dt, err.nstates) == ("e2", None, 0)
+    np.testing.assert_array_equal(err.output(0.0, [], np.array([0.01, -0.02, 0.004, 0.005])), [0.006, -0.025])
+
+
+@pytest.mark.parametrize("placement, feed, extra", [
+    ("none", "sensor.y", []),
+    ("velocity", "sensor.y", []),
+    ("feedback", "yfilt.y_f", [["yfilt.y", "sensor.y"]]),
+    ("command", "sensor.y", [["ufilt.u", "ctrl.u"]]),
+    ("kalman", "kf.p_hat", [["kf.y", "sensor.y"], ["ctrl.v_hat", "kf.v_hat"], ["ctrl.a_hat", "kf.a_hat"]]),
+    ("observer", "obs.p_hat", [["obs.y", "sensor.y"], ["ctrl.v_hat", "obs.v_hat"], ["ctrl.a_hat", "obs.a_hat"],
+                               ["obs.u_sat", "sat.u_sat"]]),
+])
+def test_loop_connections_per_placement(placement, feed, extra):
+    diagram = importlib.import_module("mrcontrol.diagram")    # mrcontrol.diagram is also a function
+    conns = diagram.loop_connections(placement)
+    assert len(conns) == 14 + len(extra)
+    assert ["ctrl.y", feed] in conns and conns[14:] == extra
+    assert diagram._connections is diagram.loop_connections
+
+
+def test_scenario_kalman_design_is_the_kalman_blocks_start():
+    diagram = importlib.import_module("mrcontrol.diagram")    # mrcontrol.diagram is also a function
+    sc = Scenario().updated({"filter.placement": "kalman"})
+    kf = diagram.scenario_kalman_design(sc)
+    assert kf.F[0].tolist() == [1.0, 0.002, 2e-06]
+    x0 = mc.initial_state(sc, mc.build_loop(sc))
+    assert kf.P.shape == (3, 3) and np.all(np.isin(kf.P.ravel(), x0))     # P_0 enters the Kalman block's state
+    assert diagram._kalman is diagram.scenario_kalman_design
+    with pytest.raises(mc.ParameterError, match=r"^scenario_kalman_design\(scenario='kalman'\): must be a Scenario"):
+        diagram.scenario_kalman_design("kalman")

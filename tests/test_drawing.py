@@ -249,6 +249,15 @@ def test_drawing_has_one_box_per_block_and_no_overlaps(name):
     assert all(part in drawn for label in labels for part in label.split(", "))
 
 
+@pytest.mark.parametrize("name", LOOP_NAMES)
+def test_drawing_is_readable(name):
+    from figcheck import assert_readable
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    fig = drawing.draw_diagram(_loop(name)).figure
+    FigureCanvasAgg(fig)                    # a bare Figure: give it a canvas that renders
+    assert_readable(fig)
+
+
 def test_draw_diagram_into_given_axes():
     from matplotlib.figure import Figure
     ax = Figure().add_subplot()
