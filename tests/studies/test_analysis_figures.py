@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
+import mrcontrol.studies.analysis_figures as figures
 import mrcontrol.studies.analysis_report as an
+import mrcontrol.studies.analysis_text as text
 from figcheck import assert_readable
 
 matplotlib.use("Agg")
@@ -39,7 +41,7 @@ def _legend_texts(ax):
 
 
 def test_pole_map_zooms_on_the_desired_double_pole(report, draw):
-    fig = draw(an._plot_desired, report)
+    fig = draw(figures._plot_desired, report)
     assert_readable(fig)
     _, full, zoom = fig.axes
     assert full.get_xscale() == "symlog" and full.get_xlim()[0] <= -8000       # the -8.8e3 1/s poles are in
@@ -53,7 +55,7 @@ def test_pole_map_zooms_on_the_desired_double_pole(report, draw):
 
 
 def test_bode_is_in_db_with_a_wrapped_phase_on_90_degree_ticks(report, draw):
-    fig = draw(an._plot_bode, report)
+    fig = draw(figures._plot_bode, report)
     assert_readable(fig)
     mag, ph = fig.axes
     assert mag.get_ylabel() == "|L| (dB)" and ph.get_ylabel() == "arg L (deg)"
@@ -78,7 +80,7 @@ def test_bode_is_in_db_with_a_wrapped_phase_on_90_degree_ticks(report, draw):
 
 
 def test_stability_has_units_and_the_nyquist_frequency_named(report, draw):
-    fig = draw(an._plot_stability, report)
+    fig = draw(figures._plot_stability, report)
     assert_readable(fig)
     limit, loop = fig.axes
     assert limit.get_ylabel() == "critical Ḡ ((mT/m)/(m/s²))" and limit.get_xlabel() == "flow speed (mm/s)"
@@ -91,7 +93,7 @@ def test_stability_has_units_and_the_nyquist_frequency_named(report, draw):
 
 
 def test_noise_paths_in_db_per_placement(report, draw):
-    fig = draw(an._plot_noise, report)
+    fig = draw(figures._plot_noise, report)
     assert_readable(fig)
     to_u, to_e = fig.axes
     assert to_u.get_title() == "sensor noise → command u*, axis x"
@@ -101,7 +103,7 @@ def test_noise_paths_in_db_per_placement(report, draw):
 
 def test_wrapped_phase_breaks_the_line_at_each_wrap():
     theta = np.radians(np.linspace(-170.0, -410.0, 25))          # 10° steps, falling past -360°
-    ph, jumps = an._wrapped_phase(np.exp(1j * theta))
+    ph, jumps = figures._wrapped_phase(np.exp(1j * theta))
     finite = ph[np.isfinite(ph)]
     assert len(jumps) == 1 and np.isnan(ph[jumps[0] + 1])
     np.testing.assert_allclose(finite[:20], np.linspace(-170.0, -360.0, 20)[:-1].tolist() + [0.0], atol=1e-9)
@@ -118,7 +120,7 @@ def test_wrapped_phase_breaks_the_line_at_each_wrap():
 def test_the_ranking_sentence_follows_the_numbers(paths, predicted, expected):
     r = {"noise_paths": {p: {"predicted_std_u": v} for p, v in paths.items()},
          "noise_ranking_predicted": predicted, "noise_ranking_monte_carlo_tdc": ["a", "b"]}
-    assert an._ranking_verdict(r).startswith(expected)
+    assert text._ranking_verdict(r).startswith(expected)
 
 
 def test_the_2d_report_ranks_with_finite_predictions(report):

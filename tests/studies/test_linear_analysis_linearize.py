@@ -7,9 +7,10 @@ import pytest
 
 import mrcontrol as mr
 from mrcontrol.studies.linear_analysis import (
-    LINEARIZE_EPS, UPDATE_TOLERANCE, AnalysisError, _find, _search, hover_scenario, linearize, linearize_loop,
-    operating_point,
+    LINEARIZE_EPS, UPDATE_TOLERANCE, AnalysisError, hover_scenario, linearize, linearize_loop, operating_point,
 )
+from mrcontrol.studies.linear.common import tdc_only
+from mrcontrol.studies.linear.operating_point import _search, find_operating_state
 
 
 @pytest.fixture(scope="module")
@@ -52,8 +53,8 @@ def test_mrcontrol_linearize_gives_the_loops_own_spectral_radius(thesis_tdc, eps
 def test_linearize_keeps_the_input_output_behaviour():
     # The open-loop at the actuator input of the 1-D loop: the states removed feed no output, so the
     # frequency response is that of control.linearize.
-    from mrcontrol.studies.linear_analysis import open_loop, trim_command, _tdc_only
-    sc = _tdc_only(hover_scenario(mr.Scenario()))
+    from mrcontrol.studies.linear_analysis import open_loop, trim_command
+    sc = tdc_only(hover_scenario(mr.Scenario()))
     _, xeq = operating_point(sc)
     sys_ = open_loop(sc)
     full = control.linearize(sys_, xeq, trim_command(sc), eps=LINEARIZE_EPS)
@@ -80,7 +81,7 @@ def test_a_large_state_is_judged_relative_to_its_size():
     assert found.message == "The solution converged."
     assert abs(found.update) == pytest.approx(1.1920928955078125e-07) and abs(found.update) > UPDATE_TOLERANCE
     assert found.ratio < 1.0                                          # 1.2e-7 against 1e-8 × 6.1e8
-    np.testing.assert_allclose(_find(_affine(c), x0), [c / 0.9, 0.0], rtol=1e-15, atol=1e-12)
+    np.testing.assert_allclose(find_operating_state(_affine(c), x0), [c / 0.9, 0.0], rtol=1e-15, atol=1e-12)
 
 
 def test_no_fixed_point_is_said_without_contradiction():
@@ -89,7 +90,7 @@ def test_no_fixed_point_is_said_without_contradiction():
     with pytest.raises(AnalysisError, match=r"no operating point found for this scenario: where the search "
                                             r"stopped, state x\[0\] = \S+ still moves by 0\.001 per period, "
                                             r"more than its tolerance 1e-08 .*the root finder's own verdict"):
-        _find(drift, np.array([1.0, 1e-3]))
+        find_operating_state(drift, np.array([1.0, 1e-3]))
 
 
 def test_a_search_that_wanders_off_is_not_judged_more_leniently():

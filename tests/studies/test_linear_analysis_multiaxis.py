@@ -12,10 +12,11 @@ from scipy.optimize import brentq
 import mrcontrol as mr
 import mrcontrol.studies.analysis_report as an
 from mrcontrol.studies.linear_analysis import (
-    AnalysisError, _dead_states, _open_loop_linear, frequency_margins, gbar_critical, gbar_critical_nonlinear,
-    hover_scenario, loop_margins, margin_directions, multiaxis_margins, run_from_operating_point,
-    spectral_radius,
+    AnalysisError, frequency_margins, gbar_critical, gbar_critical_nonlinear, hover_scenario, loop_margins,
+    margin_directions, multiaxis_margins, run_from_operating_point, spectral_radius,
 )
+from mrcontrol.studies.linear.common import dead_states
+from mrcontrol.studies.linear.margins import _open_loop_linear
 from mrcontrol.cli import main
 from mrcontrol.scenario import scenario_from_dict
 
@@ -82,7 +83,7 @@ def _rho_with_gain(lin, direction, k):
     K = np.eye(n) + (k - 1.0) * P
     A, B, C = (np.asarray(x, dtype=float) for x in (lin.A, lin.B, lin.C))
     Acl = A + B @ K @ C[:n]
-    keep = _dead_states(Acl, C[:n])
+    keep = dead_states(Acl, C[:n])
     return np.max(np.abs(np.linalg.eigvals(Acl[np.ix_(keep, keep)])))
 
 

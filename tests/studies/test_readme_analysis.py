@@ -17,6 +17,7 @@ import pytest
 import mrcontrol as mr
 import mrcontrol.studies.analysis_report as an
 import mrcontrol.studies.linear_analysis as la
+from mrcontrol.studies.linear import limit
 from mrcontrol._format import as_printed as at_precision, parse_number as to_float, significant_digits as significant
 from mrcontrol.scenario import scenario_from_dict
 
@@ -166,7 +167,7 @@ def test_coarse_linearize_step_error(monkeypatch):
     (err,) = quote(r"put ρ at Ḡ = 0\.003 off by " + NUM)
     h = an._with(la.hover_scenario(mr.Scenario()), Gbar=0.003)
     fine = la.spectral_radius(h)
-    monkeypatch.setattr(la, "LINEARIZE_EPS", 1e-6)
+    monkeypatch.setattr(limit, "LINEARIZE_EPS", 1e-6)            # the step the linearisation reads
     assert_printed(abs(la.spectral_radius(h) - fine), err, "error of the 1e-6 step")
 
 
