@@ -9,7 +9,30 @@ import numpy as np
 from ..errors import ParameterError
 from ..limits import MAX_BATCH_BYTES, MAX_SEED, MAX_SEEDS
 
-__all__ = []
+__all__ = ["seed_span", "seed_list", "batch_members", "in_batches"]
+
+
+def seed_span(seeds):
+    """Seeds as a reader reads them: ``0–49`` for a run of consecutive seeds, ``7`` for one, else the list.
+
+    Parameters
+    ----------
+    seeds : sequence of int
+        The seeds, in order (at least one).
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> seed_span(range(1000, 2000)), seed_span([7]), seed_span([1, 5, 9])
+    ('1000–1999', '7', '[1, 5, 9]')
+    """
+    seeds = [int(s) for s in seeds]
+    if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}–{seeds[-1]}"
+    return str(seeds[0]) if len(seeds) == 1 else str(seeds)
 
 
 def _span(start):
@@ -135,5 +158,22 @@ def batch_members(scenario, signals=0):
 
 
 def in_batches(members, size):
-    """``members`` (a sequence) in consecutive slices of at most ``size``: the batches of one study's run."""
+    """``members`` in consecutive slices of at most ``size``: the batches of one study's run.
+
+    Parameters
+    ----------
+    members : sequence
+        The members (scenarios, seeds, ...).
+    size : int
+        The most members per batch (>= 1).
+
+    Returns
+    -------
+    list of sequence
+
+    Examples
+    --------
+    >>> in_batches([1, 2, 3, 4, 5], 2)
+    [[1, 2], [3, 4], [5]]
+    """
     return [members[i:i + size] for i in range(0, len(members), size)]

@@ -55,7 +55,7 @@ from ..presets import (  # noqa: F401  (re-exported: their home is mrcontrol.pre
     TUNED_SETTINGS,
 )
 from ..scenario import Scenario
-from ._seeds import batch_members, in_batches, seed_list
+from ._seeds import batch_members, in_batches, seed_list, seed_span
 from ._stats import percentiles, summary
 
 __all__ = [
@@ -377,8 +377,8 @@ def _settings_lines(result):
     n = len(result["seeds"])
     if any(r["source"].startswith("tuned") for r in result["placements"].values()):
         lines += ["Tuned settings were found on seeds from 1000 up (each row's settings name them), "
-                  + (f"not on the report seeds 0–{n - 1}" if n <= 1000 else
-                     f"which the report seeds 0–{n - 1} include: these numbers are partly fitted")
+                  + (f"not on the report seeds {seed_span(range(n))}" if n <= 1000 else
+                     f"which the report seeds {seed_span(range(n))} include: these numbers are partly fitted")
                   + "; see docs/filter-tuning.md for the searches.", ""]
     return lines
 
@@ -405,7 +405,7 @@ def comparison_markdown(result):
         f"Scenario {result.get('scenario_label', '(unnamed)')}: sensor noise `{sc['sensor']['noise']}` "
         f"(amplitude {_num(sc['sensor']['amplitude'] * 1e3)} mm), "
         f"u_max = {'none' if u_max is None else _num(u_max * 1e3) + ' mT/m'}, "
-        f"{_num(sc['simulation']['duration'])} s. Seeds 0–{n - 1} ({n}), the same for every placement. "
+        f"{_num(sc['simulation']['duration'])} s. Seeds {seed_span(range(n))} ({n}), the same for every placement. "
         "Medians, 95th percentiles and 5–95 % ranges are over the seeds (numpy's linear percentiles).",
         "",
         f"**Goal**: median `u_total_variation` at least {g['tv_ratio_at_least']:g}× below the baseline "

@@ -43,6 +43,7 @@ from ..limits import MAX_BUDGET, MAX_CAPS, MAX_SEARCH_SEED, MIN_HELD_OUT
 from ..metrics import WALL_LIMIT
 from ..presets import BASELINE_SETTINGS, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, THESIS_SETTINGS
 from ..scenario import Scenario
+from ._seeds import seed_span
 from .filter_comparison import check_placements
 from .tune import DEFAULT_BOUNDS, PENALTY, search_gains, evaluate_gains, seed_sets
 
@@ -384,11 +385,6 @@ def frontier(scenario=None, placements=None, tuning_seeds=20, held_out_seeds=MIN
             "scenario": base_sc.to_dict(), "scenario_label": label, "runtime_s": time.perf_counter() - t0}
 
 
-def _span(seeds):
-    seeds = list(seeds)
-    return f"{seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ", ".join(map(str, seeds))
-
-
 _COLUMNS = ("label", "kind", "placement", "cap_mm", "p95_peak_mm", "wall_contact_fraction", "median_tv", "tv_cut",
             "pareto", "pareto_in_placement", "diverged_fraction", "median_peak_mm", "tuning_p95_peak_mm",
             "tuning_median_tv", "tuning_feasible", "source", "settings")
@@ -436,9 +432,9 @@ def frontier_markdown(r):
     b, held, tun = r["baseline"], r["held_out_seeds"], r["tuning_seeds"]
     lines = [
         "# Pareto frontier of the filter placements under noise", "",
-        f"Scenario {r['scenario_label']}. Tuned on {len(tun)} seeds ({_span(tun)}), {r['budget']} candidate sets "
+        f"Scenario {r['scenario_label']}. Tuned on {len(tun)} seeds ({seed_span(tun)}), {r['budget']} candidate sets "
         f"per placement and cap ({r['evaluations']} in all); **every number below is on {len(held)} held-out "
-        f"seeds ({_span(held)}) the search never saw**, the thesis's sets and the baseline included.", "",
+        f"seeds ({seed_span(held)}) the search never saw**, the thesis's sets and the baseline included.", "",
         f"Baseline {r['points'][[p['kind'] for p in r['points']].index('baseline')]['source']}: p95 peak "
         f"{num(b['p95_peak_abs_error_mm'])} mm, median TV {num(b['median_u_total_variation'])} T/m, wall contact "
         f"{percent(b['wall_contact_fraction'])}. TV vs baseline: how many times the point's median TV is below "

@@ -36,7 +36,7 @@ from ..limits import MAX_MAXITER, MAX_POPSIZE, MAX_SEARCH_SEED
 from ..presets import NOISE_CASE, REFERENCE_SETS
 from ..scenario import Scenario
 from ..scenario_toml import scenario_toml
-from ._seeds import batch_members, seed_list
+from ._seeds import batch_members, seed_list, seed_span
 from ._stats import percentiles
 
 __all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "LOG_KEYS", "REFERENCE_SETS", "VALIDATION_START", "WALL_GOAL",
@@ -65,12 +65,6 @@ WALL_GOAL = 0.01
 WALL_MARGIN_MM = 0.02
 #: Standard deviations of the normal 99th percentile (``scipy.special.ndtri(0.99)``).
 TAIL_Z = float(ndtri(0.99))
-
-
-def _describe(seeds):
-    if seeds == list(range(seeds[0], seeds[0] + len(seeds))):
-        return f"{seeds[0]}..{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
-    return str(seeds)
 
 
 def seed_sets(seeds, validation_seeds, names=("seeds", "validation_seeds")):
@@ -105,9 +99,9 @@ def seed_sets(seeds, validation_seeds, names=("seeds", "validation_seeds")):
     common = sorted(set(tuning) & set(held))
     if common:
         raise ParameterError(
-            f"{names[1]} = {_describe(held)}: overlaps the tuning seeds {names[0]} = {_describe(tuning)} in "
+            f"{names[1]} = {seed_span(held)}: overlaps the tuning seeds {names[0]} = {seed_span(tuning)} in "
             f"{len(common)} seed(s) (first {common[0]}); the held-out seeds must all lie outside "
-            f"{_describe(tuning)}")
+            f"{seed_span(tuning)}")
     return tuning, held
 
 
@@ -588,8 +582,8 @@ def tuning_markdown(r):
     gains = ", ".join(f"{k.split('.')[-1]} = {num(x)}" for k, x in r["gains"].items())
     lines = [
         "# mrcontrol tune", "", *_origin(r), "",
-        f"Tuned on {len(t['seeds'])} seeds ({_describe(t['seeds'])}); **every number below is on "
-        f"{len(v['seeds'])} held-out seeds ({_describe(v['seeds'])}) the search never saw**, the thesis's "
+        f"Tuned on {len(t['seeds'])} seeds ({seed_span(t['seeds'])}); **every number below is on "
+        f"{len(v['seeds'])} held-out seeds ({seed_span(v['seeds'])}) the search never saw**, the thesis's "
         "sets included.", "",
         f"The search minimised the tuning seeds' normal 99th percentile of the peak |e| (mean + {num(TAIL_Z)} sd) "
         f"subject to no divergence, no wall contact, a normal 1st percentile of the wall clearance of at least "

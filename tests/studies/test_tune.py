@@ -89,7 +89,7 @@ def test_seed_sets_default_and_given():
 @pytest.mark.parametrize("seeds, held, message", [
     (20, 0, r"validation_seeds = 0: must be >= 1 \(a count N means seeds 1000 … 999 \+ N\)"),
     (0, 200, r"seeds = 0: must be >= 1 \(a count N means seeds 0 … N-1\)"),
-    (1001, 200, r"validation_seeds = 1000\.\.1199: overlaps the tuning seeds seeds = 0\.\.1000 in 1 seed"),
+    (1001, 200, r"validation_seeds = 1000–1199: overlaps the tuning seeds seeds = 0–1000 in 1 seed"),
     ([1, 3], [3, 5], r"validation_seeds = \[3, 5\]: overlaps .* \(first 3\).* must all lie outside \[1, 3\]"),
     ([1, 1], [2], r"seeds = \[1, 1\]: seed 1 appears more than once"),
     ([0.5], [2], r"seeds\[0\] = 0\.5: must be an integer >= 0"),
@@ -101,7 +101,7 @@ def test_seed_sets_refused(seeds, held, message):
 
 @pytest.mark.parametrize("argv, message", [
     (["--validation-seeds", "0"], "--validation-seeds = 0: must be >= 1"),
-    (["--seeds", "1001"], "--validation-seeds = 1000..1999: overlaps the tuning seeds --seeds = 0..1000"),
+    (["--seeds", "1001"], "--validation-seeds = 1000–1999: overlaps the tuning seeds --seeds = 0–1000"),
     (["--tv-bound", "0"], "--tv-bound = 0.0: must be a finite number > 0 (T/m)"),
     (["--wall-margin", "-1"], "--wall-margin = -1.0: must be a finite number >= 0 (mm)"),
 ])
