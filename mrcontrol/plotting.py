@@ -468,5 +468,3 @@ def wrapped_title(first, *rest, width=110):
 
     return "\n".join(literal_text(w) for line in (first, *rest) for w in textwrap.wrap(line, width))
 
-
-_literal = literal_text      # the name drawing.py still imports; to go when it imports literal_text
