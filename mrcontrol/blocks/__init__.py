@@ -12,9 +12,14 @@ wraps the kernel as a ``control.NonlinearIOSystem``:
 - :mod:`~mrcontrol.blocks.controller`: the TDC + TSM law ``ctrl`` (eqs. 2-15, 2-28 to 2-33);
 - :mod:`~mrcontrol.blocks.actuator`: the gradient coil's limit ``sat`` (eq. 2-31);
 - :mod:`~mrcontrol.blocks.sensor`: the noise source ``noise`` and the sensor ``sensor``;
-- :mod:`~mrcontrol.blocks.filters`: the low-pass filters ``yfilt``/``ufilt`` (eq. 2-36), the filtered
-  differentiator of eq. 3-18, the placement table and the Kalman estimator ``kf``;
-- :mod:`~mrcontrol.blocks.observer`: the input-aware disturbance observer ``obs``.
+- :mod:`~mrcontrol.blocks.filter_section`: the ``[filter]`` section, read by the three modules below
+  (which of its places the loop uses is :mod:`mrcontrol.placements`);
+- :mod:`~mrcontrol.blocks.lowpass`: the low-pass filters ``yfilt``/``ufilt`` (eq. 2-36) and the filtered
+  differentiator of eq. 3-18;
+- :mod:`~mrcontrol.blocks.kalman`: the Kalman estimator ``kf`` and the kernel skeleton it shares with
+  the observer;
+- :mod:`~mrcontrol.blocks.observer`: the input-aware disturbance observer ``obs``;
+- :mod:`~mrcontrol.blocks.filters`: the names of earlier releases from the four modules above.
 
 The diagram that wires them is :mod:`mrcontrol.diagram`.
 """

@@ -31,7 +31,8 @@ import numpy as np
 
 from .. import _validate as _v
 from ..errors import ParameterError
-from .filters import PLACEMENT_ESTIMATES, filtered_derivative
+from ..placements import PLACEMENT_ESTIMATES
+from .lowpass import filtered_derivative
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = [

@@ -8,7 +8,7 @@ as a random walk. With the command held over each period L the model is exact fo
     B = [L²/2, L, 0],   y_k = p_k + n_k,
 
 with the process noise of a continuous white rate of change of d of spectral density q
-(:func:`~mrcontrol.blocks.filters.kalman_noise`, the same Q as the Kalman block's white jerk) and the
+(:func:`~mrcontrol.blocks.kalman.kalman_noise`, the same Q as the Kalman block's white jerk) and the
 measurement variance R of the sensor. At sample k the block predicts with the command of the last period
 u*_{k-1} (kept in its state), updates with y_k, and outputs ``p_hat``, ``v_hat`` and
 ``a_hat = b̄ u*_{k-1} + d̂``: the acceleration over the last period, the ``p̈_{t-L}`` of the TDC law, which
@@ -30,9 +30,10 @@ import numpy as np
 
 from .. import _validate as _v
 from ..errors import ParameterError
-from .filters import PRIORS, Filter, kalman_design, kalman_noise, kalman_step, measurement_variance
-from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
-from .sensor import SENSOR_PARAMS, Sensor
+from .filter_section import PRIORS
+from .kalman import estimator_kernel, kalman_settings, kalman_step
+from .kernel import io_block, section_params
+from .sensor import SENSOR_PARAMS
 
 __all__ = ["OBSERVER_NAME", "OBSERVER_STATES", "OBSERVER_COVARIANCE", "OBSERVER_OUTPUTS", "PRIORS",
            "observer_input_gain", "observer_step", "observer_kernel", "observer_block", "observer_initial_state"]
@@ -84,7 +85,7 @@ def observer_input_gain(input_gain, Gbar):
 
 def observer_step(x, P, y, u_prev, F, Q, R, b, dt):
     """One predict (with the command) and update: the Kalman equations of
-    :func:`~mrcontrol.blocks.filters.kalman_step` with the input term ``B b̄ u*``.
+    :func:`~mrcontrol.blocks.kalman.kalman_step` with the input term ``B b̄ u*``.
 
     Parameters
     ----------
@@ -112,6 +113,7 @@ def observer_step(x, P, y, u_prev, F, Q, R, b, dt):
 
     Examples
     --------
+    >>> from mrcontrol.blocks.kalman import kalman_design
     >>> kf = kalman_design(0.002, 1e-12, 1.0)
     >>> x = np.array([0.0, 0.0, -8.0])            # d = -8 m/s², held by b̄ u* = 8
     >>> x1, _ = observer_step(x, kf.P * 0, 0.0, 8.0 / 250.0, kf.F, kf.Q * 0, 1e-12, 250.0, 0.002)
@@ -121,13 +123,6 @@ def observer_step(x, P, y, u_prev, F, Q, R, b, dt):
     bu = b * u_prev
     drive = np.stack([0.5 * dt * dt * bu, dt * bu, np.zeros_like(bu)])
     return kalman_step(x, P, y, F, Q, R, drive)
-
-
-def _settings(values, sensor, gbar_fixed):
-    filt = section_from_params(Filter, "filter", values, ("measurement_variance", "process_noise", "input_gain"))
-    s = sensor and section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)
-    gbar = values.get("controller.Gbar", gbar_fixed)
-    return filt, measurement_variance(s, filt), observer_input_gain(filt.input_gain, gbar)
 
 
 def observer_kernel(n_axes, dt, filt, sensor=None, Gbar=None):
@@ -157,18 +152,17 @@ def observer_kernel(n_axes, dt, filt, sensor=None, Gbar=None):
 
     Examples
     --------
+    >>> from mrcontrol.blocks.filter_section import Filter
     >>> k = observer_kernel(1, 0.002, Filter(measurement_variance=1e-8), Gbar=0.001)
     >>> k.inputs, k.outputs
     (('y[0]', 'u_sat[0]'), ('p_hat[0]', 'v_hat[0]', 'a_hat[0]', 'd_hat[0]'))
     >>> sorted(k.params)
     ['controller.Gbar', 'filter.input_gain', 'filter.measurement_variance', 'filter.process_noise']
     """
-    n = n_axes
     if filt.input_gain is None and Gbar is None:
         raise ParameterError("filter.input_gain = None: the observer needs the controller's Gbar to take 1/Gbar")
     if filt.measurement_variance is None and sensor is None:
         raise ParameterError("filter.measurement_variance = None: the observer needs the sensor whose noise sets R")
-    F = kalman_design(dt, 1.0, 1.0).F
     params = {"filter.measurement_variance": filt.measurement_variance, "filter.process_noise": filt.process_noise,
               "filter.input_gain": filt.input_gain}
     if sensor is not None:
@@ -177,37 +171,19 @@ def observer_kernel(n_axes, dt, filt, sensor=None, Gbar=None):
         params["controller.Gbar"] = Gbar
 
     def prepare(values):
-        f, R, b = _settings(values, sensor, Gbar)
-        return kalman_noise(dt, f.process_noise)[:, :, None], R, b
+        f, Q, R = kalman_settings(values, dt, sensor, ("measurement_variance", "process_noise", "input_gain"))
+        return Q, R, observer_input_gain(f.input_gain, values.get("controller.Gbar", Gbar))
 
-    def split(x, u):
-        xs = x[:3 * n].reshape(3, n, -1)
-        u1 = x[3 * n:4 * n]
-        P = x[4 * n:].reshape(3, 3, n, -1)
-        return xs, u1, P, u[:n], u[n:]
+    def step(x, P, y, u_prev, F, Q, p):
+        return observer_step(x, P, y, u_prev, F, Q, p[1], p[2], dt)
 
-    def step(x, u, p):
-        xs, u1, P, y, _ = split(x, u)
-        xs, P = observer_step(xs, P, y.reshape(n, -1), u1, F, p[0][:, :, None, :], p[1], p[2], dt)
-        return xs, P, u1
+    def estimates(x, u_prev, p):
+        b_u = np.broadcast_to(p[2] * u_prev, x[2].shape)
+        return np.concatenate([x[0], x[1], b_u + x[2], x[2]])
 
-    p0 = prepare(params)
-
-    def output(t, x, u, p=p0):
-        xs, _, u1 = step(x, u, p)
-        b_u = np.broadcast_to(p[2] * u1, xs[2].shape)
-        return np.concatenate([xs[0], xs[1], b_u + xs[2], xs[2]])
-
-    def update(t, x, u, p=p0):
-        xs, P, _ = step(x, u, p)
-        return np.concatenate([xs.reshape(3 * n, -1), u[n:], P.reshape(9 * n, -1)])
-
-    states = [lab for s in OBSERVER_STATES for lab in vector_labels(s, n)]
-    states += [lab for s in OBSERVER_COVARIANCE for lab in vector_labels(s, n)]
-    return Kernel(inputs=tuple(vector_labels("y", n) + vector_labels("u_sat", n)),
-                  outputs=tuple(lab for s in OBSERVER_OUTPUTS for lab in vector_labels(s, n)),
-                  states=tuple(states), output=output, update=update, direct=("y",), params=params,
-                  prepare=prepare)
+    return estimator_kernel(n_axes, dt, step, estimates, inputs=("y", "u_sat"), outputs=OBSERVER_OUTPUTS,
+                            states=OBSERVER_STATES[:3], memory=OBSERVER_STATES[3:], covariance=OBSERVER_COVARIANCE,
+                            direct=("y",), params=params, prepare=prepare)
 
 
 def observer_block(n_axes, dt, filt, *, sensor=None, Gbar=None, name=OBSERVER_NAME):
@@ -244,6 +220,7 @@ def observer_block(n_axes, dt, filt, *, sensor=None, Gbar=None, name=OBSERVER_NA
 
     Examples
     --------
+    >>> from mrcontrol.blocks.filter_section import Filter
     >>> blk = observer_block(1, 0.002, Filter(measurement_variance=1e-8, input_gain=250.0))
     >>> blk.input_labels, blk.output_labels[2], blk.nstates
     (['y[0]', 'u_sat[0]'], 'a_hat[0]', 13)

@@ -692,10 +692,10 @@ def test_one_table_maps_each_placement_to_the_controllers_estimation_mode():
     assert controller.ESTIMATION_MODES == tuple(dict.fromkeys(filters.PLACEMENT_ESTIMATES.values()))
 
 
-def test_filtered_derivative_lives_with_the_filters():
+def test_filtered_derivative_lives_with_the_lowpass_filter():
     from mrcontrol.blocks import controller, filters
     assert mc.filtered_derivative is filters.filtered_derivative is controller.filtered_derivative
-    assert filters.filtered_derivative.__module__ == "mrcontrol.blocks.filters"
+    assert filters.filtered_derivative.__module__ == "mrcontrol.blocks.lowpass"
 
 
 def test_state_label_constants_name_the_loops_states():

@@ -1,0 +1,438 @@
+"""The Kalman estimator ``kf`` (§3.4): a constant-acceleration Kalman filter per axis.
+
+A ``filterpy`` Kalman filter on a constant-acceleration model of each axis, ``x = [p, v, a]``,
+``F = [[1, L, L²/2], [0, 1, L], [0, 0, 1]]``, ``H = [1, 0, 0]``, with the process noise of a continuous
+white jerk of spectral density q (``filterpy.common.Q_continuous_white_noise``) and the measurement
+variance R. filterpy designs the filter (:func:`kalman_design`); the block runs the same predict/update
+equations (the Joseph form filterpy uses) on numpy arrays, vectorised over axes and batch members, with
+``x̂`` and ``P`` in the block's state, so one simulation never leaks into the next.
+
+Tuning: R is the sensor's noise variance (a²/3 for uniform ±a, σ² for Gaussian) and should stay so. q sets
+the bandwidth: a larger q trusts the measurement more (less lag, more noise in v̂ and â); a smaller q
+smooths more. The acceleration of the bead changes by metres per second squared within milliseconds
+when the controller reacts, so q must be large enough to follow it; ``mrcontrol compare-filters`` reports
+what each setting costs.
+
+The settings are the ``[filter]`` section (:class:`~mrcontrol.blocks.filter_section.Filter`). The kernel
+skeleton, :func:`estimator_kernel`, serves the disturbance observer (:mod:`~mrcontrol.blocks.observer`)
+too: its model is this one with the command as a known input.
+"""
+
+import numpy as np
+
+from ..errors import ParameterError
+from .filter_section import Filter
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
+from .sensor import SENSOR_PARAMS, Sensor
+
+__all__ = [
+    "KALMAN_NAME",
+    "KALMAN_STATES",
+    "KALMAN_COVARIANCE",
+    "measurement_variance",
+    "kalman_design",
+    "kalman_step",
+    "kalman_initial_state",
+    "kalman_noise",
+    "kalman_settings",
+    "estimator_kernel",
+    "kalman_kernel",
+    "kalman_block",
+]
+
+#: The Kalman block's name in the loop.
+KALMAN_NAME = "kf"
+#: The Kalman block's estimate states (and outputs), per axis: x̂ = [p, v, a].
+KALMAN_STATES = ("p_hat", "v_hat", "a_hat")
+#: The Kalman block's covariance states, per axis: ``Pjk`` is row j, column k of P.
+KALMAN_COVARIANCE = tuple(f"P{i}{j}" for i in range(3) for j in range(3))
+
+
+def measurement_variance(sensor, filt=None, floor=1e-12):
+    """Kalman R (m²): the filter's own value, else the sensor's noise variance, else ``floor``.
+
+    Parameters
+    ----------
+    sensor : Sensor
+        The sensor (:class:`~mrcontrol.blocks.sensor.Sensor`): a²/3 for uniform ±a, σ² for Gaussian.
+    filt : Filter, optional
+        Its ``measurement_variance``, when set, wins.
+    floor : float
+        The smallest R, m² (for a noise-free sensor). Default 1e-12.
+
+    Returns
+    -------
+    float
+        R, m².
+
+    Examples
+    --------
+    >>> from mrcontrol.blocks.sensor import Sensor
+    >>> measurement_variance(Sensor("uniform", 3e-4)), measurement_variance(Sensor())
+    (3e-08, 1e-12)
+    """
+    if filt is not None and filt.measurement_variance is not None:
+        return filt.measurement_variance
+    if sensor.noise == "uniform":
+        r = sensor.amplitude**2 / 3.0
+    elif sensor.noise == "gaussian":
+        r = sensor.amplitude**2
+    else:
+        r = 0.0
+    return max(r, floor)
+
+
+def kalman_design(dt, R, q, P0=None):
+    """The filterpy ``KalmanFilter`` of one axis: constant-acceleration model at period ``dt``.
+
+    Parameters
+    ----------
+    dt : float
+        Period L, s.
+    R : float
+        Measurement variance, m².
+    q : float
+        Spectral density of the white jerk, m²/s⁵.
+    P0 : array_like (3, 3), optional
+        Initial covariance; default diag(R, 1e-4, 1e2).
+
+    Returns
+    -------
+    filterpy.kalman.KalmanFilter
+
+    Examples
+    --------
+    >>> kf = kalman_design(0.002, 3e-9, 3e5)
+    >>> kf.F[0].tolist(), kf.P.diagonal().tolist()
+    ([1.0, 0.002, 2e-06], [3e-09, 0.0001, 100.0])
+    """
+    from filterpy.kalman import KalmanFilter
+
+    kf = KalmanFilter(dim_x=3, dim_z=1)
+    kf.F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    kf.H = np.array([[1.0, 0.0, 0.0]])
+    kf.R = np.array([[float(R)]])
+    kf.Q = kalman_noise(dt, q)
+    kf.P = np.diag([float(R), 1e-4, 1e2]) if P0 is None else np.array(P0, dtype=float)
+    return kf
+
+
+def kalman_step(x, P, y, F, Q, R, drive=None):
+    """Predict and update, vectorised: the equations of filterpy's ``predict()`` then ``update(y)``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (3, *batch)
+        Posterior state [p, v, a] at k-1.
+    P : ndarray, shape (3, 3, *batch)
+        Posterior covariance at k-1.
+    y : ndarray, shape batch
+        Measurement at k, m.
+    F : ndarray, shape (3, 3)
+        State transition.
+    Q : ndarray, shape (3, 3) or (3, 3, *batch)
+        Process-noise covariance.
+    R : float or ndarray, shape batch
+        Measurement variance, m².
+    drive : ndarray, shape (3, *batch), optional
+        A known input term added to the prediction, ``x = F x + drive`` (the observer's command).
+
+    Returns
+    -------
+    x, P : ndarray
+        Posterior at k. The covariance update is the Joseph form ``(I - KH) P (I - KH)ᵀ + K R Kᵀ``.
+
+    Examples
+    --------
+    >>> kf = kalman_design(0.002, 1e-8, 3e5)
+    >>> x, P = kalman_step(np.zeros(3), kf.P, 1e-4, kf.F, kf.Q, 1e-8)
+    >>> round(float(x[0]), 10)
+    5.30075e-05
+    """
+    F = np.asarray(F, dtype=float)
+    x = _product(_expand(F, np.ndim(x) + 1), np.asarray(x)[:, None])[:, 0]
+    if drive is not None:
+        x = x + drive
+    Fe = _expand(F, P.ndim)
+    P = _product(_product(Fe, P), Fe.swapaxes(0, 1)) + _expand(Q, P.ndim)
+    S = P[0, 0] + R
+    K = P[:, 0] / S
+    x = x + K * (y - x[0])
+    eye = np.eye(3).reshape((3, 3) + (1,) * (P.ndim - 2))
+    ikh = eye - K[:, None] * np.array([1.0, 0.0, 0.0]).reshape((1, 3) + (1,) * (P.ndim - 2))
+    P = _product(_product(ikh, P), ikh.swapaxes(0, 1)) + K[:, None] * K[None, :] * R
+    return x, P
+
+
+def _product(A, B):
+    # The matrix product over the first two axes, C[i, k] = (A[i, 0] B[0, k] + A[i, 1] B[1, k]) + A[i, 2] B[2, k],
+    # member by member on the trailing axes: elementwise operations in a fixed order, so that a member's
+    # bits do not depend on how many members share the batch (einsum's and BLAS's sums do).
+    return (A[:, 0:1] * B[0:1] + A[:, 1:2] * B[1:2]) + A[:, 2:3] * B[2:3]
+
+
+def _expand(Q, ndim):
+    # Trailing unit axes, so that a (3, 3) Q (shared) or (3, 3, *batch) Q broadcasts against P.
+    Q = np.asarray(Q)
+    return Q.reshape(Q.shape + (1,) * (ndim - Q.ndim))
+
+
+def kalman_initial_state(p0, P0):
+    """Flat initial state of :func:`kalman_block`: x̂ = [p0, 0, 0] per axis, then P0 per axis.
+
+    Parameters
+    ----------
+    p0 : array_like, shape (n_axes,)
+        Start position, m.
+    P0 : array_like, shape (3, 3)
+        Initial covariance (see :func:`kalman_design`).
+
+    Returns
+    -------
+    ndarray, shape (12 n_axes,)
+        Ordered as the block's states: :data:`KALMAN_STATES`, then :data:`KALMAN_COVARIANCE`.
+
+    Examples
+    --------
+    >>> x0 = kalman_initial_state([0.001], np.eye(3))
+    >>> x0[:3].tolist(), x0[3:].tolist()
+    ([0.001, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+    """
+    p0 = np.asarray(p0)
+    n = p0.size
+    # Float because the zeros are; each of the 9 entries of P0 repeated once per axis.
+    return np.concatenate([p0, np.zeros(2 * n), np.repeat(np.reshape(P0, 9), n)])
+
+
+def kalman_noise(dt, q):
+    """The process-noise covariance Q of one axis: white jerk of spectral density ``q`` at period ``dt``.
+
+    Parameters
+    ----------
+    dt : float
+        Period L, s.
+    q : float
+        Spectral density, m²/s⁵.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        The Q of :func:`kalman_design` (filterpy's ``Q_continuous_white_noise``).
+
+    Examples
+    --------
+    >>> Q = kalman_noise(0.002, 3e5)          # q times [[L⁵/20, L⁴/8, L³/6], …, [L³/6, L²/2, L]]
+    >>> round(float(Q[2, 2]), 9), round(float(Q[0, 2] / Q[2, 2]), 12)     # q L, and L²/6
+    (600.0, 6.66667e-07)
+    """
+    from filterpy.common import Q_continuous_white_noise
+
+    return Q_continuous_white_noise(dim=3, dt=dt, spectral_density=float(q))
+
+
+def kalman_settings(values, dt, sensor=None, names=("measurement_variance", "process_noise")):
+    """One member's ``[filter]`` settings, Q and R, from parameter values (a Kalman kernel's ``prepare``).
+
+    Parameters
+    ----------
+    values : mapping
+        Parameter values by dotted name: ``filter.<name>`` for each of ``names`` and, with a ``sensor``,
+        ``sensor.noise`` and ``sensor.amplitude``.
+    dt : float
+        Period L, s.
+    sensor : Sensor, optional
+        Given when the sensor's noise sets R (its parameters are then read from ``values``).
+    names : sequence of str
+        The ``[filter]`` fields to read; ``measurement_variance`` and ``process_noise`` among them.
+
+    Returns
+    -------
+    filt : Filter
+        The section made of those fields (which validates them).
+    Q : ndarray, shape (3, 3, 1)
+        The process noise :func:`kalman_noise` of ``filter.process_noise``, with the member axis.
+    R : float
+        The measurement variance, m² (:func:`measurement_variance`).
+
+    Examples
+    --------
+    >>> f, Q, R = kalman_settings({"filter.measurement_variance": None, "filter.process_noise": 3e5,
+    ...                            "sensor.noise": "uniform", "sensor.amplitude": 3e-4}, 0.002, Sensor())
+    >>> Q.shape, round(float(Q[2, 2, 0]), 9), round(R, 20)
+    ((3, 3, 1), 600.0, 3e-08)
+    """
+    filt = section_from_params(Filter, "filter", values, names)
+    s = sensor and section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)
+    return filt, kalman_noise(dt, filt.process_noise)[:, :, None], measurement_variance(s, filt)
+
+
+def estimator_kernel(n_axes, dt, step, estimates, *, inputs, outputs, states, covariance, params, prepare,
+                     memory=(), direct=None):
+    """Kernel of a constant-acceleration Kalman estimator per axis: the Kalman block's and the observer's.
+
+    :func:`kalman_kernel` and :func:`~mrcontrol.blocks.observer.observer_kernel` differ only in the
+    ``step``, the ``estimates`` and the labels.
+
+    The state is ``x̂`` (3 per axis), then the memory (one per axis for each base name of ``memory``),
+    then the covariance P (9 per axis). At each sample the estimator runs ``step`` on the first input
+    (the measured position ``y``); its outputs are ``estimates`` of the posterior. The memory holds the
+    inputs after the first (the command u*), so that the step at k reads those of k-1.
+
+    Parameters
+    ----------
+    n_axes : int
+        Number of modelled axes.
+    dt : float
+        Period L, s: the transition F is :func:`kalman_design`'s.
+    step : callable
+        ``step(x, P, y, memory, F, Q, p) -> (x, P)``, the predict and update (e.g. :func:`kalman_step`):
+        ``x`` of shape (3, n_axes, B), ``P`` (3, 3, n_axes, B), ``y`` (n_axes, B), ``memory`` the memory
+        rows (len(memory) n_axes, B), ``Q`` = ``p[0]`` of shape (3, 3, 1, B), ``p`` what ``prepare``
+        returns.
+    estimates : callable
+        ``estimates(x, memory, p)``: the outputs, shape (len(outputs) n_axes, B), from the posterior x̂.
+    inputs, outputs, states, covariance, memory : tuple of str
+        Base names (each a vector over the axes): of the inputs (``y`` first), the outputs, the 3
+        estimate states, the 9 covariance states (row by row) and the memory states (one per input
+        after ``y``).
+    params : dict
+        Parameter name → default value.
+    prepare : callable
+        ``prepare(values) -> p`` with ``p[0]`` the process noise Q of shape (3, 3, 1) (see
+        :func:`kalman_settings`).
+    direct : tuple of str or None
+        The inputs the outputs read directly (None: all).
+
+    Returns
+    -------
+    Kernel
+
+    Examples
+    --------
+    A Kalman filter whose output is its velocity estimate alone:
+
+    >>> k = estimator_kernel(1, 0.002, lambda x, P, y, m, F, Q, p: kalman_step(x, P, y, F, Q, p[1]),
+    ...                      lambda x, m, p: x[1], inputs=("y",), outputs=("v_hat",), states=KALMAN_STATES,
+    ...                      covariance=KALMAN_COVARIANCE, params={},
+    ...                      prepare=lambda values: (kalman_noise(0.002, 3e5)[:, :, None], 1e-8))
+    >>> k.outputs, len(k.states)
+    (('v_hat[0]',), 12)
+    """
+    n, m = n_axes, len(memory)
+    F = kalman_design(dt, 1.0, 1.0).F
+
+    def advance(x, u, p):
+        xs = x[:3 * n].reshape(3, n, -1)
+        mem = x[3 * n:(3 + m) * n]
+        P = x[(3 + m) * n:].reshape(3, 3, n, -1)
+        xs, P = step(xs, P, u[:n].reshape(n, -1), mem, F, p[0][:, :, None, :], p)
+        return xs, P, mem
+
+    p0 = prepare(params)
+
+    def output(t, x, u, p=p0):
+        xs, _, mem = advance(x, u, p)
+        return estimates(xs, mem, p)
+
+    def update(t, x, u, p=p0):
+        xs, P, _ = advance(x, u, p)
+        return np.concatenate([xs.reshape(3 * n, -1)] + ([u[n:]] if m else []) + [P.reshape(9 * n, -1)])
+
+    def labels(names):
+        return tuple(lab for s in names for lab in vector_labels(s, n))
+
+    return Kernel(inputs=labels(inputs), outputs=labels(outputs), states=labels(states + memory + covariance),
+                  output=output, update=update, direct=direct, params=params, prepare=prepare)
+
+
+def kalman_kernel(n_axes, dt, R, q, sensor=None):
+    """Kernel of :func:`kalman_block`.
+
+    Its parameters are ``filter.measurement_variance`` (R) and ``filter.process_noise`` (q), and with a
+    ``sensor`` also ``sensor.noise`` and ``sensor.amplitude``, from which R comes when it is None
+    (:func:`measurement_variance`).
+
+    Parameters
+    ----------
+    n_axes : int
+        Number of modelled axes.
+    dt : float
+        Period L, s.
+    R : float or None
+        Measurement variance, m² (> 0); None takes it from ``sensor``.
+    q : float
+        Process-noise spectral density, m²/s⁵ (> 0).
+    sensor : Sensor, optional
+        The sensor whose noise sets R when ``R`` is None.
+
+    Returns
+    -------
+    Kernel
+        ``p`` is ``(Q, R)``: Q of shape (3, 3, 1), R in m².
+
+    Examples
+    --------
+    >>> k = kalman_kernel(1, 0.002, 1e-8, 3e5)
+    >>> k.outputs, len(k.states), k.params
+    (('p_hat[0]', 'v_hat[0]', 'a_hat[0]'), 12, {'filter.measurement_variance': 1e-08, 'filter.process_noise': 300000.0})
+    """
+    params = {"filter.measurement_variance": R, "filter.process_noise": q}
+    if sensor is not None:
+        params.update(section_params("sensor", sensor, SENSOR_PARAMS))
+    elif R is None:
+        raise ParameterError("kalman_kernel: R = None needs the sensor whose noise sets it")
+
+    def prepare(values):
+        _, Q, R = kalman_settings(values, dt, sensor)
+        return Q, R
+
+    def step(x, P, y, memory, F, Q, p):
+        return kalman_step(x, P, y, F, Q, p[1])
+
+    def estimates(x, memory, p):
+        return x.reshape(3 * n_axes, -1)
+
+    return estimator_kernel(n_axes, dt, step, estimates, inputs=("y",), outputs=KALMAN_STATES,
+                            states=KALMAN_STATES, covariance=KALMAN_COVARIANCE, params=params, prepare=prepare)
+
+
+def kalman_block(n_axes, dt, R, q, *, sensor=None, name=KALMAN_NAME):
+    """Kalman estimator block: ``y[i]`` → ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]``.
+
+    Parameters
+    ----------
+    n_axes : int
+        Number of modelled axes.
+    dt : float
+        Period L, s.
+    R : float or None
+        Measurement variance, m² (> 0); None takes it from ``sensor`` (:func:`measurement_variance`).
+    q : float
+        Process-noise spectral density (white jerk), m²/s⁵ (> 0).
+    sensor : Sensor, optional
+        The sensor whose noise sets R when ``R`` is None; its ``sensor.noise`` and ``sensor.amplitude``
+        then become parameters of the block too.
+    name : str
+        System name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        Discrete-time. The output is the posterior after the measurement at k (direct feedthrough).
+
+    Notes
+    -----
+    States
+        ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (posterior at k-1), then ``Pjk[i]`` the covariance.
+        The initial estimate and covariance P_0 are the block's initial state, not a parameter: give
+        them with :func:`kalman_initial_state` (``X0`` of ``control.input_output_response``).
+    Equations
+        Constant-acceleration Kalman filter; predict and Joseph-form update as in filterpy.
+
+    Examples
+    --------
+    >>> blk = kalman_block(1, 0.002, 1e-8, 3e5)
+    >>> blk.output_labels, blk.state_labels[3:5]
+    (['p_hat[0]', 'v_hat[0]', 'a_hat[0]'], ['P00[0]', 'P01[0]'])
+    """
+    return io_block(kalman_kernel(n_axes, dt, R, q, sensor), name=name, dt=dt)
