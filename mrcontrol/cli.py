@@ -98,16 +98,17 @@ def _load(path):
 
 
 def _cmd_analyze(args):
-    from .studies.analysis_report import _break_name, analyze
+    from .studies.analysis_report import analyze
+    from .studies.analysis_text import break_name
 
     _v.integer("--seeds", args.seeds, ge=1, le=MAX_SEEDS)      # analyze checks it too, as seeds
     r = analyze(_load(args.scenario), out=args.out, progress=not args.quiet, seeds=args.seeds)
     g, s = r["gbar_critical"], r["margins"]["smallest"]
     rho = r["closed_loop_spectral_radius"]
     gm = ("GM none (no phase crossover)" if s["gain_margin"] is None else
-          f"GM {num(s['gain_margin'])} (broken {_break_name(s['gain_margin_at'])}, {num(s['phase_crossover_rad_s'])} rad/s)")
+          f"GM {num(s['gain_margin'])} (broken {break_name(s['gain_margin_at'])}, {num(s['phase_crossover_rad_s'])} rad/s)")
     pm = ("PM none (no gain crossover)" if s["phase_margin_deg"] is None else
-          f"PM {num(s['phase_margin_deg'])} deg (broken {_break_name(s['phase_margin_at'])}, "
+          f"PM {num(s['phase_margin_deg'])} deg (broken {break_name(s['phase_margin_at'])}, "
           f"{num(s['gain_crossover_rad_s'])} rad/s)")
     print(f"desired poles {', '.join(num(complex(*p).real) for p in r['desired_poles'])}, zeta "
           f"{num(r['damping_ratio'])}; spectral radius {num(rho)} ({'stable' if rho < 1 else 'unstable'}); "

@@ -36,7 +36,7 @@ from ..presets import NOISE_CASE, NOISE_SETTINGS, THESIS_GBARS
 from ..scenario import Scenario
 from ._seeds import batch_members, in_batches
 from .analysis_figures import analysis_figures
-from .analysis_text import analysis_markdown, break_name as _break_name  # noqa: F401  (mrcontrol.cli imports _break_name)
+from .analysis_text import analysis_markdown
 
 __all__ = ["FLOW_SPEEDS", "NOISE_SETTINGS", "THESIS_GBARS", "analyze", "analysis_markdown"]
 

@@ -24,19 +24,16 @@ def _imports(path):
 
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: p.name)
-def test_each_module_is_short_and_imports_no_private_name_but_the_diagrams(path):
+def test_each_module_is_short_and_imports_no_private_name(path):
     lines = len(path.read_text().splitlines())
     assert lines < 450, f"{path.name}: {lines} lines"
     private = [(m, n) for m, n in _imports(path) if n.startswith("_") and m.strip(".")]   # not a submodule
-    allowed = [("...diagram", "_connections"), ("...diagram", "_kalman")] if path.name == "common.py" else []
-    assert private == allowed, f"{path.name} imports private names {private}"
+    assert private == [], f"{path.name} imports private names {private}"
 
 
-def test_the_diagrams_private_pieces_have_one_import_site_marked_as_such():
-    sites = [p.name for p in MODULES if any(n in ("_connections", "_kalman") for _, n in _imports(p))]
+def test_the_diagrams_pieces_come_through_its_public_names_in_one_place():
+    sites = [p.name for p in MODULES if any(m.endswith("diagram") for m, _ in _imports(p))]
     assert sites == ["common.py"]
-    line = next(s for s in (STUDIES / "linear/common.py").read_text().splitlines() if "import _connections" in s)
-    assert line.endswith("# private until diagram.py offers it publicly")
 
 
 @pytest.mark.parametrize("name", sorted(la.__all__))

@@ -10,10 +10,7 @@ the TSM term drops out of the linear model, whose dynamics are those of the TDC 
 import numpy as np
 from dataclasses import replace
 
-try:                            # the diagram's connections and Kalman design, public from diagram.py
-    from ...diagram import loop_connections, scenario_kalman_design
-except ImportError:             # a diagram.py that has them under their first, private names
-    from ...diagram import _connections as loop_connections, _kalman as scenario_kalman_design  # private until diagram.py offers it publicly
+from ...diagram import loop_connections, scenario_kalman_design
 from ...errors import MrcontrolError
 
 __all__ = ["AnalysisError", "LINEARIZE_EPS", "tdc_only", "dead_states", "loop_connections", "scenario_kalman_design"]
