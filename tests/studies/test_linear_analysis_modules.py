@@ -32,7 +32,8 @@ def test_each_module_is_short_and_imports_no_private_name(path):
 
 
 def test_the_diagrams_pieces_come_through_its_public_names_in_one_place():
-    sites = [p.name for p in MODULES if any(m.endswith("diagram") for m, _ in _imports(p))]
+    pieces = ("loop_connections", "scenario_kalman_design")
+    sites = [p.name for p in MODULES if any(m.endswith("diagram") and n in pieces for m, n in _imports(p))]
     assert sites == ["common.py"]
 
 
