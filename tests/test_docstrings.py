@@ -1,9 +1,12 @@
-"""Every public function documents each of its parameters (in the style of python-control's
-``docstrings_test.py``), and the package's doctested ``Examples`` run (``--doctest-modules``).
+"""The package's one docstring checker, in the style of python-control's ``docstrings_test.py``.
 
-A public function is one that a module lists in its ``__all__`` and defines itself. Each of its
-parameters must appear in the numpydoc ``Parameters`` section as ``name : type`` (or in a shared line
-``a, b : type``); ``self``, ``*args`` and ``**kwargs`` are exempt.
+It finds the modules itself (every module of the package, :mod:`pkgutil`), and checks three rules:
+
+- every public function (listed in its module's ``__all__`` and defined there) names each parameter of
+  its signature in its numpydoc ``Parameters`` section, as ``name : type`` or in a shared ``a, b : type``
+  line (``self``, ``*args`` and ``**kwargs`` are exempt); so does a public class's ``__init__``;
+- every public function of a block module (:mod:`mrcontrol.blocks`) carries a doctest in ``Examples``;
+- every module's doctests run and pass (as ``--doctest-modules`` would run them).
 """
 
 import doctest
@@ -18,10 +21,11 @@ import mrcontrol
 
 MODULES = sorted(m.name for m in pkgutil.walk_packages(mrcontrol.__path__, "mrcontrol.")
                  if m.name != "mrcontrol.__main__")
+BLOCK_MODULES = [m for m in MODULES if m.startswith("mrcontrol.blocks.")]
 
 
-def _public_callables():
-    for name in MODULES:
+def _public_callables(modules):
+    for name in modules:
         module = importlib.import_module(name)
         for attr in getattr(module, "__all__", ()):
             obj = getattr(module, attr)
@@ -32,43 +36,77 @@ def _public_callables():
                 yield f"{name}.{attr}", obj.__init__
 
 
+def _section(doc, title):
+    """The body of a numpydoc section: the lines after ``title`` and its underline, up to the next header."""
+    m = re.search(rf"^{title}\n-+\n(.*?)(?=^\w[\w ]*\n-+\n|\Z)", doc or "", re.S | re.M)
+    return m.group(1) if m else None
+
+
 def _documented(doc):
-    """Names listed in the Parameters section of a numpydoc docstring."""
-    match = re.search(r"\n\s*Parameters\n\s*-{3,}\n(.*?)(\n\s*\n\s*[A-Z][a-z]+\n\s*-{3,}|\Z)", doc or "", re.S)
-    if not match:
-        return set()
+    """Names listed in the Parameters section of a numpydoc docstring (``a, b : type`` names both)."""
     names = set()
-    for line in match.group(1).splitlines():
-        head = re.match(r"\s{0,8}([*\w][\w, *]*?)\s*(:|$)", line)
-        if head and not line.startswith(" " * 8):
-            names.update(n.strip().lstrip("*") for n in head.group(1).split(","))
+    for line in (_section(doc, "Parameters") or "").splitlines():
+        if line and not line[0].isspace():
+            names.update(n.strip().lstrip("*") for n in line.split(" : ")[0].split(","))
     return names
 
 
-CALLABLES = dict(_public_callables())
+def _parameters(fn):
+    return [p.name for p in inspect.signature(fn).parameters.values()
+            if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+
+
+CALLABLES = dict(_public_callables(MODULES))
+BLOCK_FUNCTIONS = {q: f for q, f in _public_callables(BLOCK_MODULES) if inspect.isfunction(f) and
+                   f.__name__ != "__init__"}
 
 
 @pytest.mark.parametrize("qualname", sorted(CALLABLES))
 def test_every_parameter_is_documented(qualname):
     fn = CALLABLES[qualname]
-    params = [p.name for p in inspect.signature(fn).parameters.values()
-              if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
-    if not params:
-        return
-    missing = [p for p in params if p not in _documented(inspect.getdoc(fn))]
+    missing = [p for p in _parameters(fn) if p not in _documented(inspect.getdoc(fn))]
     assert not missing, f"{qualname}: parameters without a line in its Parameters section: {missing}"
 
 
-def test_the_checker_sees_a_missing_parameter():
-    def f(a, b):
+@pytest.mark.parametrize("qualname", sorted(BLOCK_FUNCTIONS))
+def test_every_public_block_function_has_a_doctest(qualname):
+    section = _section(inspect.getdoc(BLOCK_FUNCTIONS[qualname]), "Examples")
+    assert section is not None and ">>>" in section, f"{qualname}: no Examples section with a doctest"
+
+
+def test_the_checker_finds_the_modules_itself():
+    assert {"mrcontrol.blocks.observer", "mrcontrol.blocks.kalman", "mrcontrol.blocks.error",
+            "mrcontrol.studies.linear.margins"} <= set(MODULES)
+    assert len(BLOCK_FUNCTIONS) > 40 and any(q.startswith("mrcontrol.blocks.observer.") for q in BLOCK_FUNCTIONS)
+
+
+def test_the_checker_sees_a_missing_parameter_and_a_shared_line():
+    def f(a, b, c, *args, **kwargs):
         """Add.
 
         Parameters
         ----------
         a : float
             One.
+        b, c : float
+            Two.
+            An indented line : not a name.
         """
-    assert _documented(inspect.getdoc(f)) == {"a"}
+    assert _documented(inspect.getdoc(f)) == {"a", "b", "c"} and _parameters(f) == ["a", "b", "c"]
+
+    def g(a, b):
+        """Add.
+
+        Parameters
+        ----------
+        a : float
+            One.
+
+        Returns
+        -------
+        b : float
+        """
+    assert _documented(inspect.getdoc(g)) == {"a"}
 
 
 @pytest.mark.parametrize("name", MODULES)
