@@ -40,9 +40,11 @@ _PUBLIC = {
     "blocks.sensor": ("Sensor", "noise_kernel", "noise_source", "noise_table", "sensor_block", "sensor_kernel",
                       "sensor_noise_kernel", "sensor_noise_source"),
     # filters and estimators
-    "blocks.filters": ("PLACEMENTS", "Filter", "filtered_derivative", "kalman_block", "kalman_design",
-                       "kalman_initial_state", "kalman_kernel", "kalman_noise", "kalman_step", "lowpass_alpha",
-                       "lowpass_block", "lowpass_kernel", "measurement_variance"),
+    "placements": ("PLACEMENTS",),
+    "blocks.filter_section": ("Filter",),
+    "blocks.lowpass": ("filtered_derivative", "lowpass_alpha", "lowpass_block", "lowpass_kernel"),
+    "blocks.kalman": ("kalman_block", "kalman_design", "kalman_initial_state", "kalman_kernel", "kalman_noise",
+                      "kalman_step", "measurement_variance"),
     "blocks.observer": ("observer_block", "observer_initial_state", "observer_kernel", "observer_step"),
     # vessel geometry
     "vessel": ("Vessel", "centreline_distance", "path_direction", "vessel_geometry", "wall_clearance"),

@@ -31,13 +31,12 @@ from .blocks.actuator import saturation_block
 from .blocks.controller import controller_block, controller_initial_state
 from .blocks.error import error_block, error_kernel
 from .blocks.environment import disturbance_force, disturbance_source, flow_source
-from .blocks.filters import (
-    KALMAN_NAME, PLACEMENT_ESTIMATES, kalman_block, kalman_design, kalman_initial_state, lowpass_block,
-    measurement_variance,
-)
+from .blocks.kalman import KALMAN_NAME, kalman_block, kalman_design, kalman_initial_state, measurement_variance
+from .blocks.lowpass import lowpass_block
 from .blocks.observer import OBSERVER_NAME, OBSERVER_OUTPUTS, observer_block, observer_initial_state
 from .blocks.plant import plant_acceleration, plant_constants, plant_parameters, sampled_plant
 from .blocks.sensor import sensor_block, sensor_noise_source
+from .placements import PLACEMENT_ESTIMATES
 from .blocks.trajectory import trajectory_source
 from .errors import ParameterError, UnknownKeyError
 from .scenario import Scenario
@@ -126,7 +125,7 @@ def _flow_section(scenario):
 def scenario_kalman_design(scenario):
     """The Kalman design of a scenario's estimator: the one ``kf`` and ``obs`` start from (``P``: its P_0).
 
-    :func:`~mrcontrol.blocks.filters.kalman_design` for the scenario's sample time, the measurement
+    :func:`~mrcontrol.blocks.kalman.kalman_design` for the scenario's sample time, the measurement
     variance its sensor and filter give, ``filter.process_noise`` and ``filter.initial_covariance``.
 
     Parameters
@@ -136,7 +135,7 @@ def scenario_kalman_design(scenario):
     Returns
     -------
     filterpy.kalman.KalmanFilter
-        One axis's filter, as :func:`~mrcontrol.blocks.filters.kalman_design` returns it.
+        One axis's filter, as :func:`~mrcontrol.blocks.kalman.kalman_design` returns it.
 
     Examples
     --------
@@ -195,7 +194,7 @@ def loop_connections(placement):
     Parameters
     ----------
     placement : str
-        ``scenario.filter.placement``, one of :data:`~mrcontrol.blocks.filters.PLACEMENTS`:
+        ``scenario.filter.placement``, one of :data:`~mrcontrol.placements.PLACEMENTS`:
         ``"feedback"`` adds the filter ``yfilt``, ``"command"`` ``ufilt``, ``"kalman"`` ``kf``,
         ``"observer"`` ``obs``; the others wire the loop without a filter block.
 

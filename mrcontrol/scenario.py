@@ -18,7 +18,7 @@ from .blocks.actuator import Actuator
 from .blocks.controller import Controller
 from .blocks.environment import Disturbance, FlowProfile, check_flow_sampling
 from .errors import ParameterError, ScenarioFileError, UnknownKeyError
-from .blocks.filters import Filter
+from .blocks.filter_section import Filter
 from .blocks.observer import observer_input_gain
 from .blocks.physics import Bead, Blood
 from .blocks.plant import DEFAULT_SUBSTEPS

@@ -19,9 +19,9 @@ The ``tdc`` law is the same with the TSM term off (eq. 2-15). The state rows are
 :class:`ControllerState`, the desired motion a :class:`Reference` and the gains a :class:`ControlGains`.
 
 The rate and acceleration estimates can instead come from filtered differentiators (eq. 3-18,
-:func:`~mrcontrol.blocks.filters.filtered_derivative`) or from an external estimator (the Kalman block of
-:mod:`mrcontrol.blocks.filters`); see :data:`ESTIMATION_MODES`, which follows the filter placements of
-:data:`~mrcontrol.blocks.filters.PLACEMENT_ESTIMATES`.
+:func:`~mrcontrol.blocks.lowpass.filtered_derivative`) or from an external estimator (the Kalman block of
+:mod:`mrcontrol.blocks.kalman`); see :data:`ESTIMATION_MODES`, which follows the filter placements of
+:data:`~mrcontrol.placements.PLACEMENT_ESTIMATES`.
 """
 
 from dataclasses import dataclass
@@ -128,7 +128,7 @@ CONTROLLER_INPUTS = ("y",) + Reference._fields + ("u_sat", "u_cmd")
 ESTIMATE_INPUTS = ("v_hat", "a_hat")
 
 #: Where the rate and acceleration estimates come from (the values of
-#: :data:`~mrcontrol.blocks.filters.PLACEMENT_ESTIMATES`, in order):
+#: :data:`~mrcontrol.placements.PLACEMENT_ESTIMATES`, in order):
 #: ``difference`` backward differences (eqs. 2-32, 2-33); ``velocity`` / ``acceleration`` a filtered
 #: differentiator (eq. 3-18) for that estimate; ``external`` the inputs ``v_hat``, ``a_hat`` (and the
 #: position estimate on ``y``) from an estimator block.

@@ -48,7 +48,7 @@ from .. import _io
 from .. import _validate as _v
 from .._format import num
 from ..errors import ParameterError, UnknownKeyError
-from ..blocks.filters import PLACEMENTS
+from ..placements import PLACEMENTS
 from ..metrics import WALL_LIMIT
 from ..presets import (  # noqa: F401  (re-exported: their home is mrcontrol.presets)
     BASELINE_SETTINGS, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, PLACEMENT_SETTINGS, SETTINGS_PRESETS, THESIS_SETTINGS,
@@ -184,7 +184,7 @@ def check_placements(placements):
     Parameters
     ----------
     placements : str, sequence of str or None
-        Names from :data:`~mrcontrol.blocks.filters.PLACEMENTS`, each at most once.
+        Names from :data:`~mrcontrol.placements.PLACEMENTS`, each at most once.
 
     Returns
     -------
@@ -262,7 +262,7 @@ def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario
         Number of noise seeds N, 1 to :data:`~mrcontrol.limits.MAX_SEEDS`; the seeds are ``0 … N-1``, the
         same for every placement.
     placements : sequence of str, optional
-        Placements to run, a subset of :data:`~mrcontrol.blocks.filters.PLACEMENTS` (default all, in that order).
+        Placements to run, a subset of :data:`~mrcontrol.placements.PLACEMENTS` (default all, in that order).
     settings : str or dict
         A preset of :data:`SETTINGS_PRESETS`: ``"scenario"`` (default: every placement runs the scenario's
         own controller and filter settings), ``"thesis"`` or ``"tuned"``; or a dict placement → dotted

@@ -37,10 +37,11 @@ from tqdm.auto import tqdm
 from .. import _io
 from .. import _validate as _v
 from .._format import num, percent
-from ..blocks.filters import PLACEMENTS, PRIORS
+from ..blocks.filter_section import PRIORS
 from ..errors import ParameterError
 from ..limits import MAX_BUDGET, MAX_CAPS, MAX_SEARCH_SEED, MIN_HELD_OUT
 from ..metrics import WALL_LIMIT
+from ..placements import PLACEMENTS
 from ..presets import BASELINE_SETTINGS, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, THESIS_SETTINGS
 from ..scenario import Scenario
 from ._seeds import seed_span
@@ -314,7 +315,7 @@ def frontier(scenario=None, placements=None, tuning_seeds=20, held_out_seeds=MIN
         The noisy scenario; default :data:`~mrcontrol.presets.NOISE_SCENARIO` (Fig. 3-12b: uniform
         ±0.1 mm, u_max = 70 mT/m). Its seed is replaced by each seed.
     placements : sequence of str, optional
-        Placements to tune (default all of :data:`~mrcontrol.blocks.filters.PLACEMENTS`).
+        Placements to tune (default all of :data:`~mrcontrol.placements.PLACEMENTS`).
     tuning_seeds : int or sequence of int
         Seeds every candidate runs on (a count N means 0 … N-1).
     held_out_seeds : int or sequence of int

@@ -7,7 +7,7 @@ circle into it).
 import control
 import numpy as np
 
-from ...blocks.filters import measurement_variance
+from ...blocks.kalman import measurement_variance
 from ...diagram import build_blocks
 from .common import LINEARIZE_EPS, AnalysisError, loop_connections, tdc_only
 from .operating_point import noise_off, operating_point
@@ -69,7 +69,7 @@ def noise_path(scenario, axis=0):
         H2 norm ``Σ_k ‖h_k‖²`` of the channel from all the noise inputs (with one axis, that of ``to_u``,
         ``to_e``; with more, the other axes' noise reaches this axis through the drag). It is inf only
         when a mode of the channel itself does not decay. The variance is
-        :func:`~mrcontrol.blocks.filters.measurement_variance` of the sensor
+        :func:`~mrcontrol.blocks.kalman.measurement_variance` of the sensor
         (uniform ±a: a²/3, gaussian: a², no noise: its floor of 1e-12 m²), the value the Kalman filter's
         R defaults to.
     """

@@ -10,13 +10,12 @@ import control
 import scipy.linalg
 import numpy as np
 
-from ...blocks.filters import KALMAN_COVARIANCE, KALMAN_NAME
+from ...blocks.kalman import KALMAN_COVARIANCE, KALMAN_NAME, kalman_step, measurement_variance
 from ...blocks.controller import CONTROLLER_NAME
 from ...blocks.observer import OBSERVER_COVARIANCE, OBSERVER_NAME, observer_input_gain
 from ...blocks.kernel import subsystem_labels
 from ...blocks.plant import PLANT_NAME, PLANT_STATES
 from ...batch import plan, run_kernels
-from ...blocks.filters import kalman_step, measurement_variance
 from ...diagram import build_loop, initial_state, scenario_params
 from ...blocks.physics import drag_force
 from ...blocks.plant import plant_constants
