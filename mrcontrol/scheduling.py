@@ -11,7 +11,7 @@ bit: every block then reads inputs that are already final. :class:`OrderedLoop` 
 ``InterconnectedSystem`` with that one pass, and it keeps the signals of the last (t, x, u) for the
 update that follows the output at the same point. :func:`ordered` makes any loop one; the loops of
 :func:`~mrcontrol.diagram.build_loop`, :func:`~mrcontrol.compose.insert_block` and
-:func:`~mrcontrol.compose.replace_block` are. The batched runner (:mod:`mrcontrol.batch`) steps blocks
+:func:`~mrcontrol.compose.replace_block` are. The batched runner (:mod:`mrcontrol.engine`) steps blocks
 in the same order.
 """
 
@@ -23,7 +23,8 @@ from control.statesp import LinearICSystem, StateSpace
 
 from .errors import AlgebraicLoopError, ParameterError
 
-__all__ = ["direct_inputs", "output_owners", "feedthrough_order", "signal_layout", "OrderedLoop", "ordered"]
+__all__ = ["direct_inputs", "output_owners", "feedthrough_order", "signal_layout", "FixedSum", "OrderedLoop",
+           "ordered"]
 
 
 def direct_inputs(sys):
@@ -201,12 +202,12 @@ def _closes(after, pairs):
     return False
 
 
-class _FixedSum:
+class FixedSum:
     """A map (destination rows × source columns) applied as, for each row, the sum over its nonzero
     columns in a fixed order of gain × column: plain elementwise products and sums. A column of the
     result has the same bits alone or beside any others, where a matrix product (BLAS) sums in an
     order, blocked and with fused multiply-adds, that follows the number of columns. The batched runner
-    (:mod:`mrcontrol.batch`) and :class:`OrderedLoop` apply maps with it, so a batch member and its
+    (:mod:`mrcontrol.engine`) and :class:`OrderedLoop` apply maps with it, so a batch member and its
     single run sum alike.
 
     Parameters
@@ -221,6 +222,15 @@ class _FixedSum:
     __slots__ = ("n", "steps", "gather", "fill", "dense")
 
     def __init__(self, matrix, order=None):
+        """The map's terms, row by row, in the summing order.
+
+        Parameters
+        ----------
+        matrix : ndarray, shape (n_rows, n_columns)
+            The map.
+        order : ndarray of int, shape (n_columns,), optional
+            Each column's rank in the summing order; default the column index.
+        """
         matrix = np.asarray(matrix, dtype=float)
         rank = np.arange(matrix.shape[1]) if order is None else np.asarray(order)
         per_row = []
@@ -290,7 +300,7 @@ class OrderedLoop(control.InterconnectedSystem):
 
     It is an ``InterconnectedSystem`` in every other respect: ``control.input_output_response``,
     ``control.linearize``, ``control.find_operating_point`` and ``control.interconnect`` take it as they
-    take any. It sums each input and loop output over its sources in a fixed order (:class:`_FixedSum`),
+    take any. It sums each input and loop output over its sources in a fixed order (:class:`FixedSum`),
     as the batched runner does, so a run of it and the batched runner's member have the same bits. Its
     signals equal python-control's own sweep to the last bit (``tests/test_scheduling.py``) wherever each
     input and output reads one source (with any gain) or sums two with gains ±1; a sum of three or more,
@@ -315,9 +325,9 @@ class OrderedLoop(control.InterconnectedSystem):
             cm, im = np.asarray(self.connect_map), np.asarray(self.input_map)
             inputs = im.shape[1] > 0               # without external inputs there is nothing to add
             sched = () if order is None else tuple(
-                (self.syslist[j], states[j], outs[j], _FixedSum(cm[ins[j]]), im[ins[j]] if inputs else None)
+                (self.syslist[j], states[j], outs[j], FixedSum(cm[ins[j]]), im[ins[j]] if inputs else None)
                 for j in order)
-            self._mr_maps = (_FixedSum(cm), im if inputs else None, _FixedSum(self.output_map))
+            self._mr_maps = (FixedSum(cm), im if inputs else None, FixedSum(self.output_map))
             self._mr_schedule, self._mr_last = sched, None
         return sched
 

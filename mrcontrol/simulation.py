@@ -1,11 +1,12 @@
 """One run of the Fig. 3-1 loop, and the signals and metrics of its response.
 
 :func:`simulate` builds the loop of a scenario (:mod:`mrcontrol.diagram`) and runs it with one of two
-engines that give the same bits: the batched kernels with one member (:func:`mrcontrol.batch.loop_response`,
+engines that give the same bits: the batched kernels with one member (:func:`mrcontrol.engine.loop_response`,
 the default) or :func:`control.input_output_response`. :func:`signal` reads one vector output of a
 response; and :func:`scenario_metrics` scores a run, or the members of a batch (:mod:`mrcontrol.batch`),
 against the scenario's segments, actuator limit and vessel. For many runs at once use
-:func:`mrcontrol.batch.simulate_batch`, which steps the same kernels.
+:func:`mrcontrol.batch.simulate_batch`, which steps the same kernels. :func:`response_data` lives in
+:mod:`mrcontrol.engine` and is importable from here as before.
 """
 
 from typing import NamedTuple
@@ -15,6 +16,7 @@ import numpy as np
 
 from ._format import num
 from .diagram import build_loop, initial_state
+from .engine import loop_response, response_data, time_response
 from .errors import ParameterError, UnknownKeyError
 from .metrics import compute_metrics
 from .scenario import Scenario
@@ -145,7 +147,7 @@ def simulate(scenario=None, engine="batched"):
     Both engines run the loop of :func:`~mrcontrol.diagram.build_loop` and give the same
     ``control.TimeResponseData``, bit for bit (``tests/test_engines.py``): the same time points,
     outputs, states and labels. ``"batched"`` steps the blocks' kernels with the batched runner
-    (:func:`~mrcontrol.batch.loop_response`, one member), the faster of the two;
+    (:func:`~mrcontrol.engine.loop_response`, one member), the faster of the two;
     ``"python-control"`` calls :func:`control.input_output_response` (which is itself one pass per
     step on this loop: :mod:`mrcontrol.scheduling`).
 
@@ -189,7 +191,6 @@ def simulate(scenario=None, engine="batched"):
     x0 = initial_state(scenario, loop)
     with np.errstate(all="ignore"):
         if engine == "batched":
-            from .batch import loop_response
             resp = loop_response(loop, t, x0)
         else:
             resp = control.input_output_response(loop, t, 0, x0)
@@ -200,35 +201,6 @@ def simulate(scenario=None, engine="batched"):
         metrics["diverged"] = metrics["wall_contact"] = True
     resp.plot_inputs = False              # the closed loop has no inputs: resp.plot() draws the outputs
     return SimulationResult(resp, metrics, scenario)
-
-
-def response_data(loop, time, outputs, states, inputs=None, params=None):
-    """A ``control.TimeResponseData`` of ``loop`` made as ``control.input_output_response`` makes it.
-
-    Parameters
-    ----------
-    loop : control.InputOutputSystem
-        The system whose labels and name the response carries.
-    time : ndarray, shape (n_t,)
-    outputs : ndarray, shape (n_outputs, n_t)
-    states : ndarray, shape (n_states, n_t)
-    inputs : ndarray, shape (n_inputs, n_t), optional
-        Default: zeros (a closed loop has no inputs).
-    params : dict, optional
-        The parameters the run was given.
-    """
-    if not isinstance(loop, control.InputOutputSystem):
-        raise ParameterError(f"response_data(loop={type(loop).__name__}): must be a control.InputOutputSystem")
-    inputs = np.zeros((loop.ninputs, len(time))) if inputs is None else inputs
-    return _time_response(time, outputs, states, inputs, params, loop.issiso(), loop.output_labels,
-                          loop.input_labels, loop.state_labels, loop.name)
-
-
-def _time_response(time, y, x, u, params, issiso, output_labels, input_labels, state_labels, name):
-    return control.TimeResponseData(
-        time, y, x, u, params=params, issiso=issiso, output_labels=output_labels, input_labels=input_labels,
-        state_labels=state_labels, sysname=name, title="Input/output response for " + name, transpose=False,
-        return_x=False, squeeze=None, success=True, message=None)
 
 
 def finite_part(resp):
@@ -252,6 +224,6 @@ def finite_part(resp):
         return resp, True
     n = max(int(np.argmin(ok)), 1)
     x, u = np.asarray(resp.states)[..., :n], np.asarray(resp.inputs)[..., :n]
-    cut = _time_response(resp.time[:n], y[:, :n], x, u, resp.params, resp.issiso,
+    cut = time_response(resp.time[:n], y[:, :n], x, u, resp.params, resp.issiso,
                          resp.output_labels, resp.input_labels, resp.state_labels, resp.sysname)
     return cut, False

@@ -478,13 +478,13 @@ def test_a_signal_of_a_shared_source_and_a_member_row_is_recorded_row_by_row():
 
 @pytest.mark.parametrize("idx, want", [([2, 3, 4], slice(2, 5)), ([4], slice(4, 5)), ([0, 1], slice(0, 2))])
 def test_consecutive_rows_are_read_as_a_slice(idx, want):
-    from mrcontrol.batch import _as_slice
+    from mrcontrol.records import _as_slice
     assert _as_slice(idx) == want
 
 
 @pytest.mark.parametrize("idx", [[2, 4], [3, 2], [1, 1]])
 def test_other_rows_are_read_through_their_indices(idx):
-    from mrcontrol.batch import _as_slice
+    from mrcontrol.records import _as_slice
     got = _as_slice(idx)
     assert isinstance(got, np.ndarray) and got.tolist() == idx
 
@@ -567,8 +567,8 @@ def test_a_block_without_outputs_steps_its_state():
     loop = control.interconnect([q, unread, ramp, m, sink],
                                 connections=[["m.a", "q.y"], ["m.b", "r.y"], ["sink.x", "m.y"]],
                                 inplist=[], outlist=["q.y"], outputs=["qy[0]"])
-    from mrcontrol import batch
-    assert [r.out.start for r in batch._laid_out(plan(loop)).blocks] != [r.out.start for r in plan(loop).blocks]
+    from mrcontrol import engine
+    assert [r.out.start for r in engine._laid_out(plan(loop)).blocks] != [r.out.start for r in plan(loop).blocks]
     t = np.arange(5) * L
     got = mc.loop_response(loop, t, [0.0])
     np.testing.assert_array_equal(got.states[0], [0.0, 1.0, 1.0, 0.0, -2.0])

@@ -18,7 +18,8 @@ import control
 import numpy as np
 import pytest
 
-from mrcontrol.batch import _gather, plan, run_kernels
+from mrcontrol.batch import plan, run_kernels
+from mrcontrol.records import signal_gather
 from mrcontrol.blocks.kernel import Kernel, io_block
 
 DT = 0.01
@@ -257,7 +258,7 @@ def test_a_batch_of_three_members_each_equals_its_own_run():
 
 
 # --------------------------------------------------------------------------------------------------
-# How a map's rows are read (_gather), and what the reading guarantees
+# How a map's rows are read (signal_gather), and what the reading guarantees
 # --------------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("rows, want", [
@@ -274,7 +275,7 @@ def test_a_batch_of_three_members_each_equals_its_own_run():
     (np.zeros((0, 3)), None),                                   # a block without inputs
 ])
 def test_gather_reads_rows_by_slice_index_or_gain(rows, want):
-    got = _gather(np.asarray(rows, dtype=float))
+    got = signal_gather(np.asarray(rows, dtype=float))
     if want is None or isinstance(want, slice):
         assert got == want
     elif isinstance(want, tuple):

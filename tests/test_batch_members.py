@@ -2,21 +2,21 @@
 
 The keys are not written out by hand: :func:`member_keys` flattens ``Scenario().to_dict()`` into dotted
 keys, adds the optional keys that ``to_dict`` leaves out when unset, and removes the structural ones
-(those ``mrcontrol.batch._structure`` reads, which a batch refuses to mix). A key added to the scenario
+(those ``mrcontrol.batch.structure_key`` reads, which a batch refuses to mix). A key added to the scenario
 later therefore lands in the parametrisation by itself; if it has a numeric non-zero default it is tested
 with the generic rule (default x 0.8, x 1, x 1.25 on the default base), otherwise
 ``test_every_member_key_has_a_rule`` fails and names it until a rule is added to ``RULES``.
 
-Which string / bool choices are structural was read from ``batch._structure`` and the blocks' parameters
+Which string / bool choices are structural was read from ``batch.structure_key`` and the blocks' parameters
 (``loop.params``):
 
 * ``controller.law`` is per member: ``control_gains`` turns it into ``Ktsm = 0`` for ``tdc``, and the
-  controller's prepared gains are stacked per member; ``_structure`` does not read it.
+  controller's prepared gains are stacked per member; ``structure_key`` does not read it.
 * ``controller.tdc_antiwindup`` is per member: it becomes the 0.0 / 1.0 number ``g.tdc_antiwindup``,
   stacked per member.
 * ``sensor.noise`` is per member: the noise source draws each member's table from its own sensor and seed.
 * ``controller.acceleration_estimate``, ``actuator.limit`` and ``filter.placement`` are structural
-  (``_structure`` reads them; the loop is built from member 0): excluded, and
+  (``structure_key`` reads them; the loop is built from member 0): excluded, and
   ``test_structural_keys_are_refused`` checks that a batch refuses to mix them.
 """
 
@@ -24,14 +24,14 @@ import numpy as np
 import pytest
 
 import mrcontrol
-from mrcontrol.batch import _structure
+from mrcontrol.batch import structure_key
 from mrcontrol.errors import ParameterError
 
 #: Keys that may be absent from ``Scenario().to_dict()`` but can be set (None when unset).
 OPTIONAL_KEYS = ("actuator.u_max", "filter.measurement_variance", "filter.initial_covariance",
                  "filter.input_gain", "vessel.direction", "vessel.point")
 
-#: Keys read by ``mrcontrol.diagram._structure`` (directly, or through ``sc.axes`` / ``sc.geometry``):
+#: Keys read by ``mrcontrol.batch.structure_key`` (directly, or through ``sc.axes`` / ``sc.geometry``):
 #: a batch's members must agree in them. ``trajectory`` is the whole section (start, segments, preset);
 #: the flow function is not a dotted key (``to_dict`` leaves it out).
 STRUCTURAL_KEYS = frozenset({
@@ -190,7 +190,7 @@ def test_member_equals_its_own_run(key):
     for base_changes, values in cases:
         base = _base(base_changes)
         members = [base.updated({key: v}) for v in values]
-        assert len({repr(_structure(m)) for m in members}) == 1      # a parameter, not structure
+        assert len({repr(structure_key(m)) for m in members}) == 1      # a parameter, not structure
         _check_members(members, values, f"{key} in base {base_changes}", key)
 
 

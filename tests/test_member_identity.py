@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import mrcontrol as mr
-from mrcontrol import batch
+from mrcontrol import batch, engine
 from mrcontrol.blocks.filters import Filter, kalman_design, kalman_initial_state, kalman_kernel
 from mrcontrol.blocks.observer import observer_initial_state, observer_kernel
 from mrcontrol.blocks.plant import IN_PLACE_MEMBERS
@@ -56,7 +56,7 @@ def _batch(scenarios):
     members = [scenario_params(s, plan_.params) for s in scenarios]
     x0 = np.stack([mr.initial_state(s, loop) for s in scenarios], axis=1)
     t = scenarios[0].simulation.times
-    take, states = batch._step(plan_, x0, t, list(range(len(plan_.output_labels))), members, states=True)
+    take, states = engine._step(plan_, x0, t, list(range(len(plan_.output_labels))), members, states=True)
     names = sorted({lab.split("[")[0] for lab in plan_.output_labels})
     res = mr.simulate_batch(scenarios, record=names)
     return np.array(take(0)), states, res.metrics

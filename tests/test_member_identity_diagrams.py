@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
-from mrcontrol.scheduling import _FixedSum
+from mrcontrol.scheduling import FixedSum
 
 DT = 0.05
 T = np.arange(40) * DT
@@ -109,7 +109,7 @@ def test_a_fixed_sum_column_does_not_depend_on_the_width(B):
     M = rng.standard_normal((5, 8)) * (rng.random((5, 8)) < 0.6)
     M[0, :] = 0.0                                                      # an unconnected row gives 0
     Z = rng.standard_normal((8, B)) * 10.0 ** rng.integers(-3, 4, (8, 1))
-    together, f = _FixedSum(M)(Z), _FixedSum(M)
+    together, f = FixedSum(M)(Z), FixedSum(M)
     for b in range(B):
         assert np.array_equal(f(Z[:, b]), together[:, b])
         assert np.array_equal(f(np.array(Z[:, b:b + 1]))[:, 0], together[:, b])

@@ -221,21 +221,21 @@ def test_signal_layout_follows_the_rows_not_the_block_numbers():
 def test_the_thesis_loop_gives_the_controller_a_view_and_the_same_bits():
     # In the runner's layout the controller reads y, p_d, v_d, a_d, u_sat, u_cmd as one run of rows
     # (a view); the run is bit for bit the one without the layout.
-    from mrcontrol import batch
+    from mrcontrol import batch, engine
     sc = mr.Scenario().updated({"sensor.noise": "uniform", "simulation.duration": 0.2})
     loop = mr.build_loop(sc)
     p = batch.plan(loop)
-    laid = {rec.name: rec for rec in batch._laid_out(p).blocks}
+    laid = {rec.name: rec for rec in engine._laid_out(p).blocks}
     assert isinstance(laid["ctrl"].gather, slice) and not isinstance({r.name: r for r in p.blocks}["ctrl"].gather, slice)
     x0 = mr.initial_state(sc, loop)[:, None]
     params = [mr.scenario_params(sc, loop.params)]
     with_layout = batch.run_kernels(p, x0, sc.simulation.times, params=params)
-    original = batch._laid_out
+    original = engine._laid_out
     try:
-        batch._laid_out = lambda plan_: plan_
+        engine._laid_out = lambda plan_: plan_
         without = batch.run_kernels(p, x0, sc.simulation.times, params=params)
     finally:
-        batch._laid_out = original
+        engine._laid_out = original
     assert with_layout.keys() == without.keys()
     for name in with_layout:
         np.testing.assert_array_equal(with_layout[name], without[name])

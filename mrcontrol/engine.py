@@ -1,0 +1,438 @@
+"""The batched runner: step the kernels of an interconnected diagram over a batch of members.
+
+:func:`control.input_output_response` steps an ``InterconnectedSystem`` one Python call per block and
+iteration, hundreds of microseconds per sample. The batched runner reads the same interconnection —
+its subsystems, its connection, input and output maps and its ``params`` — orders the blocks by direct
+feedthrough once (rejecting a real algebraic loop), and then calls every block's own kernel
+(:mod:`mrcontrol.blocks`) on arrays whose last axis is the member. There is no second copy of any
+block's math: the python-control blocks are adapters around the same kernels.
+
+Each member may have its own parameter values. They resolve as python-control resolves them: a block's
+own ``params``, then the loop's ``params``, then the member's values (:mod:`mrcontrol.members`). Each
+block prepares every distinct set of values once (:meth:`~mrcontrol.blocks.Kernel.prepared`) and the
+members are stacked (:func:`~mrcontrol.blocks.kernel.stack_members`).
+
+* :func:`plan` reads a loop into a :class:`Plan`; :func:`run_kernels` steps it for many members, the
+  recorded outputs kept by :class:`~mrcontrol.records.Records`.
+* :func:`loop_response` is ``control.input_output_response`` by the runner with one member, its
+  ``control.TimeResponseData`` made by :func:`response_data` (:func:`mrcontrol.simulate` runs it).
+
+The scenario front end (:func:`~mrcontrol.batch.simulate_batch`, :func:`~mrcontrol.batch.batch_response`,
+:class:`~mrcontrol.batch.BatchResult`) is :mod:`mrcontrol.batch`.
+"""
+
+import operator
+from collections.abc import Mapping
+from typing import NamedTuple
+
+import control
+import numpy as np
+
+from .blocks.kernel import Kernel, check_result, stack_members
+from .drawing import _check as _check_loop
+from .errors import ParameterError
+from .members import check_bytes, check_initial, check_record, check_times, member_params, short_repr
+from .records import Records, signal_gather, signal_reader
+from .scheduling import feedthrough_order, output_owners, signal_layout
+
+__all__ = ["Plan", "plan", "run_kernels", "loop_response", "response_data", "time_response"]
+
+class _Block(NamedTuple):
+    name: str
+    kernel: object
+    inp: slice      # rows of the subsystem inputs in the interconnection's input list
+    out: slice      # rows of its outputs in the output list
+    state: slice    # rows of its states in the state vector
+    gather: object  # (source rows, gains) when each input has one source, else None (a FixedSum)
+    params: dict    # its parameters' values in this loop: the block's, then the loop's params
+
+
+class Plan(NamedTuple):
+    """The execution plan of a diagram: blocks in feedthrough order and the maps to route signals."""
+
+    blocks: tuple        #: _Block records in the order their outputs are computed
+    connect_map: object  #: the interconnection's connect_map (subsystem inputs x subsystem outputs)
+    output_map: object   #: the interconnection's output_map (loop outputs x [outputs; inputs])
+    n_outputs: int
+    n_inputs: int
+    n_states: int
+    output_labels: tuple
+    params: dict = {}    #: every parameter of the loop with its value (``loop.params`` resolved)
+    dt: object = None
+    #: the loop's own index of each column of ``connect_map`` (the runner lays its signal rows out in
+    #: another order; a sum over several sources keeps the loop's order); None: the loop's order
+    columns: object = None
+
+
+def _no_kernel(sys):
+    return ParameterError(
+        f"block {sys.name!r} ({type(sys).__name__}) has no kernel, so the batched runner cannot step it: "
+        "build it from its output and update functions with mrcontrol.Kernel and mrcontrol.io_block (see "
+        "examples/coil_lag.py), or run the loop with control.input_output_response")
+
+
+def plan(loop, kernels=None):
+    """Read a ``control.InterconnectedSystem`` into a :class:`Plan`.
+
+    Parameters
+    ----------
+    loop : control.InterconnectedSystem
+        A diagram without external inputs whose subsystems are kernel-backed blocks.
+    kernels : dict, optional
+        Subsystem name → :class:`~mrcontrol.blocks.Kernel` to run instead of the attached one.
+        Default: each subsystem's own ``sys.kernel``.
+
+    Raises
+    ------
+    AlgebraicLoopError
+        If direct-feedthrough blocks form a cycle.
+    ParameterError
+        If a subsystem has no kernel, or the diagram has external inputs.
+    """
+    _check_loop(loop)
+    if loop.ninputs:
+        raise ParameterError(f"loop has {loop.ninputs} external input(s); the batched runner takes closed diagrams")
+    if kernels is not None and not isinstance(kernels, Mapping):
+        raise ParameterError(f"kernels = {kernels!r}: must be a dict of subsystem name → mrcontrol.Kernel")
+    kernels = dict(kernels or {})
+    cm = np.asarray(loop.connect_map)                 # python-control's maps are float arrays
+    recs, resolved = [], {}
+    i_in = i_out = i_x = 0
+    for sys in loop.syslist:
+        k = kernels.get(sys.name, getattr(sys, "kernel", None))
+        if k is None:
+            raise _no_kernel(sys)
+        if not isinstance(k, Kernel) or k.output is None:
+            raise ParameterError(f"kernel of {sys.name!r} = {k!r}: must be a mrcontrol.Kernel with an output "
+                                 "function")
+        if (len(k.inputs), len(k.outputs), len(k.states)) != (sys.ninputs, sys.noutputs, sys.nstates):
+            raise ParameterError(f"kernel of {sys.name!r} does not match the subsystem's signal counts")
+        inp = slice(i_in, i_in + sys.ninputs)
+        values = {**k.params, **getattr(sys, "params", {}), **loop.params}       # python-control's order
+        own = {n: values[n] for n in k.params}
+        resolved.update(own)
+        recs.append(_Block(sys.name, k, inp, slice(i_out, i_out + sys.noutputs),
+                           slice(i_x, i_x + sys.nstates), signal_gather(cm[inp]), own))
+        i_in, i_out, i_x = i_in + sys.ninputs, i_out + sys.noutputs, i_x + sys.nstates
+    order = feedthrough_order([r.kernel.direct_inputs() for r in recs], [r.inp for r in recs],
+                              [r.out for r in recs], cm, [r.name for r in recs])
+    return Plan(tuple(recs[j] for j in order), cm, np.asarray(loop.output_map), i_out, i_in, i_x,
+                tuple(loop.output_labels), {**resolved, **loop.params}, loop.dt)
+
+
+
+def _prepared(rec, members):
+    """The block's ``p`` for the batch (each distinct set of values prepared once, members stacked; or
+    the kernel's ``prepare_batch``), and whether every member has the same values."""
+    if members is None or not rec.params:
+        return rec.kernel.prepared(rec.params), True
+    names = tuple(rec.params)
+    every = operator.itemgetter(*names) if len(names) > 1 else (lambda m: (m[names[0]],))
+    rows, keys = [], {}
+    for m in members:
+        try:
+            values = every(m)                  # the member gives every value (scenario_params does)
+        except KeyError:
+            values = tuple(m.get(n, rec.params[n]) for n in names)
+        try:
+            key = values if hash(values) is not None else None
+        except TypeError:                      # a list value: no memo, a distinct value set
+            key = object()
+        rows.append((key, values))
+        keys.setdefault(key, None)
+    if len(keys) > 1 and rec.kernel.prepare_batch is not None:
+        return rec.kernel.prepare_batch([dict(zip(names, values)) for _, values in rows]), False
+    for key, values in rows:
+        if keys[key] is None:
+            keys[key] = rec.kernel.prepared(dict(zip(names, values)))
+    return stack_members([keys[key] for key, _ in rows], f"parameters of block {rec.name!r}"), len(keys) == 1
+
+
+
+def run_kernels(plan_, x0, times, record=None, params=None, finite=False):
+    """Step a :class:`Plan` over ``times`` for every member.
+
+    Parameters
+    ----------
+    plan_ : Plan
+    x0 : ndarray, shape (n_states, B)
+        Initial states, one column per member.
+    times : ndarray, shape (n_t,)
+        Sample times (s), spaced by the loop's period.
+    record : sequence of str, optional
+        Base names of loop outputs to keep (default all).
+    params : list of dict, optional
+        One dict of parameter values per member (B of them); names not given keep the loop's values.
+    finite : bool
+        Also return, per member, how many samples come before its first non-finite loop output (n_t
+        for a member whose outputs all stay finite): where :func:`mrcontrol.simulate` cuts its run.
+
+    Returns
+    -------
+    dict
+        Output base name → array (n_axes, B, n_t), like :func:`mrcontrol.simulation.signal` per member.
+        A signal of a source that every member shares (the desired path ``p_d``, say: no inputs, no
+        states, the same parameter values) is recorded once and given as a read-only broadcast view.
+        With ``finite``, the pair ``(dict, ndarray of shape (B,))``.
+    """
+    if not isinstance(plan_, Plan):
+        raise ParameterError(f"run_kernels(plan_={type(plan_).__name__}): expected a Plan (mrcontrol.plan(loop))")
+    x0 = check_initial(x0, plan_, (2,), finite=False)
+    times = check_times(plan_, times, discrete=False)
+    if params is not None and (isinstance(params, (str, bytes, Mapping)) or not hasattr(params, "__len__")
+                               or not all(isinstance(m, Mapping) for m in params)):
+        raise ParameterError(f"params = {short_repr(params)}: must be a list of dicts, one per member")
+    bases = [lab.split("[")[0] for lab in plan_.output_labels]
+    keep = sorted(set(bases)) if record is None else check_record(record, empty=False)
+    rows = {b: [i for i, lab in enumerate(bases) if lab == b] for b in keep}
+    for b, r in rows.items():
+        if not r:
+            raise ParameterError(f"record: {b!r} is not an output of the loop")
+    take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params,
+                    groups=[len(rows[b]) for b in keep])
+    signals = {b: take(g) for g, b in enumerate(keep)}
+    return (signals, take.__self__.finite) if finite else signals      # take is its Records' method
+
+
+def _live(plan_, sel):
+    """Whether each block of the plan must run: it has states, a recorded output or a probed input, or
+    a block that runs reads one of its outputs."""
+    cm, om, n_out = plan_.connect_map, plan_.output_map[sel], plan_.n_outputs
+    owner = output_owners([rec.out for rec in plan_.blocks], n_out)
+    probed = np.any(om[:, n_out:] != 0, axis=0)
+    todo = [j for j, rec in enumerate(plan_.blocks) if rec.kernel.update is not None or probed[rec.inp].any()]
+    todo += [int(owner[c]) for c in np.nonzero(np.any(om[:, :n_out] != 0, axis=0))[0]]
+    live = [False] * len(plan_.blocks)
+    while todo:
+        j = todo.pop()
+        if not live[j]:
+            live[j] = True
+            todo += [int(owner[c]) for c in np.nonzero(np.any(cm[plan_.blocks[j].inp] != 0, axis=0))[0]]
+    return live
+
+def _timeline(rec, times, p):
+    # a source's outputs at every time, (n_outputs, n_t) real numbers, or refused naming the block
+    y = rec.kernel.timeline(times, p)
+    table = np.asarray(y) if y is not None else np.asarray(None)
+    want = (len(rec.kernel.outputs), len(times))
+    if table.dtype.kind not in "buif" or table.shape != want:
+        raise ParameterError(f"block {rec.name!r}: timeline returned {type(y).__name__} of shape "
+                             f"{np.shape(table)}; expected real numbers of shape {want}: one row per output, "
+                             "one column per time")
+    return table.astype(float, copy=False)
+
+
+def _checking(function, block, what, rows, B):
+    # ``function`` whose result is checked (the first step's calls: the shapes do not change after)
+    def call(t, x, u, p):
+        return check_result(function(t, x, u, p), block, what, rows, B)
+    return call
+
+
+def _program(plan_, sel, params, times, B):
+    """The blocks that run, with their prepared parameters and input readers; whether each block of the
+    plan is a source every member shares (its output, tried at the first time, has one column); and the
+    tabulated outputs (rows, (n, n_t)) of the shared sources whose kernels have a ``timeline``."""
+    live = _live(plan_, sel)
+    blocks, shared, tables = [], [], []
+    for rec, on in zip(plan_.blocks, live):
+        p, same = _prepared(rec, params)
+        source = same and not rec.kernel.inputs and not rec.kernel.states
+        if source and on:
+            with np.errstate(all="ignore"):
+                y = rec.kernel.output(float(times[0]), None, None, p)
+            source = check_result(y, rec.name, "output", len(rec.kernel.outputs), B).shape[1] == 1
+        shared.append(bool(source))
+        if on and source and rec.kernel.timeline is not None:
+            with np.errstate(all="ignore"):
+                tables.append((rec.out, _timeline(rec, times, p)))
+        elif on:
+            blocks.append((rec, p, signal_reader(rec.gather, plan_.connect_map[rec.inp], plan_.columns)))
+    return blocks, shared, _merged(tables)
+
+
+def _merged(tables):
+    # tables of adjacent output rows as one (one assignment a step instead of one per source)
+    out = []
+    for rows, table in sorted(tables, key=lambda rt: rt[0].start):
+        if out and out[-1][0].stop == rows.start:
+            prev_rows, prev = out.pop()
+            rows, table = slice(prev_rows.start, rows.stop), np.concatenate([prev, table])
+        out.append((rows, table))
+    return [(rows, np.ascontiguousarray(table.T)[:, :, None]) for rows, table in out]   # (n_t, rows, 1)
+
+
+def _laid_out(plan_):
+    """The plan with the rows of its signal array in :func:`~mrcontrol.scheduling.signal_layout`'s
+    order, so that more blocks read their inputs as views (the loop's outputs, states and labels are
+    unchanged: only the runner's own array is reordered)."""
+    def sources(gather):
+        if isinstance(gather, slice):
+            return list(range(gather.start, gather.stop))
+        return gather.tolist() if isinstance(gather, np.ndarray) else None
+
+    order = signal_layout([rec.out for rec in plan_.blocks], [sources(rec.gather) for rec in plan_.blocks])
+    perm = np.concatenate([np.arange(plan_.blocks[j].out.start, plan_.blocks[j].out.stop) for j in order]
+                          + [np.zeros(0, dtype=int)])
+    if np.array_equal(perm, np.arange(plan_.n_outputs)):
+        return plan_
+    start = np.empty(plan_.n_outputs, dtype=int)
+    start[perm] = np.arange(plan_.n_outputs)
+    cm = plan_.connect_map[:, perm]
+    blocks = []
+    for rec in plan_.blocks:
+        out = slice(int(start[rec.out.start]), int(start[rec.out.start]) + rec.out.stop - rec.out.start) \
+            if rec.out.stop > rec.out.start else slice(0, 0)
+        blocks.append(rec._replace(out=out, gather=signal_gather(cm[rec.inp])))
+    om = plan_.output_map
+    om = np.concatenate([om[:, :plan_.n_outputs][:, perm], om[:, plan_.n_outputs:]], axis=1)
+    columns = perm if plan_.columns is None else np.asarray(plan_.columns)[perm]
+    return plan_._replace(blocks=tuple(blocks), connect_map=cm, output_map=om, columns=columns)
+
+
+def _step(plan_, x0, times, sel, params, states=False, groups=None):
+    """Step the loop; returns ``take`` (recorded signal g as (rows, B, n_t), ``groups`` its row counts, one
+    signal by default; see :class:`~mrcontrol.records.Records`)
+    and, with ``states``, the states (n_states, B, n_t) at each sample time, before its update (as
+    ``control.input_output_response`` records them).
+
+    Each block's output rows are written into one signal array ``Y`` in feedthrough order; its inputs are
+    views of ``Y`` where the connection map allows (an output without direct feedthrough gets zeros).
+    States are held per block and replaced, not copied, at each update. Blocks whose outputs nothing
+    reads (and that have no states) do not run.
+    """
+    x0 = np.array(x0, dtype=float)
+    plan_ = _laid_out(plan_)
+    B, n_t = x0.shape[1], len(times)
+    if params is not None and len(params) != B:
+        raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
+    check_bytes(B, n_t, len(sel) + (plan_.n_states if states else 0))
+    blocks, shared, tables = _program(plan_, sel, params, times, B)
+    rec_ = Records(plan_, sel, shared, B, n_t, [len(sel)] if groups is None else groups)
+    outputs = [(rec.kernel.output, j, rec.out, _output_reader(rec, read, B), p)
+               for j, (rec, p, read) in enumerate(blocks)]
+    updates = [(rec.kernel.update, j, rec.state, read, p) for j, (rec, p, read) in enumerate(blocks)
+               if rec.kernel.update is not None]
+    names = [rec.name for rec, _, _ in blocks]
+    outs = [(_checking(f, names[j], "output", rows.stop - rows.start, B), j, rows, read, p)
+            for f, j, rows, read, p in outputs]
+    upds = [(_checking(f, names[j], "update", rows.stop - rows.start, B), j, rows, read, p)
+            for f, j, rows, read, p in updates]
+    xs = np.empty((plan_.n_states, B, n_t)) if states else None
+    Y = np.zeros((plan_.n_outputs, B))
+    x = [x0[rec.state] for rec, _, _ in blocks]
+    with np.errstate(all="ignore"):
+        for k, t in enumerate(times.tolist()):
+            if states:
+                for _, j, rows, _, _ in updates:
+                    xs[rows, :, k] = x[j]
+            for rows, table in tables:                       # shared sources, tabulated
+                Y[rows] = table[k]
+            for output, j, rows, read, p in outs:
+                Y[rows] = output(t, x[j], read(Y), p)
+            rec_.record(k, Y)
+            for update, j, rows, read, p in upds:            # each reads its own state only
+                x[j] = _state(update(t, x[j], read(Y), p), rows, B, Y)
+            outs, upds = outputs, updates                    # the first step checked the results' shapes
+    return rec_.take, xs
+
+
+def _output_reader(rec, read, B):
+    # The inputs a block's output is given: none of them reach the output of a block without direct
+    # feedthrough (the plant's), so it gets zeros rather than a gather of rows it does not read.
+    if rec.kernel.direct_inputs() or not rec.kernel.inputs:
+        return read
+    zeros = np.zeros((len(rec.kernel.inputs), B))
+    zeros.setflags(write=False)
+    return lambda Z: zeros
+
+
+def _state(x, rows, B, Y):
+    # A kernel's next state as an (n, B) array (a kernel may return (n, 1) for members that agree), and
+    # never a view of the signal array Y (a delay's next state is its input, which Y's next values
+    # would overwrite).
+    if type(x) is np.ndarray and x.shape == (rows.stop - rows.start, B) and x.dtype == np.float64:
+        return x if x.base is None or not np.may_share_memory(x, Y) else x.copy()
+    x = np.broadcast_to(np.asarray(x, dtype=float), (rows.stop - rows.start, B))
+    return x if not np.may_share_memory(x, Y) else x.copy()
+
+
+def loop_response(loop, timepts, initial_state, params=None):
+    """``control.input_output_response(loop, timepts, 0, initial_state, params=params)``, by the batched
+    runner with one member: the same ``control.TimeResponseData``, bit for bit, and faster (0.28 s
+    against 0.47 s for the 5 s thesis run, ``benchmarks/bench_single_run.py``).
+
+    Parameters
+    ----------
+    loop : control.InterconnectedSystem
+        A closed discrete-time diagram of kernel-backed blocks.
+    timepts : array_like, shape (n_t,)
+        Sample times, s, spaced by ``loop.dt``.
+    initial_state : array_like, shape (n_states,)
+    params : dict, optional
+        Parameter values (names in ``loop.params``).
+
+    Returns
+    -------
+    control.TimeResponseData
+        Outputs and states with the loop's labels; ``.plot()`` draws them.
+
+    Raises
+    ------
+    UnknownKeyError, ParameterError
+        As :func:`~mrcontrol.batch.batch_response`.
+    """
+    plan_ = plan(loop)
+    x0 = check_initial(initial_state, plan_, (1,))
+    members, _ = member_params(params, 1, plan_.params)
+    t = check_times(plan_, timepts)
+    n_y = len(plan_.output_labels)
+    take, x = _step(plan_, x0[:, None], t, list(range(n_y)), members, states=True)
+    return response_data(loop, t, np.array(take(0)[:, 0]), x[:, 0], params=params)
+
+
+
+def response_data(loop, time, outputs, states, inputs=None, params=None):
+    """A ``control.TimeResponseData`` of ``loop`` made as ``control.input_output_response`` makes it.
+
+    Parameters
+    ----------
+    loop : control.InputOutputSystem
+        The system whose labels and name the response carries.
+    time : ndarray, shape (n_t,)
+    outputs : ndarray, shape (n_outputs, n_t)
+    states : ndarray, shape (n_states, n_t)
+    inputs : ndarray, shape (n_inputs, n_t), optional
+        Default: zeros (a closed loop has no inputs).
+    params : dict, optional
+        The parameters the run was given.
+    """
+    if not isinstance(loop, control.InputOutputSystem):
+        raise ParameterError(f"response_data(loop={type(loop).__name__}): must be a control.InputOutputSystem")
+    inputs = np.zeros((loop.ninputs, len(time))) if inputs is None else inputs
+    return time_response(time, outputs, states, inputs, params, loop.issiso(), loop.output_labels,
+                         loop.input_labels, loop.state_labels, loop.name)
+
+
+def time_response(time, y, x, u, params, issiso, output_labels, input_labels, state_labels, name):
+    """A ``control.TimeResponseData`` with the fields ``control.input_output_response`` gives it.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n_t,)
+        Sample times, s.
+    y, x, u : ndarray
+        Outputs (n_outputs, n_t), states (n_states, n_t) and inputs (n_inputs, n_t).
+    params : dict or None
+        The parameters the run was given.
+    issiso : bool
+        Whether the system has one input and one output.
+    output_labels, input_labels, state_labels : sequence of str
+        The system's signal labels.
+    name : str
+        The system's name (the response's ``sysname`` and title).
+    """
+    return control.TimeResponseData(
+        time, y, x, u, params=params, issiso=issiso, output_labels=output_labels, input_labels=input_labels,
+        state_labels=state_labels, sysname=name, title="Input/output response for " + name, transpose=False,
+        return_x=False, squeeze=None, success=True, message=None)
