@@ -72,3 +72,44 @@ def as_printed(value, text):
     (0.00357, 370.0)
     """
     return float(f"{value:.{significant_digits(text)}g}")
+
+
+def markdown_table(header, rows):
+    """A Markdown table, as every report writes one: a header row, ``|---|`` and a row per entry.
+
+    A ``|`` inside a cell (a file name, say) is escaped, so it cannot split the cell.
+
+    Parameters
+    ----------
+    header : sequence of str
+        The column titles.
+    rows : iterable of sequence
+        The cells of each row, as many as ``header``; each is printed with ``str``.
+
+    Returns
+    -------
+    list of str
+        The table's lines.
+
+    Raises
+    ------
+    ValueError
+        For a row whose cell count is not the header's.
+
+    Examples
+    --------
+    >>> print("\\n".join(markdown_table(["a", "|x|"], [[1, "p|q"]])))
+    | a | \\|x\\| |
+    |---|---|
+    | 1 | p\\|q |
+    """
+    def line(cells):
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+    out = [line(header), "|" + "---|" * len(header)]
+    for row in rows:
+        row = list(row)
+        if len(row) != len(header):
+            raise ValueError(f"markdown_table: a row of {len(row)} cells under {len(header)} columns")
+        out.append(line(row))
+    return out

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from .._format import num
+from .._format import markdown_table, num
 
 __all__ = ["analysis_markdown", "break_name"]
 
@@ -81,9 +81,9 @@ def _md_loop(r):
     rho = r["closed_loop_spectral_radius"]
     rows = sorted(zip(r["closed_loop_eigenvalues"], r["continuous_poles"]),
                   key=lambda p: -abs(complex(*p[0])))
-    table = ["| # | z | \\|z\\| | continuous equivalent log(z)/L (1/s) |", "|---|---|---|---|"]
-    table += [f"| {i} | {_z(*z)} | {abs(complex(*z)):.4g} | {_z(*s) if np.all(np.isfinite(s)) else 'none (z = 0)'} |"
-              for i, (z, s) in enumerate(rows, 1)]
+    table = markdown_table(["#", "z", "|z|", "continuous equivalent log(z)/L (1/s)"],
+                           [[i, _z(*z), f"{abs(complex(*z)):.4g}", _z(*s) if np.all(np.isfinite(s)) else "none (z = 0)"]
+                            for i, (z, s) in enumerate(rows, 1)])
     return ["## The sampled closed loop", "",
             f"`control.linearize` of the loop at that point: spectral radius {rho:.4g} "
             f"({'stable' if rho < 1 else 'unstable'}). Its {len(rows)} poles, largest |z| first:", ""] + table + [
@@ -101,10 +101,10 @@ def _md_limit(r):
         f", **{num(g['central'])}** with the central one. "
         f"The true gain m/(V M) is {gt:.4g} and the classical TDC condition is 0 < Ḡ < 2 m/(V M) = "
         f"{r['classical_tdc_limit']:.4g}.", "",
-        "| flow speed (m/s) | delayed, linear | delayed, nonlinear | central, linear |", "|---|---|---|---|",
     ]
-    lines += [f"| {row['flow_speed']:.4g} | {num(row['delayed'])} | {num(row['delayed_nonlinear'])} | "
-              f"{num(row['central'])} |" for row in r["gbar_critical_by_flow"]]
+    lines += markdown_table(["flow speed (m/s)", "delayed, linear", "delayed, nonlinear", "central, linear"],
+                            [[f"{row['flow_speed']:.4g}", num(row["delayed"]), num(row["delayed_nonlinear"]),
+                              num(row["central"])] for row in r["gbar_critical_by_flow"]])
     return lines + ["", " ".join(_limit_prose(r))]
 
 
@@ -144,14 +144,13 @@ def _delayed_estimate(r):
 
 def _md_margins(r):
     m, chk = r["margins"], r["margin_check"]
-    head = ["## Loop margins", "", m["definition"], "",
-            "| broken at | direction | gain margin | phase crossover (rad/s) | phase margin | gain crossover (rad/s) |",
-            "|---|---|---|---|---|---|"]
     rows = [(f"axis {k}", k, v) for k, v in m["axes"].items()]
     rows += [(k, "(" + ", ".join(f"{c:.4g}" for c in v["direction"]) + ")", v) for k, v in m["vessel_frame"].items()]
-    head += [f"| {name} | {d} | {num(v['gain_margin'])} | {num(v['phase_crossover_rad_s'])} | "
-             f"{num(v['phase_margin_deg'], '°') if v['phase_margin_deg'] is not None else 'no gain crossover'} | "
-             f"{num(v['gain_crossover_rad_s'])} |" for name, d, v in rows]
+    head = ["## Loop margins", "", m["definition"], "", *markdown_table(
+        ["broken at", "direction", "gain margin", "phase crossover (rad/s)", "phase margin", "gain crossover (rad/s)"],
+        [[name, d, num(v["gain_margin"]), num(v["phase_crossover_rad_s"]),
+          num(v["phase_margin_deg"], "°") if v["phase_margin_deg"] is not None else "no gain crossover",
+          num(v["gain_crossover_rad_s"])] for name, d, v in rows])]
     s = m["smallest"]
     pm = ("|L| never crosses 1 at any break: there is no gain crossover and no phase margin"
           if s["phase_margin_deg"] is None else
@@ -182,13 +181,14 @@ def _md_noise(r):
         "the sensor's variance" + (" on every axis" if len(r["operating_point"].get("axes", [])) > 1 else "") +
         ", beside Monte-Carlo estimates of the nonlinear loop at hover (the second half of 2 s "
         "runs): with the TSM term off (what the linear model describes) and with it on (the placement's gains).",
-        "", "| placement | predicted std u* (mT/m) | MC, TSM off | MC, TSM on | predicted std e (mm) | MC, TSM off "
-        "| MC, TSM on |", "|---|---|---|---|---|---|---|",
+        "",
     ]
-    for p, d in r["noise_paths"].items():
-        lines.append(f"| {p} | {d['predicted_std_u'] * 1e3:.4g} | {d['monte_carlo_tdc_std_u'] * 1e3:.4g} | "
-                     f"{d['monte_carlo_std_u'] * 1e3:.4g} | {d['predicted_std_e'] * 1e3:.4g} | "
-                     f"{d['monte_carlo_tdc_std_e'] * 1e3:.4g} | {d['monte_carlo_std_e'] * 1e3:.4g} |")
+    lines += markdown_table(
+        ["placement", "predicted std u* (mT/m)", "MC, TSM off", "MC, TSM on", "predicted std e (mm)", "MC, TSM off",
+         "MC, TSM on"],
+        [[p, *(f"{d[k] * 1e3:.4g}" for k in ("predicted_std_u", "monte_carlo_tdc_std_u", "monte_carlo_std_u",
+                                               "predicted_std_e", "monte_carlo_tdc_std_e", "monte_carlo_std_e"))]
+         for p, d in r["noise_paths"].items()])
     lines += ["", f"Ranking by std u*, linear: {', '.join(r['noise_ranking_predicted'])}; Monte-Carlo with the "
               f"TSM off: {', '.join(r['noise_ranking_monte_carlo_tdc'])}; with the TSM on: "
               f"{', '.join(r['noise_ranking_monte_carlo'])}. " + _ranking_verdict(r)

@@ -46,7 +46,7 @@ from tqdm.auto import tqdm
 
 from .. import _io
 from .. import _validate as _v
-from .._format import num
+from .._format import markdown_table, num
 from ..errors import ParameterError, UnknownKeyError
 from ..placements import PLACEMENTS
 from ..metrics import WALL_LIMIT
@@ -413,17 +413,15 @@ def comparison_markdown(result):
         f"p95 peak {_num(g['baseline_p95_peak_mm'])} mm), with the 95th percentile of `peak_abs_error_mm` "
         f"under {g['p95_peak_below_mm']:g} mm and no diverged seed.",
         "",
-        "| placement | settings from | peak median (mm) | peak p95 (mm) | TV (T/m) median [5–95 %] "
-        "| rms u (mT/m) median [5–95 %] | saturated fraction median [5–95 %] | wall contact | diverged "
-        "| median TV vs the baseline | goal |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for p, r in result["placements"].items():
-        lines.append(
-            f"| {p} | {r['source']} | {_num(r['peak_abs_error_mm']['median'])} | {_num(r['peak_abs_error_mm']['p95'])} "
-            f"| {_fmt_range(r['u_total_variation'])} | {_fmt_range(r['rms_u'], 1e3)} "
-            f"| {_fmt_range(r['saturated_fraction'])} | {r['wall_contact_rate']:.0%} "
-            f"| {r['diverged_rate']:.0%} | {_ratio_cell(r['goal'])} | {_verdict(r, g)} |")
+    lines += markdown_table(
+        ["placement", "settings from", "peak median (mm)", "peak p95 (mm)", "TV (T/m) median [5–95 %]",
+         "rms u (mT/m) median [5–95 %]", "saturated fraction median [5–95 %]", "wall contact", "diverged",
+         "median TV vs the baseline", "goal"],
+        [[p, r["source"], _num(r["peak_abs_error_mm"]["median"]), _num(r["peak_abs_error_mm"]["p95"]),
+          _fmt_range(r["u_total_variation"]), _fmt_range(r["rms_u"], 1e3), _fmt_range(r["saturated_fraction"]),
+          f"{r['wall_contact_rate']:.0%}", f"{r['diverged_rate']:.0%}", _ratio_cell(r["goal"]), _verdict(r, g)]
+         for p, r in result["placements"].items()])
     met = g["met_by"]
     lines += ["", ("**Verdict**: the goal is met by " + ", ".join(f"`{p}`" for p in met) + ".") if met
               else "**Verdict**: no placement meets the goal on these seeds.", ""]

@@ -36,7 +36,7 @@ from tqdm.auto import tqdm
 
 from .. import _io
 from .. import _validate as _v
-from .._format import num, percent
+from .._format import markdown_table, num, percent
 from ..blocks.filter_section import PRIORS
 from ..errors import ParameterError
 from ..limits import MAX_BUDGET, MAX_CAPS, MAX_SEARCH_SEED, MIN_HELD_OUT
@@ -441,22 +441,24 @@ def frontier_markdown(r):
         f"{percent(b['wall_contact_fraction'])}. TV vs baseline: how many times the point's median TV is below "
         "(better) or above (worse) the baseline's. Pareto: no other point (of any placement) has both a lower "
         "p95 peak and a lower median TV.", "",
-        "| point | placement | cap (mm) | p95 peak (mm) | wall contact | median TV (T/m) | TV vs baseline | Pareto "
-        "| placement front | tuning p95 (mm) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for p in r["points"]:
-        t = p["tuning"]
-        tp = "" if t is None else num(t["p95_peak_mm"]) + ("" if t["feasible"] else " (cap not met)")
-        lines.append(f"| {p['label']} | {p['placement']} | {'' if p['cap_mm'] is None else num(p['cap_mm'])} "
-                     f"| {num(p['p95_peak_mm'])} | {percent(p['wall_contact_fraction'])} | {num(p['median_tv'])} "
-                     f"| {_cut_words(p, short=True)} | {'**yes**' if p['pareto'] else 'no'} "
-                     f"| {'yes' if p['pareto_in_placement'] else 'no'} | {tp} |")
+    lines += markdown_table(["point", "placement", "cap (mm)", "p95 peak (mm)", "wall contact", "median TV (T/m)",
+                             "TV vs baseline", "Pareto", "placement front", "tuning p95 (mm)"],
+                            [_point_cells(p) for p in r["points"]])
     lines += ["", "## Fronts per placement", ""]
     lines += [f"- **{p}**: " + ", ".join(_distinct(r, f)) for p, f in r["fronts"].items()]
     lines += ["", "Caps whose searches kept the same set are one point, named once (`caps 0.55, 0.65 mm`).", ""]
     lines += [f"Observer prior: `{r['observer_prior']}`. Runtime: {num(r['runtime_s'])} s.", ""]
     return "\n".join(lines)
+
+
+def _point_cells(p):
+    """The cells of a point's row in ``frontier.md``."""
+    t = p["tuning"]
+    tp = "" if t is None else num(t["p95_peak_mm"]) + ("" if t["feasible"] else " (cap not met)")
+    return [p["label"], p["placement"], "" if p["cap_mm"] is None else num(p["cap_mm"]), num(p["p95_peak_mm"]),
+            percent(p["wall_contact_fraction"]), num(p["median_tv"]), _cut_words(p, short=True),
+            "**yes**" if p["pareto"] else "no", "yes" if p["pareto_in_placement"] else "no", tp]
 
 
 def _cut_words(p, short=False):

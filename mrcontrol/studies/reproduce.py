@@ -30,7 +30,7 @@ from tqdm.auto import tqdm
 
 from .. import _io
 from .. import _validate as _v
-from .._format import num
+from .._format import markdown_table, num
 from ..errors import ParameterError
 from ..limits import MAX_BATCH_BYTES, MAX_SEEDS
 from ..simulation import signal, simulate
@@ -415,8 +415,7 @@ def results_markdown(table, source):
 
 def _checks_table(table):
     """One row per check: ours (and as measured) against the target, with the figure's verdict."""
-    lines = ["| Figure | Run | Thesis reports | Metric | Ours | Measured | Target | Criterion | Check | Verdict |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    rows = []
     for i, r in table.items():
         for k, c in enumerate(r["checks"]):
             ours = _fmt(c["ours"]) + (f" {_fmt(c['range'])}" if "range" in c else "")
@@ -427,25 +426,20 @@ def _checks_table(table):
             if k:
                 head = ("", "", "")
             verdict = (r["verdict"] if r["verdict"] != "FAIL" else "**FAIL**") if k == 0 else ""
-            lines.append(f"| {' | '.join(head)} | {c['metric']} | {ours} | {meas} | {_fmt(c['target'])} | "
-                         f"{c['criterion']} | {check} | {verdict} |")
-    return lines
+            rows.append([*head, c["metric"], ours, meas, _fmt(c["target"]), c["criterion"], check, verdict])
+    return markdown_table(["Figure", "Run", "Thesis reports", "Metric", "Ours", "Measured", "Target", "Criterion",
+                           "Check", "Verdict"], rows)
 
 
 def _metrics_table(table):
     """Every metric of every figure (noise figures: medians over the seeds)."""
-    lines = ["", "## All metrics (noise figures: medians over the seeds)", "",
-             "| Figure | transient peak | hold min | hold max | error min | error max | max abs u (mT/m) "
-             "| rms u (mT/m) | TV(u) (T/m) | saturated | wall contact | verdict |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for i, r in table.items():
-        m = r["metrics"]
-        lines.append(
-            f"| {i} | {m['transient_peak_mm']:.3f} | {m['hold_min_mm']:.3f} | {m['hold_max_mm']:.3f} | "
-            f"{m['error_min_mm']:.3f} | {m['error_max_mm']:.3f} | {m['max_abs_u'] * 1e3:.1f} | "
-            f"{m['rms_u'] * 1e3:.1f} | {m['u_total_variation']:.3f} | {m['saturated_fraction']:.3f} | "
-            f"{float(m['wall_contact']):.2f} | {r['verdict']} |")
-    return lines
+    header = ["Figure", "transient peak", "hold min", "hold max", "error min", "error max", "max abs u (mT/m)",
+              "rms u (mT/m)", "TV(u) (T/m)", "saturated", "wall contact", "verdict"]
+    rows = [[i, f"{m['transient_peak_mm']:.3f}", f"{m['hold_min_mm']:.3f}", f"{m['hold_max_mm']:.3f}",
+             f"{m['error_min_mm']:.3f}", f"{m['error_max_mm']:.3f}", f"{m['max_abs_u'] * 1e3:.1f}",
+             f"{m['rms_u'] * 1e3:.1f}", f"{m['u_total_variation']:.3f}", f"{m['saturated_fraction']:.3f}",
+             f"{float(m['wall_contact']):.2f}", r["verdict"]] for i, r in table.items() for m in [r["metrics"]]]
+    return ["", "## All metrics (noise figures: medians over the seeds)", "", *markdown_table(header, rows)]
 
 
 #: The notes under the tables of ``results.md``.

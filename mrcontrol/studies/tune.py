@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from .. import _io
 from .. import _validate as _v
-from .._format import num, percent
+from .._format import markdown_table, num, percent
 from .linear_analysis import desired_dynamics
 from ..batch import simulate_batch
 from ..errors import ParameterError
@@ -468,21 +468,17 @@ def _wall_sentence(v):
 def _table(r):
     v = r["validation"]
     keys = list(r["gains"])
-    lines = ["| gains | " + " | ".join(k.split(".")[-1] for k in keys) + " | p95 peak (mm) | p99 peak (mm) | "
-             "median peak (mm) | median TV (T/m) | median rms u (mT/m) | saturated | wall contact | diverged |",
-             "|---" * (len(keys) + 9) + "|"]
     rows = [("tuned", r["gains"], v)]
     if r.get("start") is not None:
         rows.append(("starting point", r["start"]["gains"], v["start"]))
     rows += [(name, REFERENCE_SETS.get(name, {}), m) for name, m in v["references"].items()]
-    for name, g, m in rows:
-        lines.append(
-            f"| {name} | " + " | ".join(num(g.get(k, float("nan"))) for k in keys) + " | "
-            f"{num(m['p95_peak_abs_error_mm'])} | {num(m['p99_peak_abs_error_mm'])} | "
-            f"{num(m['median_peak_abs_error_mm'])} | {num(m['median_u_total_variation'])} | "
-            f"{num(m['median_rms_u'] * 1e3)} | {num(m['median_saturated_fraction'])} | "
-            f"{percent(m['wall_contact_fraction'])} | {percent(m['diverged_fraction'])} |")
-    return lines
+    header = ["gains", *(k.split(".")[-1] for k in keys), "p95 peak (mm)", "p99 peak (mm)", "median peak (mm)",
+              "median TV (T/m)", "median rms u (mT/m)", "saturated", "wall contact", "diverged"]
+    return markdown_table(header, [
+        [name, *(num(g.get(k, float("nan"))) for k in keys), num(m["p95_peak_abs_error_mm"]),
+         num(m["p99_peak_abs_error_mm"]), num(m["median_peak_abs_error_mm"]), num(m["median_u_total_variation"]),
+         num(m["median_rms_u"] * 1e3), num(m["median_saturated_fraction"]), percent(m["wall_contact_fraction"]),
+         percent(m["diverged_fraction"])] for name, g, m in rows])
 
 
 def _code(text):
