@@ -12,12 +12,12 @@ longest path runs along the middle row, blocks with no inputs sit above it, the 
 would cross a block, and the feedback edges (red), are routed in lanes above or below the blocks.
 """
 
-import re
 from typing import NamedTuple
 
 import numpy as np
 
 from .wiring import connections
+from .blocks.kernel import base_name
 
 #: Colours: blocks, forward wiring, feedback wiring.
 BOX, INK, FEEDBACK = "#eef3fb", "#2c3e50", "#b03a2e"
@@ -37,9 +37,6 @@ class Graph(NamedTuple):
     outputs: dict               # block index -> [loop output base names]
 
 
-def _base(label):
-    """``"p[0]"`` → ``"p"``: a vector signal read as one."""
-    return re.sub(r"\[\d+\]$", "", label)
 
 
 def _add(items, item):
@@ -48,7 +45,7 @@ def _add(items, item):
 
 
 def _wire(c):
-    src, dst = _base(c.source_signal), _base(c.destination_signal)
+    src, dst = base_name(c.source_signal), base_name(c.destination_signal)
     text = src if src == dst else f"{src}\u2192{dst}"
     return text if c.gain == 1 else ("-" if c.gain == -1 else f"{c.gain:g}*") + text
 
@@ -69,9 +66,9 @@ def graph(loop):
     edges, inputs, outputs = {}, {}, {}
     for c in conns:
         if c.kind == "input":
-            _add(inputs.setdefault(index[c.destination], []), _base(c.source_signal))
+            _add(inputs.setdefault(index[c.destination], []), base_name(c.source_signal))
         elif c.kind == "output":
-            _add(outputs.setdefault(index[c.source], []), _base(c.destination_signal))
+            _add(outputs.setdefault(index[c.source], []), base_name(c.destination_signal))
         else:
             _add(edges.setdefault((index[c.source], index[c.destination]), []), _wire(c))
     edges = dict(sorted(edges.items()))

@@ -14,7 +14,6 @@ The new loop keeps the old one's name, ``dt``, input labels and output labels; i
 python-control's default, the union of the subsystems' ``params``.
 """
 
-import re
 
 import control
 from control.iosys import common_timebase
@@ -23,6 +22,7 @@ from control.statesp import LinearICSystem
 from .errors import ParameterError
 from .scheduling import ordered
 from .wiring import Connection, block_names, check_interconnection, connections
+from .blocks.kernel import base_name
 
 __all__ = ["insert_block", "replace_block"]
 
@@ -30,12 +30,10 @@ __all__ = ["insert_block", "replace_block"]
 _PROBE = "probe"
 
 
-def _base(label):
-    return re.sub(r"\[\d+\]$", "", label)
 
 
 def _bases(labels):
-    return list(dict.fromkeys(_base(lbl) for lbl in labels))
+    return list(dict.fromkeys(base_name(lbl) for lbl in labels))
 
 
 def _check_block(block, what="block"):
@@ -197,7 +195,7 @@ def _signal_labels(labels, signal, what, owner, shown=None):
     ``shown`` is the value the error message quotes (default ``signal``)."""
     if signal in labels:
         return [signal]
-    found = [lbl for lbl in labels if _base(lbl) == signal and lbl != signal]
+    found = [lbl for lbl in labels if base_name(lbl) == signal and lbl != signal]
     if not found:
         raise ParameterError(f"{what} = {shown or repr(signal)}: {owner} has no such signal; it has "
                              f"{', '.join(_bases(labels)) or 'none'} ({', '.join(labels) or 'no labels'})")

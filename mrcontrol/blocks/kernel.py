@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["Kernel", "io_block", "check_result", "vector_labels", "subsystem_labels", "stack_members",
+__all__ = ["Kernel", "io_block", "check_result", "vector_labels", "base_name", "subsystem_labels", "stack_members",
            "section_params", "section_from_params"]
 
 
@@ -52,6 +52,29 @@ def vector_labels(base, n):
     ['u[0]', 'u[1]']
     """
     return [f"{base}[{i}]" for i in range(n)]
+
+
+def base_name(label):
+    """The base name of a signal's label: ``"p_d[1]"`` → ``"p_d"``; a scalar signal's label is its own.
+
+    The one reading of python-control's ``name[i]`` labels (:func:`vector_labels` writes them).
+
+    Parameters
+    ----------
+    label : str
+        A signal, input, output or state label.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> base_name("p_d[1]"), base_name("w"), base_name("obs_P[0][1]")
+    ('p_d', 'w', 'obs_P[0]')
+    """
+    head, bracket, index = label.rpartition("[")
+    return head if bracket and index[:-1].isdigit() and index.endswith("]") else label
 
 
 def subsystem_labels(system, base, n):
@@ -166,7 +189,7 @@ class Kernel:
         """Indices of the inputs with direct feedthrough to the outputs."""
         if self.direct is None:
             return list(range(len(self.inputs)))
-        return [i for i, lab in enumerate(self.inputs) if lab.split("[")[0] in self.direct]
+        return [i for i, lab in enumerate(self.inputs) if base_name(lab) in self.direct]
 
     def prepared(self, values=None):
         """``p`` for one member: :attr:`prepare` of the defaults updated with ``values``.
