@@ -29,11 +29,11 @@ import control
 import numpy as np
 
 from .blocks.kernel import Kernel, check_result, stack_members
-from .drawing import _check as _check_loop
 from .errors import ParameterError
 from .members import check_bytes, check_initial, check_record, check_times, member_params, short_repr
 from .records import Records, signal_gather, signal_reader
 from .scheduling import feedthrough_order, output_owners, signal_layout
+from .wiring import check_interconnection
 
 __all__ = ["Plan", "plan", "run_kernels", "loop_response", "response_data", "time_response"]
 
@@ -89,7 +89,7 @@ def plan(loop, kernels=None):
     ParameterError
         If a subsystem has no kernel, or the diagram has external inputs.
     """
-    _check_loop(loop)
+    check_interconnection(loop)
     if loop.ninputs:
         raise ParameterError(f"loop has {loop.ninputs} external input(s); the batched runner takes closed diagrams")
     if kernels is not None and not isinstance(kernels, Mapping):

@@ -6,7 +6,8 @@ The graph is read with :mod:`ast` from the source files (nothing is imported): a
 the submodule ``x`` when there is one). A submodule's implicit import of its package is not an edge.
 
 A few edges outside the batched runner still close cycles; they are listed in :data:`KNOWN_EDGES`,
-each with the cycle it closes, and left out of the check until their owners remove them.
+each with the cycle it closes, and left out of the check until their owners remove them. The
+runner's own modules are in no cycle at all (:func:`test_the_runner_is_in_no_cycle`).
 """
 
 import ast
@@ -27,10 +28,6 @@ KNOWN_EDGES = {
     ("mrcontrol.diagram", "mrcontrol"): "the deprecated diagram.build_kernels alias",
     # studies/_seeds.py imports sweep's _BYTES_PER_SAMPLE in a function; sweep imports _seeds at the top.
     ("mrcontrol.studies._seeds", "mrcontrol.studies.sweep"): "sweep's _BYTES_PER_SAMPLE read by _seeds",
-    # engine.plan checks a loop with drawing._check (the check now lives in mrcontrol.wiring as
-    # check_interconnection); drawing → _layout → plotting (literal text) → simulation → engine.
-    # Goes when engine imports mrcontrol.wiring.check_interconnection.
-    ("mrcontrol.engine", "mrcontrol.drawing"): "drawing._check, to become wiring.check_interconnection",
 }
 
 def _modules(package=PACKAGE):
@@ -126,6 +123,30 @@ def test_no_module_is_in_an_import_cycle_but_through_a_known_edge():
     found = cycles(_without_known(EDGES))
     assert not found, "import cycles (break one edge of each, or list it in KNOWN_EDGES):\n" + "\n".join(
         _describe(c, EDGES, MODULES) for c in found)
+
+
+#: The batched runner's modules.
+RUNNER = ("mrcontrol.engine", "mrcontrol.members", "mrcontrol.records", "mrcontrol.scheduling",
+          "mrcontrol.batch", "mrcontrol.simulation")
+
+
+def _reaches(edges, start):
+    seen, todo = set(), [start]
+    while todo:
+        for b in edges[todo.pop()]:
+            if b not in seen:
+                seen.add(b)
+                todo.append(b)
+    return seen
+
+
+@pytest.mark.parametrize("module", RUNNER)
+def test_the_runner_is_in_no_cycle(module):
+    # known edges or not: no module the runner's module imports (directly or not) imports it back,
+    # but through the package itself (mrcontrol/__init__.py imports batch; diagram → mrcontrol is known)
+    edges = {a: {b for b in bs if b != "mrcontrol"} for a, bs in EDGES.items()}
+    back = sorted(m for m in _reaches(edges, module) if module in _reaches(edges, m))
+    assert not back, f"{module} is in a cycle with {back}"
 
 
 def test_simulation_and_batch_do_not_import_each_other():
