@@ -19,6 +19,7 @@ from .blocks.controller import Controller
 from .blocks.environment import Disturbance, FlowProfile, check_flow_sampling
 from .errors import ParameterError, ScenarioFileError, UnknownKeyError
 from .blocks.filter_section import Filter
+from .blocks.kernel import AXES
 from .blocks.observer import observer_input_gain
 from .blocks.physics import Bead, Blood
 from .blocks.plant import DEFAULT_SUBSTEPS
@@ -28,8 +29,6 @@ from .vessel import Vessel, centreline_distance, vessel_geometry
 
 __all__ = ["AXES", "MAX_STEPS", "MAX_SUBSTEPS", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
 
-#: Axis names in model order.
-AXES = ("x", "y", "z")
 # The bounds of simulation.sample_time and the most periods and sub-steps of a run: their home is
 # mrcontrol.limits.
 from .limits import MAX_SAMPLE_TIME, MAX_STEPS, MAX_SUBSTEPS, MIN_SAMPLE_TIME  # noqa: E402

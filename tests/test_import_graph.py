@@ -19,15 +19,9 @@ PACKAGE = Path(__file__).resolve().parent.parent / "mrcontrol"
 
 #: (importer, imported) → why it is still there. Each closes a cycle; remove an entry with its edge.
 KNOWN_EDGES = {
-    # mrcontrol.scenario imports the blocks (their sections) at the top; blocks/sensor.py reads AXES
-    # from it inside two functions: scenario → blocks.sensor (→ blocks.kalman, blocks.filters,
-    # blocks.observer) → scenario.
-    ("mrcontrol.blocks.sensor", "mrcontrol.scenario"): "AXES read inside sensor functions",
     # diagram's module __getattr__ imports the package for the deprecated alias build_kernels, and the
     # package imports diagram (and batch, whose build_kernels helper imports diagram): mrcontrol ↔ diagram.
     ("mrcontrol.diagram", "mrcontrol"): "the deprecated diagram.build_kernels alias",
-    # studies/_seeds.py imports sweep's _BYTES_PER_SAMPLE in a function; sweep imports _seeds at the top.
-    ("mrcontrol.studies._seeds", "mrcontrol.studies.sweep"): "sweep's _BYTES_PER_SAMPLE read by _seeds",
 }
 
 def _modules(package=PACKAGE):

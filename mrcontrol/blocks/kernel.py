@@ -28,8 +28,12 @@ import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["Kernel", "io_block", "check_result", "vector_labels", "base_name", "subsystem_labels", "stack_members",
+__all__ = ["AXES", "Kernel", "io_block", "check_result", "vector_labels", "base_name", "subsystem_labels", "stack_members",
            "section_params", "section_from_params"]
+
+
+#: Axis names in model order: row i of a vector signal (``p[i]``) is axis ``AXES[i]`` of the modelled ones.
+AXES = ("x", "y", "z")
 
 
 def vector_labels(base, n):

@@ -12,7 +12,7 @@ import numpy as np
 from .. import _validate as _v
 from ..errors import ParameterError
 from ..limits import MAX_POSITION, MAX_SAMPLE_TIME, MAX_STEPS, MIN_SAMPLE_TIME
-from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
+from .kernel import AXES, Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = ["Sensor", "SENSOR_PARAMS", "noise_table", "noise_kernel", "sensor_noise_kernel", "sensor_kernel",
            "noise_source", "sensor_noise_source", "sensor_block"]
@@ -87,7 +87,6 @@ def noise_table(sensor, n_samples, n_axes, rng):
 
 def _check_table(sensor, n_samples, n_axes, rng):
     # noise_table's arguments, each refused in one line naming it
-    from ..scenario import AXES                      # (scenario imports this module)
     if not isinstance(sensor, Sensor):
         raise ParameterError(f"noise_table: sensor = {_v.shown(sensor)}: must be a Sensor")
     _v.integer("noise_table: n_samples", n_samples, ge=1, le=MAX_STEPS + 1)
@@ -122,7 +121,6 @@ def noise_kernel(table, dt):
     >>> noise_kernel([[1e-5, 2e-5]], 0.002).output(0.002, None, None).tolist()
     [[2e-05]]
     """
-    from ..scenario import AXES                      # (scenario imports this module)
     table = np.array(_v.real_array("noise_kernel: table", table))
     if table.ndim != 2 or not 1 <= table.shape[0] <= len(AXES) or table.shape[1] < 1:
         raise ParameterError(f"noise_kernel: table has shape {table.shape}: must be (n_axes, n_samples), "

@@ -9,7 +9,12 @@ import numpy as np
 from ..errors import ParameterError
 from ..limits import MAX_BATCH_BYTES, MAX_SEED, MAX_SEEDS
 
-__all__ = ["seed_span", "seed_list", "batch_members", "in_batches"]
+__all__ = ["BYTES_PER_SAMPLE", "seed_span", "seed_list", "batch_members", "in_batches"]
+
+
+#: Peak bytes of one batch per axis, member and sample: the recorded signals p, p_d, u_sat, the noise
+#: table and the metrics' temporaries (``tracemalloc`` measures about 10.5 float64 in ``simulate_batch``).
+BYTES_PER_SAMPLE = 11 * 8
 
 
 def seed_span(seeds):
@@ -152,8 +157,7 @@ def batch_members(scenario, signals=0):
     >>> batch_members(Scenario())            # 5 s at 2 ms on one axis
     19514
     """
-    from .sweep import _BYTES_PER_SAMPLE
-    per_member = (_BYTES_PER_SAMPLE + 8 * signals) * len(scenario.axes) * (scenario.simulation.n_steps + 1)
+    per_member = (BYTES_PER_SAMPLE + 8 * signals) * len(scenario.axes) * (scenario.simulation.n_steps + 1)
     return max(1, MAX_BATCH_BYTES // per_member)
 
 

@@ -30,7 +30,7 @@ from .. import _validate as _v
 from ..errors import ParameterError, UnknownKeyError
 from ..metrics import METRIC_KEYS, METRIC_LABELS, metric_name  # noqa: F401 - METRIC_LABELS: importable here as before
 from ..scenario import Scenario
-from ._seeds import seed_list
+from ._seeds import BYTES_PER_SAMPLE, seed_list
 from .sweep_figures import PANELS, heatmap, heatmap_grid, lineplot
 from .sweep_table import SweepTable, check_scenario, current_value, hashable, swept_keys
 
@@ -43,9 +43,6 @@ BATCH_SIZE = 250
 POOL_THRESHOLD = 400
 # The most members of one sweep and bytes of the batches at once: their home is mrcontrol.limits.
 from ..limits import MAX_BATCH_BYTES, MAX_MEMBERS  # noqa: E402
-#: Peak bytes of one batch per axis, member and sample: the recorded signals p, p_d, u_sat, the noise
-#: table and the metrics' temporaries (``tracemalloc`` measures about 10.5 float64 in ``simulate_batch``).
-_BYTES_PER_SAMPLE = 11 * 8
 
 
 def _number(key, text):
@@ -327,12 +324,12 @@ def _chunks(members, batch_size):
 
 
 def _check_memory(members, chunks, batch_size, at_once):
-    """Refuse batches whose arrays (``_BYTES_PER_SAMPLE`` per axis, member and sample) pass MAX_BATCH_BYTES."""
+    """Refuse batches whose arrays (``BYTES_PER_SAMPLE`` per axis, member and sample) pass MAX_BATCH_BYTES."""
     def size(chunk):
         sim = members[chunk[0]][2]
         return len(sim.axes) * len(chunk) * (sim.simulation.n_steps + 1)
     chunk = max(chunks, key=size)
-    need = _BYTES_PER_SAMPLE * size(chunk) * at_once
+    need = BYTES_PER_SAMPLE * size(chunk) * at_once
     if need > MAX_BATCH_BYTES:
         sc = members[chunk[0]][2]
         running = f"{at_once} batches at once, each" if at_once > 1 else "a batch"
