@@ -106,7 +106,7 @@ def worker(label, expect, duration, members, repeats):
     r["sb"] = t / (n_t * members)
     keep = ["p", "p_d", "u_sat"]
     if has_params:
-        from mrcontrol.diagram import scenario_params
+        from mrcontrol.closed_loop import scenario_params
 
         def setup():
             lp = mr.build_loop(scs[0])
@@ -132,7 +132,7 @@ def worker(label, expect, duration, members, repeats):
 
         r["br_setup"], _ = _best(br_setup, repeats)
     else:
-        from mrcontrol.diagram import build_kernels
+        from mrcontrol.closed_loop import build_kernels
 
         def setup():
             kernels = build_kernels(scs)

@@ -37,7 +37,7 @@ import mrcontrol.studies.analysis_report as an
 import mrcontrol.studies.linear_analysis as la
 from mrcontrol.presets import NOISE_CASE
 from mrcontrol.studies.sweep import run_members, sweep
-from mrcontrol.scenario_toml import scenario_toml
+from mrcontrol.toml_text import scenario_toml
 from mrcontrol.studies.tune import evaluate_gains, tune
 
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")

@@ -34,7 +34,7 @@ import numpy as np
 
 import mrcontrol as mr
 from mrcontrol.plotting import show_or_save
-from mrcontrol.simulation import scenario_metrics
+from mrcontrol.single_run import scenario_metrics
 
 #: Default coil time constant, s.
 TAU = 0.005
@@ -186,7 +186,7 @@ def lagged_loop(sc, tau=TAU):
 
 
 def run_metrics(sc, t, p_d, p, u_sat):
-    """mrcontrol's Fig. 3-5b metrics of one run or a batch (:func:`mrcontrol.simulation.scenario_metrics`).
+    """mrcontrol's Fig. 3-5b metrics of one run or a batch (:func:`mrcontrol.single_run.scenario_metrics`).
 
     Parameters
     ----------

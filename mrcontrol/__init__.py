@@ -50,16 +50,14 @@ _PUBLIC = {
     "vessel": ("Vessel", "centreline_distance", "path_direction", "vessel_geometry", "wall_clearance"),
     # scenario, loop, metrics
     "scenario": ("AXES", "Scenario", "Simulation", "load_scenario", "scenario_from_dict"),
-    "scenario_toml": ("default_scenario_toml", "scenario_toml"),
-    "diagram": ("LOOP_OUTPUTS", "build_blocks", "build_loop", "error_block", "initial_state", "scenario_params"),
+    "toml_text": ("default_scenario_toml", "scenario_toml"),
+    "closed_loop": ("LOOP_OUTPUTS", "build_blocks", "build_loop", "error_block", "initial_state", "scenario_params"),
     "compose": ("insert_block", "replace_block"),
     "scheduling": ("OrderedLoop", "ordered"),
     # drawing a diagram: the connection listing, DOT, Mermaid and a picture of any interconnection
-    # (``mrcontrol.diagram`` is the function; the module that builds Fig. 3-1 stays importable as
-    # ``from mrcontrol.diagram import build_loop``)
     "drawing": ("Connection", "Connections", "Diagram", "connections", "diagram", "diagram_dot", "diagram_mermaid",
                 "draw_diagram"),
-    "simulation": ("ENGINES", "SimulationResult", "signal", "simulate"),
+    "single_run": ("ENGINES", "SimulationResult", "signal", "simulate"),
     # the batched runner
     "batch": ("BatchResult", "batch_response", "check_params", "loop_response", "plan", "run_kernels",
               "simulate_batch"),
@@ -129,7 +127,7 @@ def _build_kernels(scenarios):
         If ``scenarios`` is not a Scenario or a non-empty list of structurally equal ones.
     """
     from .batch import _scenarios
-    from .diagram import build_loop, scenario_params
+    from .closed_loop import build_loop, scenario_params
 
     members = _scenarios(scenarios)
     loop = build_loop(members[0])
@@ -138,10 +136,14 @@ def _build_kernels(scenarios):
 
 
 #: Modules of earlier releases (mrcontrol.loop, mrcontrol.physics, ...) → where their names live now
-#: (searched in order; "" is the package itself). ``mrcontrol.sweep`` is not aliased: that name is the
-#: function now; its module's names are in mrcontrol.studies.sweep.
+#: (searched in order; "" is the package itself). ``mrcontrol.diagram``, ``mrcontrol.simulation`` and
+#: ``mrcontrol.scenario_toml`` were renamed so that no module shares a public name (the function
+#: ``mrcontrol.diagram``, the section ``mrcontrol.Simulation``, the function ``mrcontrol.scenario_toml``).
+#: ``mrcontrol.sweep`` is not aliased: that name is the function now; its module's names are in
+#: mrcontrol.studies.sweep.
 _MOVED_MODULES = {
-    "loop": ("diagram", "simulation", ""), "physics": ("blocks.physics",), "trajectory": ("blocks.trajectory",),
+    "loop": ("closed_loop", "single_run", ""), "diagram": ("closed_loop", ""), "simulation": ("single_run",),
+    "scenario_toml": ("toml_text",), "physics": ("blocks.physics",), "trajectory": ("blocks.trajectory",),
     "environment": ("blocks.environment",), "plant": ("blocks.plant",), "controller": ("blocks.controller",),
     "actuator": ("blocks.actuator",), "sensor": ("blocks.sensor",), "filters": ("blocks.filters",),
     "analysis": ("studies.linear_analysis",), "analyze": ("studies.analysis_report",),
@@ -210,8 +212,9 @@ def __dir__():
 
 class _Package(_types.ModuleType):
     """The package's module: the import system sets a submodule as an attribute of its package when it is
-    first imported, but ``mrcontrol.diagram`` is the drawing function, not the module that builds
-    Fig. 3-1 (``sys.modules["mrcontrol.diagram"]`` still is that module)."""
+    first imported, and the deprecated alias of an earlier release's module (``mrcontrol.diagram``, now
+    :mod:`mrcontrol.closed_loop`) must not replace the public name it shares (the drawing function
+    ``mrcontrol.diagram``); ``sys.modules`` still holds the alias."""
 
     def __setattr__(self, name, value):
         if name in _WHERE and isinstance(value, _types.ModuleType):

@@ -22,14 +22,14 @@ import numpy as np
 
 from . import _io
 from ._format import num
-from .diagram import build_loop, initial_state, scenario_params
+from .closed_loop import build_loop, initial_state, scenario_params
 from .engine import Plan, loop_response, plan, run_kernels
 from .errors import ParameterError
 from .limits import MAX_MEMBERS
 from .members import (check_bytes, check_initial, check_members, check_params, check_record, check_times,
                       member_params, short_repr)
 from .scenario import Scenario
-from .simulation import scenario_metrics
+from .single_run import scenario_metrics
 
 __all__ = ["Plan", "plan", "run_kernels", "BatchResult", "batch_response", "loop_response", "simulate_batch",
            "check_params", "check_scenarios", "structure_key"]
@@ -266,7 +266,7 @@ def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):
     """Simulate structurally equal scenarios at once; each member equals :func:`mrcontrol.simulate`.
 
     The loop is built once, from the first scenario; each member's parameter values are its scenario's
-    (:func:`~mrcontrol.diagram.scenario_params` of ``loop.params``), and its initial state is its own.
+    (:func:`~mrcontrol.closed_loop.scenario_params` of ``loop.params``), and its initial state is its own.
 
     Parameters
     ----------

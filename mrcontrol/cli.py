@@ -38,8 +38,8 @@ def timeseries_csv(result):
     result : SimulationResult
         What :func:`mrcontrol.simulate` returns.
     """
-    from .diagram import LOOP_OUTPUTS
-    from .simulation import signal
+    from .closed_loop import LOOP_OUTPUTS
+    from .single_run import signal
 
     resp = result.response
     cols, names = [resp.time], ["t"]
@@ -56,7 +56,7 @@ def timeseries_csv(result):
 def _cmd_simulate(args):
     from .plotting import plot_run, save_figure
     from .scenario import load_scenario
-    from .simulation import simulate
+    from .single_run import simulate
 
     scenario = load_scenario(args.scenario)
     result = simulate(scenario, engine=args.engine)
@@ -242,7 +242,7 @@ def _cmd_compare_filters(args):
 
 
 def _cmd_diagram(args):
-    from .diagram import build_loop
+    from .closed_loop import build_loop
     from .drawing import diagram
 
     loop = build_loop(_load(args.scenario))
@@ -253,7 +253,7 @@ def _cmd_diagram(args):
 
 
 def _cmd_defaults(args):
-    from .scenario_toml import default_scenario_toml
+    from .toml_text import default_scenario_toml
 
     sys.stdout.write(default_scenario_toml())
     return 0
@@ -308,7 +308,7 @@ def _out_and_quiet(cmd, out):
 
 
 def _add_simulate(sub):
-    from .simulation import ENGINES
+    from .single_run import ENGINES
     s = sub.add_parser("simulate", help="run one scenario TOML file")
     s.add_argument("scenario", help="scenario TOML file (SI units)")
     s.add_argument("--out", default="mrcontrol-out", help="output directory (default: %(default)s)")

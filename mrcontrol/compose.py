@@ -3,7 +3,7 @@
 Both functions read the loop only through :func:`mrcontrol.wiring.connections` (the records of its
 ``connect_map``, ``input_map`` and ``output_map``, with their gains), edit those records and build a
 new loop with :func:`control.interconnect`. They work on the loop of
-:func:`~mrcontrol.diagram.build_loop` and on any loop a user wired with :func:`control.interconnect`.
+:func:`~mrcontrol.closed_loop.build_loop` and on any loop a user wired with :func:`control.interconnect`.
 
 * :func:`replace_block`: the same wiring, matched by signal label, around a new block in the old
   block's place in ``syslist`` (so the other blocks' states keep their place in the state vector).
@@ -133,7 +133,7 @@ def replace_block(loop, block, *, name=None):
     Parameters
     ----------
     loop : control.InterconnectedSystem
-        From :func:`~mrcontrol.diagram.build_loop` or :func:`control.interconnect`.
+        From :func:`~mrcontrol.closed_loop.build_loop` or :func:`control.interconnect`.
     block : control.InputOutputSystem
         The new block, normally a ``control.NonlinearIOSystem``. It must have every signal of the old
         block that the loop connects (inputs fed, outputs read, inputs exposed as loop outputs); any

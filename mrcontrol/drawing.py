@@ -2,7 +2,7 @@
 
 The drawing reads a loop only through :func:`~mrcontrol.wiring.connections` (the records of its
 ``connect_map``, ``input_map`` and ``output_map``; the connection model lives in :mod:`mrcontrol.wiring`,
-whose names this module re-exports), so it draws any loop, the one :func:`~mrcontrol.diagram.build_loop`
+whose names this module re-exports), so it draws any loop, the one :func:`~mrcontrol.closed_loop.build_loop`
 builds or one a user wires with :func:`control.interconnect`.
 
 * :func:`diagram_dot`, :func:`diagram_mermaid`: Graphviz and Mermaid text; one node per block, one edge
@@ -280,7 +280,7 @@ def diagram(loop, out=None, engine="auto"):
     Parameters
     ----------
     loop : control.InterconnectedSystem
-        From :func:`~mrcontrol.diagram.build_loop` or :func:`control.interconnect`.
+        From :func:`~mrcontrol.closed_loop.build_loop` or :func:`control.interconnect`.
     out : str or path-like, optional
         A folder to write ``diagram.dot``, ``diagram.mmd`` and ``diagram.svg`` into (all three or,
         on an error, none; the folder is made if needed).

@@ -170,7 +170,7 @@ def run_kernels(plan_, x0, times, record=None, params=None, finite=False):
     Returns
     -------
     dict
-        Output base name → array (n_axes, B, n_t), like :func:`mrcontrol.simulation.signal` per member.
+        Output base name → array (n_axes, B, n_t), like :func:`mrcontrol.single_run.signal` per member.
         A signal of a source that every member shares (the desired path ``p_d``, say: no inputs, no
         states, the same parameter values) is recorded once and given as a read-only broadcast view.
         With ``finite``, the pair ``(dict, ndarray of shape (B,))``.

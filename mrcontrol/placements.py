@@ -2,7 +2,7 @@
 
 The placement table is a fact about the loop: the ``[filter]`` section
 (:class:`~mrcontrol.blocks.filter_section.Filter`) chooses one of its places, the diagram
-(:mod:`mrcontrol.diagram`) wires the filter there, and the controller
+(:mod:`mrcontrol.closed_loop`) wires the filter there, and the controller
 (:mod:`mrcontrol.blocks.controller`) runs the estimation mode the place needs.
 
 ==============  ===================================================  ===================

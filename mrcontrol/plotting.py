@@ -1,6 +1,6 @@
 """Plots in the thesis's style: error in mm, field gradient in mT/m, the actuator limit drawn.
 
-The functions take a :class:`~mrcontrol.simulation.SimulationResult` or a :class:`~mrcontrol.batch.BatchResult`
+The functions take a :class:`~mrcontrol.single_run.SimulationResult` or a :class:`~mrcontrol.batch.BatchResult`
 (one member is drawn, and for a batch the 5–95 % envelope of the error over the members is shaded) and
 return a matplotlib ``Figure``; nothing is shown. Each takes ``ax=``: the matplotlib Axes to draw into
 (a sequence, one per panel, for the figures of two or three panels), so a plot can go into a user's
@@ -48,7 +48,7 @@ def trace(result, member=0):
         The batch member drawn (ignored for a single run).
     """
     if hasattr(result, "response"):
-        from .simulation import signal
+        from .single_run import signal
         r = result.response
         return Trace(r.time, signal(r, "p"), signal(r, "p_d"), signal(r, "u_sat"), result.scenario)
     s = result.signals

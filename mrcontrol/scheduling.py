@@ -10,7 +10,7 @@ Ordered once by feedthrough (:func:`feedthrough_order`), one pass gives the same
 bit: every block then reads inputs that are already final. :class:`OrderedLoop` is python-control's
 ``InterconnectedSystem`` with that one pass, and it keeps the signals of the last (t, x, u) for the
 update that follows the output at the same point. :func:`ordered` makes any loop one; the loops of
-:func:`~mrcontrol.diagram.build_loop`, :func:`~mrcontrol.compose.insert_block` and
+:func:`~mrcontrol.closed_loop.build_loop`, :func:`~mrcontrol.compose.insert_block` and
 :func:`~mrcontrol.compose.replace_block` are. The batched runner (:mod:`mrcontrol.engine`) steps blocks
 in the same order.
 """

@@ -2,7 +2,7 @@
 
 Everything here reads a :class:`control.InterconnectedSystem` only through its ``syslist``, its
 ``connect_map``, ``input_map`` and ``output_map`` and its signal labels: the matrices the simulation
-itself uses. It therefore describes any loop, the one :func:`~mrcontrol.diagram.build_loop` builds or
+itself uses. It therefore describes any loop, the one :func:`~mrcontrol.closed_loop.build_loop` builds or
 one a user wires with :func:`control.interconnect`. (python-control's ``connection_table`` matches
 signals by name instead, so for Fig. 3-1 it shows ``ctrl.u`` going to the plant and ``u_cmd`` with no
 source.)
@@ -91,7 +91,7 @@ def check_interconnection(loop):
     Parameters
     ----------
     loop : object
-        What should be a loop, from :func:`~mrcontrol.diagram.build_loop` or :func:`control.interconnect`.
+        What should be a loop, from :func:`~mrcontrol.closed_loop.build_loop` or :func:`control.interconnect`.
 
     Raises
     ------
@@ -165,7 +165,7 @@ def connections(loop):
     Parameters
     ----------
     loop : control.InterconnectedSystem
-        From :func:`~mrcontrol.diagram.build_loop` or :func:`control.interconnect`.
+        From :func:`~mrcontrol.closed_loop.build_loop` or :func:`control.interconnect`.
 
     Returns
     -------

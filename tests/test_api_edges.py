@@ -6,19 +6,18 @@ wrong; none is a raw ``IndexError``, ``StopIteration``, ``AttributeError`` or br
 """
 
 import functools
-import importlib
 
 import control
 import numpy as np
 import pytest
 
 import mrcontrol as mr
-from mrcontrol import batch, scheduling, simulation
+from mrcontrol import batch, scheduling
+from mrcontrol import closed_loop as diagram_module
+from mrcontrol import single_run as simulation
 from mrcontrol.blocks.kernel import check_result
 from mrcontrol.errors import AlgebraicLoopError, MrcontrolError, ParameterError, UnknownKeyError
 from mrcontrol.limits import MAX_MEMBERS, MAX_STEPS
-
-diagram_module = importlib.import_module("mrcontrol.diagram")   # mrcontrol.diagram is the drawing function
 
 DT = 0.05
 T = np.arange(5) * DT

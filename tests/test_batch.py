@@ -11,7 +11,7 @@ import mrcontrol as mc
 from mrcontrol.batch import plan, run_kernels, simulate_batch
 from mrcontrol.blocks.kernel import Kernel, io_block
 from mrcontrol.errors import AlgebraicLoopError, ParameterError
-from mrcontrol.diagram import KALMAN_OUTPUTS, LOOP_OUTPUTS
+from mrcontrol.closed_loop import KALMAN_OUTPUTS, LOOP_OUTPUTS
 from mrcontrol.scenario import Scenario, scenario_from_dict
 
 L = 0.002

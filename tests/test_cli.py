@@ -157,9 +157,9 @@ def test_help_lists_the_choices(command, listed, capsys):
 @pytest.mark.parametrize("changes, blocks", [({}, 9), ({"filter": {"placement": "kalman"}}, 10)])
 def test_diagram_writes_the_three_files(tmp_path, capsys, changes, blocks):
     from mrcontrol.drawing import diagram_dot, embedded_dot_sha256
-    from mrcontrol.diagram import build_loop
+    from mrcontrol.closed_loop import build_loop
     from mrcontrol.scenario import scenario_from_dict
-    from mrcontrol.scenario_toml import scenario_toml
+    from mrcontrol.toml_text import scenario_toml
     import hashlib
     sc = scenario_from_dict(changes)
     path = tmp_path / "s.toml"

@@ -5,7 +5,7 @@ import re
 import pytest
 
 from mrcontrol.cli import _parser
-from mrcontrol.scenario_toml import _plain, default_scenario_toml
+from mrcontrol.toml_text import _plain, default_scenario_toml
 
 #: A Python constant's name (MAX_STEPS; P_0, a symbol, is not one), a reST role or a reST literal.
 _INTERNAL = re.compile(r"\b[A-Z][A-Z0-9]*_[A-Z][A-Z0-9_]*\b|``|:\w+:`")

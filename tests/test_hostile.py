@@ -263,7 +263,7 @@ def test_an_existing_output_folder_is_replaced_file_by_file(tmp_path):
 
 
 def test_an_unwritable_out_is_found_before_the_run(tmp_path, capsys, monkeypatch):
-    import mrcontrol.simulation as simulation
+    import mrcontrol.single_run as simulation
     ran = []
     monkeypatch.setattr(simulation, "simulate", lambda *a, **k: ran.append(1))
     (tmp_path / "file").write_text("")

@@ -26,7 +26,7 @@ from mrcontrol.errors import MrcontrolError, ParameterError, ScenarioFileError, 
 from mrcontrol.limits import MAX_KEY_PARTS, MAX_SCENARIO_BYTES
 from mrcontrol.plotting import literal_text, plot_run
 from mrcontrol.scenario import load_scenario
-from mrcontrol.scenario_toml import default_scenario_toml, scenario_toml
+from mrcontrol.toml_text import default_scenario_toml, scenario_toml
 
 SHORT = "[simulation]\nduration = 0.02\n"
 LATIN1 = ("# réglée\n" + SHORT).encode("latin-1")

@@ -18,8 +18,8 @@ import mrcontrol as mr
 from mrcontrol import limits
 from mrcontrol.blocks.environment import FlowProfile
 from mrcontrol.cli import main
-from mrcontrol.diagram import build_loop, initial_state
-from mrcontrol.simulation import scenario_metrics
+from mrcontrol.closed_loop import build_loop, initial_state
+from mrcontrol.single_run import scenario_metrics
 from mrcontrol.errors import ParameterError
 
 SHORT = {"simulation.duration": 0.02}

@@ -19,9 +19,6 @@ PACKAGE = Path(__file__).resolve().parent.parent / "mrcontrol"
 
 #: (importer, imported) → why it is still there. Each closes a cycle; remove an entry with its edge.
 KNOWN_EDGES = {
-    # diagram's module __getattr__ imports the package for the deprecated alias build_kernels, and the
-    # package imports diagram (and batch, whose build_kernels helper imports diagram): mrcontrol ↔ diagram.
-    ("mrcontrol.diagram", "mrcontrol"): "the deprecated diagram.build_kernels alias",
 }
 
 def _modules(package=PACKAGE):
@@ -121,7 +118,7 @@ def test_no_module_is_in_an_import_cycle_but_through_a_known_edge():
 
 #: The batched runner's modules.
 RUNNER = ("mrcontrol.engine", "mrcontrol.members", "mrcontrol.records", "mrcontrol.scheduling",
-          "mrcontrol.batch", "mrcontrol.simulation")
+          "mrcontrol.batch", "mrcontrol.single_run")
 
 
 def _reaches(edges, start):
@@ -143,17 +140,17 @@ def test_the_runner_is_in_no_cycle(module):
     assert not back, f"{module} is in a cycle with {back}"
 
 
-def test_simulation_and_batch_do_not_import_each_other():
-    # the cycle of issue 23: simulation imported batch.loop_response (in a function), batch simulation
-    assert "mrcontrol.batch" not in EDGES["mrcontrol.simulation"]
-    assert {"mrcontrol.engine", "mrcontrol.simulation"} <= set(EDGES["mrcontrol.batch"])
-    assert "mrcontrol.engine" in EDGES["mrcontrol.simulation"]
+def test_single_run_and_batch_do_not_import_each_other():
+    # the cycle of issue 23: simulation (now single_run) imported batch.loop_response in a function, batch it
+    assert "mrcontrol.batch" not in EDGES["mrcontrol.single_run"]
+    assert {"mrcontrol.engine", "mrcontrol.single_run"} <= set(EDGES["mrcontrol.batch"])
+    assert "mrcontrol.engine" in EDGES["mrcontrol.single_run"]
 
 
 @pytest.mark.parametrize("module", ["mrcontrol.engine", "mrcontrol.members", "mrcontrol.records",
                                     "mrcontrol.scheduling"])
 def test_the_engine_imports_neither_of_its_front_ends(module):
-    assert not {"mrcontrol.batch", "mrcontrol.simulation"} & set(EDGES[module]), EDGES[module]
+    assert not {"mrcontrol.batch", "mrcontrol.single_run"} & set(EDGES[module]), EDGES[module]
 
 
 @pytest.mark.parametrize(("sources", "want"), [

@@ -13,7 +13,7 @@ import re
 
 import pytest
 
-import mrcontrol.simulation as simulation
+import mrcontrol.single_run as simulation
 from mrcontrol import _io
 from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError

@@ -38,11 +38,28 @@ def test_every_public_name_resolves_to_its_module_s_object():
     assert set(mr._WHERE) | set(mr._SUBMODULES) | {"__version__"} == set(mr.__all__)
 
 
-def test_diagram_stays_the_function_when_its_module_is_imported():
-    import mrcontrol.diagram  # noqa: F401 - the module that builds Fig. 3-1, imported after the package
+def test_no_module_shares_a_public_name():
+    # the trap of earlier releases: ``import mrcontrol.diagram as d`` gave the drawing function
+    import pkgutil
+    modules = {m.name.rpartition(".")[2] for m in pkgutil.iter_modules(mr.__path__)}
+    assert modules & set(mr.__all__) == {"presets"}          # the one module that is a public name itself
+    import mrcontrol.closed_loop as loop_module
+    assert loop_module.build_loop is mr.build_loop and callable(mr.diagram)
+
+
+def test_the_renamed_modules_still_import_with_a_warning():
+    import warnings
+    for old, new in [("diagram", "closed_loop"), ("simulation", "single_run"), ("scenario_toml", "toml_text")]:
+        sys.modules.pop(f"mrcontrol.{old}", None)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            from importlib import import_module
+            alias = import_module(f"mrcontrol.{old}")
+        assert any(f"mrcontrol.{new}" in str(w.message) for w in caught if w.category is DeprecationWarning)
+        name = {"diagram": "build_loop", "simulation": "simulate", "scenario_toml": "scenario_toml"}[old]
+        assert getattr(alias, name) is getattr(mr, name)
     from mrcontrol.drawing import diagram
-    assert mr.diagram is diagram and callable(mr.diagram)
-    assert sys.modules["mrcontrol.diagram"].build_loop is mr.build_loop
+    assert mr.diagram is diagram                              # the alias module does not replace the function
 
 
 def test_an_unknown_name_is_refused_naming_it():

@@ -22,7 +22,7 @@ from mrcontrol import batch, engine
 from mrcontrol.blocks.filters import Filter, kalman_design, kalman_initial_state, kalman_kernel
 from mrcontrol.blocks.observer import observer_initial_state, observer_kernel
 from mrcontrol.blocks.plant import IN_PLACE_MEMBERS
-from mrcontrol.diagram import scenario_params
+from mrcontrol.closed_loop import scenario_params
 from mrcontrol.metrics import METRIC_KEYS, compute_metrics
 
 DURATION = 0.1            # 51 samples: long enough for every filter to move, short enough for 257 members

@@ -10,7 +10,7 @@ import pytest
 
 import mrcontrol as mr
 from mrcontrol.cli import main
-from mrcontrol.scenario_toml import default_scenario_toml, key_descriptions
+from mrcontrol.toml_text import default_scenario_toml, key_descriptions
 from mrcontrol.studies.reproduce import figure_ids, figure_members
 
 FOLDER = Path(__file__).resolve().parent.parent / "examples" / "scenarios"

@@ -23,7 +23,7 @@ import pytest
 import mrcontrol as mr
 from mrcontrol import limits
 from mrcontrol.errors import ParameterError
-from mrcontrol.scenario_toml import key_descriptions
+from mrcontrol.toml_text import key_descriptions
 
 #: Keys whose documented range is not a bound of the value itself, with the reason.
 NOT_A_VALUE_BOUND = {

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import mrcontrol as mr
 from mrcontrol.presets import NOISE_SCENARIO, OBSERVER_SETTINGS, TUNED_SETTINGS
-from mrcontrol.scenario_toml import scenario_toml
+from mrcontrol.toml_text import scenario_toml
 from mrcontrol.studies.reproduce import figure_members, figure_scenario
 
 HERE = Path(__file__).resolve().parent

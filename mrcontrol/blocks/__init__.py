@@ -21,7 +21,7 @@ wraps the kernel as a ``control.NonlinearIOSystem``:
 - :mod:`~mrcontrol.blocks.observer`: the input-aware disturbance observer ``obs``;
 - :mod:`~mrcontrol.blocks.filters`: the names of earlier releases from the four modules above.
 
-The diagram that wires them is :mod:`mrcontrol.diagram`.
+The diagram that wires them is :mod:`mrcontrol.closed_loop`.
 """
 
 from .kernel import Kernel, io_block, vector_labels

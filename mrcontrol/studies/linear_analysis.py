@@ -29,7 +29,7 @@ point, runs from it), :mod:`~mrcontrol.studies.linear.limit` (linearisation, the
 (noise paths), with :mod:`~mrcontrol.studies.linear.common` for what they share.
 """
 
-from ..diagram import build_loop  # noqa: F401  (was importable from here)
+from ..closed_loop import build_loop  # noqa: F401  (was importable from here)
 from .linear.common import LINEARIZE_EPS, AnalysisError  # noqa: F401
 from .linear.desired import desired_dynamics, sliding_manifold
 from .linear.limit import (

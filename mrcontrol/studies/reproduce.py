@@ -33,9 +33,9 @@ from .. import _validate as _v
 from .._format import markdown_table, num
 from ..errors import ParameterError
 from ..limits import MAX_BATCH_BYTES, MAX_SEEDS
-from ..simulation import signal, simulate
+from ..single_run import signal, simulate
 from ..metrics import tracking_error
-from ..simulation import scenario_metrics
+from ..single_run import scenario_metrics
 from ..scenario import Scenario
 from ..thesis_data import thesis_figures
 from ._seeds import batch_members

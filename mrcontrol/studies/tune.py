@@ -35,7 +35,7 @@ from ..errors import ParameterError
 from ..limits import MAX_MAXITER, MAX_POPSIZE, MAX_SEARCH_SEED
 from ..presets import NOISE_CASE, REFERENCE_SETS
 from ..scenario import Scenario
-from ..scenario_toml import scenario_toml
+from ..toml_text import scenario_toml
 from ._seeds import batch_members, seed_list, seed_span
 from ._stats import percentiles
 

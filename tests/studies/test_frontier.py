@@ -11,7 +11,7 @@ import pytest
 from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError
 from mrcontrol.presets import NOISE_SCENARIO, THESIS_SETTINGS
-from mrcontrol.scenario_toml import scenario_toml
+from mrcontrol.toml_text import scenario_toml
 from mrcontrol.studies import frontier as fr
 from mrcontrol.studies.frontier import (MIN_HELD_OUT, frontier, frontier_csv, frontier_markdown, frontier_seeds,
                                         pareto_flags, write_frontier)

@@ -33,7 +33,7 @@ def test_each_module_is_short_and_imports_no_private_name(path):
 
 def test_the_diagrams_pieces_come_through_its_public_names_in_one_place():
     pieces = ("loop_connections", "scenario_kalman_design")
-    sites = [p.name for p in MODULES if any(m.endswith("diagram") and n in pieces for m, n in _imports(p))]
+    sites = [p.name for p in MODULES if any(m.endswith("closed_loop") and n in pieces for m, n in _imports(p))]
     assert sites == ["common.py"]
 
 

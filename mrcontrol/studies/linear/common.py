@@ -1,6 +1,6 @@
 """What the linear analysis's modules share: its error, the finite-difference step, the loop with the
 TSM term off, the states nothing depends on, and the pieces of the diagram it rebuilds
-(:func:`loop_connections`, :func:`scenario_kalman_design`, re-exported from :mod:`mrcontrol.diagram`).
+(:func:`loop_connections`, :func:`scenario_kalman_design`, re-exported from :mod:`mrcontrol.closed_loop`).
 
 **What linearisation does to the TSM term.** The TSM term ``K_tsm |x|^γ sat(λ x)`` behaves like
 ``K_tsm λ |x|^γ x`` near the sliding manifold, so for γ > 0 its derivative at x = 0 is exactly zero:
@@ -10,7 +10,7 @@ the TSM term drops out of the linear model, whose dynamics are those of the TDC 
 import numpy as np
 from dataclasses import replace
 
-from ...diagram import loop_connections, scenario_kalman_design
+from ...closed_loop import loop_connections, scenario_kalman_design
 from ...errors import MrcontrolError
 
 __all__ = ["AnalysisError", "LINEARIZE_EPS", "tdc_only", "dead_states", "loop_connections", "scenario_kalman_design"]

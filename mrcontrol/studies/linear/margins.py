@@ -7,7 +7,7 @@ the frequency response (:func:`frequency_margins`), not by ``control.margin``.
 import control
 import numpy as np
 
-from ...diagram import build_blocks
+from ...closed_loop import build_blocks
 from .common import LINEARIZE_EPS, AnalysisError, dead_states, loop_connections, tdc_only
 from .operating_point import operating_point, trim_command
 
@@ -33,7 +33,7 @@ MARGIN_DEFINITION = (
 def open_loop(scenario):
     """The diagram broken at the actuator input: input ``u_in[i]`` drives the plant, output ``u_sat[i]``
     is what the loop would feed back. Built with ``control.interconnect`` from the same blocks and
-    signal names as :func:`~mrcontrol.diagram.build_loop`.
+    signal names as :func:`~mrcontrol.closed_loop.build_loop`.
 
     Parameters
     ----------

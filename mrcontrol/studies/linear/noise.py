@@ -8,7 +8,7 @@ import control
 import numpy as np
 
 from ...blocks.kalman import measurement_variance
-from ...diagram import build_blocks
+from ...closed_loop import build_blocks
 from .common import LINEARIZE_EPS, AnalysisError, loop_connections, tdc_only
 from .operating_point import noise_off, operating_point
 

@@ -16,7 +16,7 @@ from ...blocks.observer import OBSERVER_COVARIANCE, OBSERVER_NAME, observer_inpu
 from ...blocks.kernel import subsystem_labels
 from ...blocks.plant import PLANT_NAME, PLANT_STATES
 from ...batch import plan, run_kernels
-from ...diagram import build_loop, initial_state, scenario_params
+from ...closed_loop import build_loop, initial_state, scenario_params
 from ...blocks.physics import drag_force
 from ...blocks.plant import plant_constants
 from ...blocks.trajectory import Trajectory
@@ -136,7 +136,7 @@ def at_trim(scenario, loop, x0, u):
     scenario : Scenario
         The hover scenario of ``loop``.
     loop : control.InterconnectedSystem
-        Its closed loop (:func:`~mrcontrol.diagram.build_loop`).
+        Its closed loop (:func:`~mrcontrol.closed_loop.build_loop`).
     x0 : ndarray, shape (loop.nstates,)
         A state of the loop (not changed).
     u : ndarray, shape (n_axes,)

@@ -391,10 +391,3 @@ def initial_state(scenario, loop, extra=None):
                                  f"state {parts[sys.name].size} values")
     return np.concatenate([parts[sys.name] for sys in loop.syslist if sys.nstates])
 
-
-def __getattr__(name):
-    # build_kernels, a name of this module in the first releases: mrcontrol's deprecated alias (it warns)
-    if name == "build_kernels":
-        import mrcontrol
-        return mrcontrol.build_kernels
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,6 +1,6 @@
 """One run of the Fig. 3-1 loop, and the signals and metrics of its response.
 
-:func:`simulate` builds the loop of a scenario (:mod:`mrcontrol.diagram`) and runs it with one of two
+:func:`simulate` builds the loop of a scenario (:mod:`mrcontrol.closed_loop`) and runs it with one of two
 engines that give the same bits: the batched kernels with one member (:func:`mrcontrol.engine.loop_response`,
 the default) or :func:`control.input_output_response`. :func:`signal` reads one vector output of a
 response; and :func:`scenario_metrics` scores a run, or the members of a batch (:mod:`mrcontrol.batch`),
@@ -15,7 +15,7 @@ import control
 import numpy as np
 
 from ._format import num
-from .diagram import build_loop, initial_state
+from .closed_loop import build_loop, initial_state
 from .engine import loop_response, response_data, time_response
 from .errors import ParameterError, UnknownKeyError
 from .metrics import compute_metrics
@@ -73,7 +73,7 @@ def signal(response, name):
     response : control.TimeResponseData
         A response of the loop (outputs labelled ``name[i]``).
     name : str
-        A base name of :data:`~mrcontrol.diagram.LOOP_OUTPUTS`, e.g. ``"p"``.
+        A base name of :data:`~mrcontrol.closed_loop.LOOP_OUTPUTS`, e.g. ``"p"``.
 
     Raises
     ------
@@ -144,7 +144,7 @@ ENGINES = ("batched", "python-control")
 def simulate(scenario=None, engine="batched"):
     """Run the closed loop of a scenario and compute its metrics.
 
-    Both engines run the loop of :func:`~mrcontrol.diagram.build_loop` and give the same
+    Both engines run the loop of :func:`~mrcontrol.closed_loop.build_loop` and give the same
     ``control.TimeResponseData``, bit for bit (``tests/test_engines.py``): the same time points,
     outputs, states and labels. ``"batched"`` steps the blocks' kernels with the batched runner
     (:func:`~mrcontrol.engine.loop_response`, one member), the faster of the two;

@@ -81,7 +81,7 @@ def test_response_signals_are_consistent(thesis_run):
     np.testing.assert_allclose(p_d, evaluate_trajectory(thesis_run.scenario.trajectory, r.time)[0],
                                rtol=0, atol=1e-15)
     # The metrics are those of the response.
-    from mrcontrol.simulation import scenario_metrics
+    from mrcontrol.single_run import scenario_metrics
     again = scenario_metrics(thesis_run.scenario, r.time, p_d, p, mc.signal(r, "u_sat"))
     assert again == thesis_run.metrics
     # Without the vessel geometry compute_metrics uses the thesis's 0.7 mm rule: the same up to rounding.
@@ -190,7 +190,7 @@ def test_diverging_run_is_reported_not_raised():
 
 
 def test_error_block_lives_in_blocks_and_diagram_re_exports_it():
-    diagram = importlib.import_module("mrcontrol.diagram")    # mrcontrol.diagram is also a function
+    diagram = importlib.import_module("mrcontrol.closed_loop")
     from mrcontrol.blocks import error
     assert (diagram.error_block, diagram.error_kernel) == (error.error_block, error.error_kernel)
     err = error.error_block(2, name="e2")
@@ -208,7 +208,7 @@ def test_error_block_lives_in_blocks_and_diagram_re_exports_it():
                                ["obs.u_sat", "sat.u_sat"]]),
 ])
 def test_loop_connections_per_placement(placement, feed, extra):
-    diagram = importlib.import_module("mrcontrol.diagram")    # mrcontrol.diagram is also a function
+    diagram = importlib.import_module("mrcontrol.closed_loop")
     conns = diagram.loop_connections(placement)
     assert len(conns) == 14 + len(extra)
     assert ["ctrl.y", feed] in conns and conns[14:] == extra
@@ -216,7 +216,7 @@ def test_loop_connections_per_placement(placement, feed, extra):
 
 
 def test_scenario_kalman_design_is_the_kalman_blocks_start():
-    diagram = importlib.import_module("mrcontrol.diagram")    # mrcontrol.diagram is also a function
+    diagram = importlib.import_module("mrcontrol.closed_loop")
     sc = Scenario().updated({"filter.placement": "kalman"})
     kf = diagram.scenario_kalman_design(sc)
     assert kf.F[0].tolist() == [1.0, 0.002, 2e-06]
