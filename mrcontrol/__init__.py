@@ -126,10 +126,10 @@ def _build_kernels(scenarios):
     ParameterError
         If ``scenarios`` is not a Scenario or a non-empty list of structurally equal ones.
     """
-    from .batch import _scenarios
+    from .batch import check_scenarios
     from .closed_loop import build_loop, scenario_params
 
-    members = _scenarios(scenarios)
+    members = check_scenarios(scenarios)
     loop = build_loop(members[0])
     values = [scenario_params(s, loop.params) for s in members]
     return {sys.name: _bound_kernel(sys.kernel, values, sys.name) for sys in loop.syslist}

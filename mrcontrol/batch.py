@@ -259,7 +259,6 @@ def check_scenarios(scenarios):
     return members
 
 
-_scenarios = check_scenarios   # the old private name, which mrcontrol/__init__.py's build_kernels imports
 
 
 def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):

@@ -13,7 +13,7 @@ import contextlib
 import inspect
 import io
 import os
-import signal as _signal
+import signal
 import sys
 import threading
 
@@ -39,12 +39,12 @@ def timeseries_csv(result):
         What :func:`mrcontrol.simulate` returns.
     """
     from .closed_loop import LOOP_OUTPUTS
-    from .single_run import signal
+    from .single_run import signal as loop_signal
 
     resp = result.response
     cols, names = [resp.time], ["t"]
     for s in LOOP_OUTPUTS:
-        rows = signal(resp, s)
+        rows = loop_signal(resp, s)
         for i, axis in enumerate(result.scenario.axes):
             cols.append(rows[i])
             names.append(f"{s}_{axis}")
@@ -483,7 +483,7 @@ def main(argv=None):
     except SystemExit as exc:             # --help (0) or a usage error, already reported in one line (2)
         return exc.code
     from concurrent.futures import BrokenExecutor
-    old = _signal.signal(_signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    old = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
     try:
         return _run(args)
     except MrcontrolError as exc:
@@ -502,7 +502,7 @@ def main(argv=None):
         return 130
     finally:
         if old is not None:
-            _signal.signal(_signal.SIGTERM, old)
+            signal.signal(signal.SIGTERM, old)
 
 
 def _oneline(text):

@@ -42,10 +42,6 @@ from .wiring import (
 __all__ = ["Connection", "Connections", "Diagram", "connections", "connections_text", "diagram",
            "diagram_dot", "diagram_mermaid", "diagram_svg", "draw_diagram", "embedded_dot_sha256"]
 
-#: The old private name of :func:`mrcontrol.wiring.check_interconnection`, kept while mrcontrol.batch
-#: imports it.
-_check = check_interconnection
-
 _ENGINES = ("auto", "dot", "matplotlib")
 _DIGEST = re.compile(r"DOT sha256 ([0-9a-f]{64})")
 

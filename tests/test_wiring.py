@@ -78,5 +78,3 @@ def test_drawing_re_exports_the_connection_model(name):
     assert getattr(drawing, name) is getattr(wiring, name)
 
 
-def test_drawing_keeps_its_old_private_check():
-    assert drawing._check is wiring.check_interconnection

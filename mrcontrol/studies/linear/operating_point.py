@@ -15,7 +15,7 @@ from ...blocks.controller import CONTROLLER_NAME
 from ...blocks.observer import OBSERVER_COVARIANCE, OBSERVER_NAME, observer_input_gain
 from ...blocks.kernel import subsystem_labels
 from ...blocks.plant import PLANT_NAME, PLANT_STATES
-from ...batch import plan, run_kernels
+from ...engine import plan, run_kernels
 from ...closed_loop import build_loop, initial_state, scenario_params
 from ...blocks.physics import drag_force
 from ...blocks.plant import plant_constants
