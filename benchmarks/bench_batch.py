@@ -38,6 +38,7 @@ import mrcontrol as mr
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import g4, machine_line, reference_loops  # noqa: E402
+
 from mrcontrol.studies.sweep import run_members, sweep
 
 #: The engine must reproduce hand_fused's positions to this (m).

@@ -41,6 +41,7 @@ import mrcontrol as mr
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import g4, machine_line, reference_loops  # noqa: E402
+
 from mrcontrol.batch import loop_response
 
 #: The state and inputs of the per-block table are taken at this time of the run (s), or at its end.

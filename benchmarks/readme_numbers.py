@@ -32,13 +32,14 @@ from pathlib import Path
 import numpy as np
 
 import mrcontrol as mr
-from mrcontrol._format import as_printed, parse_number as to_float
 import mrcontrol.studies.analysis_report as an
 import mrcontrol.studies.linear_analysis as la
+from mrcontrol._format import as_printed
+from mrcontrol._format import parse_number as to_float
 from mrcontrol.presets import NOISE_CASE
 from mrcontrol.studies.sweep import run_members, sweep
-from mrcontrol.toml_text import scenario_toml
 from mrcontrol.studies.tune import evaluate_gains, tune
+from mrcontrol.toml_text import scenario_toml
 
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
 NUM = r"([−+-]?\d+(?:\.\d+)?(?:e[−+-]?\d+)?)"

@@ -10,7 +10,8 @@ import importlib.util as _importlib_util
 import sys as _sys
 import types as _types
 import warnings as _warnings
-from importlib.metadata import PackageNotFoundError, version as _version
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _version
 
 # The public API, module by module in the order of Fig. 3-1, imported on first use (PEP 562): ``import
 # mrcontrol`` does not import python-control, scipy or matplotlib until a name that needs them is read.

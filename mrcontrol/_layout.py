@@ -16,8 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .wiring import connections
 from .blocks.kernel import base_name
+from .wiring import connections
 
 #: Colours: blocks, forward wiring, feedback wiring.
 BOX, INK, FEEDBACK = "#eef3fb", "#2c3e50", "#b03a2e"

@@ -26,8 +26,16 @@ from .closed_loop import build_loop, initial_state, scenario_params
 from .engine import Plan, loop_response, plan, run_kernels
 from .errors import ParameterError
 from .limits import MAX_MEMBERS
-from .members import (check_bytes, check_initial, check_members, check_params, check_record, check_times,
-                      member_params, short_repr)
+from .members import (
+    check_bytes,
+    check_initial,
+    check_members,
+    check_params,
+    check_record,
+    check_times,
+    member_params,
+    short_repr,
+)
 from .scenario import Scenario
 from .single_run import scenario_metrics
 

@@ -120,9 +120,8 @@ def _cmd_analyze(args):
 
 def _cmd_sweep(args):
     from .errors import ParameterError
-    from .studies.sweep import parse_grid_spec, sweep, write_sweep
-
     from .metrics import METRIC_KEYS
+    from .studies.sweep import parse_grid_spec, sweep, write_sweep
     if args.metric not in METRIC_KEYS:
         raise ParameterError(f"--metric {args.metric!r}: must be one of {', '.join(METRIC_KEYS)}")
     sc = _load(args.scenario)
@@ -136,6 +135,7 @@ def _cmd_sweep(args):
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers = {args.workers}: must be >= 1")
     import math
+
     from . import _pool
     members = math.prod(len(v) for v in grid.values()) * (args.seeds or 1)    # no more processes than this
     # one worker: in this process (a thread), never the default pool of one worker per core; workers die
@@ -185,8 +185,8 @@ _FRONTIER_OPTIONS = {"tuning_seeds": "--tuning-seeds", "held_out_seeds": "--held
 
 
 def _cmd_frontier(args):
-    from .studies.frontier import check_budget, frontier, frontier_seeds, pareto_lines, write_frontier
     from .scenario import load_scenario
+    from .studies.frontier import check_budget, frontier, frontier_seeds, pareto_lines, write_frontier
 
     if args.kalman_low_chatter:
         raise ParameterError("--kalman-low-chatter does not apply to --frontier (every placement is tuned)")
@@ -211,9 +211,9 @@ def _cmd_frontier(args):
 
 def _cmd_compare_filters(args):
     from .presets import SETTINGS_PRESETS, TUNED_SETTINGS
+    from .scenario import load_scenario
     from .studies._seeds import seed_list
     from .studies.filter_comparison import compare_filters, write_comparison
-    from .scenario import load_scenario
 
     if args.frontier:
         return _cmd_frontier(args)
@@ -338,8 +338,8 @@ def _add_analyze(sub):
 
 
 def _add_sweep(sub):
-    from .studies.sweep import write_sweep
     from .metrics import METRIC_KEYS
+    from .studies.sweep import write_sweep
     w = sub.add_parser("sweep", help="run a grid of scenario values over seeds in batches",
                        epilog=f"metrics (for --metric, and the columns of sweep.csv): {', '.join(METRIC_KEYS)}")
     w.add_argument("scenario", help="scenario TOML file")

@@ -29,16 +29,16 @@ import numpy as np
 
 from .blocks.actuator import saturation_block
 from .blocks.controller import controller_block, controller_initial_state
-from .blocks.error import error_block, error_kernel
 from .blocks.environment import disturbance_force, disturbance_source, flow_source
+from .blocks.error import error_block, error_kernel
 from .blocks.kalman import KALMAN_NAME, kalman_block, kalman_design, kalman_initial_state, measurement_variance
 from .blocks.lowpass import lowpass_block
 from .blocks.observer import OBSERVER_NAME, OBSERVER_OUTPUTS, observer_block, observer_initial_state
 from .blocks.plant import plant_acceleration, plant_constants, plant_parameters, sampled_plant
 from .blocks.sensor import sensor_block, sensor_noise_source
-from .placements import PLACEMENT_ESTIMATES
 from .blocks.trajectory import trajectory_source
 from .errors import ParameterError, UnknownKeyError
+from .placements import PLACEMENT_ESTIMATES
 from .scenario import Scenario
 from .scheduling import ordered
 

@@ -19,10 +19,10 @@ import control
 from control.iosys import common_timebase
 from control.statesp import LinearICSystem
 
+from .blocks.kernel import base_name
 from .errors import ParameterError
 from .scheduling import ordered
 from .wiring import Connection, block_names, check_interconnection, connections
-from .blocks.kernel import base_name
 
 __all__ = ["insert_block", "replace_block"]
 

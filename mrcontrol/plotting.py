@@ -17,8 +17,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.ticker import MaxNLocator
 
-from ._io import atomic_path
 from ._format import num
+from ._io import atomic_path
 from .errors import ParameterError
 from .metrics import tracking_error
 

@@ -17,7 +17,6 @@ from . import _validate as _v
 from .blocks.actuator import Actuator
 from .blocks.controller import Controller
 from .blocks.environment import Disturbance, FlowProfile, check_flow_sampling
-from .errors import ParameterError, ScenarioFileError, UnknownKeyError
 from .blocks.filter_section import Filter
 from .blocks.kernel import AXES
 from .blocks.observer import observer_input_gain
@@ -25,14 +24,21 @@ from .blocks.physics import Bead, Blood
 from .blocks.plant import DEFAULT_SUBSTEPS
 from .blocks.sensor import Sensor
 from .blocks.trajectory import Segment, Trajectory, check_position, trajectory_preset
+from .errors import ParameterError, ScenarioFileError, UnknownKeyError
 from .vessel import Vessel, centreline_distance, vessel_geometry
 
 __all__ = ["AXES", "MAX_STEPS", "MAX_SUBSTEPS", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
 
 # The bounds of simulation.sample_time and the most periods and sub-steps of a run: their home is
 # mrcontrol.limits.
-from .limits import MAX_SAMPLE_TIME, MAX_STEPS, MAX_SUBSTEPS, MIN_SAMPLE_TIME  # noqa: E402
-from .limits import MAX_POSITION  # noqa: E402
+from .limits import (  # noqa: E402
+    MAX_POSITION,  # noqa: E402
+    MAX_SAMPLE_TIME,
+    MAX_STEPS,
+    MAX_SUBSTEPS,
+    MIN_SAMPLE_TIME,
+)
+
 #: The shortest filter time constant, in sample times: below it the low-pass passes the input through
 #: and the filtered differentiator's (s - z)/T_c is lost to rounding.
 MIN_TIME_CONSTANT_PERIODS = 1e-6
@@ -515,6 +521,7 @@ def _check_key_parts(text, name):
     """Refuse a dotted key or table name of more than MAX_KEY_PARTS parts before tomllib reads it (its
     time grows with the square of the parts: a 1 MB key would take hours). Strings count as one part."""
     import re
+
     from .limits import MAX_KEY_PARTS
 
     skeleton = "".join("s" if m[0][0] in "\"'" else "" if m[0][0] == "#" else m[0]

@@ -14,10 +14,10 @@ import reprlib
 import textwrap
 from collections.abc import Mapping
 
-from .errors import ParameterError
-from .scenario import _SECTIONS, Scenario
 from .blocks.environment import FlowProfile
 from .blocks.trajectory import TRAJECTORY_PRESETS, Segment
+from .errors import ParameterError
+from .scenario import _SECTIONS, Scenario
 
 __all__ = ["scenario_toml", "default_scenario_toml", "key_descriptions"]
 
@@ -114,8 +114,8 @@ def _plain(text):
 
 def _limit(name):
     # the value of the limit ``name`` (mrcontrol.limits, or the bead's radius floor), as 1e6 or 0.5
-    from .blocks import physics
     from . import limits
+    from .blocks import physics
 
     value = getattr(limits, name, getattr(physics, name, None))
     if not isinstance(value, (int, float)):

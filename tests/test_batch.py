@@ -5,13 +5,14 @@ import warnings
 import control
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import mrcontrol as mc
 from mrcontrol.batch import plan, run_kernels, simulate_batch
 from mrcontrol.blocks.kernel import Kernel, io_block
-from mrcontrol.errors import AlgebraicLoopError, ParameterError
 from mrcontrol.closed_loop import KALMAN_OUTPUTS, LOOP_OUTPUTS
+from mrcontrol.errors import AlgebraicLoopError, ParameterError
 from mrcontrol.scenario import Scenario, scenario_from_dict
 
 L = 0.002

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from mrcontrol.batch import plan, run_kernels
-from mrcontrol.records import signal_gather
 from mrcontrol.blocks.kernel import Kernel, io_block
+from mrcontrol.records import signal_gather
 
 DT = 0.01
 T = np.arange(60) * DT

@@ -156,11 +156,12 @@ def test_help_lists_the_choices(command, listed, capsys):
 
 @pytest.mark.parametrize("changes, blocks", [({}, 9), ({"filter": {"placement": "kalman"}}, 10)])
 def test_diagram_writes_the_three_files(tmp_path, capsys, changes, blocks):
-    from mrcontrol.drawing import diagram_dot, embedded_dot_sha256
+    import hashlib
+
     from mrcontrol.closed_loop import build_loop
+    from mrcontrol.drawing import diagram_dot, embedded_dot_sha256
     from mrcontrol.scenario import scenario_from_dict
     from mrcontrol.toml_text import scenario_toml
-    import hashlib
     sc = scenario_from_dict(changes)
     path = tmp_path / "s.toml"
     path.write_text(scenario_toml(sc))

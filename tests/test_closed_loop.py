@@ -10,9 +10,9 @@ from mrcontrol.blocks.actuator import saturate
 from mrcontrol.blocks.controller import ControllerState, Reference, control_gains, controller_law
 from mrcontrol.blocks.environment import disturbance_force
 from mrcontrol.blocks.plant import plant_constants, rk4_hold_step
-from mrcontrol.scenario import Scenario, scenario_from_dict
 from mrcontrol.blocks.sensor import noise_table
 from mrcontrol.blocks.trajectory import evaluate_trajectory
+from mrcontrol.scenario import Scenario, scenario_from_dict
 
 SUBSYSTEMS = ["traj", "flow", "dist", "noise", "sensor", "ctrl", "sat", "plant", "err"]
 

@@ -25,10 +25,10 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from test_fuzz_scenario import time_limit
 
 import mrcontrol as mc
 from mrcontrol import MrcontrolError
-from test_fuzz_scenario import time_limit
 
 # report_multiple_bugs=False: while a defect is open, hypothesis shrinks one failure per test, not every
 # distinct one (minutes for compute_metrics), so that a failing run stays within CI's time.

@@ -27,10 +27,10 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_fuzz_scenario import time_limit
 
 import mrcontrol as mc
 from mrcontrol.cli import main
-from test_fuzz_scenario import time_limit
 
 FUZZ = settings(derandomize=True, deadline=None, database=None, max_examples=30, report_multiple_bugs=False,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,

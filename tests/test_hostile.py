@@ -13,9 +13,9 @@ import pytest
 
 import mrcontrol as mr
 from mrcontrol.blocks.actuator import saturate
-from mrcontrol.studies.analysis_report import analyze
 from mrcontrol.cli import main, timeseries_csv
 from mrcontrol.errors import ParameterError, ScenarioFileError
+from mrcontrol.studies.analysis_report import analyze
 
 SHORT = {"simulation.duration": 0.02}
 

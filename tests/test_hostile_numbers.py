@@ -19,8 +19,8 @@ from mrcontrol import limits
 from mrcontrol.blocks.environment import FlowProfile
 from mrcontrol.cli import main
 from mrcontrol.closed_loop import build_loop, initial_state
-from mrcontrol.single_run import scenario_metrics
 from mrcontrol.errors import ParameterError
+from mrcontrol.single_run import scenario_metrics
 
 SHORT = {"simulation.duration": 0.02}
 UP = math.inf

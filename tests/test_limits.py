@@ -15,7 +15,10 @@ from mrcontrol.blocks.trajectory import Segment
 from mrcontrol.cli import main
 from mrcontrol.errors import MrcontrolError, ParameterError
 from mrcontrol.scenario import Scenario, scenario_from_dict
-from mrcontrol.studies import analysis_report, frontier as frontier_mod, reproduce as reproduce_mod, tune as tune_mod
+from mrcontrol.studies import analysis_report
+from mrcontrol.studies import frontier as frontier_mod
+from mrcontrol.studies import reproduce as reproduce_mod
+from mrcontrol.studies import tune as tune_mod
 from mrcontrol.studies._seeds import batch_members, seed_list
 from mrcontrol.studies.analysis_report import analyze
 from mrcontrol.studies.filter_comparison import compare_filters

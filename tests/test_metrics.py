@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from mrcontrol._io import to_json
-from mrcontrol.metrics import (DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, finite_prefix,
-                               tracking_error)
+from mrcontrol.metrics import DIVERGENCE_LIMIT, METRIC_KEYS, WALL_LIMIT, compute_metrics, finite_prefix, tracking_error
 
 # Seven samples; segments [0, 1], [1, 2], [2, 3] s.
 T = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0])

@@ -151,7 +151,7 @@ def test_find_operating_point_honours_params():
 def test_the_gbar_bisection_builds_the_loop_once(monkeypatch):
     h = la.hover_scenario(mr.Scenario().updated({"controller.law": "tdc"}))
     calls = []
-    from mrcontrol.studies.linear import operating_point as op      # where operating_point builds the loop
+    from mrcontrol.studies.linear import operating_point as op  # where operating_point builds the loop
     real = op.build_loop
     monkeypatch.setattr(op, "build_loop", lambda sc: calls.append(sc) or real(sc))
     g = la.gbar_critical(h, tol=1e-5)

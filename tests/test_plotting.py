@@ -3,9 +3,9 @@
 import matplotlib
 import numpy as np
 import pytest
+from figcheck import assert_readable
 
 import mrcontrol as mr
-from figcheck import assert_readable
 from mrcontrol.errors import ParameterError
 from mrcontrol.plotting import plot_error_and_gradient, plot_plane, plot_run, plot_trajectory_and_gradient
 from mrcontrol.studies.filter_comparison import compare_filters, plot_comparison

@@ -128,7 +128,7 @@ def test_build_kernels_warns_naming_its_replacement():
                                                 r".*simulate_batch or mrcontrol\.batch_response"):
         mrcontrol.build_kernels
     with pytest.warns(DeprecationWarning, match="build_kernels is deprecated"):
-        from mrcontrol import build_kernels            # noqa: F401
+        from mrcontrol import build_kernels  # noqa: F401
     assert "build_kernels" not in mrcontrol.__all__
 
 

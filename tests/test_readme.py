@@ -1,10 +1,10 @@
 """The README's Python examples run as written, and its Quickstart is the two commands."""
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
-from pathlib import Path
 
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
 

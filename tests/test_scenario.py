@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import mrcontrol as mc
+from mrcontrol.blocks.trajectory import Segment, Trajectory, trajectory_preset
 from mrcontrol.errors import ParameterError, ScenarioFileError, UnknownKeyError
 from mrcontrol.scenario import AXES, Scenario, Simulation, load_scenario, scenario_from_dict
-from mrcontrol.blocks.trajectory import Segment, Trajectory, trajectory_preset
 
 SQ = np.sqrt(0.5)
 

@@ -10,8 +10,8 @@ import pytest
 
 import mrcontrol as mr
 from mrcontrol.cli import main
-from mrcontrol.toml_text import default_scenario_toml, key_descriptions
 from mrcontrol.studies.reproduce import figure_ids, figure_members
+from mrcontrol.toml_text import default_scenario_toml, key_descriptions
 
 FOLDER = Path(__file__).resolve().parent.parent / "examples" / "scenarios"
 _spec = importlib.util.spec_from_file_location("regenerate", FOLDER / "regenerate.py")

@@ -9,10 +9,9 @@ member), nothing added.
 
 from pathlib import Path
 
-import mrcontrol as mr
 from mrcontrol.presets import NOISE_SCENARIO, OBSERVER_SETTINGS, TUNED_SETTINGS
-from mrcontrol.toml_text import scenario_toml
 from mrcontrol.studies.reproduce import figure_members, figure_scenario
+from mrcontrol.toml_text import scenario_toml
 
 HERE = Path(__file__).resolve().parent
 

@@ -32,8 +32,8 @@ import numpy as np
 from .. import _validate as _v
 from ..errors import ParameterError
 from ..placements import PLACEMENT_ESTIMATES
-from .lowpass import filtered_derivative
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
+from .lowpass import filtered_derivative
 
 __all__ = [
     "Controller",

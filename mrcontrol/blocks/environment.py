@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _validate as _v
-from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from ..errors import ParameterError
 from ..limits import MAX_FLOW_FREQUENCY
+from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 
 __all__ = [
     "FlowProfile",

@@ -105,7 +105,7 @@ def subsystem_labels(system, base, n):
     >>> subsystem_labels("plant", "p", 2)
     ['plant_p[0]', 'plant_p[1]']
     """
-    import control                       # on first use: a scenario alone needs no python-control
+    import control  # on first use: a scenario alone needs no python-control
 
     delim = control.config.defaults["iosys.state_name_delim"]
     return [f"{system}{delim}{lab}" for lab in vector_labels(base, n)]

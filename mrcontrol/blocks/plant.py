@@ -17,7 +17,13 @@ import numpy as np
 
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from .physics import (
-    GRAVITY, Bead, Blood, DragCoefficients, _magnetic_force, apparent_weight, drag_coefficients,
+    GRAVITY,
+    Bead,
+    Blood,
+    DragCoefficients,
+    _magnetic_force,
+    apparent_weight,
+    drag_coefficients,
     drag_from_coefficients,
 )
 

@@ -16,9 +16,9 @@ from functools import cached_property
 import numpy as np
 
 from .. import _validate as _v
-from .kernel import Kernel, io_block, vector_labels
 from ..errors import ParameterError
 from ..limits import MAX_POSITION, MAX_SEGMENT_DURATION, MIN_SEGMENT_DURATION
+from .kernel import Kernel, io_block, vector_labels
 
 __all__ = [
     "Segment",

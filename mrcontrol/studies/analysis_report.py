@@ -21,15 +21,10 @@ import control
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..blocks.controller import CONTROLLER_NAME, CONTROLLER_STATE_NAMES
-from ..blocks.kernel import subsystem_labels
 from .. import _io
 from .. import _validate as _v
-from .linear_analysis import (
-    AnalysisError, desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop,
-    multiaxis_margins, noise_path, operating_point, run_from_operating_point, sliding_manifold,
-    spectral_radius, trim_command,
-)
+from ..blocks.controller import CONTROLLER_NAME, CONTROLLER_STATE_NAMES
+from ..blocks.kernel import subsystem_labels
 from ..errors import ParameterError
 from ..limits import MAX_FLOW_SPEEDS, MAX_SEEDS
 from ..presets import NOISE_CASE, NOISE_SETTINGS, THESIS_GBARS
@@ -37,6 +32,21 @@ from ..scenario import Scenario
 from ._seeds import batch_members, in_batches
 from .analysis_figures import analysis_figures
 from .analysis_text import analysis_markdown
+from .linear_analysis import (
+    AnalysisError,
+    desired_dynamics,
+    gbar_critical,
+    gbar_critical_nonlinear,
+    hover_scenario,
+    linearize_loop,
+    multiaxis_margins,
+    noise_path,
+    operating_point,
+    run_from_operating_point,
+    sliding_manifold,
+    spectral_radius,
+    trim_command,
+)
 
 __all__ = ["FLOW_SPEEDS", "NOISE_SETTINGS", "THESIS_GBARS", "analyze", "analysis_markdown"]
 

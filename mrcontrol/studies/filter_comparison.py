@@ -48,10 +48,15 @@ from .. import _io
 from .. import _validate as _v
 from .._format import markdown_table, num
 from ..errors import ParameterError, UnknownKeyError
-from ..placements import PLACEMENTS
 from ..metrics import WALL_LIMIT
+from ..placements import PLACEMENTS
 from ..presets import (  # noqa: F401  (re-exported: their home is mrcontrol.presets)
-    BASELINE_SETTINGS, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, PLACEMENT_SETTINGS, SETTINGS_PRESETS, THESIS_SETTINGS,
+    BASELINE_SETTINGS,
+    NOISE_SCENARIO,
+    NOISE_SCENARIO_LABEL,
+    PLACEMENT_SETTINGS,
+    SETTINGS_PRESETS,
+    THESIS_SETTINGS,
     TUNED_SETTINGS,
 )
 from ..scenario import Scenario

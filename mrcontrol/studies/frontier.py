@@ -46,7 +46,7 @@ from ..presets import BASELINE_SETTINGS, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, T
 from ..scenario import Scenario
 from ._seeds import seed_span
 from .filter_comparison import check_placements
-from .tune import DEFAULT_BOUNDS, PENALTY, search_gains, evaluate_gains, seed_sets
+from .tune import DEFAULT_BOUNDS, PENALTY, evaluate_gains, search_gains, seed_sets
 
 __all__ = ["DEFAULT_CAPS", "MIN_HELD_OUT", "FILTER_BOUNDS", "FIXED_SETTINGS", "POPSIZE", "WALL_MM",
            "pareto_flags", "frontier_seeds", "frontier", "frontier_markdown", "frontier_csv", "plot_frontier",

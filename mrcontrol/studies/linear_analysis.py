@@ -33,13 +33,29 @@ from ..closed_loop import build_loop  # noqa: F401  (was importable from here)
 from .linear.common import LINEARIZE_EPS, AnalysisError  # noqa: F401
 from .linear.desired import desired_dynamics, sliding_manifold
 from .linear.limit import (
-    LinearLoop, gbar_critical, gbar_critical_nonlinear, linearize, linearize_loop, perturbation_directions,
+    LinearLoop,
+    gbar_critical,
+    gbar_critical_nonlinear,
+    linearize,
+    linearize_loop,
+    perturbation_directions,
     spectral_radius,
 )
-from .linear.margins import MARGIN_DEFINITION, frequency_margins, loop_margins, margin_directions, multiaxis_margins, open_loop
+from .linear.margins import (
+    MARGIN_DEFINITION,
+    frequency_margins,
+    loop_margins,
+    margin_directions,
+    multiaxis_margins,
+    open_loop,
+)
 from .linear.noise import noise_input_loop, noise_path
 from .linear.operating_point import (
-    UPDATE_TOLERANCE, hover_scenario, operating_point, run_from_operating_point, trim_command,
+    UPDATE_TOLERANCE,
+    hover_scenario,
+    operating_point,
+    run_from_operating_point,
+    trim_command,
 )
 
 __all__ = [

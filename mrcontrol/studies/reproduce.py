@@ -33,10 +33,9 @@ from .. import _validate as _v
 from .._format import markdown_table, num
 from ..errors import ParameterError
 from ..limits import MAX_BATCH_BYTES, MAX_SEEDS
-from ..single_run import signal, simulate
 from ..metrics import tracking_error
-from ..single_run import scenario_metrics
 from ..scenario import Scenario
+from ..single_run import scenario_metrics, signal, simulate
 from ..thesis_data import thesis_figures
 from ._seeds import batch_members
 from ._stats import summary

@@ -24,8 +24,7 @@ from concurrent.futures import Executor, as_completed
 import numpy as np
 from tqdm.auto import tqdm
 
-from .. import _io
-from .. import _pool
+from .. import _io, _pool
 from .. import _validate as _v
 from ..errors import ParameterError, UnknownKeyError
 from ..metrics import METRIC_KEYS, METRIC_LABELS, metric_name  # noqa: F401 - METRIC_LABELS: importable here as before

@@ -80,7 +80,7 @@ def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=N
         For a table that is not a SweepTable, a key not swept in it, ``x == y``, an unknown metric, or a
         ``mark`` that is not a pair.
     """
-    from ..plotting import panels, literal_text
+    from ..plotting import literal_text, panels
     _check_heatmap(table, x, y, metric, mark)
     own = ax is None
     fig, (ax,) = panels(ax, 1, (8, 6.5))
@@ -462,7 +462,7 @@ def lineplot(table, x, metric="peak_abs_error_mm", mark=None, scenario=None, tit
         For a table that is not a SweepTable, a key not swept in it, a table sweeping another key too,
         an unknown metric or a scenario that is not a Scenario.
     """
-    from ..plotting import panels, literal_text
+    from ..plotting import literal_text, panels
     _check_table(table, metric, (("x", x),), "lineplot")
     if len(swept_keys(table)) > 1:
         raise ParameterError(f"lineplot: the table sweeps {', '.join(swept_keys(table))}; a line plot is of a sweep "

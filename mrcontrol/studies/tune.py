@@ -29,7 +29,6 @@ from tqdm.auto import tqdm
 from .. import _io
 from .. import _validate as _v
 from .._format import markdown_table, num, percent
-from .linear_analysis import desired_dynamics
 from ..batch import simulate_batch
 from ..errors import ParameterError
 from ..limits import MAX_MAXITER, MAX_POPSIZE, MAX_SEARCH_SEED
@@ -38,6 +37,7 @@ from ..scenario import Scenario
 from ..toml_text import scenario_toml
 from ._seeds import batch_members, seed_list, seed_span
 from ._stats import percentiles
+from .linear_analysis import desired_dynamics
 
 __all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "LOG_KEYS", "REFERENCE_SETS", "VALIDATION_START", "WALL_GOAL",
            "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "check_search", "evaluate_gains", "search_gains", "seed_sets", "tune",

@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from mrcontrol.blocks.actuator import Actuator, saturate, saturation_block
 from mrcontrol.errors import ParameterError

@@ -5,12 +5,22 @@ import re
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 import mrcontrol as mc
 from mrcontrol.blocks.controller import (
-    CONTROLLER_STATES, ESTIMATION_MODES, ControlGains, Controller, ControllerState, Reference, control_gains,
-    controller_block, controller_initial_state, controller_kernel, controller_law,
+    CONTROLLER_STATES,
+    ESTIMATION_MODES,
+    ControlGains,
+    Controller,
+    ControllerState,
+    Reference,
+    control_gains,
+    controller_block,
+    controller_initial_state,
+    controller_kernel,
+    controller_law,
 )
 from mrcontrol.blocks.filters import filtered_derivative
 from mrcontrol.errors import ParameterError
@@ -344,7 +354,12 @@ def test_the_law_is_the_sum_of_its_named_terms():
     # u = u_prev + Ḡ (TDC term + TSM term), with the integral updated with K_aw (readings 11, 12, 20):
     # the named terms give the HAND numbers worked at the top, and the law is their composition to the bit.
     from mrcontrol.blocks.controller import (
-        controller_estimates, integral_update, previous_command, sliding_variable, tdc_term, tsm_term,
+        controller_estimates,
+        integral_update,
+        previous_command,
+        sliding_variable,
+        tdc_term,
+        tsm_term,
     )
     g = control_gains(Controller(**{**HAND_CTRL, "tdc_antiwindup": True}))
     h = {k: np.array([v]) for k, v in HAND.items()}

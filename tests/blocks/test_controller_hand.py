@@ -19,7 +19,13 @@ import numpy as np
 import pytest
 
 from mrcontrol.blocks.controller import (
-    Controller, ControllerState, Reference, control_gains, controller_block, controller_law, tsm_term,
+    Controller,
+    ControllerState,
+    Reference,
+    control_gains,
+    controller_block,
+    controller_law,
+    tsm_term,
 )
 from mrcontrol.blocks.filters import lowpass_block, lowpass_kernel
 

@@ -3,10 +3,16 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from mrcontrol.blocks.environment import (
-    Disturbance, FlowProfile, disturbance_force, disturbance_source, flow_source, flow_speed,
+    Disturbance,
+    FlowProfile,
+    disturbance_force,
+    disturbance_source,
+    flow_source,
+    flow_speed,
 )
 from mrcontrol.errors import ParameterError
 from mrcontrol.scenario import Scenario, scenario_from_dict

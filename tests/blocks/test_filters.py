@@ -4,17 +4,28 @@ import control
 import numpy as np
 import pytest
 from filterpy.common import Q_continuous_white_noise
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 import mrcontrol as mc
-from mrcontrol.errors import ParameterError, UnknownKeyError
 from mrcontrol.blocks.filters import (
-    PLACEMENTS, Filter, filtered_derivative, kalman_block, kalman_design, kalman_initial_state, kalman_kernel,
-    kalman_step, lowpass_alpha, lowpass_block, lowpass_kernel, measurement_variance,
+    PLACEMENTS,
+    Filter,
+    filtered_derivative,
+    kalman_block,
+    kalman_design,
+    kalman_initial_state,
+    kalman_kernel,
+    kalman_step,
+    lowpass_alpha,
+    lowpass_block,
+    lowpass_kernel,
+    measurement_variance,
 )
-from mrcontrol.scenario import Scenario, load_scenario, scenario_from_dict
-from mrcontrol.blocks.sensor import Sensor, noise_table
 from mrcontrol.blocks.kernel import stack_members
+from mrcontrol.blocks.sensor import Sensor, noise_table
+from mrcontrol.errors import ParameterError, UnknownKeyError
+from mrcontrol.scenario import Scenario, load_scenario, scenario_from_dict
 
 L = 0.002
 THESIS_TC = (0.005, 0.01, 0.05, 0.1)      # the time constants of Figs. 3-14 to 3-18

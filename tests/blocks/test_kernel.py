@@ -6,8 +6,15 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
-from mrcontrol.blocks.kernel import (Kernel, _same, io_block, section_from_params, section_params, stack_members,
-                                    subsystem_labels)
+from mrcontrol.blocks.kernel import (
+    Kernel,
+    _same,
+    io_block,
+    section_from_params,
+    section_params,
+    stack_members,
+    subsystem_labels,
+)
 from mrcontrol.errors import ParameterError
 
 

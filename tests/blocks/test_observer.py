@@ -8,7 +8,12 @@ import pytest
 import mrcontrol as mr
 from mrcontrol.blocks.filters import Filter, kalman_design
 from mrcontrol.blocks.observer import (
-    OBSERVER_OUTPUTS, observer_block, observer_initial_state, observer_input_gain, observer_kernel, observer_step,
+    OBSERVER_OUTPUTS,
+    observer_block,
+    observer_initial_state,
+    observer_input_gain,
+    observer_kernel,
+    observer_step,
 )
 from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError

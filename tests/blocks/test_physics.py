@@ -4,14 +4,23 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 import mrcontrol as mc
-from mrcontrol.errors import ParameterError
 from mrcontrol.blocks.physics import (
-    Bead, Blood, apparent_weight, bead_mass, bead_volume, drag_coefficients, drag_force,
-    drag_from_coefficients, magnetic_force, reynolds_number,
+    Bead,
+    Blood,
+    apparent_weight,
+    bead_mass,
+    bead_volume,
+    drag_coefficients,
+    drag_force,
+    drag_from_coefficients,
+    magnetic_force,
+    reynolds_number,
 )
+from mrcontrol.errors import ParameterError
 
 R, RHO_R, RHO_F, ETA, M = 300e-6, 8000.0, 1060.0, 5e-3, 1.95e6
 

@@ -3,14 +3,23 @@ convergence test that chose DEFAULT_SUBSTEPS."""
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 import mrcontrol as mc
 from mrcontrol.blocks.physics import Bead, Blood, apparent_weight, drag_force
 from mrcontrol.blocks.plant import (
-    DEFAULT_SUBSTEPS, PLANT_NAME, PlantConstants, continuous_plant, plant_acceleration, plant_constants,
-    plant_kernel, plant_parameters, rk4_hold_step, sampled_plant,
+    DEFAULT_SUBSTEPS,
+    PLANT_NAME,
+    PlantConstants,
+    continuous_plant,
+    plant_acceleration,
+    plant_constants,
+    plant_kernel,
+    plant_parameters,
+    rk4_hold_step,
+    sampled_plant,
 )
 
 L = 0.002

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mrcontrol.errors import ParameterError
 from mrcontrol.blocks.sensor import Sensor, noise_source, noise_table, sensor_block
+from mrcontrol.errors import ParameterError
 
 
 def rng(seed):

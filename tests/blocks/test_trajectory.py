@@ -5,13 +5,19 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from mrcontrol.errors import ParameterError
 from mrcontrol.blocks.trajectory import (
-    TRAJECTORY_PRESETS, Segment, Trajectory, evaluate_trajectory, quintic_coefficients,
-    trajectory_preset, trajectory_source,
+    TRAJECTORY_PRESETS,
+    Segment,
+    Trajectory,
+    evaluate_trajectory,
+    quintic_coefficients,
+    trajectory_preset,
+    trajectory_source,
 )
+from mrcontrol.errors import ParameterError
 
 
 def poly(c, tau):

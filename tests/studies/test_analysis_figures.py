@@ -5,12 +5,12 @@ and nothing is clipped, overlapping or under a legend (``figcheck``)."""
 import matplotlib
 import numpy as np
 import pytest
+from figcheck import assert_readable
 
 import mrcontrol as mr
 import mrcontrol.studies.analysis_figures as figures
 import mrcontrol.studies.analysis_report as an
 import mrcontrol.studies.analysis_text as text
-from figcheck import assert_readable
 
 matplotlib.use("Agg")
 

@@ -9,11 +9,21 @@ import numpy as np
 import pytest
 
 import mrcontrol as mc
-from mrcontrol.studies import filter_comparison as compare
 from mrcontrol.cli import main
+from mrcontrol.studies import filter_comparison as compare
 from mrcontrol.studies.filter_comparison import (
-    BASELINE_SETTINGS, GOAL_PEAK_MM, GOAL_TV_RATIO, NOISE_SCENARIO, NOISE_SCENARIO_LABEL, PLACEMENT_SETTINGS,
-    SETTINGS_PRESETS, SUMMARY_METRICS, THESIS_SETTINGS, TUNED_SETTINGS, compare_filters, comparison_markdown,
+    BASELINE_SETTINGS,
+    GOAL_PEAK_MM,
+    GOAL_TV_RATIO,
+    NOISE_SCENARIO,
+    NOISE_SCENARIO_LABEL,
+    PLACEMENT_SETTINGS,
+    SETTINGS_PRESETS,
+    SUMMARY_METRICS,
+    THESIS_SETTINGS,
+    TUNED_SETTINGS,
+    compare_filters,
+    comparison_markdown,
     write_comparison,
 )
 

@@ -11,11 +11,18 @@ import pytest
 from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError
 from mrcontrol.presets import NOISE_SCENARIO, THESIS_SETTINGS
-from mrcontrol.toml_text import scenario_toml
 from mrcontrol.studies import frontier as fr
-from mrcontrol.studies.frontier import (MIN_HELD_OUT, frontier, frontier_csv, frontier_markdown, frontier_seeds,
-                                        pareto_flags, write_frontier)
+from mrcontrol.studies.frontier import (
+    MIN_HELD_OUT,
+    frontier,
+    frontier_csv,
+    frontier_markdown,
+    frontier_seeds,
+    pareto_flags,
+    write_frontier,
+)
 from mrcontrol.studies.tune import evaluate_gains
+from mrcontrol.toml_text import scenario_toml
 
 SHORT = NOISE_SCENARIO.updated({"simulation.duration": 0.6})
 TUNING, HELD = [0, 1, 2], [500, 501, 502, 503, 504, 505]

@@ -9,8 +9,18 @@ import pytest
 
 import mrcontrol as mr
 from mrcontrol.studies.linear_analysis import (
-    AnalysisError, desired_dynamics, gbar_critical, gbar_critical_nonlinear, hover_scenario, linearize_loop,
-    loop_margins, noise_input_loop, noise_path, operating_point, sliding_manifold, spectral_radius,
+    AnalysisError,
+    desired_dynamics,
+    gbar_critical,
+    gbar_critical_nonlinear,
+    hover_scenario,
+    linearize_loop,
+    loop_margins,
+    noise_input_loop,
+    noise_path,
+    operating_point,
+    sliding_manifold,
+    spectral_radius,
     trim_command,
 )
 

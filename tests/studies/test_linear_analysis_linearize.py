@@ -6,11 +6,17 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
-from mrcontrol.studies.linear_analysis import (
-    LINEARIZE_EPS, UPDATE_TOLERANCE, AnalysisError, hover_scenario, linearize, linearize_loop, operating_point,
-)
 from mrcontrol.studies.linear.common import tdc_only
 from mrcontrol.studies.linear.operating_point import _search, find_operating_state
+from mrcontrol.studies.linear_analysis import (
+    LINEARIZE_EPS,
+    UPDATE_TOLERANCE,
+    AnalysisError,
+    hover_scenario,
+    linearize,
+    linearize_loop,
+    operating_point,
+)
 
 
 @pytest.fixture(scope="module")

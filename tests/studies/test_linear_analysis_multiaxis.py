@@ -11,14 +11,22 @@ from scipy.optimize import brentq
 
 import mrcontrol as mr
 import mrcontrol.studies.analysis_report as an
-from mrcontrol.studies.linear_analysis import (
-    AnalysisError, frequency_margins, gbar_critical, gbar_critical_nonlinear, hover_scenario, loop_margins,
-    margin_directions, multiaxis_margins, run_from_operating_point, spectral_radius,
-)
-from mrcontrol.studies.linear.common import dead_states
-from mrcontrol.studies.linear.margins import _open_loop_linear
 from mrcontrol.cli import main
 from mrcontrol.scenario import scenario_from_dict
+from mrcontrol.studies.linear.common import dead_states
+from mrcontrol.studies.linear.margins import _open_loop_linear
+from mrcontrol.studies.linear_analysis import (
+    AnalysisError,
+    frequency_margins,
+    gbar_critical,
+    gbar_critical_nonlinear,
+    hover_scenario,
+    loop_margins,
+    margin_directions,
+    multiaxis_margins,
+    run_from_operating_point,
+    spectral_radius,
+)
 
 C60, S60 = np.cos(np.radians(60)), np.sin(np.radians(60))
 SCENARIOS = {

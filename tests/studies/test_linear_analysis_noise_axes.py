@@ -14,11 +14,15 @@ import scipy.linalg
 
 import mrcontrol as mr
 from mrcontrol.presets import NOISE_CASE, NOISE_SETTINGS
-from mrcontrol.studies.linear_analysis import (
-    LINEARIZE_EPS, AnalysisError, hover_scenario, noise_input_loop, noise_path,
-)
 from mrcontrol.studies.linear.margins import _reduced
 from mrcontrol.studies.linear.noise import _channel, _h2, _used_states
+from mrcontrol.studies.linear_analysis import (
+    LINEARIZE_EPS,
+    AnalysisError,
+    hover_scenario,
+    noise_input_loop,
+    noise_path,
+)
 
 MOVE_UP_Z = {"to": [0.0, 0.0, 0.01], "duration": 1.5}
 SCENARIOS = {

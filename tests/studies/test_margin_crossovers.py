@@ -24,10 +24,14 @@ import pytest
 from scipy.optimize import brentq
 
 from mrcontrol.scenario import scenario_from_dict
-from mrcontrol.studies.linear_analysis import (
-    frequency_margins, hover_scenario, loop_margins, margin_directions, multiaxis_margins,
-)
 from mrcontrol.studies.linear.margins import _smallest
+from mrcontrol.studies.linear_analysis import (
+    frequency_margins,
+    hover_scenario,
+    loop_margins,
+    margin_directions,
+    multiaxis_margins,
+)
 
 DT = 0.002
 REL = 1e-5          # the two evaluations differ by ~1e-6 where |L| >> 1; a wrong crossover differs by far more

@@ -17,9 +17,11 @@ import pytest
 import mrcontrol as mr
 import mrcontrol.studies.analysis_report as an
 import mrcontrol.studies.linear_analysis as la
-from mrcontrol.studies.linear import limit
-from mrcontrol._format import as_printed as at_precision, parse_number as to_float, significant_digits as significant
+from mrcontrol._format import as_printed as at_precision
+from mrcontrol._format import parse_number as to_float
+from mrcontrol._format import significant_digits as significant
 from mrcontrol.scenario import scenario_from_dict
+from mrcontrol.studies.linear import limit
 
 HERE = Path(__file__).resolve().parent
 README = (HERE.parent.parent / "README.md").read_text(encoding="utf-8")

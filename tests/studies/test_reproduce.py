@@ -5,12 +5,19 @@ import json
 import matplotlib
 import numpy as np
 import pytest
-
 from figcheck import assert_readable
+
 from mrcontrol.errors import ParameterError
 from mrcontrol.studies.reproduce import (
-    ZOOM_WINDOWS, _expand, evaluate_check, figure_ids, figure_members, figure_scenario, plot_figure,
-    run_figures, thesis_figures,
+    ZOOM_WINDOWS,
+    _expand,
+    evaluate_check,
+    figure_ids,
+    figure_members,
+    figure_scenario,
+    plot_figure,
+    run_figures,
+    thesis_figures,
 )
 
 matplotlib.use("Agg")

@@ -14,9 +14,9 @@ import pytest  # noqa: E402
 from figcheck import assert_readable, problems  # noqa: E402
 
 from mrcontrol.errors import ParameterError  # noqa: E402
+from mrcontrol.plotting import plain_log_axis  # noqa: E402
 from mrcontrol.presets import NOISE_SCENARIO  # noqa: E402
 from mrcontrol.studies import frontier as fr  # noqa: E402
-from mrcontrol.plotting import plain_log_axis  # noqa: E402
 from mrcontrol.studies.filter_comparison import compare_filters, plot_comparison  # noqa: E402
 from mrcontrol.studies.frontier import plot_frontier  # noqa: E402
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
-from mrcontrol.studies import sweep as sweeps
 from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError, UnknownKeyError
 from mrcontrol.metrics import METRIC_KEYS
+from mrcontrol.studies import sweep as sweeps
 from mrcontrol.studies.sweep import parse_grid_spec, sweep, sweep_members
 
 SHORT = mr.Scenario().updated({"simulation.duration": 0.6, "sensor.noise": "uniform"})

@@ -11,8 +11,19 @@ import mrcontrol as mr
 from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError
 from mrcontrol.scenario import load_scenario
-from mrcontrol.studies.tune import (DEFAULT_BOUNDS, PENALTY, REFERENCE_SETS, WALL_GOAL, _score, evaluate_gains,
-                            scenario_toml, seed_sets, tune, tuning_markdown, write_tuning)
+from mrcontrol.studies.tune import (
+    DEFAULT_BOUNDS,
+    PENALTY,
+    REFERENCE_SETS,
+    WALL_GOAL,
+    _score,
+    evaluate_gains,
+    scenario_toml,
+    seed_sets,
+    tune,
+    tuning_markdown,
+    write_tuning,
+)
 
 NOISE = mr.Scenario().updated({"sensor.noise": "uniform", "actuator.u_max": 0.07})
 SHORT = NOISE.updated({"simulation.duration": 0.6})

@@ -11,8 +11,17 @@ import pytest
 import mrcontrol as mr
 from mrcontrol.cli import main
 from mrcontrol.scenario import load_scenario
-from mrcontrol.studies.tune import (DEFAULT_BOUNDS, NOISE_CASE, REFERENCE_SETS, _code, _printable, _score, tune,
-                                    tuning_markdown, write_tuning)
+from mrcontrol.studies.tune import (
+    DEFAULT_BOUNDS,
+    NOISE_CASE,
+    REFERENCE_SETS,
+    _code,
+    _printable,
+    _score,
+    tune,
+    tuning_markdown,
+    write_tuning,
+)
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
 TUNING, HELD = [0, 1, 2], [500, 501, 502, 503]

@@ -7,8 +7,9 @@ TSM term off, the states nothing depends on, and the pieces of the diagram it re
 the TSM term drops out of the linear model, whose dynamics are those of the TDC law alone (:func:`tdc_only`).
 """
 
-import numpy as np
 from dataclasses import replace
+
+import numpy as np
 
 from ...closed_loop import loop_connections, scenario_kalman_design
 from ...errors import MrcontrolError

@@ -7,19 +7,18 @@ from dataclasses import replace
 from typing import NamedTuple
 
 import control
-import scipy.linalg
 import numpy as np
+import scipy.linalg
 
-from ...blocks.kalman import KALMAN_COVARIANCE, KALMAN_NAME, kalman_step, measurement_variance
 from ...blocks.controller import CONTROLLER_NAME
-from ...blocks.observer import OBSERVER_COVARIANCE, OBSERVER_NAME, observer_input_gain
+from ...blocks.kalman import KALMAN_COVARIANCE, KALMAN_NAME, kalman_step, measurement_variance
 from ...blocks.kernel import subsystem_labels
-from ...blocks.plant import PLANT_NAME, PLANT_STATES
-from ...engine import plan, run_kernels
-from ...closed_loop import build_loop, initial_state, scenario_params
+from ...blocks.observer import OBSERVER_COVARIANCE, OBSERVER_NAME, observer_input_gain
 from ...blocks.physics import drag_force
-from ...blocks.plant import plant_constants
+from ...blocks.plant import PLANT_NAME, PLANT_STATES, plant_constants
 from ...blocks.trajectory import Trajectory
+from ...closed_loop import build_loop, initial_state, scenario_params
+from ...engine import plan, run_kernels
 from .common import AnalysisError, scenario_kalman_design
 
 __all__ = ["hover_scenario", "noise_off", "trim_command", "operating_point", "at_trim", "UPDATE_TOLERANCE",
