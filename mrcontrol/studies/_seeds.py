@@ -1,13 +1,21 @@
 """Noise seeds as the studies take them: a count or a list, checked once; the batches they run in
 (private)."""
 
-from collections.abc import Sized
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence, Sized
 from numbers import Integral
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from ..errors import ParameterError
 from ..limits import MAX_BATCH_BYTES, MAX_SEED, MAX_SEEDS
+
+if TYPE_CHECKING:
+    from ..scenario import Scenario
+
+_T = TypeVar("_T")
 
 __all__ = ["BYTES_PER_SAMPLE", "seed_span", "seed_list", "batch_members", "in_batches"]
 
@@ -17,7 +25,7 @@ __all__ = ["BYTES_PER_SAMPLE", "seed_span", "seed_list", "batch_members", "in_ba
 BYTES_PER_SAMPLE = 11 * 8
 
 
-def seed_span(seeds):
+def seed_span(seeds: Iterable[int]) -> str:
     """Seeds as a reader reads them: ``0–49`` for a run of consecutive seeds, ``7`` for one, else the list.
 
     Parameters
@@ -44,7 +52,8 @@ def _span(start):
     return "0 … N-1" if start == 0 else f"{start} … {start - 1} + N"
 
 
-def seed_list(seeds, name="seeds", start=0, counts_only=False, most=MAX_SEEDS):
+def seed_list(seeds: Any, name: str = "seeds", start: int = 0, counts_only: bool = False,
+              most: int | None = MAX_SEEDS) -> range | list[int]:
     """The seeds of a study: a count N means ``start … start + N - 1``, a list its distinct seeds >= 0.
 
     Parameters
@@ -79,12 +88,12 @@ def seed_list(seeds, name="seeds", start=0, counts_only=False, most=MAX_SEEDS):
     (range(0, 3), range(1000, 1002), [5, 2])
     """
     if isinstance(seeds, Integral) and not isinstance(seeds, bool):
-        if seeds < 1:
+        if int(seeds) < 1:
             raise ParameterError(f"{name} = {seeds!r}: must be >= 1 (a count N means seeds {_span(start)})")
-        if most is not None and seeds > most:
+        if most is not None and int(seeds) > most:
             raise ParameterError(f"{name} = {seeds!r}: must be 1 to {most} seeds{_which(most, '; ')}a count N "
                                  f"means seeds {_span(start)})")
-        if start + seeds - 1 > MAX_SEED:
+        if start + int(seeds) - 1 > MAX_SEED:
             raise ParameterError(f"{name} = {seeds!r}: seeds {_span(start)} pass the largest seed {MAX_SEED} "
                                  "(mrcontrol.limits.MAX_SEED)")
         out = range(start, start + int(seeds))
@@ -133,7 +142,7 @@ def _listed(seeds, name, start):
     return [int(s) for s in seeds]
 
 
-def batch_members(scenario, signals=0):
+def batch_members(scenario: Scenario, signals: int = 0) -> int:
     """The most members like ``scenario`` one batched run may hold within :data:`~mrcontrol.limits.MAX_BATCH_BYTES`.
 
     The estimate is :mod:`~mrcontrol.studies.sweep`'s: its bytes per axis, member and sample, plus 8 bytes
@@ -161,7 +170,7 @@ def batch_members(scenario, signals=0):
     return max(1, MAX_BATCH_BYTES // per_member)
 
 
-def in_batches(members, size):
+def in_batches(members: Sequence[_T], size: int) -> list[Sequence[_T]]:
     """``members`` in consecutive slices of at most ``size``: the batches of one study's run.
 
     Parameters

@@ -1,6 +1,11 @@
 """The figures of ``mrcontrol analyze``: the desired dynamics beside the sampled loop's poles, the Ḡ limit
 against the flow speed with |S|, |T|, |L|, the Bode plot of every break, and the noise paths."""
 
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
 import control
 import numpy as np
 
@@ -8,10 +13,13 @@ from .._format import num
 from ..presets import THESIS_GBARS
 from .analysis_text import break_name
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 __all__ = ["analysis_figures"]
 
 
-def analysis_figures(result):
+def analysis_figures(result: Mapping[str, Any]) -> dict[str, Figure]:
     """The figures of an analysis, by file name (without ``.png``).
 
     Parameters

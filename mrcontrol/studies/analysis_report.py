@@ -13,9 +13,12 @@ This module computes the report; its text is :mod:`~mrcontrol.studies.analysis_t
 :mod:`~mrcontrol.studies.analysis_figures`.
 """
 
+from __future__ import annotations
+
 import os
-from collections.abc import Sized
+from collections.abc import Sequence, Sized
 from dataclasses import replace
+from typing import Any
 
 import control
 import numpy as np
@@ -95,7 +98,9 @@ def _pooled_std(moments):
     return float(np.sqrt((np.sum(m2) + np.sum(n * (means - mean) ** 2)) / np.sum(n)))
 
 
-def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_SPEEDS, placements=None):
+def analyze(scenario: Scenario | None = None, out: str | os.PathLike[str] | None = None, progress: bool = True,
+            seeds: int = 20, flow_speeds: Sequence[float] = FLOW_SPEEDS,
+            placements: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the linear analysis of ``scenario`` (default: the thesis's) and optionally write the report.
 
     Parameters
@@ -132,6 +137,7 @@ def analyze(scenario=None, out=None, progress=True, seeds=20, flow_speeds=FLOW_S
              ("Gbar limit", lambda r, s: _limits(sc, r, flow_speeds)),
              ("margins", lambda r, s: _margins(sc, r, s)),
              ("noise paths", lambda r, s: _noise(sc, r, s, placements, seeds))]
+    systems: dict[str, Any]
     result, systems = {"scenario": sc.to_dict()}, {}
     with tqdm(total=len(steps), desc="analyze", disable=not progress, leave=False) as bar:
         for name, step in steps:

@@ -1,5 +1,10 @@
 """The text of ``analysis.md``: every verdict in it is computed from the analysis's numbers."""
 
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 from .._format import markdown_table, num
@@ -15,7 +20,7 @@ def _pct(a, b):
     return f"{(a / b - 1) * 100:+.2g} %"
 
 
-def analysis_markdown(r):
+def analysis_markdown(r: Mapping[str, Any]) -> str:
     """The ``analysis.md`` text: every verdict in it is computed from ``r``'s numbers.
 
     Parameters
@@ -33,7 +38,7 @@ def analysis_markdown(r):
     return "\n".join(lines)
 
 
-def break_name(key):
+def break_name(key: str) -> str:
     """Words for a break point: ``axes:x`` or ``axis x`` → "at axis x", ``vessel_frame:along`` → "along the
     vessel", ``across`` → "across the vessel".
 
@@ -154,8 +159,8 @@ def _md_margins(r):
     s = m["smallest"]
     pm = ("|L| never crosses 1 at any break: there is no gain crossover and no phase margin"
           if s["phase_margin_deg"] is None else
-          f"the smallest phase margin is {num(s['phase_margin_deg'], '°')} (broken {break_name(s['phase_margin_at'])}, at "
-          f"{num(s['gain_crossover_rad_s'])} rad/s)")
+          f"the smallest phase margin is {num(s['phase_margin_deg'], '°')} "
+          f"(broken {break_name(s['phase_margin_at'])}, at {num(s['gain_crossover_rad_s'])} rad/s)")
     if s["gain_margin"] is None:
         gm = "no phase crossover: no gain increase makes kL reach -1, so there is no gain margin"
     else:

@@ -38,8 +38,12 @@ default baseline is Fig. 3-12b.
 How the tuned settings were found, and why none meets the goal, is in ``docs/filter-tuning.md``.
 """
 
+from __future__ import annotations
+
 import math
 import time
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -62,6 +66,12 @@ from ..presets import (  # noqa: F401  (re-exported: their home is mrcontrol.pre
 from ..scenario import Scenario
 from ._seeds import batch_members, in_batches, seed_list, seed_span
 from ._stats import percentiles, summary
+
+if TYPE_CHECKING:
+    import os
+
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = [
     "NOISE_SCENARIO", "NOISE_SCENARIO_LABEL", "BASELINE_SETTINGS", "THESIS_SETTINGS", "TUNED_SETTINGS",
@@ -110,7 +120,7 @@ def _effective(sc):
     return {f"{sec}.{k}": v for sec in _SETTING_SECTIONS for k, v in d[sec].items()}
 
 
-def tv_ratio_words(ratio, is_baseline=False, short=False):
+def tv_ratio_words(ratio: float, is_baseline: bool = False, short: bool = False) -> str:
     """A TV ratio (baseline median TV / the row's) in words a reader reads right at a glance.
 
     A ratio above 1 means the row chatters less than the baseline (better), below 1 more (worse); the
@@ -183,7 +193,7 @@ def _base(scenario, label):
     return base, label
 
 
-def check_placements(placements):
+def check_placements(placements: str | Sequence[str] | None) -> list[str]:
     """The placements to run, checked: every placement for None, one for a name, else a list of names.
 
     Parameters
@@ -256,7 +266,9 @@ def _jobs(base, settings, label, run):
     return jobs
 
 
-def compare_filters(scenario=None, seeds=50, placements=None, settings="scenario", progress=True, label=None):
+def compare_filters(scenario: Scenario | None = None, seeds: Any = 50, placements: Sequence[str] | None = None,
+                    settings: str | Mapping[str, Any] = "scenario", progress: bool = True,
+                    label: str | None = None) -> dict[str, Any]:
     """Run ``scenario`` under every filter placement over the seeds ``0 … seeds-1``.
 
     Parameters
@@ -388,7 +400,7 @@ def _settings_lines(result):
     return lines
 
 
-def comparison_markdown(result):
+def comparison_markdown(result: Mapping[str, Any]) -> str:
     """The ``comparison.md`` text of a :func:`compare_filters` result.
 
     Parameters
@@ -440,7 +452,7 @@ _MARKERS = ("o", "s", "^", "v", "D", "P", "X", "<", ">", "h")
 
 
 #: Ticks per decade of a plain log axis, densest first: the densest whose labels do not touch is used.
-def plot_comparison(result, ax=None):
+def plot_comparison(result: Mapping[str, Any], ax: Axes | None = None) -> Figure:
     """Tracking error against chattering: one point per placement (median, 5–95 % bars); a Figure.
 
     Both axes are logarithmic with plain-number ticks; each placement has its own colour and marker, named
@@ -491,7 +503,7 @@ def plot_comparison(result, ax=None):
     return fig
 
 
-def write_comparison(result, out_dir):
+def write_comparison(result: Mapping[str, Any], out_dir: str | os.PathLike[str]) -> dict[str, str]:
     """Write ``comparison.json``, ``comparison.md`` and ``comparison.png`` into ``out_dir``.
 
     All three are rendered in memory first, then each is written whole or not at all (a temporary file

@@ -24,12 +24,15 @@ took 4.5 minutes on two shared cores; ``mrcontrol compare-filters --frontier`` w
 :func:`write_frontier`'s files.
 """
 
+from __future__ import annotations
+
 import csv
 import io
 import math
 import os
 import time
-from collections.abc import Sized
+from collections.abc import Mapping, Sequence, Sized
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -47,6 +50,9 @@ from ..scenario import Scenario
 from ._seeds import seed_span
 from .filter_comparison import check_placements
 from .tune import DEFAULT_BOUNDS, PENALTY, evaluate_gains, search_gains, seed_sets
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["DEFAULT_CAPS", "MIN_HELD_OUT", "FILTER_BOUNDS", "FIXED_SETTINGS", "POPSIZE", "WALL_MM",
            "pareto_flags", "frontier_seeds", "frontier", "frontier_markdown", "frontier_csv", "plot_frontier",
@@ -76,7 +82,7 @@ FIXED_SETTINGS = {"kalman": {"controller.acceleration_estimate": "central"},
 POPSIZE = 5
 
 
-def pareto_flags(p95, tv):
+def pareto_flags(p95: Sequence[float], tv: Sequence[float]) -> list[bool]:
     """Which points are Pareto-optimal: no other point has both a lower p95 peak and a lower median TV.
 
     Parameters
@@ -118,7 +124,7 @@ def _check_caps(caps):
     return sorted(caps)
 
 
-def check_budget(budget, name="budget"):
+def check_budget(budget: int, name: str = "budget") -> int:
     """``budget``, candidate sets per search, checked: an integer from 1 to
     :data:`~mrcontrol.limits.MAX_BUDGET`.
 
@@ -150,8 +156,9 @@ def _check_seed(seed, caps):
     return seed
 
 
-def frontier_seeds(tuning_seeds, held_out_seeds, names=("tuning_seeds", "held_out_seeds"), *,
-                   _min_held_out=MIN_HELD_OUT):
+def frontier_seeds(tuning_seeds: int | Sequence[int], held_out_seeds: int | Sequence[int],
+                   names: tuple[str, str] = ("tuning_seeds", "held_out_seeds"), *,
+                   _min_held_out: int = MIN_HELD_OUT) -> tuple[list[int], list[int]]:
     """The tuning and held-out seed lists of :func:`frontier`, checked: valid, disjoint, enough held out.
 
     Parameters
@@ -304,8 +311,11 @@ def _rows(points, metrics):
     return rows, fronts, base
 
 
-def frontier(scenario=None, placements=None, tuning_seeds=20, held_out_seeds=MIN_HELD_OUT, caps=DEFAULT_CAPS,
-             budget=200, progress=True, *, observer_prior="none", seed=0, label=None, _min_held_out=MIN_HELD_OUT):
+def frontier(scenario: Scenario | None = None, placements: Sequence[str] | None = None,
+             tuning_seeds: int | Sequence[int] = 20, held_out_seeds: int | Sequence[int] = MIN_HELD_OUT,
+             caps: Sequence[float] = DEFAULT_CAPS, budget: int = 200, progress: bool = True, *,
+             observer_prior: str = "none", seed: int = 0, label: str | None = None,
+             _min_held_out: int = MIN_HELD_OUT) -> dict[str, Any]:
     """Tune every placement per cap on the tuning seeds; judge them, the thesis's sets and the baseline on
     disjoint held-out seeds.
 
@@ -398,7 +408,7 @@ def _flat(r):
             "settings": "; ".join(f"{k}={v}" for k, v in r["settings"].items())}
 
 
-def frontier_csv(r):
+def frontier_csv(r: Mapping[str, Any]) -> str:
     """CSV text of a :func:`frontier` result: one row per judged point (mm, T/m, fractions).
 
     Parameters
@@ -418,7 +428,7 @@ def frontier_csv(r):
     return buf.getvalue()
 
 
-def frontier_markdown(r):
+def frontier_markdown(r: Mapping[str, Any]) -> str:
     """The ``frontier.md`` text of a :func:`frontier` result: held-out numbers only.
 
     Parameters
@@ -489,7 +499,7 @@ def _distinct(r, labels):
     return [_merged_label(pts) for pts in groups.values()]
 
 
-def pareto_lines(r):
+def pareto_lines(r: Mapping[str, Any]) -> list[str]:
     """The command line's lines of the points Pareto-optimal over all placements, each distinct point once.
 
     Caps whose searches kept the same set are one point (judged once, the same numbers): it is printed
@@ -506,7 +516,7 @@ def pareto_lines(r):
         ``Pareto: <point> p95 peak … mm, median TV … T/m, <factor>× better than (below) the baseline,
         wall contact … %``, in the order of ``r["points"]``.
     """
-    groups = {}
+    groups: dict[Any, list[dict[str, Any]]] = {}
     for p in r["points"]:
         if p["pareto"]:
             groups.setdefault(_settings_key(p), []).append(p)
@@ -565,7 +575,7 @@ def _legend_handles(r, colors):
         Line2D([], [], color="C3", ls="--", lw=1.2, label=f"wall {WALL_MM:g} mm")]
 
 
-def plot_frontier(r, ax=None):
+def plot_frontier(r: Mapping[str, Any], ax: Any = None) -> Figure:
     """The frontier in two panels sharing the median TV axis (T/m, log): the held-out p95 peak (mm, log)
     above, with each placement's front, the thesis's sets (stars), the baseline (X), the points
     Pareto-optimal over all placements (black rings) and the 0.7 mm wall; the held-out wall-contact
@@ -628,7 +638,7 @@ def plot_frontier(r, ax=None):
     return fig
 
 
-def write_frontier(r, out):
+def write_frontier(r: Mapping[str, Any], out: str | os.PathLike[str]) -> dict[str, str]:
     """Write ``frontier.json``, ``frontier.md``, ``frontier.csv`` and ``frontier.png`` into ``out``.
 
     Everything is rendered in memory first, then each file is written whole or not at all (a temporary

@@ -22,8 +22,12 @@ the thesis does not say which it plotted. A figure's verdict is ``pass`` when al
 the true error, ``pass (measured error)`` when they pass only on the measured one, else ``FAIL``.
 """
 
+from __future__ import annotations
+
 import os
 import re
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -40,13 +44,17 @@ from ..thesis_data import thesis_figures
 from ._seeds import batch_members
 from ._stats import summary
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+    from numpy.typing import ArrayLike
+
 __all__ = ["thesis_figures", "figure_ids", "figure_scenario", "figure_members", "extra_metrics", "evaluate_check",
            "run_figures", "plot_figure", "reproduce", "results_markdown"]
 
 VERDICTS = ("pass", "pass (measured error)", "FAIL")
 
 
-def figure_ids():
+def figure_ids() -> list[str]:
     """All figure ids, in thesis order (``"3-4a"``, …).
 
     Examples
@@ -76,7 +84,7 @@ def _expand(requested):
     return out
 
 
-def figure_scenario(fig_id, base=None, seed=None):
+def figure_scenario(fig_id: str, base: Scenario | None = None, seed: int | None = None) -> Scenario:
     """The :class:`~mrcontrol.scenario.Scenario` of a thesis figure (``base`` defaults to the thesis's).
 
     Parameters
@@ -112,7 +120,7 @@ def figure_scenario(fig_id, base=None, seed=None):
     return (base or Scenario()).updated(changes)
 
 
-def figure_members(fig_id, seeds=None):
+def figure_members(fig_id: str, seeds: int | None = None) -> list[Scenario]:
     """The scenarios :func:`run_figures` runs for a figure: one for a noise-free figure, else one per seed.
 
     Parameters
@@ -140,7 +148,8 @@ def figure_members(fig_id, seeds=None):
     return [figure_scenario(fig_id, seed=s) for s in range(seeds or n_seeds)]
 
 
-def extra_metrics(t, p_d, p, u_sat, scenario):
+def extra_metrics(t: np.ndarray, p_d: ArrayLike, p: ArrayLike, u_sat: ArrayLike,
+                  scenario: Scenario) -> dict[str, np.ndarray]:
     """Figure-specific metrics beyond ``metrics.json``, for one run or a batch (arrays ``(n_axes, *B, n_t)``).
 
     * ``windup_excursion_mm``: −``error_min_mm``, how far the bead overshoots above the target;
@@ -175,7 +184,8 @@ def extra_metrics(t, p_d, p, u_sat, scenario):
     }
 
 
-def evaluate_check(check, values, ref_values=None, ranges=None):
+def evaluate_check(check: Mapping[str, Any], values: Mapping[str, Any], ref_values: Any = None,
+                   ranges: Any = None) -> dict[str, Any]:
     """Evaluate one check; returns a dict with ``metric``, ``ours``, ``target``, ``criterion``, ``passed``.
 
     Parameters
@@ -214,12 +224,14 @@ def evaluate_check(check, values, ref_values=None, ranges=None):
 def _bound(check, ours):
     """A check against a fixed value or range (``equals``, ``range``, ``at_most``, ``above``), else None."""
     if "equals" in check:
-        return {"target": check["equals"], "criterion": f"== {check['equals']}", "passed": bool(ours == check["equals"])}
+        return {"target": check["equals"], "criterion": f"== {check['equals']}",
+                "passed": bool(ours == check["equals"])}
     if "range" in check:
         lo, hi = check["range"]
         return {"target": [lo, hi], "criterion": f"in [{lo:g}, {hi:g}]", "passed": bool(lo <= ours <= hi)}
     if "at_most" in check:
-        return {"target": check["at_most"], "criterion": f"< {check['at_most']:g}", "passed": bool(ours < check["at_most"])}
+        return {"target": check["at_most"], "criterion": f"< {check['at_most']:g}",
+                "passed": bool(ours < check["at_most"])}
     if "above" in check:
         return {"target": check["above"], "criterion": f"> {check['above']:g}", "passed": bool(ours > check["above"])}
     return None
@@ -299,7 +311,7 @@ def _check_memory(ids, rows, seeds):
                                  f"{fits} seeds")
 
 
-def run_figures(ids, progress=True, seeds=None):
+def run_figures(ids: Sequence[str], progress: bool = True, seeds: int | None = None) -> dict[str, dict[str, Any]]:
     """Simulate the figures ``ids`` (and those their checks refer to).
 
     Parameters
@@ -322,6 +334,7 @@ def run_figures(ids, progress=True, seeds=None):
     _check_seeds(seeds)
     rows = _rows()
     out = {}
+    res: Any                 # a BatchResult for a noise figure, else a SimulationResult
     needed = _needed(ids, rows)
     _check_memory(needed, rows, seeds)
     bar = tqdm(needed, desc="reproduce", unit="fig", disable=not progress, leave=False)
@@ -351,7 +364,7 @@ def _evaluate(ids, runs):
     for i in ids:
         row, run = rows[i], runs[i]
 
-        def checks_on(vkey, rkey):
+        def checks_on(vkey, rkey, run=run, row=row):
             return [evaluate_check(c, run[vkey] if run[vkey] is not None else run["values"],
                                    runs[c["ref"]][vkey] or runs[c["ref"]]["values"] if "ref" in c else None,
                                    run[rkey] if run[rkey] is not None else run["ranges"])
@@ -383,7 +396,7 @@ def _fmt(v):
     return str(v) if v is None else num(v)
 
 
-def results_markdown(table, source):
+def results_markdown(table: Mapping[str, Mapping[str, Any]], source: str) -> str:
     """The ``results.md`` text of an evaluated table.
 
     Parameters
@@ -464,7 +477,7 @@ _NOTES = (
 ZOOM_WINDOWS = {"3-4c": (2.5, 2.56)}
 
 
-def plot_figure(fig_id, run):
+def plot_figure(fig_id: str, run: Mapping[str, Any]) -> Figure:
     """The figure ``reproduce`` writes as ``fig_<id>.png``: the row's plot kind, titled with the figure and
     its run (for a noise figure, seed 0 drawn over the band of the seeds), a zoom inset where the command
     chatters (:data:`ZOOM_WINDOWS`).
@@ -488,7 +501,8 @@ def plot_figure(fig_id, run):
                     zoom=ZOOM_WINDOWS.get(fig_id))
 
 
-def reproduce(figures=None, out=None, progress=True, seeds=None):
+def reproduce(figures: Sequence[str] | None = None, out: str | os.PathLike[str] | None = None, progress: bool = True,
+              seeds: int | None = None) -> dict[str, dict[str, Any]]:
     """Rebuild thesis figures, compare with the reported values and optionally write the outputs.
 
     Parameters

@@ -14,12 +14,15 @@ the seeds' band and the metric's limit), :func:`heatmap` for two, :func:`heatmap
 fits and returns its name with a line saying why.
 """
 
+from __future__ import annotations
+
 import contextlib
 import itertools
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor, as_completed
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -93,7 +96,7 @@ def _range(key, text, integer):
     return [int(round(v)) for v in values]
 
 
-def parse_grid_spec(spec, scenario=None):
+def parse_grid_spec(spec: str, scenario: Scenario | None = None) -> tuple[str, list[Any]]:
     """Parse ``key=start:stop:num`` (``num`` values, linearly spaced, ends included) or ``key=v1,v2,…``.
 
     The key must be a scenario key (checked against ``scenario``, default the thesis's). Values are
@@ -124,7 +127,8 @@ def parse_grid_spec(spec, scenario=None):
     key, _, text = spec.partition("=")
     key, text = key.strip(), text.strip()
     if not key:
-        raise ParameterError(f"--grid {spec!r}: the KEY before '=' is empty; must be KEY=START:STOP:NUM or KEY=V1,V2,...")
+        raise ParameterError(f"--grid {spec!r}: the KEY before '=' is empty; "
+                             "must be KEY=START:STOP:NUM or KEY=V1,V2,...")
     scenario = Scenario() if scenario is None else scenario
     _check_key(key, scenario, "--grid")
     if not text:
@@ -230,7 +234,8 @@ def _check_count(lists, seeds):
                              "(split it, or give fewer values or seeds)")
 
 
-def sweep_members(scenario, grid, seeds=None):
+def sweep_members(scenario: Scenario, grid: Mapping[str, Any],
+                  seeds: Any = None) -> list[tuple[dict[str, Any], int, Scenario]]:
     """The member scenarios and their swept values: ``[(values dict, seed, Scenario), …]``.
 
     ``seeds`` is a count N (seeds 0 … N-1), a list of distinct seeds, or None: each member keeps the seed
@@ -286,7 +291,7 @@ def _check_read(keys, members):
                                  f"{' or '.join(readers)}: set one, or sweep it too")
 
 
-def run_members(scenarios):
+def run_members(scenarios: Sequence[Scenario]) -> dict[str, list[Any]]:
     """Simulate a list of structurally equal scenarios in one batch; returns the metrics as lists.
 
     Parameters
@@ -360,7 +365,9 @@ def _run(members, chunks, executor, bar):
     return results
 
 
-def sweep(scenario=None, grid=None, seeds=None, executor=None, batch_size=BATCH_SIZE, progress=False):
+def sweep(scenario: Scenario | None = None, grid: Mapping[str, Any] | None = None,
+          seeds: int | Sequence[int] | None = None, executor: Executor | None = None, batch_size: int = BATCH_SIZE,
+          progress: bool = False) -> SweepTable:
     """Run the product of ``grid`` and ``seeds`` and return a :class:`SweepTable`.
 
     Parameters
@@ -411,7 +418,8 @@ def _store(results, chunk, metrics):
 _PICTURES = {1: "lineplot.png", 2: "heatmap.png", 3: "heatmaps.png"}
 
 
-def write_sweep(table, out, metric="peak_abs_error_mm", mark=None, scenario=None):
+def write_sweep(table: SweepTable, out: str | os.PathLike[str], metric: str = "peak_abs_error_mm",
+                mark: Sequence[Any] | None = None, scenario: Scenario | None = None) -> dict[str, Any]:
     """Write ``sweep.csv``, ``sweep.json`` and the sweep's picture into ``out``; say which picture.
 
     The picture follows the grid: one key, ``lineplot.png`` (:func:`lineplot`, the metric against the

@@ -7,9 +7,12 @@ grey and marked D, where one touched the wall marked W, and the scenario's own p
 legend lies off the data, below the axes.
 """
 
+from __future__ import annotations
+
 import itertools
 import math
 from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +23,10 @@ from ..metrics import METRIC_KEYS, METRIC_LABELS, metric_name
 from ..scenario import Scenario
 from ._stats import percentiles
 from .sweep_table import SweepTable, check_scenario, current_value, hashable, swept_keys
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["heatmap", "heatmap_grid", "lineplot"]
 
@@ -42,7 +49,8 @@ _BAND_SEEDS = 10
 _WALL_METRICS = ("peak_abs_error_mm", "transient_peak_mm", "error_max_mm", "hold_max_mm")
 
 
-def heatmap(table, x, y, metric="peak_abs_error_mm", mark=None, title=None, ax=None, mark_label=None):
+def heatmap(table: SweepTable, x: str, y: str, metric: str = "peak_abs_error_mm", mark: tuple[Any, Any] | None = None,
+            title: str | None = None, ax: Axes | None = None, mark_label: str | None = None) -> Figure:
     """A heat map of the median of ``metric`` over seeds on the grid ``x`` × ``y``.
 
     Cells where any seed diverged are grey and marked ``D``; cells where a seed touched the wall (but
@@ -149,7 +157,8 @@ def _draw_map(ax, cells, keys, metric, norm, mark, label, max_ticks=12):
                         "a seed touched the wall"))
     if div.any():
         grey = Line2D([], [], ls="", marker="s", ms=12, mfc="0.85", mec="0.6")
-        handles.append(((grey, Line2D([], [], ls="", marker=r"$\mathrm{D}$", ms=7, color="C3")), "a seed diverged (grey)"))
+        handles.append(((grey, Line2D([], [], ls="", marker=r"$\mathrm{D}$", ms=7, color="C3")),
+                        "a seed diverged (grey)"))
     return im, handles
 
 
@@ -321,8 +330,9 @@ def _edges(v):
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
 
 
-def heatmap_grid(table, x, y, metric="peak_abs_error_mm", mark=None, max_panels=PANELS, title=None,
-                 mark_label=None):
+def heatmap_grid(table: SweepTable, x: str, y: str, metric: str = "peak_abs_error_mm",
+                 mark: Any = None, max_panels: int = PANELS, title: str | None = None,
+                 mark_label: str | None = None) -> Figure:
     """Small multiples of a sweep over three keys or more: a heat map over ``x`` × ``y`` per value of the others.
 
     One panel per combination of the other swept keys' values (in the grid's order, at most
@@ -372,6 +382,7 @@ def heatmap_grid(table, x, y, metric="peak_abs_error_mm", mark=None, max_panels=
                              sharey=True, constrained_layout=True, squeeze=False)
     label = _mark_label(keys, [mark[k] for k in keys]) if mark is not None and mark_label is None \
         else literal_text(mark_label or "")
+    handles: dict[str, Any]
     handles, starred, im = {}, False, None
     for ax, combo, c in zip(axes.flat, combos, cells):
         here = mark is not None and all(hashable(mark[k]) == hashable(v) for k, v in zip(others, combo))
@@ -418,12 +429,14 @@ def _check_grid_args(keys, others, mark, max_panels):
 
 def _grid_title(metric, cells, others, shown, total):
     n = max(c[5] for c in cells)
-    head = f"{metric_name(metric)}, median over {n} seed{'s' if n != 1 else ''} per cell; one panel per {', '.join(others)}"
+    head = (f"{metric_name(metric)}, median over {n} seed{'s' if n != 1 else ''} per cell; "
+            f"one panel per {', '.join(others)}")
     return head + (f"\n(the first {shown} of {total} panels)" if shown < total else "")
 
 
-def lineplot(table, x, metric="peak_abs_error_mm", mark=None, scenario=None, title=None, ax=None,
-             mark_label=None):
+def lineplot(table: SweepTable, x: str, metric: str = "peak_abs_error_mm", mark: Any = None,
+             scenario: Scenario | None = None, title: str | None = None, ax: Axes | None = None,
+             mark_label: str | None = None) -> Figure:
     """The median of ``metric`` over seeds against the one swept key ``x``, with the seeds' band.
 
     The band is the seeds' range (min to max) with fewer than 10 seeds per point, else their 5-95 %;
@@ -482,7 +495,8 @@ def lineplot(table, x, metric="peak_abs_error_mm", mark=None, scenario=None, tit
     _flag_points(ax, pos, med, stats)
     _limit_line(ax, metric, x, xs, pos, scenario)
     if mark is not None:
-        _mark_line(ax, x, mark, xs, pos, ticks, _mark_label((x,), (mark,)) if mark_label is None else literal_text(mark_label))
+        _mark_line(ax, x, mark, xs, pos, ticks,
+                   _mark_label((x,), (mark,)) if mark_label is None else literal_text(mark_label))
     _line_axes(ax, pos, ticks, med, lo, hi)
     if not np.isfinite(med).any():        # nothing finite to autoscale on: the grid's span
         ax.set_xlim(*((pos[0] - 0.5, pos[-1] + 0.5) if ticks is not None else _edges(pos)[[0, -1]]))

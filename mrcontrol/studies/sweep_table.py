@@ -4,10 +4,14 @@ Also the small helpers the sweep and its pictures share: a grid value made hasha
 scenario, the scenario check.
 """
 
+from __future__ import annotations
+
 import csv
 import io
 import json
 import math
+from collections.abc import Hashable, Iterable, Iterator
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 
@@ -16,13 +20,16 @@ from ..errors import ParameterError, UnknownKeyError
 from ..metrics import METRIC_KEYS
 from ..scenario import Scenario
 
+if TYPE_CHECKING:
+    import pandas
+
 __all__ = ["SweepTable", "swept_keys", "hashable", "current_value", "check_scenario"]
 
 
 class SweepTable:
     """A tidy table: ``rows`` is a list of dicts, all with the keys ``columns``."""
 
-    def __init__(self, rows, columns):
+    def __init__(self, rows: Iterable[dict[str, Any]], columns: Iterable[str]) -> None:
         """A table of ``rows``, each a dict with the keys ``columns``.
 
         Parameters
@@ -41,10 +48,16 @@ class SweepTable:
         self.rows = list(rows)
         self.columns = list(columns)
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.rows)
 
-    def __getitem__(self, i):
+    @overload
+    def __getitem__(self, i: int | np.integer) -> dict[str, Any]: ...
+
+    @overload
+    def __getitem__(self, i: slice) -> list[dict[str, Any]]: ...
+
+    def __getitem__(self, i: int | np.integer | slice) -> dict[str, Any] | list[dict[str, Any]]:
         """Row ``i`` (a dict; negative counts from the end), or a list of rows for a slice."""
         if isinstance(i, slice):
             return self.rows[i]
@@ -56,16 +69,16 @@ class SweepTable:
                                  + (f", 0 to {len(self.rows) - 1}" if self.rows else ""))
         return self.rows[i]
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[dict[str, Any]]:
         return iter(self.rows)
 
-    def column(self, name):
+    def column(self, name: str) -> np.ndarray:
         """One column as a numpy array."""
         if name not in self.columns:
             raise UnknownKeyError(f"column {name!r}: not in the table; columns are {', '.join(self.columns)}")
         return np.array([r[name] for r in self.rows])
 
-    def to_csv(self):
+    def to_csv(self) -> str:
         """CSV text with a header row, one cell per column in every row.
 
         Floats keep every digit (``repr``), NaN is an empty cell, booleans are ``true``/``false``, and a
@@ -85,11 +98,11 @@ class SweepTable:
         writer.writerows([_csv_cell(r[c]) for c in self.columns] for r in self.rows)
         return buf.getvalue()
 
-    def to_records(self):
+    def to_records(self) -> list[dict[str, Any]]:
         """The rows as plain dicts (JSON-ready)."""
         return [dict(r) for r in self.rows]
 
-    def to_pandas(self):
+    def to_pandas(self) -> pandas.DataFrame:
         """A ``pandas.DataFrame`` of the table, one row per member (``pip install 'mrcontrol[tables]'``).
 
         Raises
@@ -99,12 +112,12 @@ class SweepTable:
         """
         return _io.pandas_module().DataFrame(self.rows, columns=self.columns)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         keys = [c for c in self.columns if c != "seed" and c not in METRIC_KEYS]
         return (f"<SweepTable {len(self.rows)} rows; grid {', '.join(keys) or '(none)'}; "
                 f"{sum(c in METRIC_KEYS for c in self.columns)} metrics>")
 
-    def _repr_html_(self):
+    def _repr_html_(self) -> str | None:
         # Jupyter's rich display: pandas's table where pandas is installed, else the text repr.
         try:
             return self.to_pandas()._repr_html_()
@@ -135,7 +148,7 @@ def _json_value(v):
     return v
 
 
-def current_value(key, scenario):
+def current_value(key: str, scenario: Scenario) -> Any:
     """The key's value in the scenario (:meth:`~mrcontrol.scenario.Scenario.value`), or None.
 
     Parameters
@@ -151,7 +164,7 @@ def current_value(key, scenario):
         return None
 
 
-def hashable(v):
+def hashable(v: Any) -> Hashable:
     """A grid value as a dict key or set member: lists as tuples, an unhashable value as its repr.
 
     Parameters
@@ -177,7 +190,7 @@ def hashable(v):
     return v
 
 
-def check_scenario(scenario):
+def check_scenario(scenario: object) -> None:
     """Refuse anything but a :class:`~mrcontrol.scenario.Scenario`, naming the fix.
 
     Parameters
@@ -195,7 +208,7 @@ def check_scenario(scenario):
                              "mrcontrol.load_scenario first")
 
 
-def swept_keys(table):
+def swept_keys(table: SweepTable) -> list[str]:
     """The grid's keys of a sweep table: every column but ``seed`` and the metrics, in the table's order.
 
     Parameters

@@ -17,9 +17,13 @@ default TV bound is its median on the tuning seeds, and it is judged on the held
 result, which the report compares with it. Without one, the start and the bound are Fig. 3-12b's.
 """
 
+from __future__ import annotations
+
 import os
 import re
 import unicodedata
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from scipy.optimize import differential_evolution
@@ -40,8 +44,8 @@ from ._stats import percentiles
 from .linear_analysis import desired_dynamics
 
 __all__ = ["TUNED_KEYS", "DEFAULT_BOUNDS", "LOG_KEYS", "REFERENCE_SETS", "VALIDATION_START", "WALL_GOAL",
-           "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "check_search", "evaluate_gains", "search_gains", "seed_sets", "tune",
-           "tuning_markdown", "scenario_toml", "write_tuning"]
+           "WALL_MARGIN_MM", "TAIL_Z", "BATCH_MEMBERS", "check_search", "evaluate_gains", "search_gains", "seed_sets",
+           "tune", "tuning_markdown", "scenario_toml", "write_tuning"]
 
 #: The gains the search varies, as dotted scenario keys.
 TUNED_KEYS = ("controller.Gbar", "controller.Ktsm", "controller.gamma", "controller.lam", "controller.Kd",
@@ -67,7 +71,8 @@ WALL_MARGIN_MM = 0.02
 TAIL_Z = float(ndtri(0.99))
 
 
-def seed_sets(seeds, validation_seeds, names=("seeds", "validation_seeds")):
+def seed_sets(seeds: int | Sequence[int], validation_seeds: int | Sequence[int],
+              names: tuple[str, str] = ("seeds", "validation_seeds")) -> tuple[list[int], list[int]]:
     """The tuning and held-out seed lists, checked to be valid and disjoint.
 
     Parameters
@@ -105,7 +110,8 @@ def seed_sets(seeds, validation_seeds, names=("seeds", "validation_seeds")):
     return tuning, held
 
 
-def evaluate_gains(scenario, gain_sets, seeds):
+def evaluate_gains(scenario: Scenario, gain_sets: Sequence[Mapping[str, Any]],
+                   seeds: int | Sequence[int]) -> list[dict[str, Any]]:
     """Metrics of each gain set over the seeds, from one batched run.
 
     Parameters
@@ -207,7 +213,9 @@ def _check_margin(margin):
     return float(margin)
 
 
-def search_gains(scenario, seeds, bounds, score, maxiter, popsize, seed, bar, start=None):
+def search_gains(scenario: Scenario, seeds: Sequence[int], bounds: Mapping[str, tuple[float, float]],
+                 score: Callable[[dict[str, Any]], float], maxiter: int, popsize: int, seed: int, bar: tqdm,
+                 start: Mapping[str, Any] | None = None) -> tuple[dict[str, Any], float, int]:
     """Run scipy's ``differential_evolution`` over ``bounds`` from ``start``, each generation one batched
     run of every candidate on every seed (:func:`evaluate_gains`).
 
@@ -284,8 +292,11 @@ def _judged(metrics, seeds):
                                                                     and not metrics["diverged_any"])}
 
 
-def tune(scenario=None, seeds=20, validation_seeds=1000, bounds=None, tv_bound=None,
-         wall_margin_mm=WALL_MARGIN_MM, maxiter=25, popsize=10, seed=0, progress=True, source=None):
+def tune(scenario: Scenario | None = None, seeds: int | Sequence[int] = 20,
+         validation_seeds: int | Sequence[int] = 1000, bounds: Mapping[str, tuple[float, float]] | None = None,
+         tv_bound: float | None = None, wall_margin_mm: float = WALL_MARGIN_MM, maxiter: int = 25,
+         popsize: int = 10, seed: int = 0, progress: bool = True,
+         source: str | bytes | os.PathLike[Any] | None = None) -> dict[str, Any]:
     """Search the gains of ``scenario`` on the tuning seeds; judge them, the starting point and the thesis's
     on held-out seeds.
 
@@ -426,7 +437,8 @@ def _judge(scenario, best, seeds, held, refs, bar):
             "scenario": final.to_dict()}
 
 
-def check_search(maxiter, popsize, seed, names=("maxiter", "popsize", "seed")):
+def check_search(maxiter: int, popsize: int, seed: int,
+                 names: tuple[str, str, str] = ("maxiter", "popsize", "seed")) -> None:
     """Check the search's counts against their limits; raise :class:`ParameterError` naming the first bad one.
 
     Parameters
@@ -559,7 +571,7 @@ def _kept(r):
     return all(np.isclose(x, s["gains"][k], rtol=1e-9, atol=0) for k, x in r["gains"].items())
 
 
-def tuning_markdown(r):
+def tuning_markdown(r: Mapping[str, Any]) -> str:
     """The ``tuning.md`` text of a :func:`tune` result: held-out numbers only.
 
     It names the scenario file (if any), says which TV bound the search kept and where it came from, and
@@ -592,7 +604,7 @@ def tuning_markdown(r):
     return "\n".join(lines + _table(r) + ["", _verdict(r), ""])
 
 
-def write_tuning(r, out):
+def write_tuning(r: Mapping[str, Any], out: str | os.PathLike[str]) -> dict[str, str]:
     """Write ``tuning.json``, ``tuning.md`` and ``tuned.toml`` (the tuned scenario) into ``out``.
 
     Parameters
@@ -612,5 +624,6 @@ def write_tuning(r, out):
              "toml": os.path.join(out, "tuned.toml")}
     _io.write_json(paths["json"], r)
     _io.write_text(paths["md"], tuning_markdown(r))
-    _io.write_text(paths["toml"], scenario_toml(r["scenario"], header="mrcontrol scenario (SI units), written by mrcontrol tune"))
+    _io.write_text(paths["toml"], scenario_toml(r["scenario"],
+                                                header="mrcontrol scenario (SI units), written by mrcontrol tune"))
     return paths

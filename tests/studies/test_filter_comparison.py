@@ -341,7 +341,8 @@ def test_settings_table():
         sc = NOISE_SCENARIO.updated({k: v for k, v in s.items() if k != "source"})
         assert sc.filter.placement == p
     t = THESIS_SETTINGS
-    assert (t["none"]["controller.Gbar"], t["none"]["controller.Ktsm"], t["none"]["controller.gamma"]) == (0.0002, 370.0, 0.6)
+    assert (t["none"]["controller.Gbar"], t["none"]["controller.Ktsm"],
+            t["none"]["controller.gamma"]) == (0.0002, 370.0, 0.6)
     assert (t["feedback"]["controller.Gbar"], t["feedback"]["controller.Ktsm"]) == (0.001, 400.0)
     assert (t["command"]["controller.Gbar"], t["command"]["controller.Ktsm"]) == (0.0005, 100.0)
     for p in ("velocity", "acceleration"):

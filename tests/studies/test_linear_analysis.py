@@ -90,7 +90,7 @@ def test_linearised_plant_matches_finite_difference_step():
     plant = mr.sampled_plant(h.bead, h.blood, h.up, 1, L)
     x0, u0 = np.array([0.0, 0.0]), np.array([trim_command(h)[0], -0.045, 0.0])
     lin = control.linearize(plant, x0, u0)
-    for i, dx in enumerate([np.array([1e-7, 0.0]), np.array([0.0, 1e-6])]):
+    for dx in [np.array([1e-7, 0.0]), np.array([0.0, 1e-6])]:
         step = plant.dynamics(0.0, x0 + dx, u0) - plant.dynamics(0.0, x0, u0)
         np.testing.assert_allclose(step, lin.A @ dx, rtol=1e-6, atol=1e-14)
     du = np.array([1e-4, 0.0, 0.0])

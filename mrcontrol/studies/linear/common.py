@@ -7,12 +7,18 @@ TSM term off, the states nothing depends on, and the pieces of the diagram it re
 the TSM term drops out of the linear model, whose dynamics are those of the TDC law alone (:func:`tdc_only`).
 """
 
+from __future__ import annotations
+
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...closed_loop import loop_connections, scenario_kalman_design
 from ...errors import MrcontrolError
+
+if TYPE_CHECKING:
+    from ...scenario import Scenario
 
 __all__ = ["AnalysisError", "LINEARIZE_EPS", "tdc_only", "dead_states", "loop_connections", "scenario_kalman_design"]
 
@@ -28,7 +34,7 @@ class AnalysisError(MrcontrolError, ValueError):
     """The analysis cannot be done for this scenario (no operating point, an unstable loop, …)."""
 
 
-def tdc_only(scenario):
+def tdc_only(scenario: Scenario) -> Scenario:
     """The scenario with the TSM term off (``controller.Ktsm = 0``): the loop the linear model describes.
 
     Parameters
@@ -42,7 +48,7 @@ def tdc_only(scenario):
     return replace(scenario, controller=replace(scenario.controller, Ktsm=0.0))
 
 
-def dead_states(A, C):
+def dead_states(A: np.ndarray, C: np.ndarray) -> list[int]:
     """Indices of states nothing depends on (no other state, no output), removed repeatedly.
 
     Parameters

@@ -1,12 +1,16 @@
 """The desired error dynamics (eq. 2-9) and the sliding manifold (eq. 2-20) as transfer functions."""
 
+from __future__ import annotations
+
+from typing import Any
+
 import control
 import numpy as np
 
 __all__ = ["desired_dynamics", "sliding_manifold"]
 
 
-def desired_dynamics(Kd, Kp):
+def desired_dynamics(Kd: float, Kp: float) -> dict[str, Any]:
     """The desired error dynamics s² + K_d s + K_p (eq. 2-9) as a transfer function and its numbers.
 
     Parameters
@@ -37,7 +41,7 @@ def desired_dynamics(Kd, Kp):
             "damping_ratio": zeta, "settling_time": float(info["SettlingTime"])}
 
 
-def sliding_manifold(Kd, Kp):
+def sliding_manifold(Kd: float, Kp: float) -> control.TransferFunction:
     """The sliding variable of eq. 2-20, x = ė + K_d e + K_p ∫e, as the transfer function e → x.
 
     ``(s² + K_d s + K_p) / s``: its zeros are the desired poles (on x = 0 the error obeys eq. 2-9) and

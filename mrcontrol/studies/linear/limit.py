@@ -16,8 +16,11 @@ The nonlinear check of the Ḡ limit displaces the bead along and across the ves
 (:func:`perturbation_directions`), so that it excites every mode.
 """
 
+from __future__ import annotations
+
+from collections.abc import Mapping
 from dataclasses import replace
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import control
 import numpy as np
@@ -25,6 +28,11 @@ import numpy as np
 from .common import LINEARIZE_EPS, AnalysisError, dead_states, tdc_only
 from .margins import margin_directions, unit_direction
 from .operating_point import at_trim, find_operating_state, operating_point, run_from_operating_point, trim_command
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ...scenario import Scenario
 
 __all__ = ["LinearLoop", "linearize", "linearize_loop", "spectral_radius", "gbar_critical",
            "perturbation_directions", "gbar_critical_nonlinear"]
@@ -41,7 +49,9 @@ class LinearLoop(NamedTuple):
     continuous_poles: np.ndarray   #: log(z) / L
 
 
-def linearize(sys, xeq, ueq=None, t=0, params=None, eps=LINEARIZE_EPS, **kwargs):
+def linearize(sys: control.NonlinearIOSystem, xeq: ArrayLike, ueq: ArrayLike | None = None, t: float = 0,
+              params: Mapping[str, Any] | None = None, eps: float = LINEARIZE_EPS,
+              **kwargs: Any) -> control.StateSpace:
     """``control.linearize`` of ``sys``, without the states it does not use.
 
     The signature is python-control's (extra keywords such as ``copy_names`` or ``name`` go to
@@ -106,7 +116,7 @@ def linearize(sys, xeq, ueq=None, t=0, params=None, eps=LINEARIZE_EPS, **kwargs)
                       outputs=full.output_labels, name=full.name)
 
 
-def linearize_loop(scenario, start=None):
+def linearize_loop(scenario: Scenario, start: ArrayLike | None = None) -> LinearLoop:
     """``control.linearize`` of the sampled closed loop at its hover operating point.
 
     Parameters
@@ -137,7 +147,7 @@ def _linear(loop, xeq, params=None):
     return LinearLoop(lin, xeq, [loop.state_labels[i] for i in keep], ev, float(np.max(np.abs(ev))), cpoles)
 
 
-def spectral_radius(scenario):
+def spectral_radius(scenario: Scenario) -> float:
     """Spectral radius of the linearised sampled closed loop (< 1: locally stable).
 
     Parameters
@@ -152,7 +162,7 @@ def spectral_radius(scenario):
     return linearize_loop(scenario).spectral_radius
 
 
-def gbar_critical(scenario, lo=1e-5, hi=2e-2, tol=1e-7):
+def gbar_critical(scenario: Scenario, lo: float = 1e-5, hi: float = 2e-2, tol: float = 1e-7) -> float:
     """The smallest Ḡ above which the spectral radius of the linear loop reaches 1 (bisection).
 
     Returns NaN when the loop is stable over the whole bracket.
@@ -202,7 +212,7 @@ def _observer_gain_held(sc):
     return replace(sc, filter=replace(f, input_gain=1.0 / g))
 
 
-def perturbation_directions(scenario):
+def perturbation_directions(scenario: Scenario) -> np.ndarray:
     """Unit displacements that excite every mode of the loop: along and across the vessel.
 
     With one axis, that axis. With more, the vessel frame of :func:`margin_directions` (along the
@@ -223,7 +233,8 @@ def perturbation_directions(scenario):
     return np.array(list((frame or axes).values()))
 
 
-def gbar_critical_nonlinear(scenario, gbars, duration=2.0, offset=5e-6, directions=None):
+def gbar_critical_nonlinear(scenario: Scenario, gbars: ArrayLike, duration: float = 2.0, offset: float = 5e-6,
+                            directions: ArrayLike | None = None) -> tuple[float, np.ndarray]:
     """The Ḡ limit of the nonlinear sampled loop, from one batched run over a grid of Ḡ.
 
     Like the linear prediction it is the limit of the TDC law: the TSM term is off (it drops out of the

@@ -4,12 +4,21 @@ along and across the vessel, where the linear loop decouples into its modes. The
 the frequency response (:func:`frequency_margins`), not by ``control.margin``.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 import control
 import numpy as np
 
 from ...closed_loop import build_blocks
 from .common import LINEARIZE_EPS, AnalysisError, dead_states, loop_connections, tdc_only
 from .operating_point import operating_point, trim_command
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ...scenario import Scenario
 
 __all__ = ["MARGIN_DEFINITION", "open_loop", "margin_directions", "loop_margins", "unit_direction",
            "multiaxis_margins", "frequency_margins"]
@@ -30,7 +39,7 @@ MARGIN_DEFINITION = (
     "'smallest' is the smallest over all the breaks listed.")
 
 
-def open_loop(scenario):
+def open_loop(scenario: Scenario) -> control.InterconnectedSystem:
     """The diagram broken at the actuator input: input ``u_in[i]`` drives the plant, output ``u_sat[i]``
     is what the loop would feed back. Built with ``control.interconnect`` from the same blocks and
     signal names as :func:`~mrcontrol.closed_loop.build_loop`.
@@ -62,7 +71,7 @@ def _open_loop_linear(scenario):
     return control.linearize(open_loop(sc), xeq, trim_command(sc), eps=LINEARIZE_EPS)
 
 
-def margin_directions(scenario):
+def margin_directions(scenario: Scenario) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """The command directions the loop is broken at: each axis, and (two or more axes) the vessel frame.
 
     Parameters
@@ -104,7 +113,7 @@ def _broken_at(lin, direction):
     return -_reduced(closed, 0, 0)
 
 
-def loop_margins(scenario, axis=0, direction=None):
+def loop_margins(scenario: Scenario, axis: int = 0, direction: ArrayLike | None = None) -> dict[str, Any]:
     """Gain and phase margins of the loop broken at one command, the other axes closed.
 
     The loop transfer is ``L(z) = -∂u_sat/∂u_in`` (the loop closes with ``u_in = u_sat``, so with
@@ -133,7 +142,7 @@ def loop_margins(scenario, axis=0, direction=None):
     return _margin_record(_broken_at(lin, d), n)
 
 
-def unit_direction(direction, n):
+def unit_direction(direction: ArrayLike, n: int) -> np.ndarray:
     """``direction`` scaled to unit length, or :class:`AnalysisError` unless it is a finite non-zero vector.
 
     Parameters
@@ -162,7 +171,7 @@ def _margin_record(Lsys, n):
             "gain_reduction_margin": m["gain_reduction_margin"], "S": S, "T": T, "n_axes": n}
 
 
-def multiaxis_margins(scenario):
+def multiaxis_margins(scenario: Scenario) -> dict[str, Any]:
     """The margins of every break point of :func:`margin_directions`, and the smallest.
 
     Parameters
@@ -180,7 +189,7 @@ def multiaxis_margins(scenario):
     """
     lin = _open_loop_linear(scenario)
     axes, frame = margin_directions(scenario)
-    out = {"definition": MARGIN_DEFINITION, "axes": {}, "vessel_frame": {}, "_systems": {}}
+    out: dict[str, Any] = {"definition": MARGIN_DEFINITION, "axes": {}, "vessel_frame": {}, "_systems": {}}
     for group, dirs in (("axes", axes), ("vessel_frame", frame)):
         for name, d in dirs.items():
             Lsys = _broken_at(lin, d)
@@ -213,7 +222,7 @@ def _roots(f, w):
                             rtol=1e-14) for i in idx])
 
 
-def frequency_margins(Lsys, n_grid=4000):
+def frequency_margins(Lsys: control.StateSpace, n_grid: int = 4000) -> dict[str, Any]:
     """Gain and phase margins of a discrete SISO loop transfer from its frequency response.
 
     Every crossover is located on a logarithmic grid from 1e-3 rad/s to the Nyquist frequency π/L and
@@ -251,7 +260,7 @@ def frequency_margins(Lsys, n_grid=4000):
     down = max((g for g in gms if g[0] < 1.0), default=(None, None))
     pms = []
     for x in _roots(lambda x: np.abs(resp(x)) - 1.0, w):
-        pm = 180.0 + float(np.degrees(np.angle(resp(np.array([x]))[0])))
+        pm: Any = 180.0 + float(np.degrees(np.angle(resp(np.array([x]))[0])))
         pms.append((pm - 360.0 if pm > 180.0 else pm, float(x)))
     pm = min(pms, key=lambda p: abs(p[0]), default=(None, None))
     return {"gain_margin": up[0], "phase_crossover_rad_s": up[1], "gain_reduction_margin": down[0],

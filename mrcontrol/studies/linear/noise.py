@@ -4,6 +4,10 @@ reach the output, so that no unused state, nor an estimator's covariance, puts a
 circle into it).
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 import control
 import numpy as np
 
@@ -12,10 +16,13 @@ from ...closed_loop import build_blocks
 from .common import LINEARIZE_EPS, AnalysisError, loop_connections, tdc_only
 from .operating_point import noise_off, operating_point
 
+if TYPE_CHECKING:
+    from ...scenario import Scenario
+
 __all__ = ["noise_input_loop", "noise_path"]
 
 
-def noise_input_loop(scenario):
+def noise_input_loop(scenario: Scenario) -> tuple[control.InterconnectedSystem, np.ndarray]:
     """The closed loop with the sensor noise as an input ``n[i]`` (the noise block left out), and its
     hover operating point. Outputs ``u_sat[i]``, ``e[i]``, ``p[i]``. The TSM term is off, as in
     :func:`linearize_loop`.
@@ -44,7 +51,7 @@ def noise_input_loop(scenario):
     return sys, xeq
 
 
-def noise_path(scenario, axis=0):
+def noise_path(scenario: Scenario, axis: int = 0) -> dict[str, Any]:
     """Linear transfers from sensor noise ``n`` to the command ``u_sat`` and to the error ``e = p_d - p``.
 
     Each transfer is a channel to the command (error) of one axis, on the states that channel uses:

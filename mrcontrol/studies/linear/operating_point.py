@@ -3,8 +3,11 @@ the sampled closed loop (``control.find_operating_point``, judged by the state u
 from it.
 """
 
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import control
 import numpy as np
@@ -21,11 +24,17 @@ from ...closed_loop import build_loop, initial_state, scenario_params
 from ...engine import plan, run_kernels
 from .common import AnalysisError, scenario_kalman_design
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ...scenario import Scenario
+
 __all__ = ["hover_scenario", "noise_off", "trim_command", "operating_point", "at_trim", "UPDATE_TOLERANCE",
            "find_operating_state", "run_from_operating_point"]
 
 
-def hover_scenario(scenario, position=None, flow_speed=None, force=None):
+def hover_scenario(scenario: Scenario, position: ArrayLike | None = None, flow_speed: float | None = None,
+                   force: float | None = None) -> Scenario:
     """The scenario held at a fixed point: constant p_d, a constant flow and a constant force.
 
     Parameters
@@ -52,7 +61,7 @@ def hover_scenario(scenario, position=None, flow_speed=None, force=None):
                    disturbance=replace(scenario.disturbance, force=f, start=0.0))
 
 
-def noise_off(scenario):
+def noise_off(scenario: Scenario) -> Scenario:
     """The scenario without sensor noise, keeping the Kalman R that the noise spec implied.
 
     Parameters
@@ -69,7 +78,7 @@ def noise_off(scenario):
     return replace(scenario, sensor=replace(scenario.sensor, noise="none"), filter=f)
 
 
-def trim_command(scenario):
+def trim_command(scenario: Scenario) -> np.ndarray:
     """The command (T/m, per axis) that holds the bead still in a hover scenario, by hand:
     ``V M u = W_a ẑ + F_d(-v_f) - d`` (eq. 3-1 with p̈ = ṗ = 0).
 
@@ -89,7 +98,8 @@ def trim_command(scenario):
     return (k.weight + drag - d) / k.force_gain
 
 
-def operating_point(scenario, start=None):
+def operating_point(scenario: Scenario,
+                    start: ArrayLike | None = None) -> tuple[control.InterconnectedSystem, np.ndarray]:
     """``control.find_operating_point`` of the sampled closed loop of a hover scenario.
 
     The search starts from the loop's rest state (command 0), not from the answer, or from ``start``
@@ -107,7 +117,7 @@ def operating_point(scenario, start=None):
         A state of the same loop to start the search from (default the loop's rest state).
     """
     u = trim_command(scenario)
-    u_max = scenario.actuator.u_max
+    u_max: Any = scenario.actuator.u_max          # the field is typed object (float or None)
     if u_max is not None:
         size = np.linalg.norm(u) if scenario.actuator.limit == "norm" else np.max(np.abs(u))
         if size > u_max:
@@ -127,7 +137,7 @@ def operating_point(scenario, start=None):
         return loop, find_operating_state(loop, at_trim(scenario, loop, x0, u))    # again from the hand-computed trim
 
 
-def at_trim(scenario, loop, x0, u):
+def at_trim(scenario: Scenario, loop: control.InterconnectedSystem, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
     """``x0`` with the commands at the trim ``u`` (T/m, per axis), and the observer's d̂ at -b̄ u.
 
     Parameters
@@ -170,7 +180,8 @@ def at_trim(scenario, loop, x0, u):
 UPDATE_TOLERANCE = 1e-8
 
 
-def find_operating_state(loop, x0, params=None):
+def find_operating_state(loop: control.InterconnectedSystem, x0: np.ndarray,
+                         params: Mapping[str, Any] | None = None) -> np.ndarray:
     """The operating point of ``loop`` (with ``params``) searched from ``x0``, or :class:`AnalysisError`.
 
     It is judged by the state update itself (:data:`UPDATE_TOLERANCE`, scaled per state), not by the
@@ -275,7 +286,8 @@ def _steady_covariance(scenario, loop, x0):
     return x0
 
 
-def run_from_operating_point(members, record, offset=0.0):
+def run_from_operating_point(members: Sequence[Scenario], record: Sequence[str],
+                             offset: ArrayLike = 0.0) -> dict[str, np.ndarray]:
     """One batched run of structurally equal hover scenarios, every member starting at the operating
     point of the first (found with the noise off) with the bead displaced by ``offset`` (m).
 
