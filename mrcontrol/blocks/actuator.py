@@ -4,13 +4,19 @@ Real gradient coils limit each channel, so the default limits each axis to ±u_m
 scales the whole command vector down to length u_max instead, keeping its direction.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .. import _validate as _v
 from ..errors import ParameterError
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["Actuator", "saturate", "saturation_kernel", "saturation_block"]
 
@@ -31,16 +37,16 @@ class Actuator:
         Limit each axis (default) or the vector's Euclidean norm.
     """
 
-    u_max: object = None
+    u_max: float | None = None
     limit: str = "per-axis"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.u_max is not None:
             object.__setattr__(self, "u_max", _v.real("actuator.u_max", self.u_max, gt=0))
         _v.choice("actuator.limit", self.limit, LIMITS)
 
     @property
-    def limit_value(self):
+    def limit_value(self) -> float:
         """The limit as a number: u_max in T/m, ``inf`` for no limit (what :func:`saturate` takes).
 
         Examples
@@ -51,7 +57,7 @@ class Actuator:
         return np.inf if self.u_max is None else self.u_max
 
 
-def saturate(u, u_max, norm=False):
+def saturate(u: Any, u_max: Any, norm: bool = False) -> np.ndarray:
     """Saturated command u* = sat_{u_max}(u) (eq. 2-31), T/m.
 
     Parameters
@@ -134,7 +140,7 @@ def _saturate_scaled_norm(u, u_max):
         return np.where(peak * r <= u_max, u, w * (u_max / r))
 
 
-def saturation_kernel(actuator, n_axes):
+def saturation_kernel(actuator: Actuator, n_axes: int) -> Kernel:
     """Kernel of :func:`saturation_block`; its parameter is ``actuator.u_max``.
 
     Parameters
@@ -167,7 +173,7 @@ def saturation_kernel(actuator, n_axes):
                   output=output, params=section_params("actuator", actuator, _PARAMS), prepare=prepare)
 
 
-def saturation_block(actuator, n_axes, *, name="sat"):
+def saturation_block(actuator: Actuator, n_axes: int, *, name: str = "sat") -> control.NonlinearIOSystem:
     """Saturation block: static (``dt=None``), inputs ``u[i]``, outputs ``u_sat[i]`` (T/m).
 
     Equations: eq. 2-31.

@@ -24,8 +24,10 @@ The rate and acceleration estimates can instead come from filtered differentiato
 :data:`~mrcontrol.placements.PLACEMENT_ESTIMATES`.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -34,6 +36,10 @@ from ..errors import ParameterError
 from ..placements import PLACEMENT_ESTIMATES
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from .lowpass import filtered_derivative
+
+if TYPE_CHECKING:
+    import control
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "Controller",
@@ -72,45 +78,45 @@ class ControllerState(NamedTuple):
     See :func:`controller_initial_state` for the values at rest.
     """
 
-    y1: object        #: measurement y_{k-1}, m
-    y2: object        #: measurement y_{k-2}, m
-    y3: object        #: measurement y_{k-3}, m
-    u1: object        #: previous command u_{k-1} as sent on (filtered with a command filter), T/m
-    us1: object       #: previous saturated command u*_{k-1}, T/m
-    integral: object  #: I_{k-1} of the TSM manifold (reading 20), m·s
-    zv: object        #: velocity-differentiator filter state (eq. 3-18), m
-    za: object        #: acceleration-differentiator filter state (eq. 3-18), m/s
-    a1: object        #: previous acceleration estimate, m/s²
+    y1: Any           #: measurement y_{k-1}, m
+    y2: Any           #: measurement y_{k-2}, m
+    y3: Any           #: measurement y_{k-3}, m
+    u1: Any           #: previous command u_{k-1} as sent on (filtered with a command filter), T/m
+    us1: Any          #: previous saturated command u*_{k-1}, T/m
+    integral: Any     #: I_{k-1} of the TSM manifold (reading 20), m·s
+    zv: Any           #: velocity-differentiator filter state (eq. 3-18), m
+    za: Any           #: acceleration-differentiator filter state (eq. 3-18), m/s
+    a1: Any           #: previous acceleration estimate, m/s²
 
 
 class Reference(NamedTuple):
     """The desired motion at sample k, from the trajectory (each (n_axes, *batch))."""
 
-    p_d: object       #: desired position, m
-    v_d: object       #: desired velocity, m/s
-    a_d: object       #: desired acceleration, m/s² (reading 4)
+    p_d: Any          #: desired position, m
+    v_d: Any          #: desired velocity, m/s
+    a_d: Any          #: desired acceleration, m/s² (reading 4)
 
 
 class Estimates(NamedTuple):
     """What :func:`controller_estimates` returns: the error terms and the updated states."""
 
-    e: object         #: error p_d - y, m (reading 8)
-    e_dot: object     #: its rate v_d - v̂, m/s (eq. 2-32, reading 7)
-    acc: object       #: the p̈_{t-L} the TDC term uses, m/s² (readings 6, 23)
-    integral: object  #: I_k, m·s (reading 20)
-    zv: object        #: new velocity-differentiator state, m
-    za: object        #: new acceleration-differentiator state, m/s
-    a_now: object     #: current acceleration estimate, stored as the next ``a1``, m/s²
+    e: Any            #: error p_d - y, m (reading 8)
+    e_dot: Any        #: its rate v_d - v̂, m/s (eq. 2-32, reading 7)
+    acc: Any          #: the p̈_{t-L} the TDC term uses, m/s² (readings 6, 23)
+    integral: Any     #: I_k, m·s (reading 20)
+    zv: Any           #: new velocity-differentiator state, m
+    za: Any           #: new acceleration-differentiator state, m/s
+    a_now: Any        #: current acceleration estimate, stored as the next ``a1``, m/s²
 
 
 class ControlStep(NamedTuple):
     """What :func:`controller_law` returns: the command and the states the update stores."""
 
-    u: object         #: command u_k before saturation, T/m
-    integral: object  #: I_k, m·s
-    zv: object        #: new velocity-differentiator state, m
-    za: object        #: new acceleration-differentiator state, m/s
-    a_now: object     #: current acceleration estimate, m/s²
+    u: Any            #: command u_k before saturation, T/m
+    integral: Any     #: I_k, m·s
+    zv: Any           #: new velocity-differentiator state, m
+    za: Any           #: new acceleration-differentiator state, m/s
+    a_now: Any        #: current acceleration estimate, m/s²
 
 
 #: Names of the controller's per-axis states, in the order they are stored: delayed measurements,
@@ -177,7 +183,7 @@ class Controller:
     tdc_antiwindup: bool = False
     acceleration_estimate: str = "delayed"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         _v.choice("controller.law", self.law, LAWS)
         rv = _v.real_or_vector
         object.__setattr__(self, "Gbar", rv("controller.Gbar", self.Gbar, gt=0))
@@ -197,14 +203,14 @@ CONTROLLER_PARAMS = ("law", "Gbar", "Kd", "Kp", "Ktsm", "gamma", "lam", "Kaw", "
 class ControlGains(NamedTuple):
     """The controller's numbers for :func:`controller_law`; each a float or a batch array."""
 
-    Gbar: object      #: Ḡ, (T/m)/(m/s²)
-    Kd: object        #: K_d, 1/s
-    Kp: object        #: K_p, 1/s²
-    Ktsm: object      #: K_tsm; 0 for the plain TDC law
-    gamma: object     #: γ, in (0, 1)
-    lam: object       #: λ, s/m
-    Kaw: object       #: K_aw, m per T/m (reading 11)
-    tdc_antiwindup: object  #: 1.0 uses the previous saturated command, 0.0 the unsaturated one
+    Gbar: Any         #: Ḡ, (T/m)/(m/s²)
+    Kd: Any           #: K_d, 1/s
+    Kp: Any           #: K_p, 1/s²
+    Ktsm: Any         #: K_tsm; 0 for the plain TDC law
+    gamma: Any        #: γ, in (0, 1)
+    lam: Any          #: λ, s/m
+    Kaw: Any          #: K_aw, m per T/m (reading 11)
+    tdc_antiwindup: Any     #: 1.0 uses the previous saturated command, 0.0 the unsaturated one
     central: bool           #: structural: the central acceleration estimate
 
 
@@ -214,7 +220,7 @@ def _gain(v):
     return np.asarray(v)[:, None] if isinstance(v, tuple) else v
 
 
-def control_gains(c):
+def control_gains(c: Controller) -> ControlGains:
     """The :class:`ControlGains` of a :class:`Controller` (the one place settings become numbers).
 
     Parameters
@@ -242,7 +248,7 @@ def control_gains(c):
     )
 
 
-def previous_command(u1, us1, g):
+def previous_command(u1: float | np.ndarray, us1: float | np.ndarray, g: ControlGains) -> float | np.ndarray:
     """The previous command the TDC term builds on: u*_{k-1} with TDC anti-windup, else u_{k-1}.
 
     Eq. 2-29 with reading 12 (eq. 2-15 without anti-windup).
@@ -273,7 +279,8 @@ def previous_command(u1, us1, g):
     return aw * us1 + (1.0 - aw) * u1
 
 
-def integral_update(integral, e, u1, us1, g, dt):
+def integral_update(integral: float | np.ndarray, e: float | np.ndarray, u1: float | np.ndarray,
+                    us1: float | np.ndarray, g: ControlGains, dt: float) -> float | np.ndarray:
     """The integral of the TSM manifold with its anti-windup term (eq. 2-30, readings 11, 20).
 
     ``I_k = I_{k-1} + L (e_k + K_aw (u*_{k-1} - u_{k-1}))``: the rectangle rule with the last period's
@@ -308,7 +315,8 @@ def integral_update(integral, e, u1, us1, g, dt):
     return integral + dt * (e + g.Kaw * (us1 - u1))
 
 
-def sliding_variable(e, e_dot, integral, g):
+def sliding_variable(e: float | np.ndarray, e_dot: float | np.ndarray, integral: float | np.ndarray,
+                     g: ControlGains) -> float | np.ndarray:
     """The TSM manifold ``x = ė + K_d e + K_p I`` (eqs. 2-20, 2-30).
 
     Parameters
@@ -335,7 +343,7 @@ def sliding_variable(e, e_dot, integral, g):
     return e_dot + g.Kd * e + g.Kp * integral
 
 
-def tsm_term(x, g):
+def tsm_term(x: float | np.ndarray, g: ControlGains) -> float | np.ndarray:
     """The TSM term ``K_tsm |x|^γ sat(λ x)``, m/s², with ``sat = clip(·, -1, 1)`` (eq. 2-28, reading 9).
 
     Parameters
@@ -358,7 +366,8 @@ def tsm_term(x, g):
     return g.Ktsm * np.abs(x) ** g.gamma * np.minimum(np.maximum(g.lam * x, -1.0), 1.0)   # np.clip's values
 
 
-def tdc_term(a_d, acc, e, e_dot, g):
+def tdc_term(a_d: float | np.ndarray, acc: float | np.ndarray, e: float | np.ndarray, e_dot: float | np.ndarray,
+             g: ControlGains) -> float | np.ndarray:
     """The TDC term ``p̈_d - p̈_{t-L} + K_d ė + K_p e``, m/s² (eq. 2-15 with p̈_d, reading 4).
 
     Parameters
@@ -387,7 +396,9 @@ def tdc_term(a_d, acc, e, e_dot, g):
     return a_d - acc + g.Kd * e_dot + g.Kp * e
 
 
-def controller_law(y, reference, state, g, dt, mode="difference", time_constant=None, v_hat=None, a_hat=None):
+def controller_law(y: float | np.ndarray, reference: Reference, state: ControllerState, g: ControlGains, dt: float,
+                   mode: str = "difference", time_constant: float | np.ndarray | None = None,
+                   v_hat: float | np.ndarray | None = None, a_hat: float | np.ndarray | None = None) -> ControlStep:
     """One sample of the control law: ``u = u_prev + Ḡ (TDC term + TSM term)`` (eqs. 2-28, 2-29).
 
     Parameters
@@ -461,8 +472,9 @@ def _delayed_acceleration(state, dt, mode):
     return (state.y1 - 2.0 * state.y2 + state.y3) / dt**2
 
 
-def controller_estimates(y, reference, state, g, dt, mode="difference", time_constant=None, v_hat=None,
-                         a_hat=None):
+def controller_estimates(y: float | np.ndarray, reference: Reference, state: ControllerState, g: ControlGains,
+                         dt: float, mode: str = "difference", time_constant: float | np.ndarray | None = None,
+                         v_hat: float | np.ndarray | None = None, a_hat: float | np.ndarray | None = None) -> Estimates:
     """The error, its rate, the acceleration estimate and the updated integral and filter states.
 
     The part of :func:`controller_law` that the state update needs: eqs. 2-32, 2-33 (or eq. 3-18, or an
@@ -518,7 +530,7 @@ def controller_estimates(y, reference, state, g, dt, mode="difference", time_con
     return Estimates(e, e_dot, acc, integral, zv, za, a_now)
 
 
-def controller_initial_state(p0):
+def controller_initial_state(p0: ArrayLike) -> np.ndarray:
     """Initial controller state for a loop that starts at rest at ``p0``.
 
     Delayed measurements and the velocity-filter state equal ``p0``; previous commands, the integral,
@@ -555,7 +567,8 @@ def _time_constant(mode, time_constant):
     return time_constant
 
 
-def controller_kernel(controller, n_axes, dt, mode="difference", time_constant=None):
+def controller_kernel(controller: Controller, n_axes: int, dt: float, mode: str = "difference",
+                      time_constant: float | None = None) -> Kernel:
     """Kernel of :func:`controller_block`.
 
     Its parameters are the controller's gains and switches (``controller.Gbar``, ``controller.Kd``, …,
@@ -637,8 +650,8 @@ def controller_kernel(controller, n_axes, dt, mode="difference", time_constant=N
                   params=params, prepare=prepare)
 
 
-def controller_block(controller, n_axes, dt, *, name=CONTROLLER_NAME, mode="difference",
-                     time_constant=None):
+def controller_block(controller: Controller, n_axes: int, dt: float, *, name: str = CONTROLLER_NAME,
+                     mode: str = "difference", time_constant: float | None = None) -> control.NonlinearIOSystem:
     """The controller as a discrete-time IO block.
 
     Parameters

@@ -4,7 +4,11 @@ Both sources are functions of time, so they are static blocks (``dt=None``) that
 loop; the plant holds their value over each controller period.
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -12,6 +16,10 @@ from .. import _validate as _v
 from ..errors import ParameterError
 from ..limits import MAX_FLOW_FREQUENCY
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
+
+if TYPE_CHECKING:
+    import control
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "FlowProfile",
@@ -56,9 +64,9 @@ class FlowProfile:
     mean: float = 0.045
     amplitude: float = 0.055
     frequency: float = 1.0
-    function: object = None
+    function: Callable[..., Any] | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "mean", _v.real("blood.flow.mean", self.mean))
         object.__setattr__(self, "amplitude", _v.real("blood.flow.amplitude", self.amplitude, ge=0))
         object.__setattr__(self, "frequency", _v.real("blood.flow.frequency", self.frequency, ge=0,
@@ -66,7 +74,7 @@ class FlowProfile:
         if self.function is not None and not callable(self.function):
             raise ParameterError(f"blood.flow.function = {self.function!r}: must be callable or None")
 
-    def __call__(self, t):
+    def __call__(self, t: float | np.ndarray) -> float | np.ndarray:
         """Flow speed at ``t`` (m/s)."""
         if self.function is not None:
             return np.asarray(self.function(t), dtype=float)
@@ -89,12 +97,13 @@ class Disturbance:
     force: float = 0.0
     start: float = 1.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "force", _v.real("disturbance.force", self.force))
         object.__setattr__(self, "start", _v.real("disturbance.start", self.start, ge=0))
 
 
-def flow_speed(t, mean, amplitude, frequency):
+def flow_speed(t: float | np.ndarray, mean: float | np.ndarray, amplitude: float | np.ndarray,
+               frequency: float | np.ndarray) -> float | np.ndarray:
     """Blood-flow speed ``mean + amplitude sin(2π frequency t)`` (Table 3-1, reading 1).
 
     Parameters
@@ -121,7 +130,7 @@ def flow_speed(t, mean, amplitude, frequency):
     return mean + amplitude * np.sin(2.0 * np.pi * frequency * t)
 
 
-def check_flow_sampling(profile, dt):
+def check_flow_sampling(profile: FlowProfile, dt: float) -> None:
     """Refuse a flow sine at or above the Nyquist frequency ``1 / (2 dt)`` of the controller period.
 
     The plant holds the flow over each period, so a faster sine would alias silently to another, slower
@@ -156,7 +165,8 @@ def check_flow_sampling(profile, dt):
             "so a faster sine aliases to another flow")
 
 
-def disturbance_force(t, force, start):
+def disturbance_force(t: float | np.ndarray, force: float | np.ndarray,
+                      start: float | np.ndarray) -> float | np.ndarray:
     """The disturbance step ``force · [t >= start]`` (reading 10).
 
     Parameters
@@ -191,7 +201,7 @@ def _unit(direction, name):
     return d / norm
 
 
-def flow_kernel(profile, direction, dt=None):
+def flow_kernel(profile: FlowProfile | Callable[..., Any], direction: ArrayLike, dt: float | None = None) -> Kernel:
     """Kernel of :func:`flow_source`; its parameters are ``blood.flow.mean``, ``amplitude``, ``frequency``.
 
     Parameters
@@ -221,10 +231,10 @@ def flow_kernel(profile, direction, dt=None):
     unit = _unit(direction, "flow direction")[:, None]
     outputs = tuple(vector_labels("v_f", unit.size))
     if not isinstance(profile, FlowProfile) or profile.function is not None:
-        def output(t, x, u, p=None):
+        def function_output(t, x, u, p=None):
             return unit * np.atleast_1d(profile(t))[None, :]
 
-        return Kernel(inputs=(), outputs=outputs, output=output)
+        return Kernel(inputs=(), outputs=outputs, output=function_output)
 
     def prepare(values):
         f = section_from_params(FlowProfile, "blood.flow", values, FLOW_PARAMS)
@@ -245,7 +255,7 @@ def flow_kernel(profile, direction, dt=None):
                   params=section_params("blood.flow", profile, FLOW_PARAMS), prepare=prepare)
 
 
-def disturbance_kernel(disturbance, up):
+def disturbance_kernel(disturbance: Disturbance, up: ArrayLike) -> Kernel:
     """Kernel of :func:`disturbance_source`; its parameters are ``disturbance.force`` and ``start``.
 
     Parameters
@@ -283,7 +293,8 @@ def disturbance_kernel(disturbance, up):
                   params=section_params("disturbance", disturbance, DISTURBANCE_PARAMS), prepare=prepare)
 
 
-def flow_source(profile, direction, *, dt=None, name="flow"):
+def flow_source(profile: FlowProfile | Callable[..., Any], direction: ArrayLike, *, dt: float | None = None,
+                name: str = "flow") -> control.NonlinearIOSystem:
     """Blood-flow source block: ``v_f = speed(t) · direction``.
 
     Parameters
@@ -311,7 +322,7 @@ def flow_source(profile, direction, *, dt=None, name="flow"):
     return io_block(flow_kernel(profile, direction, dt), name=name, dt=None)
 
 
-def disturbance_source(disturbance, up, *, name="dist"):
+def disturbance_source(disturbance: Disturbance, up: ArrayLike, *, name: str = "dist") -> control.NonlinearIOSystem:
     """Disturbance source block: ``d = force · [t >= start] · up``.
 
     Parameters

@@ -4,13 +4,20 @@ A static block (``dt=None``) with no parameters: it reads the desired position `
 and the bead's position ``p`` from ``plant``, and gives the loop its output ``e`` (m).
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 from .._validate import integer
 from .kernel import Kernel, io_block, vector_labels
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["error_block", "error_kernel"]
 
 
-def error_kernel(n_axes):
+def error_kernel(n_axes: int) -> Kernel:
     """Kernel of :func:`error_block`: inputs ``p_d[i]``, ``p[i]`` (m), outputs ``e[i] = p_d[i] - p[i]`` (m).
 
     Parameters
@@ -26,6 +33,7 @@ def error_kernel(n_axes):
     (('p_d[0]', 'p[0]'), ('e[0]',), [0.0075])
     """
     n_axes = integer("n_axes", n_axes, ge=1)
+
     def output(t, x, u, p=None):
         return u[:n_axes] - u[n_axes:]
 
@@ -33,7 +41,7 @@ def error_kernel(n_axes):
                   outputs=tuple(vector_labels("e", n_axes)), output=output)
 
 
-def error_block(n_axes, *, name="err"):
+def error_block(n_axes: int, *, name: str = "err") -> control.NonlinearIOSystem:
     """Summing junction ``e = p_d - p``: static, inputs ``p_d[i]``, ``p[i]``; outputs ``e[i]`` (m).
 
     Parameters

@@ -7,6 +7,8 @@ and ``prior`` the disturbance observer (:mod:`~mrcontrol.blocks.observer`). ``pl
 :data:`~mrcontrol.placements.PLACEMENTS`, the places of the loop.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,13 +77,13 @@ class Filter:
 
     placement: str = "none"
     time_constant: float = 0.01
-    measurement_variance: object = None
+    measurement_variance: float | None = None
     process_noise: float = 3e5
-    initial_covariance: object = None
-    input_gain: object = None
+    initial_covariance: tuple[tuple[float, ...], ...] | None = None
+    input_gain: float | None = None
     prior: str = "none"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         _v.choice("filter.placement", self.placement, PLACEMENTS)
         object.__setattr__(self, "time_constant", _v.real("filter.time_constant", self.time_constant, gt=0))
         if self.measurement_variance is not None:

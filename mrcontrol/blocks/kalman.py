@@ -18,12 +18,22 @@ skeleton, :func:`estimator_kernel`, serves the disturbance observer (:mod:`~mrco
 too: its model is this one with the command as a known input.
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from ..errors import ParameterError
 from .filter_section import Filter
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from .sensor import SENSOR_PARAMS, Sensor
+
+if TYPE_CHECKING:
+    import control
+    from filterpy.kalman import KalmanFilter
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "KALMAN_NAME",
@@ -48,7 +58,7 @@ KALMAN_STATES = ("p_hat", "v_hat", "a_hat")
 KALMAN_COVARIANCE = tuple(f"P{i}{j}" for i in range(3) for j in range(3))
 
 
-def measurement_variance(sensor, filt=None, floor=1e-12):
+def measurement_variance(sensor: Sensor, filt: Filter | None = None, floor: float = 1e-12) -> float:
     """Kalman R (m²): the filter's own value, else the sensor's noise variance, else ``floor``.
 
     Parameters
@@ -82,7 +92,7 @@ def measurement_variance(sensor, filt=None, floor=1e-12):
     return max(r, floor)
 
 
-def kalman_design(dt, R, q, P0=None):
+def kalman_design(dt: float, R: float, q: float, P0: ArrayLike | None = None) -> KalmanFilter:
     """The filterpy ``KalmanFilter`` of one axis: constant-acceleration model at period ``dt``.
 
     Parameters
@@ -117,7 +127,8 @@ def kalman_design(dt, R, q, P0=None):
     return kf
 
 
-def kalman_step(x, P, y, F, Q, R, drive=None):
+def kalman_step(x: np.ndarray, P: np.ndarray, y: float | np.ndarray, F: ArrayLike, Q: ArrayLike, R: float | np.ndarray,
+                drive: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Predict and update, vectorised: the equations of filterpy's ``predict()`` then ``update(y)``.
 
     Parameters
@@ -177,7 +188,7 @@ def _expand(Q, ndim):
     return Q.reshape(Q.shape + (1,) * (ndim - Q.ndim))
 
 
-def kalman_initial_state(p0, P0):
+def kalman_initial_state(p0: ArrayLike, P0: ArrayLike) -> np.ndarray:
     """Flat initial state of :func:`kalman_block`: x̂ = [p0, 0, 0] per axis, then P0 per axis.
 
     Parameters
@@ -204,7 +215,7 @@ def kalman_initial_state(p0, P0):
     return np.concatenate([p0, np.zeros(2 * n), np.repeat(np.reshape(P0, 9), n)])
 
 
-def kalman_noise(dt, q):
+def kalman_noise(dt: float, q: float) -> np.ndarray:
     """The process-noise covariance Q of one axis: white jerk of spectral density ``q`` at period ``dt``.
 
     Parameters
@@ -230,7 +241,9 @@ def kalman_noise(dt, q):
     return Q_continuous_white_noise(dim=3, dt=dt, spectral_density=float(q))
 
 
-def kalman_settings(values, dt, sensor=None, names=("measurement_variance", "process_noise")):
+def kalman_settings(values: Mapping[str, Any], dt: float, sensor: Sensor | None = None,
+                    names: Sequence[str] = ("measurement_variance", "process_noise"),
+                    ) -> tuple[Filter, np.ndarray, float]:
     """One member's ``[filter]`` settings, Q and R, from parameter values (a Kalman kernel's ``prepare``).
 
     Parameters
@@ -262,12 +275,16 @@ def kalman_settings(values, dt, sensor=None, names=("measurement_variance", "pro
     ((3, 3, 1), 600.0, 3e-08)
     """
     filt = section_from_params(Filter, "filter", values, names)
-    s = sensor and section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)
+    # None without a sensor: then the filter's own R is set, and measurement_variance reads no sensor
+    s: Any = sensor and section_from_params(Sensor, "sensor", values, SENSOR_PARAMS)
     return filt, kalman_noise(dt, filt.process_noise)[:, :, None], measurement_variance(s, filt)
 
 
-def estimator_kernel(n_axes, dt, step, estimates, *, inputs, outputs, states, covariance, params, prepare,
-                     memory=(), direct=None):
+def estimator_kernel(n_axes: int, dt: float, step: Callable[..., tuple[np.ndarray, np.ndarray]],
+                     estimates: Callable[..., np.ndarray], *, inputs: tuple[str, ...], outputs: tuple[str, ...],
+                     states: tuple[str, ...], covariance: tuple[str, ...], params: dict[str, Any],
+                     prepare: Callable[[Mapping[str, Any]], Any], memory: tuple[str, ...] = (),
+                     direct: tuple[str, ...] | None = None) -> Kernel:
     """Kernel of a constant-acceleration Kalman estimator per axis: the Kalman block's and the observer's.
 
     :func:`kalman_kernel` and :func:`~mrcontrol.blocks.observer.observer_kernel` differ only in the
@@ -345,7 +362,7 @@ def estimator_kernel(n_axes, dt, step, estimates, *, inputs, outputs, states, co
                   output=output, update=update, direct=direct, params=params, prepare=prepare)
 
 
-def kalman_kernel(n_axes, dt, R, q, sensor=None):
+def kalman_kernel(n_axes: int, dt: float, R: float | None, q: float, sensor: Sensor | None = None) -> Kernel:
     """Kernel of :func:`kalman_block`.
 
     Its parameters are ``filter.measurement_variance`` (R) and ``filter.process_noise`` (q), and with a
@@ -396,7 +413,8 @@ def kalman_kernel(n_axes, dt, R, q, sensor=None):
                             states=KALMAN_STATES, covariance=KALMAN_COVARIANCE, params=params, prepare=prepare)
 
 
-def kalman_block(n_axes, dt, R, q, *, sensor=None, name=KALMAN_NAME):
+def kalman_block(n_axes: int, dt: float, R: float | None, q: float, *, sensor: Sensor | None = None,
+                 name: str = KALMAN_NAME) -> control.NonlinearIOSystem:
     """Kalman estimator block: ``y[i]`` → ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]``.
 
     Parameters

@@ -20,23 +20,31 @@ A block of one's own needs nothing more: write ``output`` (and ``update`` for a 
 :func:`mrcontrol.batch_response` alike.
 """
 
-from collections.abc import Mapping
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from numbers import Number
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["AXES", "Kernel", "io_block", "check_result", "vector_labels", "base_name", "subsystem_labels", "stack_members",
-           "section_params", "section_from_params"]
+if TYPE_CHECKING:
+    import control
+
+__all__ = ["AXES", "Kernel", "io_block", "check_result", "vector_labels", "base_name", "subsystem_labels",
+           "stack_members", "section_params", "section_from_params"]
+
+_Section = TypeVar("_Section")
 
 
 #: Axis names in model order: row i of a vector signal (``p[i]``) is axis ``AXES[i]`` of the modelled ones.
 AXES = ("x", "y", "z")
 
 
-def vector_labels(base, n):
+def vector_labels(base: str, n: int) -> list[str]:
     """``["base[0]", …, "base[n-1]"]``: python-control's names for a vector signal.
 
     Parameters
@@ -58,7 +66,7 @@ def vector_labels(base, n):
     return [f"{base}[{i}]" for i in range(n)]
 
 
-def base_name(label):
+def base_name(label: str) -> str:
     """The base name of a signal's label: ``"p_d[1]"`` → ``"p_d"``; a scalar signal's label is its own.
 
     The one reading of python-control's ``name[i]`` labels (:func:`vector_labels` writes them).
@@ -81,7 +89,7 @@ def base_name(label):
     return head if bracket and index[:-1].isdigit() and index.endswith("]") else label
 
 
-def subsystem_labels(system, base, n):
+def subsystem_labels(system: str, base: str, n: int) -> list[str]:
     """The labels ``control.interconnect`` gives a subsystem's vector state: ``system_base[i]``.
 
     python-control prefixes each subsystem's state labels with the subsystem's name and
@@ -145,9 +153,9 @@ class Kernel:
     prepare_batch : callable or None
         ``prepare_batch(members) -> p``: the batch's ``p`` for a list of members' values (dicts as
         ``prepare`` takes) that are not all equal, equal to ``stack_members([prepare(v) for v in
-        members])`` to the last bit (broadcast to the B members). For a kernel whose ``p`` is large per member (the noise source's
-        table), so that the batch's ``p`` is built without every member's copy alive at once. None: the
-        batched runner prepares each member and stacks them.
+        members])`` to the last bit (broadcast to the B members). For a kernel whose ``p`` is large per
+        member (the noise source's table), so that the batch's ``p`` is built without every member's copy
+        alive at once. None: the batched runner prepares each member and stacks them.
 
     Examples
     --------
@@ -159,18 +167,18 @@ class Kernel:
     [[3.0]]
     """
 
-    inputs: tuple
-    outputs: tuple
-    states: tuple = ()
-    output: object = None
-    update: object = None
-    direct: object = None
-    params: dict = field(default_factory=dict)
-    prepare: object = None
-    timeline: object = None
-    prepare_batch: object = None
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    states: tuple[str, ...] = ()
+    output: Callable[..., Any] | None = None
+    update: Callable[..., Any] | None = None
+    direct: tuple[str, ...] | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    prepare: Callable[..., Any] | None = None
+    timeline: Callable[..., Any] | None = None
+    prepare_batch: Callable[..., Any] | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         # refuse a kernel that cannot run rather than fail inside a run (or run wrongly: a string of
         # labels would be read as its characters); sequences of labels become tuples
         for what in ("inputs", "outputs", "states"):
@@ -189,13 +197,13 @@ class Kernel:
                                  "default value")
         object.__setattr__(self, "params", dict(self.params))
 
-    def direct_inputs(self):
+    def direct_inputs(self) -> list[int]:
         """Indices of the inputs with direct feedthrough to the outputs."""
         if self.direct is None:
             return list(range(len(self.inputs)))
         return [i for i, lab in enumerate(self.inputs) if base_name(lab) in self.direct]
 
-    def prepared(self, values=None):
+    def prepared(self, values: Mapping[str, Any] | None = None) -> Any:
         """``p`` for one member: :attr:`prepare` of the defaults updated with ``values``.
 
         Parameters
@@ -228,7 +236,7 @@ def _labels(value, what):
     return labels
 
 
-def check_result(y, block, function, rows, members):
+def check_result(y: object, block: str, function: str, rows: int, members: int) -> np.ndarray:
     """A kernel's ``output`` or ``update`` result as a float array of shape (rows, members) or (rows, 1).
 
     Parameters
@@ -261,7 +269,7 @@ def check_result(y, block, function, rows, members):
     >>> check_result(np.zeros((2, 2)), "gain", "output", 1, 2)
     Traceback (most recent call last):
     ...
-    mrcontrol.errors.ParameterError: block 'gain': output returned an array of shape (2, 2); expected (1, 2) or (1, 1): one row per output, one column per member (or one for all)
+    mrcontrol.errors.ParameterError: block 'gain': output returned an array of shape (2, 2); expected (1, 2)...
     """
     rows_of = "output" if function == "output" else "state"
     try:
@@ -318,7 +326,7 @@ class _Prepared:
         return self.p
 
 
-def io_block(kernel, *, name, dt):
+def io_block(kernel: Kernel, *, name: str, dt: float | None) -> control.NonlinearIOSystem:
     """Wrap a :class:`Kernel` as a ``control.NonlinearIOSystem``.
 
     Parameters
@@ -404,12 +412,12 @@ def _stack_leaf(values, where):
                          "parameters that differ between members into numbers")
 
 
-def stack_members(values, where="parameters"):
+def stack_members(values: Sequence[Any], where: str = "parameters") -> Any:
     """Stack the prepared parameters of B members into one ``p`` for the batched runner.
 
     Values equal in every member stay as they are. Numbers (and 0-d arrays) become arrays of shape (B,);
-    arrays whose last axis has length 1 are concatenated along it; tuples, named tuples and dicts are stacked field
-    by field.
+    arrays whose last axis has length 1 are concatenated along it; tuples, named tuples and dicts are stacked
+    field by field.
 
     Parameters
     ----------
@@ -447,7 +455,7 @@ def stack_members(values, where="parameters"):
     return _stack_leaf(values, where)
 
 
-def section_params(section, obj, names):
+def section_params(section: str, obj: object, names: Sequence[str]) -> dict[str, Any]:
     """Parameters named by a scenario section: ``{"section.name": obj.name, …}``.
 
     Parameters
@@ -468,7 +476,8 @@ def section_params(section, obj, names):
     return {f"{section}.{n}": getattr(obj, n) for n in names}
 
 
-def section_from_params(cls, section, values, names, **fixed):
+def section_from_params(cls: type[_Section], section: str, values: Mapping[str, Any], names: Sequence[str],
+                        **fixed: Any) -> _Section:
     """The section dataclass made from parameter values, which validates them.
 
     Parameters

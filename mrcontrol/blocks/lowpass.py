@@ -15,15 +15,24 @@ each placement, which estimation mode the controller runs.
 T_c is ``filter.time_constant`` (:class:`~mrcontrol.blocks.filter_section.Filter`).
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from .. import _validate as _v
 from .kernel import Kernel, io_block, vector_labels
 
+if TYPE_CHECKING:
+    import control
+    from numpy.typing import ArrayLike
+
 __all__ = ["filtered_derivative", "lowpass_alpha", "lowpass_kernel", "lowpass_block"]
 
 
-def filtered_derivative(s, z, time_constant, dt):
+def filtered_derivative(s: float | np.ndarray, z: float | np.ndarray, time_constant: float | np.ndarray,
+                        dt: float) -> tuple[float | np.ndarray, float | np.ndarray]:
     """One step of the filtered differentiator of eq. 3-18, discretised by backward Euler (reading 22).
 
     ``z_k = α s_k + (1 - α) z_{k-1}`` with ``α = L / (T_c + L)`` is the low-pass state and
@@ -57,7 +66,7 @@ def filtered_derivative(s, z, time_constant, dt):
     return (s - z) / time_constant, z
 
 
-def lowpass_alpha(time_constant, dt):
+def lowpass_alpha(time_constant: ArrayLike, dt: float) -> np.ndarray:
     """Backward-Euler gain ``α = L / (T_c + L)`` (the τ/(1+τ) of eq. 2-36, reading 13).
 
     Parameters
@@ -80,7 +89,7 @@ def lowpass_alpha(time_constant, dt):
     return dt / (np.asarray(time_constant, dtype=float) + dt)
 
 
-def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
+def lowpass_kernel(time_constant: float, n_axes: int, dt: float, signal: str = "y") -> Kernel:
     """Kernel of :func:`lowpass_block`; its parameter is ``filter.time_constant``.
 
     Parameters
@@ -118,7 +127,8 @@ def lowpass_kernel(time_constant, n_axes, dt, signal="y"):
                   prepare=prepare)
 
 
-def lowpass_block(time_constant, n_axes, dt, *, signal="y", name="lpf"):
+def lowpass_block(time_constant: float, n_axes: int, dt: float, *, signal: str = "y",
+                  name: str = "lpf") -> control.NonlinearIOSystem:
     """First-order low-pass filter block (backward Euler, eq. 2-36 with reading 13).
 
     Parameters

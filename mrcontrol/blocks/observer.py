@@ -26,6 +26,11 @@ assumption. The default ``"none"`` starts d̂ at 0, which is model-free like the
 All state (x̂, P and u*_{k-1}) lives in the block's state vector.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from .. import _validate as _v
@@ -34,6 +39,14 @@ from .filter_section import PRIORS
 from .kalman import estimator_kernel, kalman_settings, kalman_step
 from .kernel import io_block, section_params
 from .sensor import SENSOR_PARAMS
+
+if TYPE_CHECKING:
+    import control
+    from numpy.typing import ArrayLike
+
+    from .filter_section import Filter
+    from .kernel import Kernel
+    from .sensor import Sensor
 
 __all__ = ["OBSERVER_NAME", "OBSERVER_STATES", "OBSERVER_COVARIANCE", "OBSERVER_OUTPUTS", "PRIORS",
            "observer_input_gain", "observer_step", "observer_kernel", "observer_block", "observer_initial_state"]
@@ -48,7 +61,7 @@ OBSERVER_COVARIANCE = tuple(f"Q{i}{j}" for i in range(3) for j in range(3))
 OBSERVER_OUTPUTS = ("p_hat", "v_hat", "a_hat", "d_hat")
 
 
-def observer_input_gain(input_gain, Gbar):
+def observer_input_gain(input_gain: float | None, Gbar: float | Sequence[float]) -> float | np.ndarray:
     """b̄ in (m/s²)/(T/m): ``input_gain`` when given, else ``1/Ḡ`` (per axis for per-axis Ḡ).
 
     Parameters
@@ -83,7 +96,9 @@ def observer_input_gain(input_gain, Gbar):
     return b[:, None] if np.ndim(b) else float(b)        # per axis: a tuple, or a list through params
 
 
-def observer_step(x, P, y, u_prev, F, Q, R, b, dt):
+def observer_step(x: np.ndarray, P: np.ndarray, y: float | np.ndarray, u_prev: float | np.ndarray, F: ArrayLike,
+                  Q: ArrayLike, R: float | np.ndarray, b: float | np.ndarray,
+                  dt: float) -> tuple[np.ndarray, np.ndarray]:
     """One predict (with the command) and update: the Kalman equations of
     :func:`~mrcontrol.blocks.kalman.kalman_step` with the input term ``B b̄ u*``.
 
@@ -125,7 +140,8 @@ def observer_step(x, P, y, u_prev, F, Q, R, b, dt):
     return kalman_step(x, P, y, F, Q, R, drive)
 
 
-def observer_kernel(n_axes, dt, filt, sensor=None, Gbar=None):
+def observer_kernel(n_axes: int, dt: float, filt: Filter, sensor: Sensor | None = None,
+                    Gbar: float | Sequence[float] | None = None) -> Kernel:
     """Kernel of :func:`observer_block`.
 
     Its parameters are ``filter.process_noise`` (q), ``filter.measurement_variance`` (R; with a
@@ -163,8 +179,8 @@ def observer_kernel(n_axes, dt, filt, sensor=None, Gbar=None):
         raise ParameterError("filter.input_gain = None: the observer needs the controller's Gbar to take 1/Gbar")
     if filt.measurement_variance is None and sensor is None:
         raise ParameterError("filter.measurement_variance = None: the observer needs the sensor whose noise sets R")
-    params = {"filter.measurement_variance": filt.measurement_variance, "filter.process_noise": filt.process_noise,
-              "filter.input_gain": filt.input_gain}
+    params: dict[str, Any] = {"filter.measurement_variance": filt.measurement_variance,
+                              "filter.process_noise": filt.process_noise, "filter.input_gain": filt.input_gain}
     if sensor is not None:
         params.update(section_params("sensor", sensor, SENSOR_PARAMS))
     if Gbar is not None:
@@ -186,7 +202,9 @@ def observer_kernel(n_axes, dt, filt, sensor=None, Gbar=None):
                             direct=("y",), params=params, prepare=prepare)
 
 
-def observer_block(n_axes, dt, filt, *, sensor=None, Gbar=None, name=OBSERVER_NAME):
+def observer_block(n_axes: int, dt: float, filt: Filter, *, sensor: Sensor | None = None,
+                   Gbar: float | Sequence[float] | None = None,
+                   name: str = OBSERVER_NAME) -> control.NonlinearIOSystem:
     """The disturbance observer as a discrete-time block: ``y[i]``, ``u_sat[i]`` → ``p_hat[i]``,
     ``v_hat[i]``, ``a_hat[i]``, ``d_hat[i]``.
 
@@ -228,7 +246,7 @@ def observer_block(n_axes, dt, filt, *, sensor=None, Gbar=None, name=OBSERVER_NA
     return io_block(observer_kernel(n_axes, dt, filt, sensor, Gbar), name=name, dt=dt)
 
 
-def observer_initial_state(p0, P0, d0=0.0):
+def observer_initial_state(p0: ArrayLike, P0: ArrayLike, d0: ArrayLike = 0.0) -> np.ndarray:
     """Flat initial state of :func:`observer_block`: x̂ = [p0, 0, d0], u*_{-1} = 0, then P0.
 
     Parameters

@@ -13,14 +13,19 @@ Equations (thesis numbering, read as in ``docs/thesis-readings.md``):
 * apparent weight ``W_a = V (ρ_r - ρ_f) g`` along -z (eq. 3-6).
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
 from .. import _validate as _v
 from ..errors import ParameterError
 from ..limits import MAX_DENSITY, MAX_VISCOSITY, MIN_DENSITY, MIN_VISCOSITY
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "GRAVITY",
@@ -63,23 +68,23 @@ class Bead:
     density: float = 8000.0
     magnetization: float = 1.95e6
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "radius", _v.real("bead.radius", self.radius, ge=MIN_BEAD_RADIUS))
         object.__setattr__(self, "density", _v.real("bead.density", self.density, ge=MIN_DENSITY, le=MAX_DENSITY))
         object.__setattr__(self, "magnetization", _v.real("bead.magnetization", self.magnetization, gt=0))
 
     @property
-    def volume(self):
+    def volume(self) -> float:
         """Bead volume V = 4/3 π r³, m³."""
         return _volume(self.radius)
 
     @property
-    def mass(self):
+    def mass(self) -> float:
         """Bead mass m = ρ_r V, kg."""
         return self.density * _volume(self.radius)
 
     @property
-    def tdc_gain(self):
+    def tdc_gain(self) -> float:
         """The true TDC gain G = m / (V M) = ρ_r / M, (T/m)/(m/s²) (eq. 2-6)."""
         return self.density / self.magnetization
 
@@ -104,14 +109,14 @@ class Blood:
     density: float = 1060.0
     drag_scale: float = 1.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "viscosity", _v.real("blood.viscosity", self.viscosity, ge=MIN_VISCOSITY,
                                                       le=MAX_VISCOSITY))
         object.__setattr__(self, "density", _v.real("blood.density", self.density, ge=MIN_DENSITY, le=MAX_DENSITY))
         object.__setattr__(self, "drag_scale", _v.real("blood.drag_scale", self.drag_scale, ge=0))
 
 
-def bead_volume(radius):
+def bead_volume(radius: ArrayLike) -> np.ndarray:
     """Sphere volume V = 4/3 π r³ (Table 3-1).
 
     Parameters
@@ -142,7 +147,7 @@ def _volume(radius):
     return 4.0 / 3.0 * np.pi * np.asarray(radius, dtype=float) ** 3
 
 
-def bead_mass(radius, density):
+def bead_mass(radius: ArrayLike, density: ArrayLike) -> np.ndarray:
     """Bead mass m = ρ_r V (Table 3-1).
 
     Parameters
@@ -173,7 +178,8 @@ def bead_mass(radius, density):
     return _result("bead_mass", "m", lambda: density * _volume(radius))
 
 
-def apparent_weight(radius, bead_density, fluid_density, g=GRAVITY):
+def apparent_weight(radius: ArrayLike, bead_density: ArrayLike, fluid_density: ArrayLike,
+                    g: ArrayLike = GRAVITY) -> np.ndarray:
     """Apparent weight W_a = V (ρ_r - ρ_f) g, eq. 3-6 (reading 24).
 
     Parameters
@@ -214,7 +220,7 @@ def _apparent_weight(radius, bead_density, fluid_density, g):
     return _volume(radius) * (bead_density - fluid_density) * g
 
 
-def reynolds_number(speed, radius, fluid_density, viscosity):
+def reynolds_number(speed: Any, radius: Any, fluid_density: Any, viscosity: Any) -> float | np.ndarray:
     """Reynolds number Re = 2 ρ_f |Δv| r / η (eq. 3-5).
 
     Not on the model path: the drag uses ``√Re = reynolds_root √|Δv|`` with the constant
@@ -261,15 +267,16 @@ class DragCoefficients(NamedTuple):
     fraction as ``form_per_root / (inverse_root + √|Δv|)``, one array operation fewer.
     """
 
-    stokes: object          #: 6 π η r · scale, N/(m/s)
-    form: object            #: 6 · ½ ρ_f π r² · scale, N/(m/s)²
-    newton: object          #: 0.4 · ½ ρ_f π r² · scale, N/(m/s)²
-    reynolds_root: object   #: √(2 ρ_f r / η), so that √Re = reynolds_root √|Δv|
-    form_per_root: object   #: form / reynolds_root
-    inverse_root: object    #: 1 / reynolds_root
+    stokes: Any          #: 6 π η r · scale, N/(m/s)
+    form: Any            #: 6 · ½ ρ_f π r² · scale, N/(m/s)²
+    newton: Any          #: 0.4 · ½ ρ_f π r² · scale, N/(m/s)²
+    reynolds_root: Any   #: √(2 ρ_f r / η), so that √Re = reynolds_root √|Δv|
+    form_per_root: Any   #: form / reynolds_root
+    inverse_root: Any    #: 1 / reynolds_root
 
 
-def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
+def drag_coefficients(radius: float | np.ndarray, fluid_density: float | np.ndarray, viscosity: float | np.ndarray,
+                      drag_scale: float | np.ndarray = 1.0) -> DragCoefficients:
     """The :class:`DragCoefficients` of a bead and blood (eqs. 3-3 to 3-5, reading 18).
 
     Parameters
@@ -305,7 +312,7 @@ def drag_coefficients(radius, fluid_density, viscosity, drag_scale=1.0):
     )
 
 
-def drag_from_coefficients(dv, c, out=None):
+def drag_from_coefficients(dv: np.ndarray, c: DragCoefficients, out: np.ndarray | None = None) -> np.ndarray:
     """Drag force of a relative velocity with precomputed coefficients (eqs. 3-3 to 3-5, reading 18).
 
     Parameters
@@ -345,7 +352,8 @@ def drag_from_coefficients(dv, c, out=None):
     return out
 
 
-def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
+def drag_force(dv: Any, radius: ArrayLike, fluid_density: ArrayLike, viscosity: ArrayLike,
+               drag_scale: ArrayLike = 1.0) -> np.ndarray:
     """Drag force on the bead, N, shape of ``dv`` (eqs. 3-3 to 3-5, reading 18).
 
     Parameters
@@ -387,10 +395,11 @@ def drag_force(dv, radius, fluid_density, viscosity, drag_scale=1.0):
                 viscosity=_viscosity(f, viscosity), drag_scale=_v.real_array(f"{f}: drag_scale", drag_scale, ge=0))
     _broadcast(f, batch=dv.shape[1:], **args)
     axes = dv.reshape((1,) * (dv.ndim == 0) + dv.shape)          # a number is one axis
-    return _result(f, "the force", lambda: drag_from_coefficients(axes, drag_coefficients(**args)).reshape(dv.shape))
+    return _result(f, "the force",
+                   lambda: drag_from_coefficients(axes, drag_coefficients(**args)).reshape(dv.shape))
 
 
-def magnetic_force(u, volume, magnetization):
+def magnetic_force(u: Any, volume: ArrayLike, magnetization: ArrayLike) -> np.ndarray:
     """Magnetic force F_m = V M u (eq. 3-2 read without µ0, reading 3).
 
     The plant calls it with ``volume`` = V M (its ``force_gain``) and ``magnetization`` = 1.

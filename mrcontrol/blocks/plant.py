@@ -10,8 +10,10 @@ RK4 steps. :func:`continuous_plant` is the same model with ``dt=0``, for analysi
 Arrays follow the package convention: axis first, batch dimensions after, ``(n_axes, *batch)``.
 """
 
+from __future__ import annotations
+
 import functools
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -26,6 +28,10 @@ from .physics import (
     drag_coefficients,
     drag_from_coefficients,
 )
+
+if TYPE_CHECKING:
+    import control
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "DEFAULT_SUBSTEPS",
@@ -69,21 +75,21 @@ class PlantConstants(NamedTuple):
     ``weight`` has the axis first, like the state.
     """
 
-    mass: object          #: m, kg
-    force_gain: object    #: V M, N/(T/m)
-    radius: object        #: r, m
-    fluid_density: object  #: ρ_f, kg/m³
-    viscosity: object     #: η, Pa·s
-    drag_scale: object    #: factor on the drag
-    weight: object        #: W_a ẑ, N, shape (n_axes, *batch)
+    mass: Any          #: m, kg
+    force_gain: Any    #: V M, N/(T/m)
+    radius: Any        #: r, m
+    fluid_density: Any  #: ρ_f, kg/m³
+    viscosity: Any     #: η, Pa·s
+    drag_scale: Any    #: factor on the drag
+    weight: Any        #: W_a ẑ, N, shape (n_axes, *batch)
 
     @property
-    def drag(self):
+    def drag(self) -> DragCoefficients:
         """The :class:`~mrcontrol.blocks.physics.DragCoefficients` of these constants."""
         return drag_coefficients(self.radius, self.fluid_density, self.viscosity, self.drag_scale)
 
 
-def plant_constants(bead, blood, up, g=GRAVITY):
+def plant_constants(bead: Bead, blood: Blood, up: ArrayLike, g: float = GRAVITY) -> PlantConstants:
     """The :class:`PlantConstants` of a bead and the blood (eq. 3-1 with eqs. 3-2 to 3-6).
 
     Parameters
@@ -122,7 +128,7 @@ def plant_constants(bead, blood, up, g=GRAVITY):
     )
 
 
-def plant_acceleration(v, u, v_f, d, k):
+def plant_acceleration(v: ArrayLike, u: ArrayLike, v_f: ArrayLike, d: ArrayLike, k: PlantConstants) -> np.ndarray:
     """Acceleration p̈ (m/s²) of eq. 3-1.
 
     Parameters
@@ -160,7 +166,8 @@ def _acceleration(v, held, v_f, drag_per_mass):
     return held - drag_from_coefficients(v - v_f, drag_per_mass)
 
 
-def rk4_hold_step(p, v, u, v_f, d, k, dt, n_substeps=DEFAULT_SUBSTEPS):
+def rk4_hold_step(p: ArrayLike, v: ArrayLike, u: ArrayLike, v_f: ArrayLike, d: ArrayLike, k: PlantConstants,
+                  dt: float, n_substeps: int = DEFAULT_SUBSTEPS) -> tuple[np.ndarray, np.ndarray]:
     """Integrate eq. 3-1 over one period ``dt`` with the inputs held (zero-order hold).
 
     Parameters
@@ -275,12 +282,12 @@ class PlantParameters(NamedTuple):
     """What the plant kernel reads (its ``p``): the constants and what is made of them once."""
 
     constants: PlantConstants  #: with ``weight`` a column (n_axes, 1) (batched: (n_axes, B))
-    drag: object               #: their :class:`~mrcontrol.blocks.physics.DragCoefficients`
-    inv_mass: object           #: 1 / m, 1/kg
-    drag_per_mass: object      #: the drag coefficients divided by m (``reynolds_root`` as it is)
+    drag: DragCoefficients     #: their :class:`~mrcontrol.blocks.physics.DragCoefficients`
+    inv_mass: Any              #: 1 / m, 1/kg
+    drag_per_mass: DragCoefficients  #: the drag coefficients divided by m (``reynolds_root`` as it is)
 
 
-def plant_parameters(constants):
+def plant_parameters(constants: PlantConstants) -> PlantParameters:
     """The plant kernel's ``p`` for some :class:`PlantConstants` (one member, or stacked ones).
 
     Parameters
@@ -312,7 +319,8 @@ def _parameters(k):
     return PlantParameters(k, drag, inv_mass, per_mass)
 
 
-def plant_kernel(bead, blood, up, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
+def plant_kernel(bead: Bead, blood: Blood, up: ArrayLike, n_axes: int, dt: float | None = None,
+                 n_substeps: int = DEFAULT_SUBSTEPS) -> Kernel:
     """Kernel of the plant blocks (eq. 3-1); its parameters are the bead's and the blood's fields.
 
     ``bead.radius``, ``bead.density``, ``bead.magnetization``, ``blood.viscosity``, ``blood.density`` and
@@ -378,7 +386,8 @@ def plant_kernel(bead, blood, up, n_axes, dt=None, n_substeps=DEFAULT_SUBSTEPS):
                   params=params, prepare=prepare)
 
 
-def continuous_plant(bead, blood, up, n_axes, *, name=PLANT_NAME):
+def continuous_plant(bead: Bead, blood: Blood, up: ArrayLike, n_axes: int, *,
+                     name: str = PLANT_NAME) -> control.NonlinearIOSystem:
     """Continuous-time bead model (``dt=0``), for analysis.
 
     Parameters
@@ -422,7 +431,8 @@ def continuous_plant(bead, blood, up, n_axes, *, name=PLANT_NAME):
     return io_block(plant_kernel(bead, blood, up, n_axes), name=name, dt=0)
 
 
-def sampled_plant(bead, blood, up, n_axes, dt, *, n_substeps=DEFAULT_SUBSTEPS, name=PLANT_NAME):
+def sampled_plant(bead: Bead, blood: Blood, up: ArrayLike, n_axes: int, dt: float, *,
+                  n_substeps: int = DEFAULT_SUBSTEPS, name: str = PLANT_NAME) -> control.NonlinearIOSystem:
     """Sampled bead model at the controller period ``dt``, inputs held over each period.
 
     Parameters

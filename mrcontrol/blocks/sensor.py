@@ -5,7 +5,10 @@ axis and sample; the source block plays the table back as a function of time. It
 so the noise is a signal in the diagram.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,6 +16,10 @@ from .. import _validate as _v
 from ..errors import ParameterError
 from ..limits import MAX_POSITION, MAX_SAMPLE_TIME, MAX_STEPS, MIN_SAMPLE_TIME
 from .kernel import AXES, Kernel, io_block, section_from_params, section_params, vector_labels
+
+if TYPE_CHECKING:
+    import control
+    from numpy.typing import ArrayLike
 
 __all__ = ["Sensor", "SENSOR_PARAMS", "noise_table", "noise_kernel", "sensor_noise_kernel", "sensor_kernel",
            "noise_source", "sensor_noise_source", "sensor_block"]
@@ -39,13 +46,14 @@ class Sensor:
     noise: str = "none"
     amplitude: float = 1e-4
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         _v.choice("sensor.noise", self.noise, NOISE_KINDS)
         # + 0.0 makes -0.0 plain 0.0, which numpy's generators take as a width (-0.0 they refuse)
-        object.__setattr__(self, "amplitude", _v.real("sensor.amplitude", self.amplitude, ge=0, le=MAX_POSITION) + 0.0)
+        object.__setattr__(self, "amplitude",
+                           _v.real("sensor.amplitude", self.amplitude, ge=0, le=MAX_POSITION) + 0.0)
 
 
-def noise_table(sensor, n_samples, n_axes, rng):
+def noise_table(sensor: Sensor, n_samples: int, n_axes: int, rng: np.random.Generator) -> np.ndarray:
     """Noise samples, m, shape (n_axes, n_samples); independent per axis and sample.
 
     Parameters
@@ -96,7 +104,7 @@ def _check_table(sensor, n_samples, n_axes, rng):
                              "(numpy.random.default_rng(seed))")
 
 
-def noise_kernel(table, dt):
+def noise_kernel(table: ArrayLike, dt: float) -> Kernel:
     """Kernel of :func:`noise_source`: a table played back, without parameters.
 
     Parameters
@@ -144,7 +152,7 @@ def _playback(table, dt, params, prepare, prepare_batch=None):
                   params=params, prepare=prepare, prepare_batch=prepare_batch)
 
 
-def sensor_noise_kernel(sensor, n_samples, n_axes, dt, seed=0):
+def sensor_noise_kernel(sensor: Sensor, n_samples: int, n_axes: int, dt: float, seed: int = 0) -> Kernel:
     """Kernel of :func:`sensor_noise_source`; its parameters are ``sensor.noise``, ``sensor.amplitude`` and
     ``simulation.seed``.
 
@@ -191,7 +199,7 @@ def sensor_noise_kernel(sensor, n_samples, n_axes, dt, seed=0):
     return _playback(prepare(params), dt, params, prepare, prepare_batch)
 
 
-def sensor_kernel(n_axes):
+def sensor_kernel(n_axes: int) -> Kernel:
     """Kernel of :func:`sensor_block`.
 
     Parameters
@@ -215,7 +223,7 @@ def sensor_kernel(n_axes):
                   outputs=tuple(vector_labels("y", n_axes)), output=output)
 
 
-def noise_source(table, dt, *, name="noise"):
+def noise_source(table: ArrayLike, dt: float, *, name: str = "noise") -> control.NonlinearIOSystem:
     """Noise source block: plays ``table[:, k]`` at ``t = k·dt``.
 
     Parameters
@@ -241,7 +249,7 @@ def noise_source(table, dt, *, name="noise"):
     return io_block(noise_kernel(table, dt), name=name, dt=None)
 
 
-def sensor_block(n_axes, *, name="sensor"):
+def sensor_block(n_axes: int, *, name: str = "sensor") -> control.NonlinearIOSystem:
     """Sensor block ``y = p + n``: static (``dt=None``); inputs ``p[i]``, ``n[i]``; outputs ``y[i]`` (m).
 
     Parameters
@@ -263,7 +271,8 @@ def sensor_block(n_axes, *, name="sensor"):
     return io_block(sensor_kernel(n_axes), name=name, dt=None)
 
 
-def sensor_noise_source(sensor, n_samples, n_axes, dt, *, seed=0, name="noise"):
+def sensor_noise_source(sensor: Sensor, n_samples: int, n_axes: int, dt: float, *, seed: int = 0,
+                        name: str = "noise") -> control.NonlinearIOSystem:
     """Noise source block that draws its own table from ``sensor`` and ``seed`` (:func:`noise_table`).
 
     Parameters

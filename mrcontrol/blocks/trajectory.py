@@ -9,9 +9,12 @@ The printed third segment of eq. 3-13 does not start at 10 mm (reading 5); the `
 builds it from the boundary conditions instead, which gives ``p(t) = 0.01 - q(t - 3.5)``.
 """
 
+from __future__ import annotations
+
 import bisect
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,6 +22,10 @@ from .. import _validate as _v
 from ..errors import ParameterError
 from ..limits import MAX_POSITION, MAX_SEGMENT_DURATION, MIN_SEGMENT_DURATION
 from .kernel import Kernel, io_block, vector_labels
+
+if TYPE_CHECKING:
+    import control
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "Segment",
@@ -33,7 +40,8 @@ __all__ = [
 ]
 
 
-def quintic_coefficients(p0, pf, tf, v0=0.0, vf=0.0, a0=0.0, af=0.0):
+def quintic_coefficients(p0: ArrayLike, pf: ArrayLike, tf: float, v0: ArrayLike = 0.0, vf: ArrayLike = 0.0,
+                         a0: ArrayLike = 0.0, af: ArrayLike = 0.0) -> np.ndarray:
     """Coefficients a_0 … a_5 of the quintic of eqs. 3-7 to 3-12.
 
     Eq. 3-11 is printed with ``30 p_f - 30 p_0``; the quintic that meets the boundary conditions (and
@@ -77,14 +85,14 @@ def quintic_coefficients(p0, pf, tf, v0=0.0, vf=0.0, a0=0.0, af=0.0):
         shapes = ", ".join(f"{name} {x.shape}" for name, x in {**ends, **rates}.items())
         raise ParameterError(f"{f}: the shapes {shapes} do not broadcast") from None
     with np.errstate(over="ignore", invalid="ignore"):
-        a = _quintic_coefficients(*args, tf)
+        a = _quintic_coefficients(tf, *args)
     if not np.all(np.isfinite(a)):
         raise ParameterError(f"{f}: a coefficient overflows (past 1.798e+308): v0, vf, a0 or af is too large "
                              f"for tf = {tf!r}")
     return a
 
 
-def _quintic_coefficients(p0, pf, v0, vf, a0, af, tf):
+def _quintic_coefficients(tf, p0, pf, v0, vf, a0, af):
     # eqs. 3-7 to 3-12 on checked, broadcast arrays
     a_0 = p0
     a_1 = v0
@@ -112,13 +120,13 @@ class Segment:
     to: tuple
     duration: float
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         to, duration = _checked_segment("trajectory.segments", self.to, self.duration)
         object.__setattr__(self, "to", to)
         object.__setattr__(self, "duration", duration)
 
     @classmethod
-    def at(cls, index, to, duration):
+    def at(cls, index: int, to: ArrayLike, duration: float) -> Segment:
         """The segment ``trajectory.segments[index]``: as ``Segment(to, duration)``, with the index in
         the messages of the values it refuses.
 
@@ -139,7 +147,7 @@ class Segment:
         return cls(*_checked_segment(f"trajectory.segments[{index}]", to, duration))
 
 
-def check_position(name, value):
+def check_position(name: str, value: ArrayLike) -> tuple[float, ...]:
     """``value`` as a tuple of floats, each within ±:data:`~mrcontrol.limits.MAX_POSITION` (m), or raise
     :class:`~mrcontrol.errors.ParameterError` naming ``name[i]``, the value and the range.
 
@@ -198,7 +206,7 @@ class Trajectory:
     start: tuple = (0.0,)
     segments: tuple = field(default_factory=lambda: _thesis_1d_segments())
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "start", check_position("trajectory.start", self.start))
         if isinstance(self.segments, (str, bytes)) or not hasattr(self.segments, "__iter__"):
             raise ParameterError(f"trajectory.segments = {self.segments!r}: must be a list of segments")
@@ -211,12 +219,12 @@ class Trajectory:
         object.__setattr__(self, "segments", segs)
 
     @property
-    def n_axes(self):
+    def n_axes(self) -> int:
         """Number of axes the trajectory moves on."""
         return len(self.start)
 
     @cached_property
-    def boundaries(self):
+    def boundaries(self) -> np.ndarray:
         """Segment start and end times, s: array of length ``len(segments) + 1``, from 0."""
         b = np.concatenate([[0.0], np.cumsum([s.duration for s in self.segments])])
         b.setflags(write=False)
@@ -237,11 +245,11 @@ class Trajectory:
         # The boundaries and each segment's coefficients per axis as Python floats, for one time point
         return self.boundaries.tolist(), [c.T.tolist() for c in self._coef]
 
-    def coefficients(self):
+    def coefficients(self) -> np.ndarray:
         """Quintic coefficients, shape (n_segments, 6, n_axes); a_k multiplies τ**k."""
         return self._coef.copy()
 
-    def __call__(self, t):
+    def __call__(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired position, velocity and acceleration at ``t`` (see :func:`evaluate_trajectory`)."""
         return evaluate_trajectory(self, t)
 
@@ -257,7 +265,7 @@ TRAJECTORY_PRESETS = {
 }
 
 
-def trajectory_preset(name):
+def trajectory_preset(name: str) -> Trajectory:
     """The :class:`Trajectory` of a preset name (eq. 3-13 read as in reading 5; §3.1.4-A).
 
     Parameters
@@ -278,7 +286,7 @@ def trajectory_preset(name):
     return TRAJECTORY_PRESETS[name]()
 
 
-def evaluate_trajectory(traj, t):
+def evaluate_trajectory(traj: Trajectory, t: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Desired position, velocity and acceleration.
 
     Parameters
@@ -335,7 +343,7 @@ def _at(traj, t):
     return [x[0] for x in pva], [x[1] for x in pva], [x[2] for x in pva]
 
 
-def trajectory_kernel(traj):
+def trajectory_kernel(traj: Trajectory) -> Kernel:
     """The :class:`~mrcontrol.blocks.Kernel` of :func:`trajectory_source` (outputs of shape (3 n_axes, 1)).
 
     Parameters
@@ -365,7 +373,7 @@ def trajectory_kernel(traj):
                                            + vector_labels("a_d", n)), output=output, timeline=timeline)
 
 
-def trajectory_source(traj, *, name="traj"):
+def trajectory_source(traj: Trajectory, *, name: str = "traj") -> control.NonlinearIOSystem:
     """Trajectory source block.
 
     A static block (``dt=None``, no states, no inputs), so it connects to the sampled loop.

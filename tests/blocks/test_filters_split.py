@@ -121,8 +121,10 @@ def test_the_kalman_kernels_labels_and_settings():
 
 
 @pytest.mark.parametrize("values, pattern", [
-    ({"filter.measurement_variance": 1e-8, "filter.process_noise": -1.0}, r"^filter\.process_noise = -1\.0: must be > 0$"),
-    ({"filter.measurement_variance": 0.0, "filter.process_noise": 3e5}, r"^filter\.measurement_variance = 0\.0: must be > 0$"),
+    ({"filter.measurement_variance": 1e-8, "filter.process_noise": -1.0},
+     r"^filter\.process_noise = -1\.0: must be > 0$"),
+    ({"filter.measurement_variance": 0.0, "filter.process_noise": 3e5},
+     r"^filter\.measurement_variance = 0\.0: must be > 0$"),
 ])
 def test_kalman_settings_refuse_a_bad_value_naming_it(values, pattern):
     with pytest.raises(ParameterError, match=pattern):
@@ -153,5 +155,6 @@ def test_each_name_has_one_home_and_the_old_module_re_exports_it():
 
 def test_a_placement_off_the_table_is_refused_listing_the_table():
     with pytest.raises(ParameterError, match=r"^filter\.placement = 'nowhere': must be one of 'none' \| 'feedback' "
-                                             r"\| 'command' \| 'velocity' \| 'acceleration' \| 'kalman' \| 'observer'$"):
+                                             r"\| 'command' \| 'velocity' \| 'acceleration' \| 'kalman' "
+                                             r"\| 'observer'$"):
         Filter(placement="nowhere")

@@ -97,7 +97,8 @@ REFUSED = [
     ("quintic-shapes", lambda: mc.quintic_coefficients([0.0, 0.1], [0.0, 0.0, 0.0], 1.0),
      r"quintic_coefficients: the shapes p0 \(2,\), pf \(3,\), .* do not broadcast"),
     # evaluate_trajectory
-    ("traj-nan", lambda: mc.evaluate_trajectory(TRAJ, [0.0, NAN]), r"evaluate_trajectory: t\[1\] = nan: must be finite"),
+    ("traj-nan", lambda: mc.evaluate_trajectory(TRAJ, [0.0, NAN]),
+     r"evaluate_trajectory: t\[1\] = nan: must be finite"),
     ("traj-str", lambda: mc.evaluate_trajectory(TRAJ, "1.0"), r"evaluate_trajectory: t = '1\.0': must be a real"),
     ("traj-complex", lambda: mc.evaluate_trajectory(TRAJ, 1j), r"evaluate_trajectory: t = 1j: must be a real"),
     ("traj-not-traj", lambda: mc.evaluate_trajectory("thesis-1d", 1.0),

@@ -265,7 +265,8 @@ def test_the_plant_computes_the_magnetic_force_with_physics_magnetic_force(monke
     expected = (k.force_gain * u - k.weight + d) * im - physics.drag_from_coefficients(v - vf, per_mass)
     np.testing.assert_array_equal(a, expected)
     calls.clear()
-    sampled_plant(Bead(), Blood(), [0.0, 1.0], 2, L).dynamics(0.0, [0.0, 0.0, 0.0, 0.0], [0.05, 0.03, 0.0, 0.0, 0.0, 0.0])
+    sampled_plant(Bead(), Blood(), [0.0, 1.0], 2, L).dynamics(0.0, [0.0, 0.0, 0.0, 0.0],
+                                                              [0.05, 0.03, 0.0, 0.0, 0.0, 0.0])
     assert len(calls) == 1                          # once per period: the held force
 
 
