@@ -12,12 +12,18 @@ longest path runs along the middle row, blocks with no inputs sit above it, the 
 would cross a block, and the feedback edges (red), are routed in lanes above or below the blocks.
 """
 
-from typing import NamedTuple
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from .blocks.kernel import base_name
 from .wiring import connections
+
+if TYPE_CHECKING:
+    import control
+    from matplotlib.axes import Axes
 
 #: Colours: blocks, forward wiring, feedback wiring.
 BOX, INK, FEEDBACK = "#eef3fb", "#2c3e50", "#b03a2e"
@@ -50,7 +56,7 @@ def _wire(c):
     return text if c.gain == 1 else ("-" if c.gain == -1 else f"{c.gain:g}*") + text
 
 
-def graph(loop):
+def graph(loop: control.InterconnectedSystem) -> Graph:
     """The block graph of a loop: its edges with their wire labels, feedback edges, loop inputs and outputs.
 
     Parameters
@@ -63,7 +69,9 @@ def graph(loop):
     """
     conns = connections(loop)
     index = {name: i for i, name in enumerate(conns.blocks)}
-    edges, inputs, outputs = {}, {}, {}
+    edges: dict[tuple[int, int], list[str]] = {}
+    inputs: dict[int, list[str]] = {}
+    outputs: dict[int, list[str]] = {}
     for c in conns:
         if c.kind == "input":
             _add(inputs.setdefault(index[c.destination], []), base_name(c.source_signal))
@@ -101,7 +109,7 @@ def _feedback(n, pairs, entries=()):
     return frozenset(back)
 
 
-def node_text(g, v, newline):
+def node_text(g: Graph, v: int, newline: str) -> str:
     """Block ``v``'s label: its name, then the loop inputs and outputs it takes and gives, one a line.
 
     Parameters
@@ -319,7 +327,7 @@ def _offsets(lay, routes):
         ports.setdefault((edge[0], side, "out"), []).append((lane, leftward, edge))
         ports.setdefault((edge[1], side, "in"), []).append((lane, leftward, edge))
     offsets = {}
-    for (v, side, role), items in ports.items():
+    for (_v, _side, role), items in ports.items():
         items.sort()
         spread = min(0.22, 1.6 * lay.w2 / len(items))
         for i, (_, leftward, edge) in enumerate(items):
@@ -355,7 +363,7 @@ def _draw_routes(ax, lay, routed, points):
 
 
 
-def draw(g, ax=None):
+def draw(g: Graph, ax: Axes | None = None) -> Axes:
     """Draw the block graph ``g`` (from :func:`graph`) with matplotlib; what ``drawing.draw_diagram`` does.
 
     Parameters

@@ -14,9 +14,11 @@ read by :mod:`mrcontrol.members`). This module is its front end:
 as before; they live in :mod:`mrcontrol.engine` and :mod:`mrcontrol.members`.
 """
 
+from __future__ import annotations
+
 import itertools
-from collections.abc import Mapping
-from typing import NamedTuple
+from collections.abc import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -39,6 +41,11 @@ from .members import (
 from .scenario import Scenario
 from .single_run import scenario_metrics
 
+if TYPE_CHECKING:
+    import control
+    import pandas
+    from numpy.typing import ArrayLike
+
 __all__ = ["Plan", "plan", "run_kernels", "BatchResult", "batch_response", "loop_response", "simulate_batch",
            "check_params", "check_scenarios", "structure_key"]
 
@@ -48,15 +55,15 @@ class BatchResult(NamedTuple):
     time: np.ndarray      #: sample times, s, shape (n_t,)
     signals: dict         #: output base name → array (n_axes, B, n_t); a shared source's is a read-only view
     metrics: dict         #: metric name → array (B,), as ``metrics.json`` per member (empty for batch_response)
-    scenarios: list       #: the members' scenarios (None for batch_response)
-    params: list = None   #: each member's parameter values (None: the loop's own for every member)
+    scenarios: list | None       #: the members' scenarios (None for batch_response)
+    params: list | None = None   #: each member's parameter values (None: the loop's own for every member)
 
     @property
-    def n_members(self):
+    def n_members(self) -> int:
         """B, the number of members."""
         return next(iter(self.signals.values())).shape[1]
 
-    def varying(self):
+    def varying(self) -> dict[str, list[Any]]:
         """The parameters whose values differ between members: name → list of B values."""
         if not self.params:
             return {}
@@ -64,7 +71,7 @@ class BatchResult(NamedTuple):
         cols = {k: [m.get(k) for m in self.params] for k in names}
         return {k: v for k, v in cols.items() if any(repr(x) != repr(v[0]) for x in v[1:])}
 
-    def summary(self):
+    def summary(self) -> dict[str, np.ndarray]:
         """Of each recorded signal row, per member: its last value and its largest magnitude.
 
         Returns
@@ -81,7 +88,7 @@ class BatchResult(NamedTuple):
                     out[f"{name}[{i}] peak |.|"] = np.max(np.abs(row), axis=1)
         return out
 
-    def to_records(self):
+    def to_records(self) -> list[dict[str, Any]]:
         """One dict per member: its varying parameters, then its metrics (:func:`simulate_batch`) or, for a
         result without metrics (:func:`batch_response`), its :meth:`summary`."""
         vary = self.varying()
@@ -89,7 +96,7 @@ class BatchResult(NamedTuple):
         return [{**{k: v[i] for k, v in vary.items()}, **{k: _scalar(m[i]) for k, m in cols.items()}}
                 for i in range(self.n_members)]
 
-    def to_pandas(self, signals=False):
+    def to_pandas(self, signals: bool = False) -> pandas.DataFrame:
         """A ``pandas.DataFrame`` (``pip install 'mrcontrol[tables]'``).
 
         Parameters
@@ -114,14 +121,14 @@ class BatchResult(NamedTuple):
                 cols[f"{name}[{i}]"] = row.reshape(-1)
         return pd.DataFrame(cols)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         t = self.time
         span = f"{num(t[0])}–{num(t[-1])} s"            # both runners refuse an empty time list
         vary = ", ".join(self.varying()) or "none"
         return (f"<BatchResult {self.n_members} members × {len(t)} samples ({span}); signals "
                 f"{', '.join(self.signals)}; {len(self.metrics)} metrics; varying: {vary}>")
 
-    def _repr_html_(self):
+    def _repr_html_(self) -> str | None:
         # Jupyter's rich display: pandas's table where pandas is installed, else the text repr.
         try:
             return self.to_pandas()._repr_html_()
@@ -135,7 +142,9 @@ def _scalar(v):
 
 
 
-def batch_response(loop, timepts, initial_state, params=None, record=None):
+def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initial_state: ArrayLike,
+                   params: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
+                   record: Sequence[str] | None = None) -> BatchResult:
     """The batched ``control.input_output_response`` of a closed diagram, one column per member.
 
     Each member equals ``control.input_output_response(loop, timepts, 0, x0, params=member_params)``
@@ -192,7 +201,7 @@ def batch_response(loop, timepts, initial_state, params=None, record=None):
     return BatchResult(t, run_kernels(plan_, x0, t, record, members), {}, None, members)
 
 
-def structure_key(sc):
+def structure_key(sc: Scenario) -> tuple[Any, ...]:
     """What scenarios must share to run in one batch: everything but parameter values.
 
     Parameters
@@ -234,7 +243,7 @@ def _check_batch(scenarios):
                 "filter placement or vessel axis); batch only members that differ in parameter values")
 
 
-def check_scenarios(scenarios):
+def check_scenarios(scenarios: Scenario | Iterable[Scenario]) -> list[Scenario]:
     """The members of a batch of scenarios as a list, or refused.
 
     Parameters
@@ -269,7 +278,8 @@ def check_scenarios(scenarios):
 
 
 
-def simulate_batch(scenarios, record=("p", "p_d", "u_sat")):
+def simulate_batch(scenarios: Scenario | Iterable[Scenario],
+                   record: Iterable[str] = ("p", "p_d", "u_sat")) -> BatchResult:
     """Simulate structurally equal scenarios at once; each member equals :func:`mrcontrol.simulate`.
 
     The loop is built once, from the first scenario; each member's parameter values are its scenario's

@@ -20,9 +20,12 @@ estimate and of the limit, the vessel's orientation) is not a parameter: it shap
 :mod:`mrcontrol.batch` steps the same kernels over many members, each with its own values.
 """
 
+from __future__ import annotations
+
 import functools
 import operator
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import control
 import numpy as np
@@ -42,8 +45,15 @@ from .placements import PLACEMENT_ESTIMATES
 from .scenario import Scenario
 from .scheduling import ordered
 
-__all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "ESTIMATORS", "rest_acceleration", "build_blocks", "build_loop", "error_block", "error_kernel",
-           "initial_state", "loop_connections", "loop_outputs", "scenario_kalman_design", "scenario_params"]
+if TYPE_CHECKING:
+    from filterpy.kalman import KalmanFilter
+    from numpy.typing import ArrayLike
+
+    from .scheduling import OrderedLoop
+
+__all__ = ["LOOP_OUTPUTS", "KALMAN_OUTPUTS", "ESTIMATORS", "rest_acceleration", "build_blocks", "build_loop",
+           "error_block", "error_kernel", "initial_state", "loop_connections", "loop_outputs",
+           "scenario_kalman_design", "scenario_params"]
 
 #: Output signals of the closed loop, each a vector over the axes (``p[0]``, …).
 LOOP_OUTPUTS = ("p", "v", "p_d", "e", "u", "u_sat", "y")
@@ -66,7 +76,7 @@ def _short(value):
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def scenario_params(scenario, names):
+def scenario_params(scenario: Scenario, names: Iterable[str]) -> dict[str, Any]:
     """The values a scenario gives to the named loop parameters (the dotted keys of its TOML file).
 
     Parameters
@@ -122,7 +132,7 @@ def _flow_section(scenario):
     return scenario.flow
 
 
-def scenario_kalman_design(scenario):
+def scenario_kalman_design(scenario: Scenario) -> KalmanFilter:
     """The Kalman design of a scenario's estimator: the one ``kf`` and ``obs`` start from (``P``: its P_0).
 
     :func:`~mrcontrol.blocks.kalman.kalman_design` for the scenario's sample time, the measurement
@@ -148,7 +158,7 @@ def scenario_kalman_design(scenario):
                          f.initial_covariance and np.array(f.initial_covariance))
 
 
-def build_blocks(scenario):
+def build_blocks(scenario: Scenario) -> dict[str, control.NonlinearIOSystem]:
     """The blocks of Fig. 3-1 for ``scenario``, as a dict name → ``control.NonlinearIOSystem``.
 
     Each block comes from its public factory (:func:`~mrcontrol.blocks.controller.controller_block`,
@@ -188,7 +198,7 @@ def build_blocks(scenario):
     return {b.name: b for b in blocks}
 
 
-def loop_connections(placement):
+def loop_connections(placement: str) -> list[list[str]]:
     """The signal connections of Fig. 3-1 for a filter placement, as :func:`control.interconnect` takes them.
 
     Parameters
@@ -237,7 +247,7 @@ _OUTPUT_SOURCES = {"p": "plant.p", "v": "plant.v", "p_d": "traj.p_d", "e": "err.
                    "u": "ctrl.u", "u_sat": "sat.u_sat", "y": "sensor.y"}
 
 
-def build_loop(scenario=None):
+def build_loop(scenario: Scenario | None = None) -> OrderedLoop:
     """Assemble Fig. 3-1 for a scenario with :func:`control.interconnect`.
 
     Parameters
@@ -251,10 +261,10 @@ def build_loop(scenario=None):
         A ``control.InterconnectedSystem`` that finds its signals in one pass in feedthrough order
         (:mod:`mrcontrol.scheduling`). Discrete-time (``dt = L``), no inputs, named ``"loop"``.
         Outputs ``p[i]``, ``v[i]``, ``p_d[i]``, ``e[i]``, ``u[i]``, ``u_sat[i]``, ``y[i]`` for each axis i
-        (SI units), and with the Kalman estimator also ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (the observer adds ``d_hat[i]``). Its
-        subsystems are ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``, ``sat``, ``plant``
-        and ``err``, plus ``yfilt`` (feedback filter), ``ufilt`` (command filter), ``kf`` (Kalman
-        estimator) or ``obs`` (disturbance observer) by ``scenario.filter.placement``.
+        (SI units), and with the Kalman estimator also ``p_hat[i]``, ``v_hat[i]``, ``a_hat[i]`` (the observer
+        adds ``d_hat[i]``). Its subsystems are ``traj``, ``flow``, ``dist``, ``noise``, ``sensor``, ``ctrl``,
+        ``sat``, ``plant`` and ``err``, plus ``yfilt`` (feedback filter), ``ufilt`` (command filter), ``kf``
+        (Kalman estimator) or ``obs`` (disturbance observer) by ``scenario.filter.placement``.
     """
     scenario = Scenario() if scenario is None else _scenario(scenario, "build_loop")
     n = scenario.n_axes
@@ -268,7 +278,7 @@ def build_loop(scenario=None):
         name="loop"))
 
 
-def loop_outputs(scenario):
+def loop_outputs(scenario: Scenario) -> list[str]:
     """Base names of the loop's outputs, in order: :data:`LOOP_OUTPUTS`, and an estimator's estimates.
 
     Parameters
@@ -308,7 +318,7 @@ def _initial_parts(scenario):
     return parts
 
 
-def rest_acceleration(scenario):
+def rest_acceleration(scenario: Scenario) -> np.ndarray:
     """The bead's acceleration at rest at t = 0 with no command, m/s², shape (n_axes,) (eq. 3-1).
 
     Its apparent weight, the drag of the flow at t = 0 and the disturbance then: the observer's prior
@@ -353,7 +363,8 @@ def _extra(extra, loop):
     return out
 
 
-def initial_state(scenario, loop, extra=None):
+def initial_state(scenario: Scenario, loop: control.InterconnectedSystem,
+                  extra: Mapping[str, ArrayLike] | None = None) -> np.ndarray:
     """The loop's initial state: at rest at the trajectory's start (shape (loop.nstates,)).
 
     The plant is at ``trajectory.start`` with zero velocity; the controller's delayed measurements equal

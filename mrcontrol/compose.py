@@ -14,6 +14,9 @@ The new loop keeps the old one's name, ``dt``, input labels and output labels; i
 python-control's default, the union of the subsystems' ``params``.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
 
 import control
 from control.iosys import common_timebase
@@ -127,7 +130,8 @@ def _check_timebase(loop, block):
                              f"with dt = {loop.dt}; give the block dt={loop.dt} or dt=None (static)") from None
 
 
-def replace_block(loop, block, *, name=None):
+def replace_block(loop: control.InterconnectedSystem, block: control.InputOutputSystem, *,
+                  name: str | None = None) -> control.InterconnectedSystem:
     """The loop with one block replaced, all its wiring kept (matched by signal label, with its gain).
 
     Parameters
@@ -243,7 +247,9 @@ def _sink_wires(loop, records, sinks, src, src_labels):
     return found
 
 
-def insert_block(loop, block, source, sink, *, input=None, output=None, expose=False):
+def insert_block(loop: control.InterconnectedSystem, block: control.InputOutputSystem, source: str,
+                 sink: str | Sequence[str], *, input: str | None = None, output: str | None = None,
+                 expose: bool = False) -> control.InterconnectedSystem:
     """The loop with ``block`` inserted on the wire from the output ``source`` to the input(s) ``sink``.
 
     The block's input ``input`` receives the source's signals (gain 1); the sink inputs that read them

@@ -19,13 +19,15 @@ graph is acyclic, and its longest paths give the layers of the drawing. DOT draw
 matplotlib layout are the private module ``mrcontrol._layout``.)
 """
 
+from __future__ import annotations
+
 import hashlib
 import io
 import os
 import re
 import shutil
 import subprocess
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from . import _layout
 from ._io import output_dir, write_text
@@ -38,6 +40,10 @@ from .wiring import (
     connections,
     connections_text,
 )
+
+if TYPE_CHECKING:
+    import control
+    from matplotlib.axes import Axes
 
 __all__ = ["Connection", "Connections", "Diagram", "connections", "connections_text", "diagram",
            "diagram_dot", "diagram_mermaid", "diagram_svg", "draw_diagram", "embedded_dot_sha256"]
@@ -63,7 +69,7 @@ def _quote(text):
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
 
 
-def diagram_dot(loop):
+def diagram_dot(loop: control.InterconnectedSystem) -> str:
     """Graphviz DOT text of a loop: one node per block, one edge per block pair ``connect_map`` connects.
 
     An edge's label lists the signals it carries (``src→dst`` where the input's name differs, a gain
@@ -104,7 +110,7 @@ def _mermaid_escape(text):
     return text.replace('"', "#quot;").replace("<", "#lt;").replace(">", "#gt;")
 
 
-def diagram_mermaid(loop):
+def diagram_mermaid(loop: control.InterconnectedSystem) -> str:
     """Mermaid ``flowchart LR`` text of a loop: the nodes and edges of :func:`diagram_dot`.
 
     Nodes are ``n0``, ``n1``, … in ``syslist`` order, labelled with the block names; feedback edges
@@ -144,7 +150,7 @@ def diagram_mermaid(loop):
 # ---------------------------------------------------------------------------------------------------
 # The matplotlib drawing
 
-def draw_diagram(loop, ax=None):
+def draw_diagram(loop: control.InterconnectedSystem, ax: Axes | None = None) -> Axes:
     """Draw a loop's block diagram with matplotlib alone (no Graphviz).
 
     The blocks are laid out in layers (longest paths of the graph without its feedback edges): a
@@ -215,7 +221,7 @@ def _check_engine(engine):
         raise ParameterError(f"engine = {engine!r}: must be one of {', '.join(map(repr, _ENGINES))}")
 
 
-def diagram_svg(loop, engine="auto"):
+def diagram_svg(loop: control.InterconnectedSystem, engine: str = "auto") -> str:
     """SVG text of a loop's block diagram, with the SHA-256 of its :func:`diagram_dot` text embedded.
 
     Parameters
@@ -250,7 +256,7 @@ def diagram_svg(loop, engine="auto"):
     return _svg_matplotlib(loop, _sha256(dot))
 
 
-def embedded_dot_sha256(svg):
+def embedded_dot_sha256(svg: str | os.PathLike[str]) -> str | None:
     """The SHA-256 of the DOT text that an SVG of :func:`diagram_svg` was drawn from, or None.
 
     Parameters
@@ -270,7 +276,8 @@ def embedded_dot_sha256(svg):
     return match.group(1) if match else None
 
 
-def diagram(loop, out=None, engine="auto"):
+def diagram(loop: control.InterconnectedSystem, out: str | os.PathLike[str] | None = None,
+            engine: str = "auto") -> Diagram:
     """The block diagram of a loop: DOT and Mermaid text and the connection table; with ``out``, files.
 
     Parameters
@@ -298,7 +305,7 @@ def diagram(loop, out=None, engine="auto"):
     """
     _check_engine(engine)
     dot, mermaid = diagram_dot(loop), diagram_mermaid(loop)
-    files = ()
+    files: tuple[str, ...] = ()
     if out is not None:
         texts = {"diagram.dot": dot, "diagram.mmd": mermaid, "diagram.svg": diagram_svg(loop, engine)}
         with output_dir(out) as stage:

@@ -21,9 +21,11 @@ The scenario front end (:func:`~mrcontrol.batch.simulate_batch`, :func:`~mrcontr
 :class:`~mrcontrol.batch.BatchResult`) is :mod:`mrcontrol.batch`.
 """
 
+from __future__ import annotations
+
 import operator
-from collections.abc import Mapping
-from typing import NamedTuple
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple, overload
 
 import control
 import numpy as np
@@ -35,11 +37,14 @@ from .records import Records, signal_gather, signal_reader
 from .scheduling import feedthrough_order, output_owners, signal_layout
 from .wiring import check_interconnection
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 __all__ = ["Plan", "plan", "run_kernels", "loop_response", "response_data", "time_response"]
 
 class _Block(NamedTuple):
     name: str
-    kernel: object
+    kernel: Kernel
     inp: slice      # rows of the subsystem inputs in the interconnection's input list
     out: slice      # rows of its outputs in the output list
     state: slice    # rows of its states in the state vector
@@ -71,7 +76,7 @@ def _no_kernel(sys):
         "examples/coil_lag.py), or run the loop with control.input_output_response")
 
 
-def plan(loop, kernels=None):
+def plan(loop: control.InterconnectedSystem, kernels: Mapping[str, Kernel] | None = None) -> Plan:
     """Read a ``control.InterconnectedSystem`` into a :class:`Plan`.
 
     Parameters
@@ -149,7 +154,21 @@ def _prepared(rec, members):
 
 
 
-def run_kernels(plan_, x0, times, record=None, params=None, finite=False):
+@overload
+def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
+                params: Sequence[Mapping[str, Any]] | None = ...,
+                finite: Literal[False] = ...) -> dict[str, np.ndarray]: ...
+@overload
+def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
+                params: Sequence[Mapping[str, Any]] | None = ..., *,
+                finite: Literal[True]) -> tuple[dict[str, np.ndarray], np.ndarray]: ...
+@overload
+def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
+                params: Sequence[Mapping[str, Any]] | None = ...,
+                finite: bool = ...) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]: ...
+def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = None,
+                params: Sequence[Mapping[str, Any]] | None = None,
+                finite: bool = False) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]:
     """Step a :class:`Plan` over ``times`` for every member.
 
     Parameters
@@ -357,7 +376,8 @@ def _state(x, rows, B, Y):
     return x if not np.may_share_memory(x, Y) else x.copy()
 
 
-def loop_response(loop, timepts, initial_state, params=None):
+def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initial_state: ArrayLike,
+                  params: Mapping[str, Any] | None = None) -> control.TimeResponseData:
     """``control.input_output_response(loop, timepts, 0, initial_state, params=params)``, by the batched
     runner with one member: the same ``control.TimeResponseData``, bit for bit, and faster (0.28 s
     against 0.47 s for the 5 s thesis run, ``benchmarks/bench_single_run.py``).
@@ -392,7 +412,9 @@ def loop_response(loop, timepts, initial_state, params=None):
 
 
 
-def response_data(loop, time, outputs, states, inputs=None, params=None):
+def response_data(loop: control.InputOutputSystem, time: np.ndarray, outputs: np.ndarray, states: np.ndarray,
+                  inputs: np.ndarray | None = None,
+                  params: Mapping[str, Any] | None = None) -> control.TimeResponseData:
     """A ``control.TimeResponseData`` of ``loop`` made as ``control.input_output_response`` makes it.
 
     Parameters
@@ -414,7 +436,9 @@ def response_data(loop, time, outputs, states, inputs=None, params=None):
                          loop.input_labels, loop.state_labels, loop.name)
 
 
-def time_response(time, y, x, u, params, issiso, output_labels, input_labels, state_labels, name):
+def time_response(time: np.ndarray, y: np.ndarray, x: np.ndarray, u: np.ndarray, params: Mapping[str, Any] | None,
+                  issiso: bool, output_labels: Sequence[str], input_labels: Sequence[str],
+                  state_labels: Sequence[str], name: str) -> control.TimeResponseData:
     """A ``control.TimeResponseData`` with the fields ``control.input_output_response`` gives it.
 
     Parameters

@@ -9,20 +9,26 @@ sample times, recorded signals and sizes that :mod:`mrcontrol.engine` and :mod:`
   and :data:`~mrcontrol.limits.MAX_BATCH_BYTES`.
 """
 
+from __future__ import annotations
+
 import difflib
 import itertools
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import ParameterError, UnknownKeyError
 from .limits import MAX_BATCH_BYTES, MAX_MEMBERS, MAX_STEPS
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 __all__ = ["check_params", "member_params", "check_members", "check_bytes", "check_initial", "check_times",
            "check_record", "short_repr"]
 
 
-def check_params(known, params, where="params"):
+def check_params(known: Iterable[str], params: Mapping[str, Any], where: str = "params") -> None:
     """Refuse parameter names a loop does not have (python-control would ignore them silently).
 
     Parameters
@@ -60,7 +66,7 @@ def check_params(known, params, where="params"):
                                   "loop.params")
 
 
-def check_members(B, where):
+def check_members(B: int, where: str) -> None:
     """Refuse a member count past :data:`~mrcontrol.limits.MAX_MEMBERS` (before anything per member is made).
 
     Parameters
@@ -80,7 +86,8 @@ def check_members(B, where):
                              "(mrcontrol.limits.MAX_MEMBERS): run them in batches")
 
 
-def member_params(params, n_members, known):
+def member_params(params: Mapping[str, Any] | Iterable[Mapping[str, Any]] | None, n_members: int,
+                  known: Iterable[str]) -> tuple[list[Mapping[str, Any]] | None, int]:
     """One dict of parameter values per member.
 
     Parameters
@@ -107,7 +114,8 @@ def member_params(params, n_members, known):
         return None, n_members or 1
     if isinstance(params, Mapping):
         check_params(known, params)
-        per = {k: v for k, v in params.items() if isinstance(v, (list, tuple)) or (isinstance(v, np.ndarray) and v.ndim)}
+        per = {k: v for k, v in params.items()
+               if isinstance(v, (list, tuple)) or (isinstance(v, np.ndarray) and v.ndim)}
         for k, v in per.items():
             if not len(v):
                 raise ParameterError(f"params[{k!r}] = {v!r}: an empty per-member list; give one value per "
@@ -135,7 +143,7 @@ def member_params(params, n_members, known):
     return members, len(members)
 
 
-def check_bytes(B, n_t, rows):
+def check_bytes(B: int, n_t: int, rows: int) -> None:
     """Refuse a run whose arrays would pass :data:`~mrcontrol.limits.MAX_BATCH_BYTES`.
 
     Parameters
@@ -171,7 +179,7 @@ def _real_array(value, what):
     return a.astype(float, copy=False)
 
 
-def short_repr(value):
+def short_repr(value: object) -> str:
     """``repr(value)``, cut to 60 characters (ending "...") for a message.
 
     Parameters
@@ -188,7 +196,7 @@ def short_repr(value):
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def check_times(plan_, timepts, discrete=True):
+def check_times(plan_: Any, timepts: ArrayLike, discrete: bool = True) -> np.ndarray:
     """The sample times as a float array, or refused.
 
     Parameters
@@ -223,7 +231,7 @@ def check_times(plan_, timepts, discrete=True):
     return t
 
 
-def check_initial(initial_state, plan_, ndims, finite=True):
+def check_initial(initial_state: ArrayLike, plan_: Any, ndims: tuple[int, ...], finite: bool = True) -> np.ndarray:
     """The initial states as a float array, or refused.
 
     Parameters
@@ -256,7 +264,7 @@ def check_initial(initial_state, plan_, ndims, finite=True):
     return x0
 
 
-def check_record(record, empty=True):
+def check_record(record: Iterable[str], empty: bool = True) -> list[str]:
     """The signal base names to record as a list, or refused (a single string would be split into its
     characters).
 

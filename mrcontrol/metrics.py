@@ -4,8 +4,11 @@ The error is ``e = p_d - p`` from the **true** position ``plant.p`` (never the m
 1-D, the Euclidean norm in 2-D and 3-D (eq. 3-19 with its sign fixed, reading 14).
 """
 
+from __future__ import annotations
+
 import math
 import warnings
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,7 +17,11 @@ from .blocks.physics import Bead
 from .errors import ParameterError
 from .vessel import Vessel
 
-__all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "METRIC_LABELS", "metric_name", "tracking_error", "finite_prefix", "compute_metrics"]
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+__all__ = ["WALL_LIMIT", "DIVERGENCE_LIMIT", "METRIC_KEYS", "METRIC_LABELS", "metric_name", "tracking_error",
+           "finite_prefix", "compute_metrics"]
 
 #: |e| at or above this (m) touches the wall in the default geometry: R - r, the 1 mm vessel radius less
 #: the 0.3 mm bead radius (§3.1.5); a scenario's own is :attr:`mrcontrol.scenario.Scenario.wall_room`.
@@ -38,7 +45,7 @@ METRIC_LABELS = {
     "wall_contact": "wall contact (0 no, 1 yes)", "diverged": "diverged (0 no, 1 yes)"}
 
 
-def metric_name(metric):
+def metric_name(metric: str) -> str:
     """A metric's label without its unit, as a title says it.
 
     Parameters
@@ -59,7 +66,7 @@ def metric_name(metric):
     return label.rsplit(" (", 1)[0] if label.endswith(")") else label
 
 
-def tracking_error(p_d, p):
+def tracking_error(p_d: ArrayLike, p: ArrayLike) -> np.ndarray:
     """Tracking error, m: signed ``p_d - p`` for one axis, Euclidean norm for more.
 
     Parameters
@@ -82,7 +89,7 @@ def _window_extreme(fn, e, mask):
     return fn(e[..., mask], axis=-1)
 
 
-def finite_prefix(p, u_sat):
+def finite_prefix(p: ArrayLike, u_sat: ArrayLike) -> np.ndarray:
     """Mask of the samples before the first non-finite position or command, shape ``p.shape[1:]``.
 
     A run that blows up is scored on this finite part; past it nothing is counted.
@@ -195,7 +202,9 @@ def _broadcast(a, b):
         return None
 
 
-def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clearance=None):
+def compute_metrics(t: ArrayLike, p_d: ArrayLike, p: ArrayLike, u_sat: ArrayLike, bounds: ArrayLike,
+                    u_max: ArrayLike | None = None, norm_limit: bool = False,
+                    clearance: ArrayLike | None = None) -> dict[str, Any]:
     """The ``metrics.json`` values of one run, or of a batch of runs.
 
     Parameters
@@ -213,8 +222,8 @@ def compute_metrics(t, p_d, p, u_sat, bounds, u_max=None, norm_limit=False, clea
     norm_limit : bool
         The limit applies to the command vector's norm (``actuator.limit = "norm"``), not per axis.
     clearance : array_like, shape (*batch, n_t), optional
-        Wall clearance (m) from :func:`mrcontrol.vessel.wall_clearance`. Default ``WALL_LIMIT - |e|`` (0.7 mm - |e|), the
-        thesis's rule (§3.1.5).
+        Wall clearance (m) from :func:`mrcontrol.vessel.wall_clearance`. Default ``WALL_LIMIT - |e|``
+        (0.7 mm - |e|), the thesis's rule (§3.1.5).
 
     Returns
     -------

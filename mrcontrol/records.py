@@ -5,14 +5,27 @@ fixed-order sum), :func:`signal_reader` reads them, and :class:`Records` keeps t
 of a run of :mod:`mrcontrol.engine`, one sample at a time.
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from .scheduling import FixedSum, output_owners
 
+if TYPE_CHECKING:
+    from typing import TypeAlias
+
+    from numpy.typing import ArrayLike
+
+    #: What :func:`signal_gather` returns.
+    _Gather: TypeAlias = "slice | np.ndarray | tuple[np.ndarray, np.ndarray] | None"
+
 __all__ = ["signal_gather", "signal_reader", "Records"]
 
 
-def signal_gather(rows):
+def signal_gather(rows: np.ndarray) -> _Gather:
     """How to read signals through ``rows`` of a map.
 
     Parameters
@@ -38,7 +51,8 @@ def signal_gather(rows):
     return (src, gain[:, None])
 
 
-def signal_reader(gather, matrix, order=None):
+def signal_reader(gather: _Gather, matrix: np.ndarray,
+                  order: ArrayLike | None = None) -> Callable[..., np.ndarray]:
     """A function ``Z -> rows`` reading signals as :func:`signal_gather` says (a view for a slice).
 
     A sum adds its sources in ``order`` (:class:`~mrcontrol.scheduling.FixedSum`: not a matrix product,
@@ -87,7 +101,8 @@ class Records:
     say) are kept once, in an array (n_t, rows), and handed out as a read-only broadcast view.
     ``groups`` are the row counts of the recorded signals (in order); ``take(g)`` gives signal g."""
 
-    def __init__(self, plan_, sel, shared, B, n_t, groups):
+    def __init__(self, plan_: Any, sel: Sequence[int], shared: Sequence[bool] | np.ndarray, B: int, n_t: int,
+                 groups: Sequence[int]) -> None:
         """Arrays for the recorded rows.
 
         Parameters
@@ -140,7 +155,7 @@ class Records:
         self.watch = _as_slice(np.nonzero(np.any(plan_.output_map[:, :n_out] != 0, axis=0))[0])
         self.finite = np.full(B, n_t)
 
-    def record(self, k, Y):
+    def record(self, k: int, Y: np.ndarray) -> None:
         """Keep sample ``k`` of the signal array ``Y`` (n_outputs, B), and note members turned non-finite."""
         if not np.isfinite(np.add.reduce(Y[self.watch], axis=None)):
             bad = ~np.all(np.isfinite(Y[self.watch]), axis=0) & (self.finite > k)
@@ -152,7 +167,7 @@ class Records:
         if self.once.shape[1]:
             self.once[k] = Y[self.one, 0]
 
-    def take(self, g):
+    def take(self, g: int) -> np.ndarray:
         """Group g's rows, (rows, B, n_t)."""
         a, b, _ = self.groups[g]
         shared = self.shared[a:b]

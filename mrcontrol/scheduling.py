@@ -15,7 +15,11 @@ update that follows the output at the same point. :func:`ordered` makes any loop
 in the same order.
 """
 
+from __future__ import annotations
+
 import copy
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import control
 import numpy as np
@@ -23,11 +27,14 @@ from control.statesp import LinearICSystem, StateSpace
 
 from .errors import AlgebraicLoopError, ParameterError
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 __all__ = ["direct_inputs", "output_owners", "feedthrough_order", "signal_layout", "FixedSum", "OrderedLoop",
            "ordered"]
 
 
-def direct_inputs(sys):
+def direct_inputs(sys: control.InputOutputSystem) -> list[int]:
     """Indices of the inputs of ``sys`` that reach its outputs directly (feedthrough).
 
     A kernel-backed block says so itself (:meth:`~mrcontrol.blocks.Kernel.direct_inputs`); a linear
@@ -58,7 +65,7 @@ def direct_inputs(sys):
     return list(range(sys.ninputs))
 
 
-def output_owners(outputs, n_outputs):
+def output_owners(outputs: Sequence[slice], n_outputs: int) -> np.ndarray:
     """For each row of an interconnection's output list, the index of the block it belongs to.
 
     Parameters
@@ -86,7 +93,8 @@ def output_owners(outputs, n_outputs):
     return owner
 
 
-def feedthrough_order(direct, inputs, outputs, connect_map, names):
+def feedthrough_order(direct: Sequence[Sequence[int]], inputs: Sequence[slice], outputs: Sequence[slice],
+                      connect_map: ArrayLike, names: Sequence[str]) -> list[int]:
     """Block indices in an order where each block's direct inputs come from blocks before it.
 
     Parameters
@@ -120,7 +128,8 @@ def feedthrough_order(direct, inputs, outputs, connect_map, names):
     for d, rows in zip(direct, inputs):
         used = connect_map[rows][list(d)]
         deps.append({int(owner[c]) for c in np.nonzero(np.any(used != 0, axis=0))[0]})
-    order, done = [], set()
+    order: list[int] = []
+    done: set[int] = set()
     while len(order) < len(deps):
         ready = [j for j in range(len(deps)) if j not in done and deps[j] <= done]   # a self-loop never is
         if not ready:
@@ -131,7 +140,7 @@ def feedthrough_order(direct, inputs, outputs, connect_map, names):
     return order
 
 
-def signal_layout(outputs, sources):
+def signal_layout(outputs: Sequence[slice], sources: Sequence[Sequence[int] | None]) -> list[int]:
     """An order of the blocks' output rows in which blocks read their inputs as one contiguous run.
 
     A block whose inputs are, in order, the whole outputs of some blocks (the controller reads the
@@ -164,7 +173,9 @@ def signal_layout(outputs, sources):
         raise ParameterError("signal_layout: give per block its output rows (a slice) and its sources (a list "
                              "or None), two sequences of the same length")
     start = {rows.start: j for j, rows in enumerate(outputs) if rows.stop > rows.start}
-    after, before = {}, {}
+    after: dict[int, int] = {}
+    before: dict[int, int] = {}
+    j: int | None
     for src in sorted((s for s in sources if s is not None and len(s)), key=len, reverse=True):
         chain, i = [], 0
         while i < len(src) and src[i] in start:          # the next rows: a whole block's output, in order?
@@ -221,7 +232,7 @@ class FixedSum:
 
     __slots__ = ("n", "steps", "gather", "fill", "dense")
 
-    def __init__(self, matrix, order=None):
+    def __init__(self, matrix: ArrayLike, order: ArrayLike | None = None) -> None:
         """The map's terms, row by row, in the summing order.
 
         Parameters
@@ -255,7 +266,7 @@ class FixedSum:
             gain = np.concatenate([np.ones(self.n) if g is None else g[0] for _, _, g in steps])
             self.dense = (src, None if np.all(gain == 1.0) else (gain, gain[:, None]), len(steps))
 
-    def __call__(self, Z):
+    def __call__(self, Z: np.ndarray) -> np.ndarray:
         """The map applied to ``Z``, shape (n_columns,) or (n_columns, B): shape (n_rows,) or (n_rows, B)."""
         if self.gather is not None:
             return Z[self.gather].copy() if isinstance(self.gather, slice) else Z[self.gather]
@@ -311,7 +322,9 @@ class OrderedLoop(control.InterconnectedSystem):
     :func:`ordered`.
     """
 
-    def _schedule(self):
+    _mr_last: tuple[Any, Any] | None      #: the last (t, x, u) and its signals
+
+    def _schedule(self) -> tuple[Any, ...]:
         sched = self.__dict__.get("_mr_schedule")
         if sched is None:
             ins = _slices([s.ninputs for s in self.syslist])
@@ -331,11 +344,11 @@ class OrderedLoop(control.InterconnectedSystem):
             self._mr_schedule, self._mr_last = sched, None
         return sched
 
-    def _update_params(self, params):
+    def _update_params(self, params: Mapping[str, Any] | None) -> None:
         self._mr_last = None
         super()._update_params(params)
 
-    def _compute_static_io(self, t, x, u):
+    def _compute_static_io(self, t: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         sched = self._schedule()
         if not sched:
             return super()._compute_static_io(t, x, u)
@@ -354,7 +367,7 @@ class OrderedLoop(control.InterconnectedSystem):
         self._mr_last = (key, (ulist, ylist))
         return ulist, ylist
 
-    def _out(self, t, x, u):
+    def _out(self, t: float, x: ArrayLike, u: ArrayLike) -> np.ndarray:
         # the loop outputs from [outputs; inputs], summed as the batched runner sums (python-control's
         # own: output_map @ ylist); a loop it cannot order keeps python-control's
         if not self._schedule():
@@ -363,7 +376,7 @@ class OrderedLoop(control.InterconnectedSystem):
         return self._mr_maps[2](ylist)
 
 
-def ordered(loop):
+def ordered(loop: control.InterconnectedSystem) -> OrderedLoop:
     """An :class:`OrderedLoop` copy of an interconnection (the loop itself if it is one).
 
     Parameters

@@ -9,7 +9,9 @@ against the scenario's segments, actuator limit and vessel. For many runs at onc
 :mod:`mrcontrol.engine` and is importable from here as before.
 """
 
-from typing import NamedTuple
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import control
 import numpy as np
@@ -22,6 +24,9 @@ from .metrics import compute_metrics
 from .scenario import Scenario
 from .vessel import wall_clearance
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 __all__ = ["ENGINES", "SimulationResult", "finite_part", "response_data", "run_summary", "signal",
            "scenario_metrics", "simulate"]
 
@@ -33,11 +38,11 @@ class SimulationResult(NamedTuple):
     metrics: dict                       #: see :func:`mrcontrol.metrics.compute_metrics`
     scenario: Scenario
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"<SimulationResult {run_summary(self.metrics, self.scenario, len(self.response.time))}>"
 
 
-def run_summary(metrics, scenario, n_samples):
+def run_summary(metrics: dict[str, Any], scenario: Scenario, n_samples: int) -> str:
     """One line on a run: its length, axes and headline metrics, numbers to 4 significant digits.
 
     Parameters
@@ -65,7 +70,7 @@ def run_summary(metrics, scenario, n_samples):
             f"wall contact {bool(metrics['wall_contact'])}, diverged {bool(metrics['diverged'])}")
 
 
-def signal(response, name):
+def signal(response: control.TimeResponseData, name: str) -> np.ndarray:
     """The rows of a vector output ``name`` of a loop response, shape (n_axes, n_t).
 
     Parameters
@@ -98,7 +103,7 @@ def _check_response(response, where):
                              "e.g. mrcontrol.simulate(scenario).response")
 
 
-def scenario_metrics(scenarios, t, p_d, p, u_sat):
+def scenario_metrics(scenarios: Any, t: ArrayLike, p_d: ArrayLike, p: ArrayLike, u_sat: ArrayLike) -> dict[str, Any]:
     """:func:`~mrcontrol.metrics.compute_metrics` with the scenario's segment bounds, limit and vessel.
 
     Parameters
@@ -141,7 +146,7 @@ def scenario_metrics(scenarios, t, p_d, p, u_sat):
 ENGINES = ("batched", "python-control")
 
 
-def simulate(scenario=None, engine="batched"):
+def simulate(scenario: Scenario | None = None, engine: str = "batched") -> SimulationResult:
     """Run the closed loop of a scenario and compute its metrics.
 
     Both engines run the loop of :func:`~mrcontrol.closed_loop.build_loop` and give the same
@@ -203,7 +208,7 @@ def simulate(scenario=None, engine="batched"):
     return SimulationResult(resp, metrics, scenario)
 
 
-def finite_part(resp):
+def finite_part(resp: control.TimeResponseData) -> tuple[control.TimeResponseData, bool]:
     """The samples of a response before its first non-finite output (at least one), and whether that
     is all of them.
 

@@ -11,12 +11,19 @@ contact is ``|e| >= R - r``, the 0.7 mm rule for the default geometry. With two 
 true distance of the bead from the centre line.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import _validate as _v
 from .errors import ParameterError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["Vessel", "path_direction", "vessel_geometry", "centreline_distance", "wall_clearance"]
 
@@ -43,7 +50,7 @@ class Vessel:
     direction: object = None
     point: object = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "radius", _v.real("vessel.radius", self.radius, gt=0))
         if self.direction is not None:
             d = _v.vector("vessel.direction", self.direction)
@@ -54,7 +61,7 @@ class Vessel:
             object.__setattr__(self, "point", _v.vector("vessel.point", self.point))
 
 
-def path_direction(points, axes):
+def path_direction(points: ArrayLike, axes: Sequence[str]) -> tuple[float, ...] | None:
     """Unit direction of a straight path, pointing up (+z) where it climbs; None if it is not straight.
 
     Parameters
@@ -84,7 +91,7 @@ def path_direction(points, axes):
     return tuple(unit.tolist())
 
 
-def vessel_geometry(vessel, axes, points):
+def vessel_geometry(vessel: Vessel, axes: Sequence[str], points: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Centre-line point and unit direction (up the vessel) in the model's axes.
 
     Parameters
@@ -119,7 +126,7 @@ def vessel_geometry(vessel, axes, points):
     return point, d / np.linalg.norm(d)
 
 
-def centreline_distance(p, point, unit):
+def centreline_distance(p: ArrayLike, point: ArrayLike, unit: ArrayLike) -> np.ndarray:
     """Distance (m) of positions ``p`` from the line through ``point`` along ``unit``.
 
     Parameters
@@ -148,7 +155,8 @@ def centreline_distance(p, point, unit):
     return np.sqrt(np.maximum(np.sum(rel * rel, axis=0) - along * along, 0.0))
 
 
-def wall_clearance(p, p_d, vessel_radius, bead_radius, point, unit):
+def wall_clearance(p: ArrayLike, p_d: ArrayLike, vessel_radius: float | np.ndarray, bead_radius: float | np.ndarray,
+                   point: ArrayLike, unit: ArrayLike) -> np.ndarray:
     """Wall clearance ``R - r - d`` (m), shape ``p.shape[1:]``; see the module notes for one axis.
 
     Parameters

@@ -16,6 +16,9 @@ The pictures of :mod:`mrcontrol.drawing` and the edits of :mod:`mrcontrol.compos
 records.
 """
 
+from __future__ import annotations
+
+from collections.abc import Iterable
 from typing import NamedTuple
 
 import control
@@ -44,7 +47,7 @@ class Connection(NamedTuple):
     gain: float = 1.0
     kind: str = "connection"
 
-    def __str__(self):
+    def __str__(self) -> str:
         gain = "" if self.gain == 1 else f"  (gain {self.gain:g})"
         return f"{_end(self.source, self.source_signal, 'input')} -> " \
                f"{_end(self.destination, self.destination_signal, 'output')}{gain}"
@@ -57,7 +60,7 @@ def _end(block, signal, outside):
 class Connections(list):
     """The :class:`Connection` records of one loop, a list whose ``str`` is :func:`connections_text`."""
 
-    def __init__(self, records=(), name="", blocks=()):
+    def __init__(self, records: Iterable[Connection] = (), name: str = "", blocks: Iterable[str] = ()) -> None:
         """Make the list.
 
         Parameters
@@ -71,7 +74,7 @@ class Connections(list):
         super().__init__(records)
         self.name, self.blocks = name, tuple(blocks)
 
-    def __str__(self):
+    def __str__(self) -> str:
         lines = [f"{self.name or 'loop'}: {len(self.blocks)} blocks ({', '.join(self.blocks)})"]
         for kind, title in (("input", "inputs of the loop"), ("connection", "connections (connect_map)"),
                             ("output", "outputs of the loop")):
@@ -85,7 +88,7 @@ class Connections(list):
         return "\n".join(lines)
 
 
-def check_interconnection(loop):
+def check_interconnection(loop: object) -> None:
     """Refuse anything but a ``control.InterconnectedSystem`` whose maps fit the signals of its blocks.
 
     Parameters
@@ -105,10 +108,11 @@ def check_interconnection(loop):
     >>> import mrcontrol as mr
     >>> check_interconnection(mr.build_loop()) is None
     True
-    >>> check_interconnection(mr.Scenario())
+    >>> check_interconnection(mr.Scenario())         # doctest: +NORMALIZE_WHITESPACE
     Traceback (most recent call last):
     ...
-    mrcontrol.errors.ParameterError: loop = Scenario: expected a control.InterconnectedSystem; pass mrcontrol.build_loop(scenario) instead of the scenario
+    mrcontrol.errors.ParameterError: loop = Scenario: expected a control.InterconnectedSystem;
+    pass mrcontrol.build_loop(scenario) instead of the scenario
     """
     if not isinstance(loop, control.InterconnectedSystem):
         kind = type(loop).__name__
@@ -127,7 +131,7 @@ def check_interconnection(loop):
                                  "with control.interconnect")
 
 
-def block_names(loop):
+def block_names(loop: control.InterconnectedSystem) -> list[str]:
     """The loop's block names, unique, in ``syslist`` order: the names :class:`Connection` records use.
 
     A repeated name gets ``_1``, ``_2``, … on its later blocks, as python-control does; a block without
@@ -148,7 +152,8 @@ def block_names(loop):
     >>> block_names(mr.build_loop())
     ['traj', 'flow', 'dist', 'noise', 'sensor', 'ctrl', 'sat', 'plant', 'err']
     """
-    names, seen = [], {}
+    names: list[str] = []
+    seen: dict[str, int] = {}
     for sys in loop.syslist:
         name = sys.name or "sys"
         names.append(name if name not in seen else f"{name}_{seen[name]}")
@@ -156,7 +161,7 @@ def block_names(loop):
     return names
 
 
-def connections(loop):
+def connections(loop: control.InterconnectedSystem) -> Connections:
     """The connections of a loop as its maps hold them: who feeds each block input, with what gain.
 
     One record per nonzero entry of ``loop.connect_map`` (kind ``"connection"``, ordered by the input
@@ -182,17 +187,17 @@ def connections(loop):
     names = block_names(loop)
     ins = [(names[b], lbl) for b, s in enumerate(loop.syslist) for lbl in s.input_labels]
     outs = [(names[b], lbl) for b, s in enumerate(loop.syslist) for lbl in s.output_labels]
-    records = [Connection(None, loop.input_labels[j], *ins[i], float(loop.input_map[i, j]), "input")
+    records = [Connection(None, loop.input_labels[j], *ins[int(i)], float(loop.input_map[i, j]), "input")
                for j, i in zip(*np.nonzero(loop.input_map.T))]
-    records += [Connection(*outs[k], *ins[i], float(loop.connect_map[i, k]))
+    records += [Connection(*outs[int(k)], *ins[int(i)], float(loop.connect_map[i, k]))
                 for i, k in zip(*np.nonzero(loop.connect_map))]
     stacked = outs + ins
-    records += [Connection(*stacked[k], None, loop.output_labels[o], float(loop.output_map[o, k]), "output")
+    records += [Connection(*stacked[int(k)], None, loop.output_labels[o], float(loop.output_map[o, k]), "output")
                 for o, k in zip(*np.nonzero(loop.output_map))]
     return Connections(records, loop.name, names)
 
 
-def connections_text(loop):
+def connections_text(loop: control.InterconnectedSystem) -> str:
     """The connection table of a loop as text: inputs, connections (``source -> destination``), outputs.
 
     Parameters

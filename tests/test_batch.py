@@ -517,7 +517,8 @@ def test_a_next_state_of_another_form_is_read_as_the_members_states(returns):
 @pytest.mark.filterwarnings("ignore:Unused output")
 def test_loop_response_is_input_output_response_with_its_states_and_params():
     # the delay g's state is neither read nor recorded as an output of interest, and still steps
-    k = Kernel(inputs=(), outputs=("y[0]",), params={"r.k": 1.0}, output=lambda t, x, u, p: p["r.k"] * np.full((1, 1), t))
+    k = Kernel(inputs=(), outputs=("y[0]",), params={"r.k": 1.0},
+               output=lambda t, x, u, p: p["r.k"] * np.full((1, 1), t))
     g = io_block(_delay_kernel(), name="g", dt=L)
     loop = control.interconnect([io_block(k, name="r", dt=None), g], connections=[["g.x", "r.y"]], inplist=[],
                                 outlist=["r.y"], outputs=["ry[0]"])
@@ -563,7 +564,8 @@ def test_a_block_without_outputs_steps_its_state():
                            update=lambda t, x, u, p: x + u, direct=()), name="sink", dt=L)
     m = io_block(Kernel(inputs=("a[0]", "b[0]"), outputs=("y[0]",), output=lambda t, x, u, p: u[:1] - u[1:]),
                  name="m", dt=None)
-    q, ramp = _source("q", lambda t, x, u, p: np.full((1, 1), 1.0)), _source("r", lambda t, x, u, p: np.full((1, 1), t / L))
+    q, ramp = (_source("q", lambda t, x, u, p: np.full((1, 1), 1.0)),
+               _source("r", lambda t, x, u, p: np.full((1, 1), t / L)))
     unread = _source("d", lambda t, x, u, p: np.full((1, 1), 9.0))
     loop = control.interconnect([q, unread, ramp, m, sink],
                                 connections=[["m.a", "q.y"], ["m.b", "r.y"], ["sink.x", "m.y"]],

@@ -55,7 +55,8 @@ def _diagram():
 def _member(i):
     """Member i's parameter values and initial state (its own for every i below 12)."""
     params = {"a.r": 0.9 + 0.008 * i, "a.theta": 0.3 + 0.05 * i, "b.r": 0.97 - 0.005 * (i % 5),
-              "b.theta": -0.4 + 0.03 * (i % 7), "c.r": 0.93, "c.theta": 0.21 * (1 + i % 3), "mix.k": 1.1 + 0.1 * (i % 4)}
+              "b.theta": -0.4 + 0.03 * (i % 7), "c.r": 0.93, "c.theta": 0.21 * (1 + i % 3),
+              "mix.k": 1.1 + 0.1 * (i % 4)}
     rng = np.random.default_rng(i)
     return params, rng.standard_normal(6) * (0.5 + i)
 

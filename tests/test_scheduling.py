@@ -226,7 +226,8 @@ def test_the_thesis_loop_gives_the_controller_a_view_and_the_same_bits():
     loop = mr.build_loop(sc)
     p = batch.plan(loop)
     laid = {rec.name: rec for rec in engine._laid_out(p).blocks}
-    assert isinstance(laid["ctrl"].gather, slice) and not isinstance({r.name: r for r in p.blocks}["ctrl"].gather, slice)
+    assert isinstance(laid["ctrl"].gather, slice)
+    assert not isinstance({r.name: r for r in p.blocks}["ctrl"].gather, slice)
     x0 = mr.initial_state(sc, loop)[:, None]
     params = [mr.scenario_params(sc, loop.params)]
     with_layout = batch.run_kernels(p, x0, sc.simulation.times, params=params)
