@@ -4,8 +4,8 @@
 ``metrics``, ``batch``, ``kernel``, ``compose``, ``scheduling``) and the unit tests of each; the tests
 marked ``slow`` are deselected. For each module the script copies ``mrcontrol/``, ``tests/`` and
 ``pyproject.toml`` into a temporary folder, adds a ``[tool.mutmut]`` table for that module (mutmut
-writes its ``mutants/`` tree beside them), runs ``mutmut run`` there, and reads every verdict back. mutmut runs each mutant only
-against those of the module's tests that called the mutated function.
+writes its ``mutants/`` tree beside them), runs ``mutmut run`` there, and reads every verdict back.
+mutmut runs each mutant only against those of the module's tests that called the mutated function.
 
 It prints, per module, the mutants, the killed, the equivalent and the survivors, then the diff of each
 surviving mutant that is not listed in :data:`EQUIVALENT`, and the score: killed / (all − equivalent). A
@@ -40,7 +40,8 @@ MODULES = {
     "lowpass": ("mrcontrol/blocks/lowpass.py", ["tests/blocks/test_filters.py"]),
     "kalman": ("mrcontrol/blocks/kalman.py", ["tests/blocks/test_filters.py", "tests/blocks/test_filters_split.py"]),
     "filter_section": ("mrcontrol/blocks/filter_section.py", ["tests/blocks/test_filters.py"]),
-    "trajectory": ("mrcontrol/blocks/trajectory.py", ["tests/blocks/test_trajectory.py", "tests/blocks/test_timeline.py"]),
+    "trajectory": ("mrcontrol/blocks/trajectory.py",
+                   ["tests/blocks/test_trajectory.py", "tests/blocks/test_timeline.py"]),
     "metrics": ("mrcontrol/metrics.py", ["tests/test_metrics.py"]),
     "batch": ("mrcontrol/batch.py",
               ["tests/test_batch.py", "tests/test_batch_members.py", "tests/test_batch_diagrams.py",
@@ -303,7 +304,8 @@ EQUIVALENT = [
      "a membership test of one dtype-kind character; X is no numpy kind, so i, u and f stay the allowed ones"),
     ("metrics", "compute_metrics", "t = np.asarray(t, dtype=float)", "t = np.asarray(t, ",
      "the times are only compared with float64 bounds, which int or float32 times widen to exactly"),
-    ("metrics", "compute_metrics", 'warnings.simplefilter("ignore", RuntimeWarning)', 'warnings.simplefilter("ignore", )',
+    ("metrics", "compute_metrics", 'warnings.simplefilter("ignore", RuntimeWarning)',
+     'warnings.simplefilter("ignore", )',
      "the block emits only RuntimeWarnings (all-NaN or empty slices): ignoring every category ignores the same"),
     ("compose", "insert_block", 'Connection(at, lbl, None, lbl, 1.0, "output")', 'lbl, None, "output")',
      "interconnect reads an output gain of None as 1"),

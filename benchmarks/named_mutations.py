@@ -43,7 +43,8 @@ MUTATIONS = {
     "kalman-q": ("every member gets member 0's Kalman Q (the prepare ignores filter.process_noise)",
                  "mrcontrol/blocks/kalman.py",
                  "        _, Q, R = kalman_settings(values, dt, sensor)\n        return Q, R",
-                 "        _, _, R = kalman_settings(values, dt, sensor)\n        return kalman_noise(dt, q)[:, :, None], R",
+                 "        _, _, R = kalman_settings(values, dt, sensor)\n"
+                 "        return kalman_noise(dt, q)[:, :, None], R",
                  BATCH_TESTS),
     "flow-mean": ("every member gets member 0's flow mean (the prepare ignores blood.flow.mean)",
                   "mrcontrol/blocks/environment.py",
@@ -82,7 +83,7 @@ MUTATIONS = {
     # a key, read from the build-time scenario instead of the member's parameters:
     "observer-gbar-built": ("the observer's b̄ from the build-time Ḡ, not the member's controller.Gbar",
                             "mrcontrol/blocks/observer.py",
-                                                        'observer_input_gain(f.input_gain, values.get("controller.Gbar", Gbar))',
+                            'observer_input_gain(f.input_gain, values.get("controller.Gbar", Gbar))',
                             "observer_input_gain(f.input_gain, Gbar)",
                             (FILTER_MEMBERS, DERIVED)),
     "kalman-r-sensor": ("the Kalman R from the build-time sensor, not the member's sensor.*",
@@ -175,7 +176,8 @@ def _patch(dest, path, old, new):
 
 def _run_tests(dest, tests):
     env = {**os.environ, "PYTHONPATH": str(dest), "MPLBACKEND": "Agg"}
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-n", "0", *tests]   # -x with xdist exits 2
+    # -x with xdist exits 2
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-n", "0", *tests]
     proc = subprocess.run(cmd, cwd=dest, env=env, capture_output=True, text=True)
     last = (proc.stdout.strip().splitlines() or [""])[-1]
     return proc.returncode, last

@@ -4,8 +4,8 @@ Builds the Fig. 3-1 loop on the axes x, y, z from Python: a straight vessel alon
 origin, the blood flowing down it, a rest-to-rest quintic move of 10 mm up the centre line in 1.5 s with
 a 0.5 s hold, the Fig. 3-5b gains (with a larger Ktsm on z, which carries the weight: gains may be
 given per axis), and u_max = 70 mT/m per axis. It simulates the loop with ``mrcontrol.simulate`` (the
-batched kernels, the same bits as ``control.input_output_response``), prints the metrics (the wall clearance among them) and draws the path
-in the x-z and y-z planes with the wall clearance over time.
+batched kernels, the same bits as ``control.input_output_response``), prints the metrics (the wall
+clearance among them) and draws the path in the x-z and y-z planes with the wall clearance over time.
 
 Run:  python examples/three_axis_loop.py [--out three_axis_loop.png]
 """

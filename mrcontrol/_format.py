@@ -4,12 +4,16 @@ One home for the rule "print numbers rounded to the digits that mean something":
 markdown report and plot label formats its numbers here.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 __all__ = []
 
 
-def num(value, unit="", keep_zeros=False):
+def num(value: Any, unit: str = "", keep_zeros: bool = False) -> str:
     """``value`` to 4 significant digits, with ``unit`` appended.
 
     A per-axis list prints as ``[a, b]``; None and NaN print as "none" (no value), ±inf as "inf" and
@@ -34,12 +38,12 @@ def num(value, unit="", keep_zeros=False):
     return text + unit
 
 
-def percent(fraction):
+def percent(fraction: float) -> str:
     """A fraction as a percentage to 4 significant digits: ``percent(0.026)`` is ``'2.6 %'``."""
     return num(100 * fraction, " %")
 
 
-def parse_number(text):
+def parse_number(text: str) -> float:
     """A printed number back as a float; the typographic minus (U+2212) reads as ``-``.
 
     Examples
@@ -50,7 +54,7 @@ def parse_number(text):
     return float(text.replace("−", "-"))
 
 
-def significant_digits(text):
+def significant_digits(text: str) -> int:
     """How many significant digits a printed number shows (an integer's trailing zeros do not count).
 
     Examples
@@ -63,7 +67,7 @@ def significant_digits(text):
     return max(len(digits if "." in mantissa else digits.rstrip("0")), 1)
 
 
-def as_printed(value, text):
+def as_printed(value: float, text: str) -> float:
     """``value`` rounded to the significant digits that ``text`` shows: what ``text`` should read.
 
     Examples
@@ -74,7 +78,7 @@ def as_printed(value, text):
     return float(f"{value:.{significant_digits(text)}g}")
 
 
-def markdown_table(header, rows):
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
     """A Markdown table, as every report writes one: a header row, ``|---|`` and a row per entry.
 
     A ``|`` inside a cell (a file name, say) is escaped, so it cannot split the cell.

@@ -11,6 +11,8 @@ exclusive ``flock`` for the life of its run, so that a run killed with ``kill -9
 recognisable and unlocked: the next write of the same name removes it, and never one whose run goes on.
 """
 
+from __future__ import annotations
+
 import contextlib
 import errno
 import json
@@ -20,13 +22,17 @@ import re
 import shutil
 import stat
 import tempfile
+from collections.abc import Iterator
+from types import ModuleType
+from typing import Any
 
+from .errors import ParameterError
+
+fcntl: ModuleType | None
 try:
     import fcntl
 except ImportError:                          # not POSIX: no locks, so stale temporaries are left alone
     fcntl = None
-
-from .errors import ParameterError
 
 __all__ = []
 
@@ -81,7 +87,7 @@ def _open_locked(path):
     return None
 
 
-def clean_stale(directory, name, suffix=""):
+def clean_stale(directory: str, name: str, suffix: str = "") -> None:
     """Remove the temporaries ``.tmp-<name>-*<suffix>`` in ``directory`` that no running process locks.
 
     They are what a killed run left: a run holds the lock of each of its temporaries as long as it
@@ -131,7 +137,7 @@ def _locked_temp(make, path):
 
 
 @contextlib.contextmanager
-def atomic_path(path, suffix=""):
+def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[str]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``, on error it is removed.
 
     The temporary is ``.tmp-<name>-<random><suffix>``, locked while this runs; ones of the same name that
@@ -276,7 +282,7 @@ def _make_folder(stage, target, home):
 
 
 @contextlib.contextmanager
-def output_dir(path):
+def output_dir(path: str | os.PathLike[str]) -> Iterator[str]:
     """Stage the output folder ``path``: yield a new temporary folder to write into.
 
     ``path`` may be a link (it is followed) or missing, its missing parents too. Where the outputs will
@@ -317,7 +323,7 @@ def output_dir(path):
         os.close(fd)
 
 
-def write_text(path, text):
+def write_text(path: str | os.PathLike[str], text: str) -> str | os.PathLike[str]:
     """Write ``text`` to ``path`` whole or not at all."""
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
@@ -337,17 +343,17 @@ def _clean(obj):
     return obj
 
 
-def to_json(obj):
+def to_json(obj: Any) -> str:
     """JSON text of ``obj`` with numpy scalars made plain and NaN/inf written as null."""
     return json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n"
 
 
-def write_json(path, obj):
+def write_json(path: str | os.PathLike[str], obj: Any) -> str | os.PathLike[str]:
     """Write ``obj`` as JSON to ``path`` whole or not at all."""
     return write_text(path, to_json(obj))
 
 
-def pandas_module():
+def pandas_module() -> ModuleType:
     """pandas, or an ImportError that names the extra that installs it (``mrcontrol[tables]``)."""
     try:
         import pandas

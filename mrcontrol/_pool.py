@@ -12,6 +12,8 @@ starts itself (``sweep --workers N`` and :func:`~mrcontrol.studies.sweep.sweep`'
   so one line is printed, never a worker's traceback.
 """
 
+from __future__ import annotations
+
 import contextlib
 import ctypes
 import multiprocessing
@@ -20,12 +22,17 @@ import signal
 import sys
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from collections.abc import Callable, Iterator
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from typing import ParamSpec, TypeVar
 
 from .errors import ParameterError
 from .limits import MAX_WORKERS
 
 __all__ = []
+
+_P = ParamSpec("_P")
+_T = TypeVar("_T")
 
 #: prctl's option that sets the signal a process gets when its parent dies (linux/prctl.h).
 _PR_SET_PDEATHSIG = 1
@@ -35,7 +42,7 @@ _WATCH_INTERVAL = 0.2
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def check_workers(workers, name="workers"):
+def check_workers(workers: int, name: str = "workers") -> int:
     """``workers`` if it is a whole number from 1 to ``MAX_WORKERS``, else a ParameterError naming ``name``.
 
     Examples
@@ -49,7 +56,7 @@ def check_workers(workers, name="workers"):
     return workers
 
 
-def default_workers(jobs):
+def default_workers(jobs: int) -> int:
     """One worker per core, at most ``MAX_WORKERS`` and at most ``jobs`` (at least 1).
 
     Examples
@@ -141,7 +148,7 @@ class WorkerPool(ProcessPoolExecutor):
     or an interrupt cancels what is pending and kills the workers at once.
     """
 
-    def __init__(self, workers, jobs=None, name="workers"):
+    def __init__(self, workers: int, jobs: int | None = None, name: str = "workers") -> None:
         workers = check_workers(workers, name)
         if jobs is not None:
             workers = max(1, min(workers, jobs))
@@ -149,11 +156,11 @@ class WorkerPool(ProcessPoolExecutor):
         super().__init__(max_workers=workers, initializer=_start_worker,
                          initargs=(os.getpid() if forked else None,))
 
-    def submit(self, fn, /, *args, **kwargs):
+    def submit(self, fn: Callable[_P, _T], /, *args: _P.args, **kwargs: _P.kwargs) -> Future[_T]:
         with _signals_held():               # the first submit forks the workers
             return super().submit(fn, *args, **kwargs)
 
-    def kill(self):
+    def kill(self) -> None:
         """Cancel the pending jobs, kill the workers and wait for them to be gone."""
         processes = list((getattr(self, "_processes", None) or {}).values())
         for p in processes:
@@ -173,7 +180,7 @@ class WorkerPool(ProcessPoolExecutor):
 
 
 @contextlib.contextmanager
-def executor(workers, jobs=None, name="workers"):
+def executor(workers: int | None, jobs: int | None = None, name: str = "workers") -> Iterator[Executor | None]:
     """The executor of a count of workers: None for None, a thread for 1, a :class:`WorkerPool` above.
 
     One worker runs in this process (a thread: no pool of one process per core is started). On an
@@ -188,6 +195,7 @@ def executor(workers, jobs=None, name="workers"):
     name : str
         The option or argument ``workers`` came from, named in the error.
     """
+    pool: Executor
     if workers is None:
         yield None
         return

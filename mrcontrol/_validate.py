@@ -1,7 +1,11 @@
 """Small validation helpers shared by the parameter dataclasses (private)."""
 
+from __future__ import annotations
+
 import math
+from collections.abc import Collection
 from numbers import Integral, Real
+from typing import Any
 
 import numpy as np
 
@@ -11,7 +15,8 @@ from .limits import MAX_SEED  # noqa: F401  (its home is mrcontrol.limits; kept 
 __all__ = []
 
 
-def real(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False):
+def real(name: str, value: Any, *, gt: float | None = None, ge: float | None = None, lt: float | None = None,
+         le: float | None = None, allow_inf: bool = False) -> float:
     """Return ``value`` as a float, or raise :class:`ParameterError` naming ``name``.
 
     ``gt``/``ge``/``lt``/``le`` bound the value; the message states the allowed range.
@@ -38,7 +43,7 @@ def _allowed(gt, ge, lt, le):
     return " and ".join(s for s in (lo, hi) if s)
 
 
-def shown(value):
+def shown(value: object) -> str:
     """``repr(value)`` for a message; an int of more than 20 digits as its size (``repr`` of one past
     4300 digits raises, and a 400-digit number is no help)."""
     if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
@@ -50,7 +55,7 @@ def shown(value):
         return f"a {type(value).__name__} holding an integer too long to print"
 
 
-def real_or_vector(name, value, **bounds):
+def real_or_vector(name: str, value: Any, **bounds: Any) -> Any:
     """A float, or (for per-axis values) a tuple of floats, each checked like :func:`real`."""
     if type(value) is float:                       # the common case
         return real(name, value, **bounds)
@@ -61,7 +66,7 @@ def real_or_vector(name, value, **bounds):
     return real(name, value, **bounds)
 
 
-def integer(name, value, *, ge=None, le=None):
+def integer(name: str, value: Any, *, ge: int | None = None, le: int | None = None) -> int:
     """Return ``value`` as an int (no bools, no floats), or raise :class:`ParameterError`.
 
     ``ge``/``le`` bound the value; the message states the allowed range.
@@ -74,14 +79,14 @@ def integer(name, value, *, ge=None, le=None):
     return int(value)
 
 
-def boolean(name, value):
+def boolean(name: str, value: Any) -> bool:
     """Return ``value`` if it is a bool, or raise :class:`ParameterError`."""
     if not isinstance(value, bool):
         raise ParameterError(f"{name} = {value!r}: must be true or false")
     return value
 
 
-def choice(name, value, allowed):
+def choice(name: str, value: Any, allowed: Collection[str]) -> str:
     """Return ``value`` if it is one of ``allowed``, or raise :class:`ParameterError`."""
     if not isinstance(value, str) or value not in allowed:
         opts = " | ".join(repr(a) for a in allowed)
@@ -89,7 +94,7 @@ def choice(name, value, allowed):
     return value
 
 
-def vector(name, value, *, length=None):
+def vector(name: str, value: Any, *, length: int | None = None) -> tuple[float, ...]:
     """Return ``value`` as a tuple of finite floats, or raise :class:`ParameterError`."""
     if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
         raise ParameterError(f"{name} = {value!r}: must be a list of numbers")
@@ -101,7 +106,8 @@ def vector(name, value, *, length=None):
     return out
 
 
-def real_array(name, value, *, gt=None, ge=None, lt=None, le=None, allow_inf=False, allow_nan=False):
+def real_array(name: str, value: Any, *, gt: float | None = None, ge: float | None = None, lt: float | None = None,
+               le: float | None = None, allow_inf: bool = False, allow_nan: bool = False) -> np.ndarray:
     """``value`` as a float ndarray (a number as a 0-d array), each element checked like :func:`real`.
 
     Refused with a :class:`ParameterError` naming ``name`` (and the index of the first bad element):
@@ -145,7 +151,8 @@ def _object_reals(name, a):
         try:
             out[index] = float(x)
         except OverflowError:
-            raise ParameterError(f"{_indexed(name, index)} = {shown(x)}: must be finite (at most 1.798e+308)") from None
+            raise ParameterError(
+                f"{_indexed(name, index)} = {shown(x)}: must be finite (at most 1.798e+308)") from None
     return out
 
 

@@ -8,6 +8,8 @@ stderr and exit status 2, never a traceback. The outputs of a command appear in 
 at all (:func:`mrcontrol._io.output_dir`). Each option's default is its function's own.
 """
 
+from __future__ import annotations
+
 import argparse
 import contextlib
 import inspect
@@ -16,6 +18,8 @@ import os
 import signal
 import sys
 import threading
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,10 +29,13 @@ from ._format import num, percent
 from .errors import MrcontrolError, ParameterError
 from .limits import MAX_MAXITER, MAX_SEEDS
 
+if TYPE_CHECKING:
+    from .single_run import SimulationResult
+
 __all__ = ["main", "timeseries_csv"]
 
 
-def timeseries_csv(result):
+def timeseries_csv(result: SimulationResult) -> str:
     """CSV text of a run: a header ``t,p_z,v_z,…`` (each signal per axis), one row per sample.
 
     Values keep full precision (17 significant digits, so each reads back as the same float).
@@ -106,7 +113,8 @@ def _cmd_analyze(args):
     g, s = r["gbar_critical"], r["margins"]["smallest"]
     rho = r["closed_loop_spectral_radius"]
     gm = ("GM none (no phase crossover)" if s["gain_margin"] is None else
-          f"GM {num(s['gain_margin'])} (broken {break_name(s['gain_margin_at'])}, {num(s['phase_crossover_rad_s'])} rad/s)")
+          f"GM {num(s['gain_margin'])} (broken {break_name(s['gain_margin_at'])}, "
+          f"{num(s['phase_crossover_rad_s'])} rad/s)")
     pm = ("PM none (no gain crossover)" if s["phase_margin_deg"] is None else
           f"PM {num(s['phase_margin_deg'])} deg (broken {break_name(s['phase_margin_at'])}, "
           f"{num(s['gain_crossover_rad_s'])} rad/s)")
@@ -347,7 +355,8 @@ def _add_sweep(sub):
                    help="a dotted scenario key and its values (START:STOP:NUM or V1,V2,...); repeat for more keys")
     w.add_argument("--seeds", type=int, default=None,
                    help="noise seeds 0..N-1 per grid point (default: the scenario's simulation.seed)")
-    w.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core for large sweeps)")
+    w.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: one per core for large sweeps)")
     w.add_argument("--metric", default=_default(write_sweep, "metric"),
                    help="metric of the picture: a line plot for one --grid key, a heat map for two, heat maps "
                         "for three or more (default: %(default)s)")
@@ -464,7 +473,7 @@ def _run(args):
     return status
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> int | str | None:
     """Entry point; returns the exit status (0 success, 1 a failed verdict with ``--strict``, 2 a usage
     or input error, 130 interrupted).
 

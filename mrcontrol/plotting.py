@@ -9,8 +9,12 @@ Each legend sits above its panel, outside the axes, so it covers no data and no 
 :func:`save_figure` writes a PNG whole or not at all.
 """
 
+from __future__ import annotations
+
 import math
-from typing import NamedTuple
+import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -21,6 +25,14 @@ from ._format import num
 from ._io import atomic_path
 from .errors import ParameterError
 from .metrics import tracking_error
+
+if TYPE_CHECKING:
+    from matplotlib.axis import Axis
+    from matplotlib.figure import Figure
+
+    from .batch import BatchResult
+    from .scenario import Scenario
+    from .single_run import SimulationResult
 
 __all__ = ["Trace", "trace", "plot_error_and_gradient", "plot_trajectory_and_gradient", "plot_plane", "plot_run",
            "save_figure", "show_or_save", "panels", "literal_text", "wrapped_title", "plain_log_axis"]
@@ -33,11 +45,11 @@ class Trace(NamedTuple):
     p: np.ndarray           #: (n_axes, n_t)
     p_d: np.ndarray         #: (n_axes, n_t)
     u_sat: np.ndarray       #: (n_axes, n_t)
-    scenario: object
-    band: object = None     #: (2, n_t) 5 and 95 % of the error over a batch, m; or None
+    scenario: Scenario
+    band: np.ndarray | None = None     #: (2, n_t) 5 and 95 % of the error over a batch, m; or None
 
 
-def trace(result, member=0):
+def trace(result: Any, member: int = 0) -> Trace:
     """A :class:`Trace` of a simulation result, or of one member of a batch result.
 
     Parameters
@@ -58,7 +70,7 @@ def trace(result, member=0):
                  result.scenarios[member], band)
 
 
-def panels(ax, n, figsize):
+def panels(ax: Axes | Sequence[Axes] | None, n: int, figsize: tuple[float, float]) -> tuple[Figure, list[Axes]]:
     """The figure and the ``n`` panels to draw into: a new figure (``ax=None``) or the user's Axes.
 
     Parameters
@@ -162,7 +174,7 @@ def _zoom_inset(ax, t, u, zoom):
     return inset
 
 
-def literal_text(text):
+def literal_text(text: str) -> str:
     """User text (a file name, a label, a value) as matplotlib shows it literally.
 
     Each ``$`` is escaped, so no pair of them starts mathtext (``a$\\frac$.toml`` would be a mathtext
@@ -196,7 +208,8 @@ def _title(fig, title):
     return fig
 
 
-def plot_error_and_gradient(result, title=None, member=0, ax=None, zoom=None):
+def plot_error_and_gradient(result: SimulationResult | BatchResult, title: str | None = None, member: int = 0,
+                            ax: Sequence[Axes] | None = None, zoom: Sequence[float] | None = None) -> Figure:
     """Left: position error e = p_d - p in mm, the wall (R - r, ±0.7 mm for the thesis) dotted. Right: ∇B in mT/m.
 
     Parameters
@@ -221,7 +234,8 @@ def plot_error_and_gradient(result, title=None, member=0, ax=None, zoom=None):
     if tr.band is not None:
         ax_e.fill_between(tr.time, tr.band[0] * 1e3, tr.band[1] * 1e3, color="C0", alpha=0.25, lw=0,
                           label="5–95 % over seeds")
-    ax_e.plot(tr.time, e, lw=0.9, color="C0", label=f"seed {tr.scenario.simulation.seed}" if tr.band is not None else None)
+    ax_e.plot(tr.time, e, lw=0.9, color="C0",
+              label=f"seed {tr.scenario.simulation.seed}" if tr.band is not None else None)
     lim = tr.scenario.wall_room * 1e3
     ax_e.axhline(lim, color="C3", ls=":", lw=0.9, label=f"wall {'±' if one_axis else ''}{num(lim)} mm")
     if one_axis:
@@ -238,7 +252,8 @@ def plot_error_and_gradient(result, title=None, member=0, ax=None, zoom=None):
     return _title(fig, title)
 
 
-def plot_trajectory_and_gradient(result, title=None, member=0, ax=None, zoom=None):
+def plot_trajectory_and_gradient(result: SimulationResult | BatchResult, title: str | None = None, member: int = 0,
+                                 ax: Sequence[Axes] | None = None, zoom: Sequence[float] | None = None) -> Figure:
     """Left: desired (solid) and actual (dotted) position in mm. Right: ∇B in mT/m (Fig. 3-4 style).
 
     Parameters
@@ -269,7 +284,8 @@ def plot_trajectory_and_gradient(result, title=None, member=0, ax=None, zoom=Non
     return _title(fig, title)
 
 
-def plot_plane(result, title=None, member=0, ax=None, zoom=None):
+def plot_plane(result: SimulationResult | BatchResult, title: str | None = None, member: int = 0,
+               ax: Sequence[Axes] | None = None, zoom: Sequence[float] | None = None) -> Figure:
     """Fig. 3-19 style for a 2-axis run: the path in the plane with the vessel walls and the bead drawn
     at its true radius where the error is largest; the error over time; both axes' field gradients.
 
@@ -328,7 +344,8 @@ def plot_plane(result, title=None, member=0, ax=None, zoom=None):
     return _title(fig, title)
 
 
-def plot_run(result, title=None, kind="error", member=0, ax=None, zoom=None):
+def plot_run(result: SimulationResult | BatchResult, title: str | None = None, kind: str = "error", member: int = 0,
+             ax: Sequence[Axes] | None = None, zoom: Sequence[float] | None = None) -> Figure:
     """``kind="error"`` → :func:`plot_error_and_gradient`; ``"trajectory"`` → the Fig. 3-4 style;
     ``"plane"`` → :func:`plot_plane`.
 
@@ -354,7 +371,7 @@ def plot_run(result, title=None, kind="error", member=0, ax=None, zoom=None):
     return kinds[kind](result, title, member, ax, zoom)
 
 
-def save_figure(fig, path, dpi=120):
+def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 120) -> str | os.PathLike[str]:
     """Save ``fig`` as PNG at ``path`` atomically (a temporary file, then a rename) and close it.
 
     Parameters
@@ -372,7 +389,7 @@ def save_figure(fig, path, dpi=120):
     return path
 
 
-def show_or_save(fig, path, dpi=120):
+def show_or_save(fig: Figure, path: str | os.PathLike[str], dpi: int = 120) -> str | os.PathLike[str]:
     """Save ``fig`` as PNG at ``path`` (atomically), say so, and show it when the backend is interactive.
 
     Parameters
@@ -399,7 +416,7 @@ def show_or_save(fig, path, dpi=120):
 _LOG_SUBS = (tuple(range(1, 10)), (1.0, 2.0, 3.0, 5.0), (1.0, 2.0, 5.0), (1.0,))
 
 
-def plain_log_axis(axis):
+def plain_log_axis(axis: Axis) -> None:
     """A log ``axis`` with ticks as plain numbers (2, 5, 10, 20; 0.3, 0.4, …), never ``6×10⁰``.
 
     Call it once the view limits are final. The ticks per decade are the densest of 1–9, 1-2-3-5, 1-2-5
@@ -417,9 +434,11 @@ def plain_log_axis(axis):
     lo, hi = sorted(axis.get_view_interval())
     if not 0 < lo < hi:
         return
-    ax, label = axis.axes, (lambda v: f"{v:.4g}")
+    ax: Any = axis.axes
+    label = (lambda v: f"{v:.4g}")
     horizontal = axis is ax.xaxis
-    size = FontProperties(size=plt.rcParams[f"{'x' if horizontal else 'y'}tick.labelsize"]).get_size_in_points()
+    size = FontProperties(
+        size=plt.rcParams["xtick.labelsize" if horizontal else "ytick.labelsize"]).get_size_in_points()
     w, h = ax.figure.get_size_inches()
     length = 72.0 * (ax.get_position().width * w if horizontal else ax.get_position().height * h)   # points
     per_decade = length / math.log10(hi / lo)
@@ -439,7 +458,7 @@ def plain_log_axis(axis):
     axis.set_minor_formatter(NullFormatter())
 
 
-def wrapped_title(first, *rest, width=110):
+def wrapped_title(first: str, *rest: str, width: int = 110) -> str:
     """A title (or legend entry) of ``first`` and the lines ``rest`` (user text, shown literally), each
     wrapped to ``width`` characters so that none is clipped.
 

@@ -15,14 +15,18 @@ Examples
 ('uniform', 0.0002)
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 from .errors import UnknownKeyError
 from .scenario import Scenario
 from .thesis_data import thesis_figures
 
 __all__ = [
-    "THESIS_GAINS", "NOISE_CASE", "figure_settings", "THESIS_GBARS", "REFERENCE_SETS", "BASELINE_SETTINGS", "NOISE_SCENARIO",
-    "NOISE_SCENARIO_LABEL", "THESIS_SETTINGS", "TUNED_SETTINGS", "PLACEMENT_SETTINGS", "SETTINGS_PRESETS",
-    "NOISE_SETTINGS", "preset",
+    "THESIS_GAINS", "NOISE_CASE", "figure_settings", "THESIS_GBARS", "REFERENCE_SETS", "BASELINE_SETTINGS",
+    "NOISE_SCENARIO", "NOISE_SCENARIO_LABEL", "THESIS_SETTINGS", "TUNED_SETTINGS", "PLACEMENT_SETTINGS",
+    "SETTINGS_PRESETS", "NOISE_SETTINGS", "preset",
 ]
 
 #: The gains every figure of the thesis shares (K_d = 20, K_p = 100, γ = 0.6, λ = 50: the ``common`` row of
@@ -36,7 +40,7 @@ NOISE_CASE = {"sensor.noise": "uniform", "sensor.amplitude": 1e-4, "actuator.u_m
 _SECTIONS = ("controller.", "filter.")
 
 
-def figure_settings(fig_id):
+def figure_settings(fig_id: str) -> dict[str, Any]:
     """The controller and filter keys of a thesis figure's scenario, as ``thesis_results.json`` gives them.
 
     Parameters
@@ -164,7 +168,7 @@ NOISE_SETTINGS = {p: {k: v for k, v in s.items() if k not in ("source", "filter.
                   for p, s in PLACEMENT_SETTINGS.items()}
 
 
-def preset(name, placement):
+def preset(name: str, placement: str) -> dict[str, Any]:
     """The settings of one placement in a named preset of :data:`SETTINGS_PRESETS`.
 
     Parameters

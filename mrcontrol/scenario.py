@@ -7,9 +7,11 @@ sections and keys are rejected, so a typo never passes silently.
 """
 
 import dataclasses
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -66,10 +68,10 @@ class Simulation:
     duration: float = 5.0
     sample_time: float = 0.002
     seed: int = 0
-    axes: object = None
+    axes: tuple[str, ...] | None = None
     substeps: int = DEFAULT_SUBSTEPS
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         L = _v.real("simulation.sample_time", self.sample_time, ge=MIN_SAMPLE_TIME, le=MAX_SAMPLE_TIME)
         d = _v.real("simulation.duration", self.duration, gt=0, le=MAX_STEPS * L)
         n = d / L
@@ -94,12 +96,12 @@ class Simulation:
             object.__setattr__(self, "axes", tuple(axes))
 
     @property
-    def n_steps(self):
+    def n_steps(self) -> int:
         """Number of controller periods in the run."""
         return int(round(self.duration / self.sample_time))
 
     @property
-    def times(self):
+    def times(self) -> np.ndarray:
         """Sample times 0, L, …, duration (s), shape (n_steps + 1,)."""
         return np.arange(self.n_steps + 1) * self.sample_time
 
@@ -207,12 +209,12 @@ class Scenario:
                 "or set [vessel] direction and point along it")
 
     @property
-    def wall_room(self):
+    def wall_room(self) -> float:
         """How far the bead's centre may be from the centre line, m: R - r (0.7 mm for the thesis)."""
         return self.vessel.radius - self.bead.radius
 
     @property
-    def path_points(self):
+    def path_points(self) -> np.ndarray:
         """The trajectory's start and segment end points, m, shape (n_points, n_axes).
 
         The quintic segments are rest-to-rest, so the desired path is the straight lines between them.
@@ -220,30 +222,30 @@ class Scenario:
         return np.array([self.trajectory.start] + [s.to for s in self.trajectory.segments], dtype=float)
 
     @property
-    def axes(self):
+    def axes(self) -> tuple[str, ...]:
         """The modelled axes, e.g. ``("z",)``."""
         return self.simulation.axes or _DEFAULT_AXES[self.trajectory.n_axes]
 
     @property
-    def n_axes(self):
+    def n_axes(self) -> int:
         return len(self.axes)
 
     @property
-    def up(self):
+    def up(self) -> np.ndarray:
         """The +z unit vector in the model's axes (zeros when z is not modelled), shape (n_axes,)."""
         return np.array([1.0 if a == "z" else 0.0 for a in self.axes])
 
     @property
-    def geometry(self):
+    def geometry(self) -> tuple[np.ndarray, np.ndarray]:
         """The vessel's centre-line point and unit direction (up the vessel) in the model's axes."""
         return vessel_geometry(self.vessel, self.axes, self.path_points)
 
     @property
-    def flow_direction(self):
+    def flow_direction(self) -> np.ndarray:
         """Unit vector the blood flows along: down the vessel (-z for the default vertical vessel)."""
         return -self.geometry[1]
 
-    def updated(self, changes):
+    def updated(self, changes: Mapping[str, Any]) -> "Scenario":
         """A copy with values replaced by dotted key, e.g. ``{"controller.Gbar": 0.003}``.
 
         The keys are those of the TOML file (``blood.flow.mean`` included); values are validated. A
@@ -282,7 +284,7 @@ class Scenario:
             node[parts[-1]] = value
         return scenario_from_dict(data)
 
-    def value(self, key):
+    def value(self, key: str) -> Any:
         """The value of a dotted scenario key, as in the TOML file; None for an optional key left unset.
 
         Parameters
@@ -333,7 +335,7 @@ class Scenario:
         return dataclasses.replace(self, **{sec: dataclasses.replace(getattr(self, sec), **kw)
                                             for sec, kw in by_section.items()})
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """The scenario as a TOML-shaped dict of plain values (a custom flow function is left out)."""
         def plain(obj):
             out = {}
@@ -434,7 +436,7 @@ def _trajectory(table):
     return Trajectory(start, tuple(segs))
 
 
-def scenario_from_dict(data):
+def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     """Build a :class:`Scenario` from a TOML-shaped mapping; every section and key is optional.
 
     Parameters
@@ -473,7 +475,7 @@ def scenario_from_dict(data):
     return Scenario(**kwargs)
 
 
-def load_scenario(path):
+def load_scenario(path: str | bytes | os.PathLike[str] | os.PathLike[bytes]) -> Scenario:
     """Read a scenario TOML file (SI units) into a :class:`Scenario`.
 
     The file must be UTF-8 text (a leading UTF-8 byte-order mark is skipped) of at most

@@ -6,13 +6,16 @@ One row per figure the thesis reports (its scenario changes, its reported values
 :mod:`mrcontrol.studies.reproduce` its figures.
 """
 
+from __future__ import annotations
+
 import json
 from importlib import resources
+from typing import Any
 
 __all__ = ["thesis_figures"]
 
 
-def thesis_figures():
+def thesis_figures() -> dict[str, Any]:
     """The reproduction table: a dict with ``source``, ``common`` and ``figures`` (a list of rows).
 
     Examples

@@ -6,6 +6,8 @@ default is "absent" is written commented out, so the text lists the whole schema
 prints :func:`default_scenario_toml`.
 """
 
+from __future__ import annotations
+
 import inspect
 import json
 import math
@@ -13,6 +15,7 @@ import re
 import reprlib
 import textwrap
 from collections.abc import Mapping
+from typing import Any
 
 from .blocks.environment import FlowProfile
 from .blocks.trajectory import TRAJECTORY_PRESETS, Segment
@@ -66,7 +69,7 @@ def _is_table_array(v):
     return isinstance(v, (list, tuple)) and len(v) > 0 and all(isinstance(x, dict) for x in v)
 
 
-def key_descriptions():
+def key_descriptions() -> dict[str, str]:
     """Dotted scenario key → its description, from the section dataclasses' numpydoc ``Parameters``.
 
     Returns
@@ -169,7 +172,8 @@ def _toml_table(path, table, header, lines, notes):
                 _toml_table(sub, item, f"[[{name}]]", lines, notes if i == 0 else None)
 
 
-def scenario_toml(scenario, header="mrcontrol scenario (SI units)", comments=False):
+def scenario_toml(scenario: Scenario | Mapping[str, Any], header: str = "mrcontrol scenario (SI units)",
+                  comments: bool = False) -> str:
     """A scenario (or its :meth:`~mrcontrol.Scenario.to_dict`) as TOML text that :func:`load_scenario` reads back.
 
     Every section is written; None values are left out (they mean "the default"), floats use ``repr`` so
@@ -221,7 +225,7 @@ def _header_lines(header):
     return lines
 
 
-def default_scenario_toml():
+def default_scenario_toml() -> str:
     """The complete default scenario, ``Scenario()``, as commented TOML (``mrcontrol defaults``).
 
     Returns

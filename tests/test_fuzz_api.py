@@ -254,7 +254,8 @@ def test_scenario_updated_with_any_change(change):
 # ------------------------------------------------------------------------------------------ the loop
 LOOP_SCENARIOS = [SHORT] + [SHORT.updated(c) for c in (
     {"filter.placement": "kalman", "sensor.noise": "uniform"}, {"filter.placement": "observer"},
-    {"filter.placement": "feedback"}, {"filter.placement": "command"}, {"simulation.axes": ["x", "z"], "trajectory.preset": "thesis-2d"})]
+    {"filter.placement": "feedback"}, {"filter.placement": "command"},
+    {"simulation.axes": ["x", "z"], "trajectory.preset": "thesis-2d"})]
 
 
 @FUZZ
@@ -302,8 +303,8 @@ def test_simulate_a_short_run(change, engine):
 
 @FUZZ
 @given(st.lists(st.one_of(changes(max_keys=2, keys=SHORT_KEYS, wild=False), st.just({})), min_size=0, max_size=3),
-       st.one_of(st.just(("p", "p_d", "u_sat")), st.just(("p", "p_d", "u_sat")), st.lists(st.sampled_from(list(mc.LOOP_OUTPUTS) + ["x", ""]),
-                                                          max_size=3), anything),
+       st.one_of(st.just(("p", "p_d", "u_sat")), st.just(("p", "p_d", "u_sat")),
+                 st.lists(st.sampled_from(list(mc.LOOP_OUTPUTS) + ["x", ""]), max_size=3), anything),
        st.one_of(st.none(), st.none(), st.none(), anything))
 def test_simulate_batch_of_short_runs(member_changes, record, junk):
     members = [sc for sc in map(short_run_scenario, member_changes) if sc is not REFUSED]
@@ -346,13 +347,15 @@ def batch_params(draw):
 x0s = st.one_of(st.just(X0), st.one_of(st.builds(lambda b: np.repeat(X0[:, None], b, axis=1), st.integers(0, 3)),
                 arrays_any, st.just(X0[:-1]), st.just(np.full_like(X0, np.nan)), st.just(X0.tolist()), anything))
 T = SHORT.simulation.times
-timepts = st.one_of(st.just(T), st.one_of(st.just(T[:1]), st.just(T[:0]), st.just(T[::-1]), st.just(T * 2), st.just(T + 1e-3),
-                    st.just(T.tolist()), st.just(np.array([0.0, math.nan])), arrays_any, anything))
+timepts = st.one_of(st.just(T), st.one_of(st.just(T[:1]), st.just(T[:0]), st.just(T[::-1]), st.just(T * 2),
+                                          st.just(T + 1e-3), st.just(T.tolist()), st.just(np.array([0.0, math.nan])),
+                                          arrays_any, anything))
 
 
 @settings(FUZZ, max_examples=100)
-@given(batch_params(), x0s, timepts, st.one_of(st.none(), st.none(), st.lists(st.sampled_from(list(mc.LOOP_OUTPUTS) + ["x"]),
-                                                                    max_size=3), anything))
+@given(batch_params(), x0s, timepts,
+       st.one_of(st.none(), st.none(), st.lists(st.sampled_from(list(mc.LOOP_OUTPUTS) + ["x"]), max_size=3),
+                 anything))
 def test_batch_response_on_any_arguments(params, x0, t, record):
     got = outcome(mc.batch_response, LOOP, t, x0, params=params, record=record)
     if got is REFUSED:

@@ -60,7 +60,8 @@ REFUSED = [
     ("a dotted key of 100 001 parts", DOTTED,
      rf"a dotted key or table name of more than {MAX_KEY_PARTS} parts \(a\.a\.a.*\), the most read"),
     ("a table name of 33 parts", ("[a" + ".a" * MAX_KEY_PARTS + "]\n").encode(), rf"more than {MAX_KEY_PARTS} parts"),
-    ("an inline table's long key", ("x = {" + "b." * 50_000 + "c = 1}\n").encode(), rf"more than {MAX_KEY_PARTS} parts"),
+    ("an inline table's long key", ("x = {" + "b." * 50_000 + "c = 1}\n").encode(),
+     rf"more than {MAX_KEY_PARTS} parts"),
     ("quoted parts", ("a" + '."q"' * 50_000 + " = 1\n").encode(), rf"more than {MAX_KEY_PARTS} parts"),
     ("1e400", b"[simulation]\nduration = 1e400\n",
      r"the number 1e400 is beyond the largest float \(1\.798e\+308\); write inf if infinity is meant"),
@@ -69,7 +70,8 @@ REFUSED = [
     ("arrays nested too deeply", b"a = " + b"[" * 100_000, r"values nested too deeply to read"),
     ("a duplicate key", b"[simulation]\nduration = 1\nduration = 2\n", r"is not valid TOML: Cannot overwrite a value"),
     ("two BOMs", b"\xef\xbb\xbf" * 2 + SHORT.encode(), r"is not valid TOML: Invalid statement \(at line 1, column 1\)"),
-    ("an escape character", b"[simulation]\nduration = 0.02 # \x1b[31m\n", r"is not valid TOML: Found invalid character"),
+    ("an escape character", b"[simulation]\nduration = 0.02 # \x1b[31m\n",
+     r"is not valid TOML: Found invalid character"),
 ]
 
 

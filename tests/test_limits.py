@@ -62,7 +62,8 @@ BIG = 10**9
     (["compare-filters", "--seeds", str(BIG)], r"--seeds = 1000000000: must be 1 to 100000 seeds"),
     (["compare-filters", "--seeds", "100001"], r"--seeds = 100001: must be 1 to 100000 seeds"),
     (["compare-filters", ""], r"cannot read scenario file ''"),
-    (["compare-filters", "--frontier", "--tuning-seeds", str(BIG)], r"--tuning-seeds = 1000000000: must be 1 to 100000"),
+    (["compare-filters", "--frontier", "--tuning-seeds", str(BIG)],
+     r"--tuning-seeds = 1000000000: must be 1 to 100000"),
     (["compare-filters", "--frontier", "--held-out-seeds", str(BIG)], r"--held-out-seeds = 1000000000: must be 1 to"),
     (["compare-filters", "--frontier", "--held-out-seeds", "199"], r"--held-out-seeds = 199 seeds: at least 200"),
     (["compare-filters", "--frontier", "--budget", str(BIG)], r"--budget = 1000000000: must be an integer >= 1 and "
@@ -238,7 +239,7 @@ def _literal_limits(path):
         if isinstance(node, (ast.Assign, ast.AnnAssign)):
             targets = node.targets if isinstance(node, ast.Assign) else [node.target]
             names = [n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)]
-            if any(isinstance(n, ast.Constant) for n in ast.walk(node.value)):
+            if node.value is not None and any(isinstance(n, ast.Constant) for n in ast.walk(node.value)):
                 yield from (n for n in names if n.startswith(("MAX_", "MIN_")))
 
 

@@ -176,7 +176,8 @@ def test_the_batched_runner_takes_per_member_values():
     ({"controller.Gbr": 0.002}, r"params: unknown parameter 'controller\.Gbr' \(did you mean 'controller\.Gbar'"),
     ([{}, {"blood.viscosty": 0.004}], r"params\[1\]: unknown parameter 'blood\.viscosty' \(did you mean "
                                       r"'blood\.viscosity'"),
-    ({"simulation.sample_time": 0.001}, r"unknown parameter 'simulation\.sample_time'.*; the loop's parameters are in loop\.params"),
+    ({"simulation.sample_time": 0.001},
+     r"unknown parameter 'simulation\.sample_time'.*; the loop's parameters are in loop\.params"),
 ])
 def test_an_unknown_parameter_name_is_refused(params, pattern):
     sc = mr.Scenario().updated({"simulation.duration": 0.01})

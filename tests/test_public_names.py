@@ -126,7 +126,7 @@ def test_top_level_names_of_every_release_import_from_mrcontrol():
 def test_build_kernels_warns_naming_its_replacement():
     with pytest.warns(DeprecationWarning, match=r"build_kernels is deprecated.*mrcontrol\.build_loop\(scenario\)"
                                                 r".*simulate_batch or mrcontrol\.batch_response"):
-        mrcontrol.build_kernels
+        _ = mrcontrol.build_kernels
     with pytest.warns(DeprecationWarning, match="build_kernels is deprecated"):
         from mrcontrol import build_kernels  # noqa: F401
     assert "build_kernels" not in mrcontrol.__all__
@@ -170,7 +170,7 @@ def test_a_moved_module_warns_on_import_and_names_where_to_look():
         import mrcontrol.physics as old
     assert old.drag_force is mrcontrol.blocks.physics.drag_force
     with pytest.raises(AttributeError, match=r"'mrcontrol\.physics' has no attribute 'nope'.*blocks\.physics"):
-        old.nope
+        _ = old.nope
 
 
 def test_the_function_sweep_is_not_shadowed_by_a_module():

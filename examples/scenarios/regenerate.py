@@ -30,7 +30,8 @@ SCENARIOS = {
     "kalman.toml": ("The thesis's noise case (Fig. 3-12b's gains, u_max = 70 mT/m) with the Kalman estimator "
                     "and its tuned settings (docs/filter-tuning.md)", _noise_case(TUNED_SETTINGS["kalman"])),
     "observer.toml": ("The thesis's noise case (Fig. 3-12b's gains, u_max = 70 mT/m) with the input-aware "
-                      "disturbance observer, model-free start (benchmarks/observer_goals.py)", _noise_case(OBSERVER_SETTINGS["observer"])),
+                      "disturbance observer, model-free start (benchmarks/observer_goals.py)",
+                      _noise_case(OBSERVER_SETTINGS["observer"])),
     "observer-prior.toml": ("The thesis's noise case (Fig. 3-12b's gains, u_max = 70 mT/m) with the "
                             "disturbance observer started at the bead's acceleration at rest, a model assumption "
                             "(benchmarks/observer_goals.py)",
