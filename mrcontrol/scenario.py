@@ -29,7 +29,8 @@ from .blocks.trajectory import Segment, Trajectory, check_position, trajectory_p
 from .errors import ParameterError, ScenarioFileError, UnknownKeyError
 from .vessel import Vessel, centreline_distance, vessel_geometry
 
-__all__ = ["AXES", "MAX_STEPS", "MAX_SUBSTEPS", "Simulation", "Scenario", "load_scenario", "scenario_from_dict"]
+__all__ = ["AXES", "MAX_STEPS", "MAX_SUBSTEPS", "SECTIONS", "Simulation", "Scenario", "load_scenario",
+           "scenario_from_dict"]
 
 # The bounds of simulation.sample_time and the most periods and sub-steps of a run: their home is
 # mrcontrol.limits.
@@ -321,7 +322,7 @@ class Scenario:
             parts = key.split(".")
             if parts[:2] == ["blood", "flow"] and len(parts) == 3:
                 section, name = "flow", parts[2]
-            elif len(parts) == 2 and parts[0] in _SECTIONS and parts[0] != "trajectory":
+            elif len(parts) == 2 and parts[0] in SECTIONS and parts[0] != "trajectory":
                 section, name = parts
             else:
                 return None
@@ -348,7 +349,7 @@ class Scenario:
                 out[f.name] = v
             return out
 
-        data = {name: plain(getattr(self, name)) for name in _SECTIONS}
+        data = {name: plain(getattr(self, name)) for name in SECTIONS}
         data["blood"]["flow"] = plain(self.flow)
         if self.simulation.axes is not None:
             data["simulation"]["axes"] = list(self.simulation.axes)
@@ -358,7 +359,9 @@ class Scenario:
         return data
 
 
-_SECTIONS = {
+#: Each TOML table of a scenario file → the dataclass of its section (the order of the file and of
+#: :meth:`Scenario.to_dict`).
+SECTIONS = {
     "simulation": Simulation,
     "bead": Bead,
     "blood": Blood,
@@ -456,9 +459,9 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     ParameterError
         For a value out of range.
     """
-    _check_keys(None, data, list(_SECTIONS))
+    _check_keys(None, data, list(SECTIONS))
     kwargs = {}
-    for section, cls in _SECTIONS.items():
+    for section, cls in SECTIONS.items():
         table = data.get(section, {})
         if section == "trajectory":
             kwargs[section] = _trajectory(table)

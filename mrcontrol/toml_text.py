@@ -20,7 +20,7 @@ from typing import Any
 from .blocks.environment import FlowProfile
 from .blocks.trajectory import TRAJECTORY_PRESETS, Segment
 from .errors import ParameterError
-from .scenario import _SECTIONS, Scenario
+from .scenario import SECTIONS, Scenario
 
 __all__ = ["scenario_toml", "default_scenario_toml", "key_descriptions"]
 
@@ -82,7 +82,7 @@ def key_descriptions() -> dict[str, str]:
     >>> key_descriptions()["bead.radius"].split(":")[0]
     'float'
     """
-    classes = {**_SECTIONS, "blood.flow": FlowProfile, "trajectory.segments": Segment}
+    classes = {**SECTIONS, "blood.flow": FlowProfile, "trajectory.segments": Segment}
     out = {}
     for section, cls in classes.items():
         for names, kind, text in _parameters(inspect.getdoc(cls) or ""):

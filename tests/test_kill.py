@@ -47,6 +47,24 @@ def children(pid):
     return kids
 
 
+#: The children this process had when the running test started: multiprocessing's resource tracker, which
+#: an earlier test on the same pytest-xdist worker started (dask's LocalCluster, say) and which lives as
+#: long as the interpreter. The counts below leave them out.
+_BEFORE: set = set()
+
+
+@pytest.fixture(autouse=True)
+def _children_before():
+    global _BEFORE
+    _BEFORE = children(os.getpid())
+    yield
+
+
+def own_children():
+    """The children of this process that the running test started."""
+    return children(os.getpid()) - _BEFORE
+
+
 def alive(pid):
     """Whether ``pid`` runs (a zombie waiting to be reaped counts as dead)."""
     try:
@@ -195,15 +213,15 @@ def test_too_many_workers_refused_before_any_work(tmp_path, capsys, monkeypatch)
                  "--out", str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err == (f"mrcontrol: error: --workers = 100000: must be a whole number from 1 to "
                                        f"{MAX_WORKERS} (mrcontrol.limits.MAX_WORKERS)\n")
-    assert tree(tmp_path) == {"s.toml"} and children(os.getpid()) == set()
+    assert tree(tmp_path) == {"s.toml"} and own_children() == set()
 
 
 @pytest.mark.parametrize("workers, jobs, started", [(8, 1, 1), (3, 2, 2), (2, None, 2), (2, 5, 2)])
 def test_no_more_processes_than_jobs(workers, jobs, started):
     with _pool.WorkerPool(workers, jobs) as pool:
         assert pool.submit(abs, -3).result() == 3
-        assert len(children(os.getpid())) == started
-    assert children(os.getpid()) == set()
+        assert len(own_children()) == started
+    assert own_children() == set()
 
 
 def test_the_cli_starts_no_more_processes_than_members(tmp_path, monkeypatch):
@@ -239,11 +257,11 @@ def test_an_interrupt_kills_the_workers_at_once():
     with pytest.raises(KeyboardInterrupt):
         with _pool.WorkerPool(2) as pool:
             futures = [pool.submit(time.sleep, 60) for _ in range(4)]
-            assert wait_for(lambda: len(children(os.getpid())) == 2, 30)
-            workers = children(os.getpid())
+            assert wait_for(lambda: len(own_children()) == 2, 30)
+            workers = own_children()
             raise KeyboardInterrupt
     assert time.monotonic() - t0 < 30 and not any(alive(w) for w in workers)
-    assert all(f.done() for f in futures) and children(os.getpid()) == set()
+    assert all(f.done() for f in futures) and own_children() == set()
 
 
 def _orphan(prctl):
@@ -299,7 +317,7 @@ def test_the_sweeps_own_pool_is_a_worker_pool(monkeypatch):
     monkeypatch.setattr(sweeps, "POOL_THRESHOLD", 0)           # every sweep starts its own pool
     table = mr.sweep(mr.Scenario().updated({"simulation.duration": 0.02}), {"controller.Gbar": [1e-3, 2e-3]})
     assert len(table) == 2 and sizes == [1]                    # one batch: one process
-    assert children(os.getpid()) == set()
+    assert own_children() == set()
 
 
 @pytest.mark.parametrize("cores, jobs, expected", [(1000, 10**4, MAX_WORKERS), (4, 10**4, 4), (4, 3, 3),

@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "GRAVITY",
+    "unchecked_magnetic_force",
     "MIN_BEAD_RADIUS",
     "Bead",
     "Blood",
@@ -434,11 +435,30 @@ def magnetic_force(u: Any, volume: ArrayLike, magnetization: ArrayLike) -> np.nd
     volume = _v.real_array(f"{f}: volume", volume, gt=0)
     magnetization = _v.real_array(f"{f}: magnetization", magnetization, gt=0)
     _broadcast(f, batch=u.shape[1:], volume=volume, magnetization=magnetization)
-    return _result(f, "F_m", lambda: _magnetic_force(u, volume, magnetization))
+    return _result(f, "F_m", lambda: unchecked_magnetic_force(u, volume, magnetization))
 
 
-def _magnetic_force(u, volume, magnetization):
-    # F_m = V M u, unchecked: the plant's per-period path
+def unchecked_magnetic_force(u: ArrayLike, volume: float | np.ndarray, magnetization: float | np.ndarray) -> np.ndarray:
+    """F_m = V M u (eq. 3-2), N, without :func:`magnetic_force`'s checks: the plant's per-period path.
+
+    Parameters
+    ----------
+    u : array_like
+        Field gradient, T/m.
+    volume : float or ndarray
+        Bead volume V, m³.
+    magnetization : float or ndarray
+        Magnetization M, A/m.
+
+    Returns
+    -------
+    ndarray
+
+    Examples
+    --------
+    >>> float(unchecked_magnetic_force(0.05, 1.0e-10, 1.95e6))
+    9.75e-06
+    """
     return volume * magnetization * np.asarray(u, dtype=float)
 
 

@@ -23,10 +23,10 @@ from .physics import (
     Bead,
     Blood,
     DragCoefficients,
-    _magnetic_force,
     apparent_weight,
     drag_coefficients,
     drag_from_coefficients,
+    unchecked_magnetic_force,
 )
 
 if TYPE_CHECKING:
@@ -158,7 +158,7 @@ def _held_acceleration(u, d, force_gain, weight, inv_mass):
     # The forces that do not depend on v, summed once per period and divided by the mass:
     # (V M u - W_a ẑ + d) / m. The magnetic force is physics.magnetic_force with V M already multiplied
     # out (force_gain), so its magnetization is 1.
-    return (_magnetic_force(u, force_gain, 1.0) - weight + d) * inv_mass     # unchecked: once per period
+    return (unchecked_magnetic_force(u, force_gain, 1.0) - weight + d) * inv_mass     # unchecked: once per period
 
 
 def _acceleration(v, held, v_f, drag_per_mass):

@@ -229,7 +229,7 @@ def test_the_saturation_kernel_keeps_nan_for_a_diverged_command():
 
 def test_the_physics_functions_give_the_plants_bits():
     u = np.array([[0.05, -0.02]])
-    assert np.array_equal(mc.magnetic_force(u, 1e-10, 1.95e6), physics._magnetic_force(u, 1e-10, 1.95e6))
+    assert np.array_equal(mc.magnetic_force(u, 1e-10, 1.95e6), physics.unchecked_magnetic_force(u, 1e-10, 1.95e6))
     dv = np.array([[0.1, -0.3], [0.02, 0.0]])
     c = physics.drag_coefficients(R, RHO_F, ETA, 1.2)
     assert np.array_equal(mc.drag_force(dv, R, RHO_F, ETA, 1.2), physics.drag_from_coefficients(dv, c))

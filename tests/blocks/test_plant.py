@@ -248,9 +248,9 @@ def test_the_plant_computes_the_magnetic_force_with_physics_magnetic_force(monke
 
     def spy(*args):                                 # the unchecked formula of physics.magnetic_force
         calls.append(args)
-        return physics._magnetic_force(*args)
+        return physics.unchecked_magnetic_force(*args)
 
-    monkeypatch.setattr(plant, "_magnetic_force", spy)
+    monkeypatch.setattr(plant, "unchecked_magnetic_force", spy)
     v, u = np.array([[0.01], [-0.02]]), np.array([[0.05], [0.03]])
     vf, d = np.array([[0.0], [-0.05]]), np.array([[0.0], [1e-6]])
     k = plant_constants(Bead(), Blood(), [0.0, 1.0])
