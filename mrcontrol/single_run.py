@@ -150,7 +150,7 @@ def simulate(scenario: Scenario | None = None, engine: str = "batched") -> Simul
     """Run the closed loop of a scenario and compute its metrics.
 
     Both engines run the loop of :func:`~mrcontrol.closed_loop.build_loop` and give the same
-    ``control.TimeResponseData``, bit for bit (``tests/test_engines.py``): the same time points,
+    ``control.TimeResponseData``, bit for bit (``tests/test_agreement.py``): the same time points,
     outputs, states and labels. ``"batched"`` steps the blocks' kernels with the batched runner
     (:func:`~mrcontrol.engine.loop_response`, one member), the faster of the two;
     ``"python-control"`` calls :func:`control.input_output_response` (which is itself one pass per
