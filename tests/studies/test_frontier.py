@@ -12,6 +12,7 @@ from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError
 from mrcontrol.presets import NOISE_SCENARIO, THESIS_SETTINGS
 from mrcontrol.studies import frontier as fr
+from mrcontrol.studies import frontier_report as frr
 from mrcontrol.studies.frontier import (
     MIN_HELD_OUT,
     frontier,
@@ -140,7 +141,7 @@ def test_files_are_written_whole_or_not_at_all(tiny, tmp_path, monkeypatch):
 
     def broken(r, ax=None):
         raise RuntimeError("plot failed")
-    monkeypatch.setattr(fr, "plot_frontier", broken)
+    monkeypatch.setattr(frr, "plot_frontier", broken)
     with pytest.raises(RuntimeError, match="plot failed"):
         write_frontier(tiny, tmp_path / "none")
     assert not (tmp_path / "none").exists()
