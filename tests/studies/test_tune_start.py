@@ -15,13 +15,13 @@ from mrcontrol.studies.tune import (
     DEFAULT_BOUNDS,
     NOISE_CASE,
     REFERENCE_SETS,
-    _code,
     _printable,
     _score,
     tune,
     tuning_markdown,
     write_tuning,
 )
+from mrcontrol.studies.tune_report import _code
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
 TUNING, HELD = [0, 1, 2], [500, 501, 502, 503]
