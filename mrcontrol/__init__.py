@@ -54,6 +54,8 @@ _PUBLIC = {
     "toml_text": ("default_scenario_toml", "scenario_toml"),
     "closed_loop": ("LOOP_OUTPUTS", "build_blocks", "build_loop", "error_block", "initial_state", "scenario_params"),
     "compose": ("insert_block", "replace_block"),
+    # a continuous block as a discrete one, its inputs held over each period
+    "sampling": ("sampled",),
     "scheduling": ("OrderedLoop", "ordered"),
     # drawing a diagram: the connection listing, DOT, Mermaid and a picture of any interconnection
     "drawing": ("Connection", "Connections", "Diagram", "connections", "diagram", "diagram_dot", "diagram_mermaid",
@@ -260,6 +262,8 @@ __all__ = [
     "default_scenario_toml",
     "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_loop", "error_block",
     "initial_state", "scenario_params", "signal", "simulate", "ENGINES", "OrderedLoop", "ordered",
+    # sampled-data blocks
+    "sampled",
     # composing: blocks of one's own in the thesis diagram
     "insert_block", "replace_block",
     # drawing
