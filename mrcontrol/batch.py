@@ -28,6 +28,7 @@ from .closed_loop import build_loop, initial_state, scenario_params
 from .engine import Plan, loop_response, plan, run_kernels
 from .errors import ParameterError
 from .limits import MAX_MEMBERS
+from .lti import runs_member_by_member
 from .members import (
     check_bytes,
     check_initial,
@@ -57,6 +58,8 @@ class BatchResult(NamedTuple):
     metrics: dict         #: metric name → array (B,), as ``metrics.json`` per member (empty for batch_response)
     scenarios: list | None       #: the members' scenarios (None for batch_response)
     params: list | None = None   #: each member's parameter values (None: the loop's own for every member)
+    #: the blocks whose functions ran one member at a time (a python-control ``nlsys`` without a kernel)
+    member_by_member: tuple = ()
 
     @property
     def n_members(self) -> int:
@@ -125,8 +128,9 @@ class BatchResult(NamedTuple):
         t = self.time
         span = f"{num(t[0])}–{num(t[-1])} s"            # both runners refuse an empty time list
         vary = ", ".join(self.varying()) or "none"
+        slow = f"; member by member: {', '.join(self.member_by_member)}" if self.member_by_member else ""
         return (f"<BatchResult {self.n_members} members × {len(t)} samples ({span}); signals "
-                f"{', '.join(self.signals)}; {len(self.metrics)} metrics; varying: {vary}>")
+                f"{', '.join(self.signals)}; {len(self.metrics)} metrics; varying: {vary}{slow}>")
 
     def _repr_html_(self) -> str | None:
         # Jupyter's rich display: pandas's table where pandas is installed, else the text repr.
@@ -198,7 +202,8 @@ def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initi
     members, B = member_params(params, x0.shape[1] if x0.ndim == 2 else 0, plan_.params)
     x0 = np.broadcast_to(x0.reshape(plan_.n_states, -1), (plan_.n_states, B))
     t = check_times(plan_, timepts)
-    return BatchResult(t, run_kernels(plan_, x0, t, record, members), {}, None, members)
+    slow = tuple(r.name for r in plan_.blocks if runs_member_by_member(r.kernel))
+    return BatchResult(t, run_kernels(plan_, x0, t, record, members), {}, None, members, slow)
 
 
 def structure_key(sc: Scenario) -> tuple[Any, ...]:

@@ -32,7 +32,7 @@ import numpy as np
 
 from .blocks.kernel import Kernel, check_result, stack_members
 from .errors import ParameterError
-from .lti import lti_kernel
+from .lti import lti_kernel, nlsys_kernel
 from .members import check_bytes, check_initial, check_record, check_times, member_params, short_repr
 from .records import Records, signal_gather, signal_reader
 from .scheduling import feedthrough_order, output_owners, signal_layout
@@ -108,6 +108,8 @@ def plan(loop: control.InterconnectedSystem, kernels: Mapping[str, Kernel] | Non
         k = kernels.get(sys.name, getattr(sys, "kernel", None))
         if k is None and isinstance(sys, control.StateSpace):
             k = lti_kernel(sys)                       # python-control's LTI blocks: matrix products
+        elif k is None and type(sys) is control.NonlinearIOSystem:
+            k = nlsys_kernel(sys)                     # a user's nlsys: its own functions, member by member
         if k is None:
             raise _no_kernel(sys)
         if not isinstance(k, Kernel) or k.output is None:

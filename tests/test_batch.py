@@ -345,12 +345,18 @@ def test_a_diagram_with_external_inputs_is_rejected():
 
 
 def test_a_subsystem_without_kernel_is_rejected():
+    # a plain nlsys now runs member by member (tests/test_lti_blocks.py); a nested interconnection does not
     raw = control.NonlinearIOSystem(None, lambda t, x, u, params: u, inputs=["x[0]"], outputs=["y[0]"],
                                     name="raw", dt=None)
     g = io_block(_delay_kernel(), name="g", dt=L)
-    loop = control.interconnect([raw, g], connections=[["raw.x", "g.y"], ["g.x", "raw.y"]], inplist=[],
+    plain = control.interconnect([raw, g], connections=[["raw.x", "g.y"], ["g.x", "raw.y"]], inplist=[],
+                                 outlist=["g.y"])
+    assert [r.name for r in plan(plain).blocks] == ["g", "raw"]
+    nested = control.interconnect([raw], inplist=["raw.x"], outlist=["raw.y"], inputs=["x[0]"], outputs=["y[0]"],
+                                  name="raw")
+    loop = control.interconnect([nested, g], connections=[["raw.x", "g.y"], ["g.x", "raw.y"]], inplist=[],
                                 outlist=["g.y"])
-    with pytest.raises(ParameterError, match=r"^block 'raw' \(NonlinearIOSystem\) has no kernel, so the batched "
+    with pytest.raises(ParameterError, match=r"^block 'raw' \(InterconnectedSystem\) has no kernel, so the batched "
                        r"runner cannot step it: build it from its output and update functions with "
                        r"mrcontrol\.Kernel and mrcontrol\.io_block \(see examples/coil_lag\.py\), or run the "
                        r"loop with control\.input_output_response$"):

@@ -67,8 +67,50 @@ def test_a_continuous_lti_block_is_refused_naming_sampled():
         lti_kernel(plant)
 
 
-def test_a_nonlinear_block_without_a_kernel_is_still_refused_naming_the_fix():
+def _user_loop():
+    """A plain python-control loop: a step reference (nlsys), a summing junction, a discrete PI (ss) and
+    a continuous nonlinear plant sampled by mr.sampled, with a parameter ``a``: no mrcontrol kernel."""
+    ref = control.nlsys(None, lambda t, x, u, p: np.array([1.0 if t >= 0.1 else 0.0]), inputs=0, outputs="r",
+                        name="ref", dt=DT)
+    err = control.summing_junction(inputs=["r", "-y"], output="e", name="err")
+    pi = control.ss([[1.0]], [[DT]], [[2.0]], [[0.5]], dt=DT, name="pi", inputs="e", outputs="u", states="z")
+    plant = mr.sampled(control.nlsys(lambda t, x, u, p: p["a"] * x + 3.0 * u - 0.1 * x ** 3,
+                                     lambda t, x, u, p: x, inputs="u", outputs="y", states="x", name="plant",
+                                     params={"a": -2.0}), DT)
+    return control.interconnect([ref, err, pi, plant], inplist=[], outlist=["y", "u"], outputs=["y", "u"])
+
+
+def test_a_users_nlsys_blocks_run_member_by_member_with_each_members_params():
+    loop, gains = _user_loop(), [-2.0, -1.0, -4.0]
+    res = mr.batch_response(loop, T, np.zeros(2), params={"a": gains})
+    for m, a in enumerate(gains):                # the same functions on the same values: the same bits
+        ref = control.input_output_response(loop, T, 0, np.zeros(2), params={"a": a})
+        np.testing.assert_array_equal(res.signals["y"][0, m], ref.outputs[0])
+        np.testing.assert_array_equal(res.signals["u"][0, m], ref.outputs[1])
+    assert res.member_by_member == ("ref", "plant") or set(res.member_by_member) == {"ref", "plant"}
+    assert "member by member: " in repr(res)
+    assert not np.array_equal(res.signals["y"][0, 0], res.signals["y"][0, 1])
+
+
+def test_a_probe_finds_which_inputs_an_nlsys_output_reads():
+    from mrcontrol.lti import nlsys_kernel
     plant = mr.sampled(control.nlsys(lambda t, x, u, p: -x + u, lambda t, x, u, p: x, inputs="u", outputs="y",
                                      states="x", name="plant"), DT)
-    with pytest.raises(ParameterError, match=r"block 'plant' \(NonlinearIOSystem\) has no kernel"):
-        mr.batch_response(_pi_loop(plant), T, np.zeros(3))
+    both = control.nlsys(None, lambda t, x, u, p: u[0] * u[1], inputs=["a", "b"], outputs="c", name="prod")
+    assert nlsys_kernel(plant).direct == () and nlsys_kernel(both).direct == ("a", "b")
+
+
+def test_an_nlsys_returning_the_wrong_shape_is_refused_naming_the_block():
+    loop = _user_loop()
+    bad = control.nlsys(None, lambda t, x, u, p: np.array([1.0, 2.0]), inputs=0, outputs="r", name="ref", dt=DT)
+    with pytest.raises(ParameterError, match=r"^block 'ref': its output function returned array\(\[1\., 2\.\]\); "
+                                             r"expected 1 real number\(s\), one per output$"):
+        mr.batch_response(mr.replace_block(loop, bad), T, np.zeros(2))
+
+
+def test_a_continuous_nlsys_is_refused_naming_sampled():
+    from mrcontrol.lti import nlsys_kernel
+    plant = control.nlsys(lambda t, x, u, p: -x + u, lambda t, x, u, p: x, inputs="u", outputs="y", states="x",
+                          name="plant")
+    with pytest.raises(ParameterError, match=r"mrcontrol\.sampled\(plant, dt\)$"):
+        nlsys_kernel(plant)
