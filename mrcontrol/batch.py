@@ -25,10 +25,10 @@ import numpy as np
 from . import _io
 from ._format import num
 from .closed_loop import build_loop, initial_state, scenario_params
+from .control_blocks import runs_member_by_member
 from .engine import Plan, loop_response, plan, run_kernels
 from .errors import ParameterError
 from .limits import MAX_MEMBERS
-from .lti import runs_member_by_member
 from .members import (
     check_bytes,
     check_initial,

@@ -31,8 +31,8 @@ import control
 import numpy as np
 
 from .blocks.kernel import Kernel, check_result, stack_members
+from .control_blocks import lti_kernel, nlsys_kernel
 from .errors import ParameterError
-from .lti import lti_kernel, nlsys_kernel
 from .members import check_bytes, check_initial, check_record, check_times, member_params, short_repr
 from .records import Records, signal_gather, signal_reader
 from .scheduling import feedthrough_order, output_owners, signal_layout

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import mrcontrol as mr
+from mrcontrol.control_blocks import lti_kernel
 from mrcontrol.errors import ParameterError
-from mrcontrol.lti import lti_kernel
 
 DT = 0.01
 T = np.arange(201) * DT
@@ -93,7 +93,7 @@ def test_a_users_nlsys_blocks_run_member_by_member_with_each_members_params():
 
 
 def test_a_probe_finds_which_inputs_an_nlsys_output_reads():
-    from mrcontrol.lti import nlsys_kernel
+    from mrcontrol.control_blocks import nlsys_kernel
     plant = mr.sampled(control.nlsys(lambda t, x, u, p: -x + u, lambda t, x, u, p: x, inputs="u", outputs="y",
                                      states="x", name="plant"), DT)
     both = control.nlsys(None, lambda t, x, u, p: u[0] * u[1], inputs=["a", "b"], outputs="c", name="prod")
@@ -109,7 +109,7 @@ def test_an_nlsys_returning_the_wrong_shape_is_refused_naming_the_block():
 
 
 def test_a_continuous_nlsys_is_refused_naming_sampled():
-    from mrcontrol.lti import nlsys_kernel
+    from mrcontrol.control_blocks import nlsys_kernel
     plant = control.nlsys(lambda t, x, u, p: -x + u, lambda t, x, u, p: x, inputs="u", outputs="y", states="x",
                           name="plant")
     with pytest.raises(ParameterError, match=r"mrcontrol\.sampled\(plant, dt\)$"):
