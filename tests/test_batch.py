@@ -345,7 +345,7 @@ def test_a_diagram_with_external_inputs_is_rejected():
 
 
 def test_a_subsystem_without_kernel_is_rejected():
-    # a plain nlsys now runs member by member (tests/test_lti_blocks.py); a nested interconnection does not
+    # a plain nlsys now runs member by member (tests/test_control_blocks.py); a nested interconnection does not
     raw = control.NonlinearIOSystem(None, lambda t, x, u, params: u, inputs=["x[0]"], outputs=["y[0]"],
                                     name="raw", dt=None)
     g = io_block(_delay_kernel(), name="g", dt=L)
