@@ -331,6 +331,14 @@ def write_text(path: str | os.PathLike[str], text: str) -> str | os.PathLike[str
     return path
 
 
+def write_bytes(path: str | os.PathLike[str], data: bytes, suffix: str = "") -> str | os.PathLike[str]:
+    """Write ``data`` to ``path`` whole or not at all (``suffix``: the temporary file's, as the target's)."""
+    with atomic_path(path, suffix=suffix) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+    return path
+
+
 def _clean(obj):
     if isinstance(obj, dict):
         return {str(k): _clean(v) for k, v in obj.items()}
@@ -351,6 +359,26 @@ def to_json(obj: Any) -> str:
 def write_json(path: str | os.PathLike[str], obj: Any) -> str | os.PathLike[str]:
     """Write ``obj`` as JSON to ``path`` whole or not at all."""
     return write_text(path, to_json(obj))
+
+
+def printable_name(name: str | bytes | os.PathLike[str]) -> str:
+    """A file name as text: bytes that are not UTF-8 (kept by Python as surrogates) shown as U+FFFD.
+
+    Parameters
+    ----------
+    name : str, bytes or path-like
+        The name as the user gave it.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> printable_name(b"caf\\xe9.toml"), printable_name("caf\\udce9.toml")
+    ('caf\ufffd.toml', 'caf\ufffd.toml')
+    """
+    return os.fsencode(name).decode("utf-8", errors="replace")
 
 
 def pandas_module() -> ModuleType:

@@ -68,7 +68,7 @@ def _cmd_simulate(args):
     scenario = load_scenario(args.scenario)
     result = simulate(scenario, engine=args.engine)
     csv = timeseries_csv(result)
-    fig = plot_run(result, title=_printable(os.path.basename(args.scenario)))
+    fig = plot_run(result, title=_io.printable_name(os.path.basename(args.scenario)))
     save_figure(fig, os.path.join(args.out, "plot.png"))
     _io.write_text(os.path.join(args.out, "timeseries.csv"), csv)
     _io.write_json(os.path.join(args.out, "metrics.json"), result.metrics)
@@ -81,11 +81,6 @@ def _cmd_simulate(args):
 def _shown(args, path):
     """Where an output file will be once the staged outputs are moved in (``path`` may be relative)."""
     return os.path.join(args.destination, os.path.relpath(os.path.join(args.out, path), args.out))
-
-
-def _printable(name):
-    """A file name as text: bytes that are not UTF-8 (kept by Python as surrogates) shown as U+FFFD."""
-    return os.fsencode(name).decode("utf-8", errors="replace")
 
 
 def _cmd_reproduce(args):
@@ -203,7 +198,7 @@ def _cmd_frontier(args):
     opts["tuning_seeds"], opts["held_out_seeds"] = frontier_seeds(
         opts["tuning_seeds"], opts["held_out_seeds"], names=("--tuning-seeds", "--held-out-seeds"))
     scenario = load_scenario(args.scenario) if args.scenario is not None else None
-    label = _printable(os.path.basename(args.scenario)) if args.scenario is not None else None
+    label = _io.printable_name(os.path.basename(args.scenario)) if args.scenario is not None else None
     r = frontier(scenario, progress=not args.quiet, label=label, **opts)
     write_frontier(r, args.out)
     b, source = r["baseline"], next(p["source"] for p in r["points"] if p["kind"] == "baseline")
@@ -231,7 +226,7 @@ def _cmd_compare_filters(args):
     seed_list(args.seeds, "--seeds", counts_only=True)        # compare_filters checks it too, as seeds
 
     scenario = load_scenario(args.scenario) if args.scenario is not None else None
-    label = _printable(os.path.basename(args.scenario)) if args.scenario is not None else None
+    label = _io.printable_name(os.path.basename(args.scenario)) if args.scenario is not None else None
     settings = dict(SETTINGS_PRESETS[args.settings])
     if args.kalman_low_chatter:
         settings["kalman"] = TUNED_SETTINGS["kalman-low-chatter"]
@@ -463,7 +458,7 @@ def _run(args):
         return args.func(args)
     # The report names where the outputs will be, so it is held back until they are there: a run whose
     # outputs cannot be moved in prints only its error. A name that is not UTF-8 is shown as U+FFFD.
-    args.destination = _printable(args.out)
+    args.destination = _io.printable_name(args.out)
     report = io.StringIO()
     with _io.output_dir(args.out) as stage:
         args.out = stage
@@ -503,7 +498,7 @@ def main(argv: Sequence[str] | None = None) -> int | str | None:
               "no output written", file=sys.stderr)
         return 2
     except OSError as exc:
-        where = _printable(os.fsdecode(exc.filename)) if exc.filename else ""
+        where = _io.printable_name(os.fsdecode(exc.filename)) if exc.filename else ""
         print(f"mrcontrol: error: {_oneline(exc.strerror or exc)}: {where}".rstrip(": "), file=sys.stderr)
         return 2
     except KeyboardInterrupt:

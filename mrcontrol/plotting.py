@@ -11,6 +11,7 @@ Each legend sits above its panel, outside the axes, so it covers no data and no 
 
 from __future__ import annotations
 
+import io
 import math
 import os
 from collections.abc import Sequence
@@ -387,6 +388,27 @@ def save_figure(fig: Figure, path: str | os.PathLike[str], dpi: int = 120) -> st
     finally:
         plt.close(fig)
     return path
+
+
+def png_bytes(fig: Figure, dpi: int = 120) -> bytes:
+    """``fig`` as PNG bytes, and closed: a report renders its picture before it writes any of its files.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    dpi : int
+        Resolution, dots per inch.
+
+    Returns
+    -------
+    bytes
+    """
+    try:
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+    return buf.getvalue()
 
 
 def show_or_save(fig: Figure, path: str | os.PathLike[str], dpi: int = 120) -> str | os.PathLike[str]:

@@ -517,24 +517,16 @@ def write_comparison(result: Mapping[str, Any], out_dir: str | os.PathLike[str])
     out_dir : path-like
         The directory to write into (made if missing).
     """
-    import io
     import os
 
-    import matplotlib.pyplot as plt
+    from ..plotting import png_bytes
 
     text_json = _io.to_json(result)
     text_md = comparison_markdown(result)
-    fig = plot_comparison(result)
-    try:
-        buf = io.BytesIO()
-        fig.savefig(buf, dpi=120, format="png")
-    finally:
-        plt.close(fig)
+    png = png_bytes(plot_comparison(result))
     os.makedirs(out_dir, exist_ok=True)
     paths = {name: os.path.join(out_dir, f"comparison.{name}") for name in ("json", "md", "png")}
-    with _io.atomic_path(paths["png"], suffix=".png") as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(buf.getvalue())
+    _io.write_bytes(paths["png"], png, suffix=".png")
     _io.write_text(paths["md"], text_md)
     _io.write_text(paths["json"], text_json)
     return paths

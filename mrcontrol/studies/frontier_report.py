@@ -294,20 +294,13 @@ def write_frontier(r: Mapping[str, Any], out: str | os.PathLike[str]) -> dict[st
     dict
         ``json``, ``md``, ``csv`` and ``png``: the paths written.
     """
-    import matplotlib.pyplot as plt
+    from ..plotting import png_bytes
 
     texts = {"json": _io.to_json(r), "md": frontier_markdown(r), "csv": frontier_csv(r)}
-    fig = plot_frontier(r)
-    try:
-        buf = io.BytesIO()
-        fig.savefig(buf, dpi=120, format="png")
-    finally:
-        plt.close(fig)
+    png = png_bytes(plot_frontier(r))
     os.makedirs(out, exist_ok=True)
     paths = {k: os.path.join(out, f"frontier.{k}") for k in ("json", "md", "csv", "png")}
-    with _io.atomic_path(paths["png"], suffix=".png") as tmp:
-        with open(tmp, "wb") as fh:
-            fh.write(buf.getvalue())
+    _io.write_bytes(paths["png"], png, suffix=".png")
     for k, text in texts.items():
         _io.write_text(paths[k], text)
     return paths

@@ -30,7 +30,7 @@ from tqdm.auto import tqdm
 from .. import _io, _pool
 from .. import _validate as _v
 from ..errors import ParameterError, UnknownKeyError
-from ..metrics import METRIC_KEYS, METRIC_LABELS, metric_name  # noqa: F401 - METRIC_LABELS: importable here as before
+from ..metrics import METRIC_KEYS, metric_name
 from ..scenario import Scenario
 from ._seeds import BYTES_PER_SAMPLE, seed_list
 from .sweep_figures import PANELS, heatmap, heatmap_grid, lineplot

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import differential_evolution
 from tqdm.auto import tqdm
 
+from .. import _io
 from .. import _validate as _v
 from ..batch import simulate_batch
 from ..errors import ParameterError
@@ -379,7 +380,7 @@ def _printable(name):
     >>> _printable(b"caf\\xe9.toml"), _printable("a\\nb.toml")
     ('caf\ufffd.toml', 'a\ufffdb.toml')
     """
-    text = os.fsencode(name).decode("utf-8", errors="replace")
+    text = _io.printable_name(name)
     return "".join("\ufffd" if unicodedata.category(c) == "Cc" else c for c in text)
 
 

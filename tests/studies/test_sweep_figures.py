@@ -11,8 +11,8 @@ from figcheck import assert_readable
 import mrcontrol as mr
 from mrcontrol.cli import main
 from mrcontrol.errors import ParameterError
-from mrcontrol.metrics import METRIC_KEYS
-from mrcontrol.studies.sweep import METRIC_LABELS, SweepTable, heatmap, heatmap_grid, lineplot, sweep, write_sweep
+from mrcontrol.metrics import METRIC_KEYS, METRIC_LABELS
+from mrcontrol.studies.sweep import SweepTable, heatmap, heatmap_grid, lineplot, sweep, write_sweep
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
