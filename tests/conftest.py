@@ -53,12 +53,17 @@ SLOW_ENV = "MRCONTROL_SLOW"
 SLOW_FIXTURES = ("reproduced", "run_example")
 
 
+def _slow_chosen(config):
+    # whether this run chooses the slow tests itself: MRCONTROL_SLOW=1, or a -m expression
+    return bool(config.getoption("markexpr")) or os.environ.get(SLOW_ENV) == "1"
+
+
 def _deselect_slow(config, items):
     # Plain ``pytest`` leaves out the tests marked slow unless MRCONTROL_SLOW=1 or a -m expression is given.
     for item in items:
         if any(f in getattr(item, "fixturenames", ()) for f in SLOW_FIXTURES):
             item.add_marker(pytest.mark.slow)
-    if config.getoption("markexpr") or os.environ.get(SLOW_ENV) == "1":
+    if _slow_chosen(config):
         return
     slow = [item for item in items if item.get_closest_marker("slow") is not None]
     if slow:
@@ -67,7 +72,7 @@ def _deselect_slow(config, items):
 
 
 def pytest_report_header(config):
-    if not config.getoption("markexpr") and os.environ.get(SLOW_ENV) != "1":
+    if not _slow_chosen(config):
         return f"tests marked slow left out: run them with {SLOW_ENV}=1 pytest (CI does), or pytest -m slow"
     return None
 
