@@ -56,6 +56,8 @@ _PUBLIC = {
     "compose": ("insert_block", "replace_block"),
     # a continuous block as a discrete one, its inputs held over each period
     "sampling": ("sampled",),
+    # a user's nlsys blocks in the batched runner: declared to broadcast over members, or not
+    "control_blocks": ("vectorized",),
     "scheduling": ("OrderedLoop", "ordered"),
     # drawing a diagram: the connection listing, DOT, Mermaid and a picture of any interconnection
     "drawing": ("Connection", "Connections", "Diagram", "connections", "diagram", "diagram_dot", "diagram_mermaid",
@@ -262,8 +264,8 @@ __all__ = [
     "default_scenario_toml",
     "LOOP_OUTPUTS", "SimulationResult", "build_blocks", "build_loop", "error_block",
     "initial_state", "scenario_params", "signal", "simulate", "ENGINES", "OrderedLoop", "ordered",
-    # sampled-data blocks
-    "sampled",
+    # sampled-data blocks; python-control's own blocks in the batched runner
+    "sampled", "vectorized",
     # composing: blocks of one's own in the thesis diagram
     "insert_block", "replace_block",
     # drawing

@@ -25,13 +25,14 @@ import numpy as np
 from . import _io
 from ._format import num
 from .closed_loop import build_loop, initial_state, scenario_params
-from .control_blocks import runs_member_by_member
+from .control_blocks import member_by_member_reason
 from .engine import Plan, loop_response, plan, run_kernels
 from .errors import ParameterError
 from .limits import MAX_MEMBERS
 from .members import (
     check_bytes,
     check_initial,
+    check_inputs,
     check_members,
     check_params,
     check_record,
@@ -58,8 +59,9 @@ class BatchResult(NamedTuple):
     metrics: dict         #: metric name → array (B,), as ``metrics.json`` per member (empty for batch_response)
     scenarios: list | None       #: the members' scenarios (None for batch_response)
     params: list | None = None   #: each member's parameter values (None: the loop's own for every member)
-    #: the blocks whose functions ran one member at a time (a python-control ``nlsys`` without a kernel)
-    member_by_member: tuple = ()
+    #: block name → why its functions ran one member at a time (a python-control ``nlsys`` whose functions
+    #: do not broadcast over a trailing member axis: :func:`~mrcontrol.control_blocks.nlsys_kernel`)
+    member_by_member: dict = {}
 
     @property
     def n_members(self) -> int:
@@ -140,6 +142,22 @@ class BatchResult(NamedTuple):
             return None
 
 
+def _slow_blocks(plan_: Plan) -> dict[str, str]:
+    """Block name → why it runs one member at a time, for the blocks of ``plan_`` that do.
+
+    Parameters
+    ----------
+    plan_ : Plan
+        A loop's plan (after a run: a run's first step can find that a block's functions do not
+        broadcast after all).
+
+    Returns
+    -------
+    dict of str to str
+    """
+    return {r.name: why for r in plan_.blocks if (why := member_by_member_reason(r.kernel)) is not None}
+
+
 def _scalar(v):
     v = np.asarray(v)
     return v.item() if v.ndim == 0 else v.tolist()
@@ -148,18 +166,21 @@ def _scalar(v):
 
 def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initial_state: ArrayLike,
                    params: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
-                   record: Sequence[str] | None = None) -> BatchResult:
-    """The batched ``control.input_output_response`` of a closed diagram, one column per member.
+                   record: Sequence[str] | None = None, inputs: ArrayLike | None = None, *,
+                   U: ArrayLike | None = None) -> BatchResult:
+    """The batched ``control.input_output_response`` of a diagram, one column per member.
 
-    Each member equals ``control.input_output_response(loop, timepts, 0, x0, params=member_params)``
-    (``tests/test_batch_response.py``), many times faster.
+    Each member equals ``control.input_output_response(loop, timepts, u, x0, params=member_params)``
+    (``tests/test_batch_response.py``, ``tests/test_control_blocks.py``), many times faster.
 
     Parameters
     ----------
     loop : control.InterconnectedSystem
-        A closed discrete-time diagram of kernel-backed blocks (:func:`~mrcontrol.blocks.io_block`):
-        :func:`~mrcontrol.build_loop`, one changed with :func:`~mrcontrol.compose.insert_block` or
-        :func:`~mrcontrol.compose.replace_block`, or one wired by hand with ``control.interconnect``.
+        A discrete-time diagram: :func:`~mrcontrol.build_loop`, one changed with
+        :func:`~mrcontrol.compose.insert_block` or :func:`~mrcontrol.compose.replace_block`, or one wired by
+        hand with ``control.interconnect`` of kernel-backed blocks (:func:`~mrcontrol.blocks.io_block`)
+        and python-control's own (:mod:`mrcontrol.control_blocks`; a continuous one through
+        :func:`~mrcontrol.sampled`).
     timepts : array_like, shape (n_t,)
         Sample times, s, spaced by ``loop.dt``.
     initial_state : array_like, shape (n_states,) or (n_states, B)
@@ -169,6 +190,10 @@ def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initi
         are shared), or a list of B dicts. Names must be in ``loop.params``.
     record : sequence of str, optional
         Base names of loop outputs to keep (default all).
+    inputs, U : array_like, optional
+        The loop's external inputs (``U`` is python-control's other name for them), as
+        ``control.input_output_response`` takes them and shared by every member: a number, a list per
+        input, an array (n_inputs, n_t); or one series per member, (n_inputs, B, n_t). Default: zeros.
 
     Returns
     -------
@@ -196,14 +221,21 @@ def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initi
     >>> res.signals["p"].shape, res.varying()
     ((1, 2, 51), {'controller.Gbar': [0.0006, 0.001]})
     """
+    if inputs is not None and U is not None:
+        raise ParameterError("inputs and U are the same argument (U is python-control's other name); give one")
     plan_ = plan(loop)
     x0 = check_initial(initial_state, plan_, (1, 2))
     record = None if record is None else check_record(record, empty=False)
-    members, B = member_params(params, x0.shape[1] if x0.ndim == 2 else 0, plan_.params)
-    x0 = np.broadcast_to(x0.reshape(plan_.n_states, -1), (plan_.n_states, B))
     t = check_times(plan_, timepts)
-    slow = tuple(r.name for r in plan_.blocks if runs_member_by_member(r.kernel))
-    return BatchResult(t, run_kernels(plan_, x0, t, record, members), {}, None, members, slow)
+    given = U if inputs is None else inputs
+    u = check_inputs(0.0 if given is None else given, plan_.input_labels, len(t))
+    cols = x0.shape[1] if x0.ndim == 2 else 0
+    if u.shape[1] > 1 and cols and cols != u.shape[1]:
+        raise ParameterError(f"inputs: {u.shape[1]} members, but initial_state has {cols} columns")
+    members, B = member_params(params, cols or (u.shape[1] if u.shape[1] > 1 else 0), plan_.params)
+    x0 = np.broadcast_to(x0[:, None] if x0.ndim == 1 else x0, (plan_.n_states, B))
+    signals = run_kernels(plan_, x0, t, record, members, inputs=u)
+    return BatchResult(t, signals, {}, None, members, _slow_blocks(plan_))
 
 
 def structure_key(sc: Scenario) -> tuple[Any, ...]:

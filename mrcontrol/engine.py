@@ -33,7 +33,7 @@ import numpy as np
 from .blocks.kernel import Kernel, check_result, stack_members
 from .control_blocks import lti_kernel, nlsys_kernel
 from .errors import ParameterError
-from .members import check_bytes, check_initial, check_record, check_times, member_params, short_repr
+from .members import check_bytes, check_initial, check_inputs, check_record, check_times, member_params, short_repr
 from .records import Records, signal_gather, signal_reader
 from .scheduling import feedthrough_order, output_owners, signal_layout
 from .wiring import check_interconnection
@@ -41,7 +41,7 @@ from .wiring import check_interconnection
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-__all__ = ["Plan", "plan", "run_kernels", "loop_response", "response_data", "time_response"]
+__all__ = ["EXTERNAL", "Plan", "plan", "run_kernels", "loop_response", "response_data", "time_response"]
 
 class _Block(NamedTuple):
     name: str
@@ -57,9 +57,9 @@ class Plan(NamedTuple):
     """The execution plan of a diagram: blocks in feedthrough order and the maps to route signals."""
 
     blocks: tuple        #: _Block records in the order their outputs are computed
-    connect_map: object  #: the interconnection's connect_map (subsystem inputs x subsystem outputs)
-    output_map: object   #: the interconnection's output_map (loop outputs x [outputs; inputs])
-    n_outputs: int
+    connect_map: object  #: connect_map (subsystem inputs x [subsystem outputs; loop inputs])
+    output_map: object   #: output_map (loop outputs x [subsystem outputs; loop inputs; subsystem inputs])
+    n_outputs: int       #: the rows of the runner's signal array: subsystem outputs, then loop inputs
     n_inputs: int
     n_states: int
     output_labels: tuple
@@ -68,6 +68,8 @@ class Plan(NamedTuple):
     #: the loop's own index of each column of ``connect_map`` (the runner lays its signal rows out in
     #: another order; a sum over several sources keeps the loop's order); None: the loop's order
     columns: object = None
+    #: the loop's external inputs, the outputs of its block :data:`EXTERNAL` (rows after the subsystems')
+    input_labels: tuple = ()
 
 
 def _no_kernel(sys):
@@ -83,7 +85,9 @@ def plan(loop: control.InterconnectedSystem, kernels: Mapping[str, Kernel] | Non
     Parameters
     ----------
     loop : control.InterconnectedSystem
-        A diagram without external inputs whose subsystems are kernel-backed blocks.
+        A diagram whose subsystems are kernel-backed blocks or python-control's own
+        (:mod:`mrcontrol.control_blocks`). Its external inputs, if any, become a source block
+        (:data:`EXTERNAL`) whose outputs the run's ``inputs`` give.
     kernels : dict, optional
         Subsystem name → :class:`~mrcontrol.blocks.Kernel` to run instead of the attached one.
         Default: each subsystem's own ``sys.kernel``.
@@ -93,42 +97,66 @@ def plan(loop: control.InterconnectedSystem, kernels: Mapping[str, Kernel] | Non
     AlgebraicLoopError
         If direct-feedthrough blocks form a cycle.
     ParameterError
-        If a subsystem has no kernel, or the diagram has external inputs.
+        If a subsystem has no kernel.
     """
     check_interconnection(loop)
-    if loop.ninputs:
-        raise ParameterError(f"loop has {loop.ninputs} external input(s); the batched runner takes closed diagrams")
     if kernels is not None and not isinstance(kernels, Mapping):
         raise ParameterError(f"kernels = {kernels!r}: must be a dict of subsystem name → mrcontrol.Kernel")
     kernels = dict(kernels or {})
-    cm = np.asarray(loop.connect_map)                 # python-control's maps are float arrays
     recs, resolved = [], {}
     i_in = i_out = i_x = 0
     for sys in loop.syslist:
-        k = kernels.get(sys.name, getattr(sys, "kernel", None))
-        if k is None and isinstance(sys, control.StateSpace):
-            k = lti_kernel(sys)                       # python-control's LTI blocks: matrix products
-        elif k is None and type(sys) is control.NonlinearIOSystem:
-            k = nlsys_kernel(sys)                     # a user's nlsys: its own functions, member by member
-        if k is None:
-            raise _no_kernel(sys)
-        if not isinstance(k, Kernel) or k.output is None:
-            raise ParameterError(f"kernel of {sys.name!r} = {k!r}: must be a mrcontrol.Kernel with an output "
-                                 "function")
-        if (len(k.inputs), len(k.outputs), len(k.states)) != (sys.ninputs, sys.noutputs, sys.nstates):
-            raise ParameterError(f"kernel of {sys.name!r} does not match the subsystem's signal counts")
+        k = _kernel(sys, kernels)
         inp = slice(i_in, i_in + sys.ninputs)
         values = {**k.params, **getattr(sys, "params", {}), **loop.params}       # python-control's order
         own = {n: values[n] for n in k.params}
         resolved.update(own)
         recs.append(_Block(sys.name, k, inp, slice(i_out, i_out + sys.noutputs),
-                           slice(i_x, i_x + sys.nstates), signal_gather(cm[inp]), own))
+                           slice(i_x, i_x + sys.nstates), None, own))
         i_in, i_out, i_x = i_in + sys.ninputs, i_out + sys.noutputs, i_x + sys.nstates
+    cm, om = np.asarray(loop.connect_map), np.asarray(loop.output_map)      # python-control's float maps
+    if loop.ninputs:                  # the loop's inputs: the rows after the subsystems' outputs
+        n_u = loop.ninputs
+        recs.append(_Block(EXTERNAL, Kernel(inputs=(), outputs=tuple(loop.input_labels), states=(),
+                                            output=_external, direct=()),
+                           slice(i_in, i_in), slice(i_out, i_out + n_u), slice(i_x, i_x), None, {}))
+        cm = np.hstack([cm, np.asarray(loop.input_map)])
+        om = np.hstack([om[:, :i_out], np.zeros((om.shape[0], n_u)), om[:, i_out:]])
+        i_out += n_u
+    recs = [r._replace(gather=signal_gather(cm[r.inp])) for r in recs]
     order = feedthrough_order([r.kernel.direct_inputs() for r in recs], [r.inp for r in recs],
                               [r.out for r in recs], cm, [r.name for r in recs])
-    return Plan(tuple(recs[j] for j in order), cm, np.asarray(loop.output_map), i_out, i_in, i_x,
-                tuple(loop.output_labels), {**resolved, **loop.params}, loop.dt)
+    return Plan(tuple(recs[j] for j in order), cm, om, i_out, i_in, i_x,
+                tuple(loop.output_labels), {**resolved, **loop.params}, loop.dt,
+                input_labels=tuple(loop.input_labels))
 
+
+#: The name of the source block that gives a loop's external inputs in its :class:`Plan`.
+EXTERNAL = "(external inputs)"
+
+
+def _external(t, x, u, p):
+    # the external inputs' block: the runner writes the run's inputs into its rows (never called)
+    raise ParameterError("the external inputs' block has no output function: the runner gives its rows")
+
+
+def _kernel(sys, kernels):
+    # the kernel the runner steps for subsystem ``sys``: given, attached, or python-control's own block's
+    k = kernels.get(sys.name, getattr(sys, "kernel", None))
+    if k is None and isinstance(sys, control.StateSpace):
+        k = lti_kernel(sys)                       # python-control's LTI blocks: matrix products
+    elif k is None and type(sys) is control.NonlinearIOSystem:
+        k = nlsys_kernel(sys)                     # a user's nlsys: its own functions
+    if k is None:
+        raise _no_kernel(sys)
+    if not isinstance(k, Kernel) or k.output is None:
+        raise ParameterError(f"kernel of {sys.name!r} = {k!r}: must be a mrcontrol.Kernel with an output "
+                             "function")
+    if (len(k.inputs), len(k.outputs), len(k.states)) != (sys.ninputs, sys.noutputs, sys.nstates):
+        raise ParameterError(f"kernel of {sys.name!r} does not match the subsystem's signal counts")
+    if sys.name == EXTERNAL:
+        raise ParameterError(f"subsystem name {sys.name!r} is the runner's own for the loop's inputs; rename it")
+    return k
 
 
 def _prepared(rec, members):
@@ -162,18 +190,19 @@ def _prepared(rec, members):
 @overload
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ...,
-                finite: Literal[False] = ...) -> dict[str, np.ndarray]: ...
+                finite: Literal[False] = ..., inputs: ArrayLike | None = ...) -> dict[str, np.ndarray]: ...
 @overload
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ..., *,
-                finite: Literal[True]) -> tuple[dict[str, np.ndarray], np.ndarray]: ...
+                finite: Literal[True], inputs: ArrayLike | None = ...) -> tuple[dict[str, np.ndarray], np.ndarray]: ...
 @overload
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ...,
-                finite: bool = ...) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]: ...
+                finite: bool = ..., inputs: ArrayLike | None = ...
+                ) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]: ...
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = None,
-                params: Sequence[Mapping[str, Any]] | None = None,
-                finite: bool = False) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]:
+                params: Sequence[Mapping[str, Any]] | None = None, finite: bool = False,
+                inputs: ArrayLike | None = None) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]:
     """Step a :class:`Plan` over ``times`` for every member.
 
     Parameters
@@ -190,6 +219,9 @@ def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[s
     finite : bool
         Also return, per member, how many samples come before its first non-finite loop output (n_t
         for a member whose outputs all stay finite): where :func:`mrcontrol.simulate` cuts its run.
+    inputs : array_like, optional
+        The loop's external inputs, as :func:`~mrcontrol.members.check_inputs` reads them: shared, or
+        (n_inputs, B, n_t) one series per member. Default: zeros.
 
     Returns
     -------
@@ -212,8 +244,9 @@ def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[s
     for b, r in rows.items():
         if not r:
             raise ParameterError(f"record: {b!r} is not an output of the loop")
+    u = None if inputs is None else check_inputs(inputs, plan_.input_labels, len(times))
     take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params,
-                    groups=[len(rows[b]) for b in keep])
+                    groups=[len(rows[b]) for b in keep], inputs=u)
     signals = {b: take(g) for g, b in enumerate(keep)}
     return (signals, take.__self__.finite) if finite else signals      # take is its Records' method
 
@@ -260,6 +293,9 @@ def _program(plan_, sel, params, times, B):
     live = _live(plan_, sel)
     blocks, shared, tables = [], [], []
     for rec, on in zip(plan_.blocks, live):
+        if rec.kernel.output is _external:            # the loop's inputs: the run gives their rows
+            shared.append(False)
+            continue
         p, same = _prepared(rec, params)
         source = same and not rec.kernel.inputs and not rec.kernel.states
         if source and on:
@@ -314,7 +350,7 @@ def _laid_out(plan_):
     return plan_._replace(blocks=tuple(blocks), connect_map=cm, output_map=om, columns=columns)
 
 
-def _step(plan_, x0, times, sel, params, states=False, groups=None):
+def _step(plan_, x0, times, sel, params, states=False, groups=None, inputs=None):
     """Step the loop; returns ``take`` (recorded signal g as (rows, B, n_t), ``groups`` its row counts, one
     signal by default; see :class:`~mrcontrol.records.Records`)
     and, with ``states``, the states (n_states, B, n_t) at each sample time, before its update (as
@@ -323,7 +359,8 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
     Each block's output rows are written into one signal array ``Y`` in feedthrough order; its inputs are
     views of ``Y`` where the connection map allows (an output without direct feedthrough gets zeros).
     States are held per block and replaced, not copied, at each update. Blocks whose outputs nothing
-    reads (and that have no states) do not run.
+    reads (and that have no states) do not run. ``inputs`` (n_inputs, B or 1, n_t) are the loop's
+    external inputs (default zeros), written into the rows of the block :data:`EXTERNAL` at each time.
     """
     x0 = np.array(x0, dtype=float)
     plan_ = _laid_out(plan_)
@@ -332,6 +369,7 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
         raise ParameterError(f"params: {len(params)} members, but x0 has {B} columns")
     check_bytes(B, n_t, len(sel) + (plan_.n_states if states else 0))
     blocks, shared, tables = _program(plan_, sel, params, times, B)
+    tables += _external_rows(plan_, inputs, n_t, B)
     rec_ = Records(plan_, sel, shared, B, n_t, [len(sel)] if groups is None else groups)
     outputs = [(rec.kernel.output, j, rec.out, _output_reader(rec, read, B), p)
                for j, (rec, p, read) in enumerate(blocks)]
@@ -361,6 +399,19 @@ def _step(plan_, x0, times, sel, params, states=False, groups=None):
     return rec_.take, xs
 
 
+def _external_rows(plan_, inputs, n_t, B):
+    # the loop's inputs as a table (rows, (n_t, n_inputs, B or 1)) for the runner to write at each time
+    ext = [rec.out for rec in plan_.blocks if rec.kernel.output is _external]
+    if not ext:
+        return []
+    n_u = ext[0].stop - ext[0].start
+    u = np.zeros((n_u, 1, n_t)) if inputs is None else np.asarray(inputs, dtype=float)
+    if u.shape[0] != n_u or u.shape[1] not in (1, B) or u.shape[2] != n_t:
+        raise ParameterError(f"inputs of shape {u.shape}: expected ({n_u}, {B} or 1, {n_t}), the loop's inputs "
+                             "for each member at each time")
+    return [(ext[0], np.ascontiguousarray(u.transpose(2, 0, 1)))]
+
+
 def _output_reader(rec, read, B):
     # The inputs a block's output is given: none of them reach the output of a block without direct
     # feedthrough (the plant's), so it gets zeros rather than a gather of rows it does not read.
@@ -382,8 +433,9 @@ def _state(x, rows, B, Y):
 
 
 def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initial_state: ArrayLike,
-                  params: Mapping[str, Any] | None = None) -> control.TimeResponseData:
-    """``control.input_output_response(loop, timepts, 0, initial_state, params=params)``, by the batched
+                  params: Mapping[str, Any] | None = None,
+                  inputs: ArrayLike | None = None) -> control.TimeResponseData:
+    """``control.input_output_response(loop, timepts, inputs, initial_state, params=params)``, by the batched
     runner with one member: the same ``control.TimeResponseData``, bit for bit, and faster (0.28 s
     against 0.47 s for the 5 s thesis run, ``benchmarks/bench_single_run.py``).
 
@@ -396,6 +448,8 @@ def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initia
     initial_state : array_like, shape (n_states,)
     params : dict, optional
         Parameter values (names in ``loop.params``).
+    inputs : array_like, optional
+        The loop's external inputs, as ``control.input_output_response`` takes them. Default: zeros.
 
     Returns
     -------
@@ -412,8 +466,12 @@ def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initia
     members, _ = member_params(params, 1, plan_.params)
     t = check_times(plan_, timepts)
     n_y = len(plan_.output_labels)
-    take, x = _step(plan_, x0[:, None], t, list(range(n_y)), members, states=True)
-    return response_data(loop, t, np.array(take(0)[:, 0]), x[:, 0], params=params)
+    u = check_inputs(0.0 if inputs is None else inputs, plan_.input_labels, len(t))
+    if u.shape[1] != 1:
+        raise ParameterError(f"inputs of shape {u.shape}: one run takes ({u.shape[0]}, {len(t)}); "
+                             "mrcontrol.batch_response takes one series per member")
+    take, x = _step(plan_, x0[:, None], t, list(range(n_y)), members, states=True, inputs=u)
+    return response_data(loop, t, np.array(take(0)[:, 0]), x[:, 0], u[:, 0], params=params)
 
 
 

@@ -5,6 +5,8 @@ sample times, recorded signals and sizes that :mod:`mrcontrol.engine` and :mod:`
   per-member values (a dict of lists, or a list of dicts) into one dict per member.
 * :func:`check_initial`, :func:`check_times` and :func:`check_record` read the initial states, the sample
   times and the recorded signal names, or refuse them naming the argument.
+* :func:`check_inputs` reads a loop's external inputs as ``control.input_output_response`` reads ``U``,
+  shared by every member or one series per member.
 * :func:`check_members` and :func:`check_bytes` hold a batch to :data:`~mrcontrol.limits.MAX_MEMBERS`
   and :data:`~mrcontrol.limits.MAX_BATCH_BYTES`.
 """
@@ -13,7 +15,7 @@ from __future__ import annotations
 
 import difflib
 import itertools
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -25,7 +27,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
 __all__ = ["check_params", "member_params", "check_members", "check_bytes", "check_initial", "check_times",
-           "check_record", "short_repr"]
+           "check_record", "check_inputs", "short_repr"]
 
 
 def check_params(known: Iterable[str], params: Mapping[str, Any], where: str = "params") -> None:
@@ -293,3 +295,75 @@ def check_record(record: Iterable[str], empty: bool = True) -> list[str]:
                              "outputs to keep, or leave record out for all of them")
     return record
 
+
+
+def _input_rows(inputs, n_t):
+    # python-control's reading of a list of inputs: each element a number or a 1-D array of another
+    # length (held at every time), or a series over the times; stacked
+    rows = []
+    for i, u in enumerate(inputs):
+        u = _real_array(u, f"inputs[{i}]")
+        if u.ndim == 0 or (u.ndim == 1 and u.shape[0] != n_t):
+            u = np.outer(u, np.ones(n_t))
+        elif not (u.ndim in (1, 2) and u.shape[-1] == n_t):
+            raise ParameterError(f"inputs[{i}] of shape {u.shape}: must be a number, a constant vector or "
+                                 f"a series over the {n_t} times")
+        rows.append(u.reshape(-1, n_t))
+    return np.vstack(rows) if rows else np.zeros((0, n_t))
+
+
+def check_inputs(inputs: ArrayLike, labels: Sequence[str], n_t: int) -> np.ndarray:
+    """A loop's external inputs as an array (n_inputs, B, n_t): B = 1 when every member shares them.
+
+    Parameters
+    ----------
+    inputs : array_like
+        As ``control.input_output_response`` takes ``U``: a number (every input, every time), a list of
+        per-input numbers or series, an array (n_inputs, n_t) (or (n_t,) for one input); or, one
+        series per member, an array (n_inputs, B, n_t).
+    labels : sequence of str
+        The loop's input labels.
+    n_t : int
+        Samples.
+
+    Returns
+    -------
+    ndarray, shape (n_inputs, B, n_t)
+
+    Raises
+    ------
+    ParameterError
+        For another shape, a value that is not a finite real number, or too many members; the message
+        names the shapes allowed and the loop's inputs.
+
+    Examples
+    --------
+    >>> check_inputs(1.5, ["r"], 3).tolist()
+    [[[1.5, 1.5, 1.5]]]
+    >>> check_inputs(np.zeros((2, 4, 3)), ["r", "d"], 3).shape
+    (2, 4, 3)
+    """
+    n_u = len(labels)
+    if isinstance(inputs, (list, tuple)) and len(inputs) != n_t:
+        u = _input_rows(inputs, n_t)
+    else:
+        u = _real_array(inputs, "inputs")
+    names = ", ".join(labels) if n_u else "none"
+    shapes = f"a number, ({n_u}, {n_t})" + (f", ({n_t},)" if n_u == 1 else "") + f" or ({n_u}, B, {n_t})"
+    if not n_u and np.any(u):
+        raise ParameterError(f"inputs = {short_repr(inputs)}: the loop has no external inputs; leave inputs "
+                             "out, or open the loop with control.interconnect(..., inplist=...)")
+    if u.ndim == 0:
+        u = np.full((n_u, 1, n_t), float(u))
+    elif n_u == 1 and u.shape == (n_t,):
+        u = u.reshape(1, 1, n_t)
+    elif u.shape == (n_u, n_t):
+        u = u[:, None, :]
+    elif not (u.ndim == 3 and u.shape[0] == n_u and u.shape[2] == n_t and u.shape[1]):
+        raise ParameterError(f"inputs of shape {u.shape}: the loop's {n_u} input(s) ({names}) over {n_t} "
+                             f"times take {shapes} (B members)")
+    if u.shape[1] > 1:
+        check_members(u.shape[1], "inputs")
+    if not np.all(np.isfinite(u)):
+        raise ParameterError(f"inputs: must be finite, got {short_repr(u.tolist())}")
+    return u

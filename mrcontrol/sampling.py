@@ -12,12 +12,13 @@ each period (a zero-order hold, as a DAC holds them):
 
 The result keeps the block's name, signal names and ``params``, so ``control.interconnect`` and
 ``control.input_output_response`` (and ``params=`` there) take the mixed loop as they take any other.
-mrcontrol's own bead plant, :func:`~mrcontrol.blocks.plant.sampled_plant`, is the same idea with an RK4
-specialised to eq. 3-1.
+mrcontrol's own bead plant, :func:`~mrcontrol.blocks.plant.sampled_plant`, is the same hold with the same
+RK4 (:func:`rk4_hold`) specialised to eq. 3-1.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -26,14 +27,46 @@ from . import _validate as _v
 from .errors import ParameterError
 from .limits import MAX_SUBSTEPS
 
-__all__ = ["SAMPLING_METHODS", "sampled", "rk4_hold"]
+__all__ = ["SAMPLING_METHODS", "sampled", "rk4_hold", "rk4_steps"]
 
 #: The methods :func:`sampled` offers: ``"zoh"`` (exact, LTI blocks) and ``"rk4"`` (nonlinear blocks).
 SAMPLING_METHODS = ("zoh", "rk4")
 
 
+@functools.lru_cache(maxsize=16)
+def rk4_steps(dt: float, substeps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The step constants of :func:`rk4_hold`: h, h/2, h/6 and 2 for ``h = dt / substeps``, as read-only
+    0-d arrays (faster operands than Python numbers, the same values).
+
+    Parameters
+    ----------
+    dt : float
+        The period, s.
+    substeps : int
+        RK4 steps per period.
+
+    Returns
+    -------
+    tuple of four 0-d ndarray
+
+    Examples
+    --------
+    >>> [float(c) for c in rk4_steps(0.5, 4)]
+    [0.125, 0.0625, 0.020833333333333332, 2.0]
+    """
+    h = dt / substeps
+    out = tuple(np.array(v) for v in (h, 0.5 * h, h / 6.0, 2.0))
+    for a in out:
+        a.setflags(write=False)
+    return out  # type: ignore[return-value]
+
+
 def rk4_hold(f: Any, t: float, x: np.ndarray, u: np.ndarray, dt: float, substeps: int) -> np.ndarray:
     """Integrate ``dx/dt = f(t, x, u)`` over one period ``dt`` with ``u`` held, by classical RK4.
+
+    The one RK4 hold step of the package: :func:`sampled` runs it, and the bead plant's
+    (:func:`~mrcontrol.blocks.plant.rk4_hold_step`) is this scheme specialised to eq. 3-1 (the same
+    stages, sums and constants: the same bits, ``tests/blocks/test_plant_rk4.py``).
 
     Parameters
     ----------
@@ -53,7 +86,7 @@ def rk4_hold(f: Any, t: float, x: np.ndarray, u: np.ndarray, dt: float, substeps
     Returns
     -------
     ndarray
-        The state at ``t + dt``.
+        The state at ``t + dt``: each step ``x + h/6 ((k1 + k4) + 2 (k2 + k3))``.
 
     Examples
     --------
@@ -61,14 +94,15 @@ def rk4_hold(f: Any, t: float, x: np.ndarray, u: np.ndarray, dt: float, substeps
     >>> print(f"{float(x[0]):.10f}, exact {1 - np.exp(-0.1):.10f}")   # dx/dt = -x + 1 from 0, after 0.1 s
     0.0951625820, exact 0.0951625820
     """
-    h = dt / substeps
+    h, half, sixth, two = rk4_steps(dt, substeps)
+    step = dt / substeps
     for i in range(substeps):
-        s = t + i * h
+        s = t + i * step
         k1 = np.asarray(f(s, x, u), dtype=float)
-        k2 = np.asarray(f(s + h / 2, x + h / 2 * k1, u), dtype=float)
-        k3 = np.asarray(f(s + h / 2, x + h / 2 * k2, u), dtype=float)
-        k4 = np.asarray(f(s + h, x + h * k3, u), dtype=float)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        k2 = np.asarray(f(s + step / 2, x + half * k1, u), dtype=float)
+        k3 = np.asarray(f(s + step / 2, x + half * k2, u), dtype=float)
+        k4 = np.asarray(f(s + step, x + h * k3, u), dtype=float)
+        x = x + sixth * ((k1 + k4) + two * (k2 + k3))
     return x
 
 
@@ -137,18 +171,27 @@ def sampled(sys: Any, dt: float, substeps: int = 10, method: str | None = None, 
 
 
 def _sampled_nonlinear(control: Any, sys: Any, dt: float, substeps: int, name: str) -> Any:
-    # the nlsys with its update replaced by one RK4-held period of its dynamics; its output unchanged
+    # the nlsys with its update replaced by one RK4-held period of its dynamics; its output unchanged.
+    # Its own functions are called as python-control calls them (the values python-control's ``dynamics``
+    # and ``output`` would pass), without flattening, so that functions that broadcast over a trailing
+    # member axis still do (mrcontrol.control_blocks.nlsys_kernel)
     kwargs = dict(inputs=sys.input_labels, outputs=sys.output_labels, name=name, params=dict(sys.params))
-    if not sys.nstates:
-        return control.NonlinearIOSystem(None, lambda t, x, u, params: sys.output(t, x, u, params),
-                                         dt=None, **kwargs)
-
-    def update(t: float, x: np.ndarray, u: np.ndarray, params: dict) -> np.ndarray:
-        def f(s: float, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
-            return sys.dynamics(s, xs, us, params)
-        return rk4_hold(f, t, np.asarray(x, dtype=float), np.asarray(u, dtype=float), dt, substeps)
+    n_out = sys.noutputs
 
     def output(t: float, x: np.ndarray, u: np.ndarray, params: dict) -> np.ndarray:
-        return sys.output(t, x, u, params)
+        if sys.outfcn is None:
+            return x[:n_out]
+        return sys.outfcn(t, x, u, {**sys.params, **params})
+
+    if not sys.nstates:
+        return control.NonlinearIOSystem(None, output, dt=None, **kwargs)
+
+    def update(t: float, x: np.ndarray, u: np.ndarray, params: dict) -> np.ndarray:
+        values = {**sys.params, **params}
+        x = np.asarray(x, dtype=float)
+
+        def f(s: float, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+            return np.asarray(sys.updfcn(s, xs, us, values), dtype=float).reshape(xs.shape)
+        return rk4_hold(f, t, x, np.asarray(u, dtype=float), dt, substeps)
 
     return control.NonlinearIOSystem(update, output, states=sys.state_labels, dt=dt, **kwargs)

@@ -134,7 +134,9 @@ def feedthrough_order(direct: Sequence[Sequence[int]], inputs: Sequence[slice], 
         ready = [j for j in range(len(deps)) if j not in done and deps[j] <= done]   # a self-loop never is
         if not ready:
             cycle = sorted(names[j] for j in range(len(deps)) if j not in done)
-            raise AlgebraicLoopError(f"algebraic loop through direct-feedthrough blocks: {', '.join(cycle)}")
+            raise AlgebraicLoopError(f"algebraic loop through direct-feedthrough blocks: {', '.join(cycle)}; break "
+                                     "it with a block whose output does not read its input at once (a state, "
+                                     "such as a unit delay)")
         order += ready
         done.update(ready)
     return order

@@ -276,10 +276,12 @@ CASES = [
     ("scenario-params-str", lambda: mr.scenario_params("x", ["controller.Gbar"]), ParameterError,
      NOT_A_SCENARIO.format("scenario_params", "'x'")),
     # beyond: loops, times, initial states, parameters, records
-    ("open-loop", lambda: mr.batch_response(_open_loop(), T, np.zeros(0)), ParameterError,
-     r"^loop has 2 external input\(s\); the batched runner takes closed diagrams$"),
+    ("open-loop-inputs", lambda: mr.batch_response(_open_loop(), T, np.zeros(0), inputs=np.zeros(3)), ParameterError,
+     r"^inputs of shape \(3,\): the loop's 2 input\(s\) \(u\[0\], u\[1\]\) over \d+ times take a "
+     r"number, \(2, \d+\) or \(2, B, \d+\) \(B members\)$"),
     ("algebraic-loop", lambda: mr.batch_response(_algebraic_loop(), T, np.zeros(0)), AlgebraicLoopError,
-     r"^algebraic loop through direct-feedthrough blocks: g1, g2$"),
+     r"^algebraic loop through direct-feedthrough blocks: g1, g2; break it with a block whose output does not "
+     r"read its input at once \(a state, such as a unit delay\)$"),
     ("timepts-str", lambda: _br(timepts="abc"), ParameterError, r"^timepts = 'abc': must be an array of real numbers$"),
     ("timepts-generator", lambda: _br(timepts=(t for t in [0.0, 0.002])), ParameterError,
      r"^timepts = <generator .*: must be an array of real numbers$"),

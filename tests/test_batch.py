@@ -312,7 +312,7 @@ def test_static_blocks_feeding_each_other_are_an_algebraic_loop():
 def test_a_block_feeding_itself_is_an_algebraic_loop():
     h = io_block(_gain_kernel(0.5), name="h", dt=None)
     loop = control.interconnect([h], connections=[["h.x", "h.y"]], inplist=[], outlist=["h.y"])
-    with pytest.raises(AlgebraicLoopError, match=r"direct-feedthrough blocks: h$"):
+    with pytest.raises(AlgebraicLoopError, match=r"direct-feedthrough blocks: h; break it with"):
         plan(loop)
 
 
@@ -337,11 +337,18 @@ def test_integer_initial_states_are_read_as_floats():
     np.testing.assert_array_equal(out["gy"][0], [0.5 ** np.arange(5), 3 * 0.5 ** np.arange(5)])
 
 
-def test_a_diagram_with_external_inputs_is_rejected():
+def test_a_diagram_with_external_inputs_takes_them_as_input_output_response_does():
+    # (tests/test_control_blocks_vectorized.py checks python-control's blocks and inputs per member)
     f, g = io_block(_gain_kernel(2.0), name="f", dt=None), io_block(_delay_kernel(), name="g", dt=L)
     loop = control.interconnect([f, g], connections=[["g.x", "f.y"]], inplist=["f.x"], outlist=["g.y"])
-    with pytest.raises(ParameterError, match=r"loop has 1 external input\(s\); the batched runner takes closed"):
-        plan(loop)
+    times = np.arange(6) * L
+    u = np.arange(6.0)
+    ref = control.input_output_response(loop, times, u, np.zeros(loop.nstates))
+    res = mc.batch_response(loop, times, np.zeros(loop.nstates), inputs=u)
+    (signal,) = res.signals.values()
+    np.testing.assert_array_equal(signal[0, 0], ref.outputs)               # a SISO response: squeezed
+    assert ref.outputs.tolist() == [0.0, 0.0, 2.0, 4.0, 6.0, 8.0]          # 2 u delayed by one period
+    assert plan(loop).input_labels == tuple(loop.input_labels)
 
 
 def test_a_subsystem_without_kernel_is_rejected():

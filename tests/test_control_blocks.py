@@ -80,15 +80,15 @@ def _user_loop():
     return control.interconnect([ref, err, pi, plant], inplist=[], outlist=["y", "u"], outputs=["y", "u"])
 
 
-def test_a_users_nlsys_blocks_run_member_by_member_with_each_members_params():
+def test_a_users_nlsys_blocks_run_with_each_members_params():
     loop, gains = _user_loop(), [-2.0, -1.0, -4.0]
     res = mr.batch_response(loop, T, np.zeros(2), params={"a": gains})
     for m, a in enumerate(gains):                # the same functions on the same values: the same bits
         ref = control.input_output_response(loop, T, 0, np.zeros(2), params={"a": a})
         np.testing.assert_array_equal(res.signals["y"][0, m], ref.outputs[0])
         np.testing.assert_array_equal(res.signals["u"][0, m], ref.outputs[1])
-    assert res.member_by_member == ("ref", "plant") or set(res.member_by_member) == {"ref", "plant"}
-    assert "member by member: " in repr(res)
+    assert res.member_by_member == {}            # both broadcast over members: probed, and run at once
+    assert "member by member" not in repr(res)
     assert not np.array_equal(res.signals["y"][0, 0], res.signals["y"][0, 1])
 
 

@@ -12,11 +12,11 @@ Arrays follow the package convention: axis first, batch dimensions after, ``(n_a
 
 from __future__ import annotations
 
-import functools
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from ..sampling import rk4_steps
 from .kernel import Kernel, io_block, section_from_params, section_params, vector_labels
 from .physics import (
     GRAVITY,
@@ -210,14 +210,16 @@ IN_PLACE_MEMBERS = 256
 
 
 def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
-    # Classical RK4 on (p, v) with the held part of the acceleration computed once per period (eq. 3-1
-    # as _acceleration writes it, inlined), the stage sums grouped (v + v4) + 2 (v2 + v3). Returns the
-    # next state stacked, (2 n_axes, B).
+    # mrcontrol.sampling.rk4_hold on x = (p, v), dx/dt = (v, a), specialised to eq. 3-1: the same stages,
+    # stage sums (k1 + k4) + 2 (k2 + k3) and step constants (rk4_steps), so the same bits
+    # (tests/blocks/test_plant_rk4.py); the position stages, which the acceleration never reads, are
+    # skipped, and the held part of the acceleration is computed once per period (eq. 3-1 as
+    # _acceleration writes it, inlined). Returns the next state stacked, (2 n_axes, B).
     k = params.constants
     held = _held_acceleration(u, d, k.force_gain, k.weight, params.inv_mass)
     c = params.drag_per_mass
     shape = np.broadcast(p, v, v_f, held, *c).shape
-    steps = _steps(dt, n_substeps)
+    steps = rk4_steps(dt, n_substeps)
     if shape[1:] and int(np.prod(shape[1:])) >= IN_PLACE_MEMBERS:
         return _rk4_in_place(p, v, v_f, held, c, shape, steps, n_substeps)
     drag, (h, half, sixth, two) = drag_from_coefficients, steps
@@ -232,16 +234,6 @@ def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
         p = p + sixth * ((v + v4) + two * (v2 + v3))
         v = v + sixth * ((a1 + a4) + two * (a2 + a3))
     return np.concatenate((p, v) if p.shape == v.shape else np.broadcast_arrays(p, v))   # p alone may be wider
-
-
-@functools.lru_cache(maxsize=16)
-def _steps(dt, n_substeps):
-    # h, h/2, h/6 and 2 as read-only 0-d arrays (faster operands than Python numbers, the same values)
-    h = dt / n_substeps
-    out = tuple(np.array(v) for v in (h, 0.5 * h, h / 6.0, 2.0))
-    for a in out:
-        a.setflags(write=False)
-    return out
 
 
 def _rk4_in_place(p, v, v_f, held, c, shape, steps, n_substeps):
