@@ -126,8 +126,10 @@ def _check_timebase(loop, block):
     try:
         common_timebase(loop.dt, block.dt)
     except ValueError:
+        fix = (f"sample it first: mrcontrol.sampled({block.name}, {loop.dt})" if block.dt == 0 and block.dt is not True
+               else f"give the block dt={loop.dt} or dt=None (static)")
         raise ParameterError(f"block {block.name!r}: dt = {block.dt} cannot join the loop {loop.name!r} "
-                             f"with dt = {loop.dt}; give the block dt={loop.dt} or dt=None (static)") from None
+                             f"with dt = {loop.dt}; {fix}") from None
 
 
 def replace_block(loop: control.InterconnectedSystem, block: control.InputOutputSystem, *,

@@ -156,11 +156,19 @@ class _Calls:
 
     def members(self, what: str, t: float, x: np.ndarray, u: np.ndarray, p: _PerMember, which: Any) -> np.ndarray:
         f, rows = self.function(what), self.rows(what)
-        out = [_column(self.sys, what, f(t, x[:, m], u[:, m], p.at(m)), rows) for m in which]
+        try:
+            out = [_column(self.sys, what, f(t, x[:, m], u[:, m], p.at(m)), rows) for m in which]
+        except ParameterError:
+            raise
+        except Exception as exc:                 # noqa: BLE001 - the user's function: named, and chained
+            raise _raised(self.sys, what, t, exc) from exc
         return np.stack(out, axis=1) if out else np.zeros((rows, 0))
 
     def vector(self, what: str, t: float, x: np.ndarray, u: np.ndarray, p: _PerMember, B: int) -> np.ndarray:
-        y = np.asarray(self.function(what)(t, x, u, p.vector()), dtype=float)
+        try:
+            y = np.asarray(self.function(what)(t, x, u, p.vector()), dtype=float)
+        except Exception as exc:                 # noqa: BLE001 - the user's function: named, and chained
+            raise _raised(self.sys, what, t, exc) from exc
         rows = self.rows(what)
         return y.reshape(rows, B) if y.size == rows * B else np.broadcast_to(y.reshape(rows, 1), (rows, B))
 
@@ -209,12 +217,18 @@ def _broadcast_problem(sys: Any, calls: _Calls) -> str | None:
         try:
             with np.errstate(all="ignore"):
                 single = calls.members(what, 0.0, x, u, p, range(x.shape[1]))
-        except Exception:                        # noqa: BLE001 - fails even one member at a time: not here
-            return None if what == "output" and not sys.nstates else f"its {what} function fails at the probes"
+        except Exception as exc:                 # noqa: BLE001 - fails one member at a time: unknown
+            return f"its {what} function failed one member at a time at the probe points ({exc})"[:200]
         problem = _disagreement(calls, what, 0.0, x, u, p, x.shape[1], range(x.shape[1]), single)
         if problem is not None:
             return f"its {what} function {problem}"
     return None
+
+
+def _raised(sys: Any, what: str, t: float, exc: Exception) -> ParameterError:
+    # a user's function raised: one line naming the block, the function and the time
+    return ParameterError(f"block {sys.name!r}: its {what} function raised {type(exc).__name__} at t = {t:.4g} s: "
+                          f"{exc}")
 
 
 def _column(sys: Any, what: str, value: Any, rows: int) -> np.ndarray:
@@ -326,6 +340,10 @@ def vectorized(sys: Any, flag: bool = True) -> Any:
         raise ParameterError(f"vectorized({type(sys).__name__}): takes a control.NonlinearIOSystem")
     if flag not in (True, False):
         raise ParameterError(f"vectorized(flag={flag!r}): must be True or False")
+    own = getattr(sys, "kernel", None)
+    if own is not None and not isinstance(getattr(own.output, "__self__", None), _Calls):
+        raise ParameterError(f"vectorized: block {sys.name!r} has its own mrcontrol kernel (io_block), which "
+                             "runs every member at once already")
     sys.kernel = nlsys_kernel(sys, vectorized=bool(flag))
     return sys
 

@@ -226,8 +226,12 @@ def check_times(plan_: Any, timepts: ArrayLike, discrete: bool = True) -> np.nda
     if not discrete:                          # run_kernels: the caller's times, as they are
         return t
     if dt in (None, 0) or dt is True:
+        fix = ("give the blocks their period (dt=True leaves it unspecified)" if dt is True else
+               "give a block with states the period" if dt is None else
+               "sample a continuous block with mrcontrol.sampled(block, dt) (the bead plant: "
+               "mrcontrol.sampled_plant)")
         raise ParameterError(f"loop.dt = {dt!r}: the batched runner steps discrete-time loops (dt = the "
-                             "controller period); build the plant with mrcontrol.sampled_plant")
+                             f"controller period); {fix}")
     if t.size > 1 and not np.allclose(np.diff(t), dt, rtol=1e-9, atol=0):
         raise ParameterError(f"timepts: must be spaced by the loop's period dt = {dt!r} s")
     return t

@@ -238,7 +238,7 @@ def test_a_loop_of_unspecified_time_base_is_refused():
                update=lambda t, x, u, p: x, direct=())
     loop = control.interconnect([io_block(k, name="s", dt=True)], inplist=[], outlist=["s.y"], outputs=["y"])
     with pytest.raises(ParameterError, match=r"^loop\.dt = True: the batched runner steps discrete-time loops \(dt "
-                       r"= the controller period\); build the plant with mrcontrol\.sampled_plant$"):
+                       r"= the controller period\); give the blocks their period \(dt=True leaves it unspecified\)$"):
         mr.batch_response(loop, [0.0, 1.0], [0.0])
 
 

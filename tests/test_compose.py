@@ -328,7 +328,11 @@ def test_insert_block_timebase_error():
     (_gain_block(1.0, "plant"), "sat", r"block\.name = 'plant': another block of the loop has that name"),
     ("sat", None, r"block = str: expected"),
     (ct.nlsys(None, lambda t, x, u, p: u, inputs=["u[0]"], outputs=["u_sat[0]"], name="sat", dt=0.01), None,
-     r"dt = 0\.01 cannot join the loop 'loop' with dt = 0\.002"),
+     r"dt = 0\.01 cannot join the loop 'loop' with dt = 0\.002; give the block dt=0\.002 or dt=None \(static\)$"),
+    (ct.nlsys(lambda t, x, u, p: -x + u, lambda t, x, u, p: x, inputs=["u[0]"], outputs=["u_sat[0]"], states=1,
+              name="sat"), None,
+     r"^block 'sat': dt = 0 cannot join the loop 'loop' with dt = 0\.002; sample it first: "
+     r"mrcontrol\.sampled\(sat, 0\.002\)$"),
 ])
 def test_replace_block_errors(block, name, match):
     with pytest.raises(ParameterError, match=match):

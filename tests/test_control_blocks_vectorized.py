@@ -189,3 +189,21 @@ def test_an_algebraic_loop_of_python_control_blocks_is_refused_naming_them():
     with pytest.raises(AlgebraicLoopError, match=r"^algebraic loop through direct-feedthrough blocks: a, b; break "
                                                  r"it with a block whose output does not read its input at once"):
         mr.batch_response(loop, T, np.zeros(0))
+
+
+def test_an_exception_in_a_users_function_is_named_with_the_block_and_chained():
+    def f(t, x, u, p):
+        if t >= 0.05:
+            raise ZeroDivisionError("the user's own")
+        return [p["a"] * float(x[0]) + 3.0 * float(u[0])]
+    # the sampled plant's update of the period from 0.04 s reaches t = 0.05 s within its RK4 sub-steps
+    with pytest.raises(ParameterError, match=r"^block 'plant': its update function raised ZeroDivisionError at "
+                                             r"t = 0\.04 s: the user's own$") as info:
+        mr.batch_response(_loop(f), T, np.zeros(2))
+    assert isinstance(info.value.__cause__, ZeroDivisionError)
+
+
+def test_vectorized_refuses_a_block_with_its_own_kernel():
+    block = mr.lowpass_block(0.01, 1, 0.002, name="lp")
+    with pytest.raises(ParameterError, match=r"^vectorized: block 'lp' has its own mrcontrol kernel"):
+        vectorized(block)
