@@ -75,16 +75,20 @@ class _PerMember(tuple):
     ``checked`` notes which functions were checked against single-member calls in this run."""
 
     checked: set
+    stacked: dict | None
 
     def at(self, m: int) -> dict:
         return self[0] if len(self) == 1 else self[m]
 
     def vector(self) -> dict:
-        # the values for one call on every member: a value that varies as an array (B,)
+        # the values for one call on every member: a value that varies as an array (B,), made once a run
         if len(self) == 1:
             return self[0]
-        return {k: (np.asarray([d[k] for d in self]) if any(d[k] is not v for d in self) else v)
-                for k, v in self[0].items()}
+        stacked = getattr(self, "stacked", None)
+        if stacked is None:
+            stacked = self.stacked = {k: (np.asarray([d[k] for d in self]) if any(d[k] is not v for d in self)
+                                          else v) for k, v in self[0].items()}
+        return stacked
 
 
 def _probe_points(sys: Any) -> list[tuple[np.ndarray, np.ndarray]]:
