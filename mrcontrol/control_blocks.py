@@ -104,14 +104,23 @@ def _probe_direct(sys: Any) -> tuple[str, ...]:
     ``direct=`` to :func:`nlsys_kernel` where an output reads an input only in some region of its space."""
     direct = []
     for j, label in enumerate(sys.input_labels):
+        tried = 0
         for x, u in _probe_points(sys):
             moved = u.copy()
             moved[j] += 1.37
-            y0 = np.asarray(sys.output(0.0, x, u, sys.params), dtype=float)
-            y1 = np.asarray(sys.output(0.0, x, moved, sys.params), dtype=float)
-            if not np.array_equal(y0, y1):
+            try:
+                with np.errstate(all="ignore"):
+                    y0 = _reals(sys.output(0.0, x, u, sys.params))
+                    y1 = _reals(sys.output(0.0, x, moved, sys.params))
+            except Exception:                    # noqa: BLE001 - a point the function refuses: the next one
+                continue
+            tried += 1
+            if not np.array_equal(y0, y1, equal_nan=y0.dtype.kind == "f" and y1.dtype.kind == "f"):
                 direct.append(base_name(label))
                 break
+        else:
+            if not tried:                        # no point answered: read it as direct, the safe side
+                direct.append(base_name(label))
     return tuple(dict.fromkeys(direct))
 
 
@@ -170,10 +179,14 @@ class _Calls:
 
     def vector(self, what: str, t: float, x: np.ndarray, u: np.ndarray, p: _PerMember, B: int) -> np.ndarray:
         try:
-            y = np.asarray(self.function(what)(t, x, u, p.vector()), dtype=float)
+            y = _reals(self.function(what)(t, x, u, p.vector()))
         except Exception as exc:                 # noqa: BLE001 - the user's function: named, and chained
             raise _raised(self.sys, what, t, exc) from exc
         rows = self.rows(what)
+        if y.dtype.kind != "f" or y.size not in (rows, rows * B):
+            raise ParameterError(f"block {self.sys.name!r}: its {what} function returned {y.dtype.name} of shape "
+                                 f"{y.shape} on {B} members at once at t = {t:.4g} s; expected real numbers of "
+                                 f"shape ({rows}, {B}) (or declare mrcontrol.vectorized({self.sys.name}, False))")
         return y.reshape(rows, B) if y.size == rows * B else np.broadcast_to(y.reshape(rows, 1), (rows, B))
 
     def first(self, what: str, t: float, x: np.ndarray, u: np.ndarray, p: _PerMember, B: int) -> np.ndarray:
@@ -194,10 +207,12 @@ def _disagreement(calls: _Calls, what: str, t: float, x: np.ndarray, u: np.ndarr
     # why one call on every member is not the single-member calls (shape, error or values), or None
     try:
         with np.errstate(all="ignore"):
-            y = np.asarray(calls.function(what)(t, x, u, p.vector()), dtype=float)
+            y = _reals(calls.function(what)(t, x, u, p.vector()))
     except Exception as exc:                     # noqa: BLE001 - any failure means "does not broadcast"
         return f"raised {type(exc).__name__} on {B} members at once ({exc})"[:200]
     rows = calls.rows(what)
+    if y.dtype.kind != "f":
+        return f"returned no real numbers on {B} members at once"
     if y.size not in (rows, rows * B):
         return f"returned shape {y.shape} on {B} members at once; expected ({rows}, {B})"
     y = y.reshape(rows, B) if y.size == rows * B else np.broadcast_to(y.reshape(rows, 1), (rows, B))
@@ -235,12 +250,18 @@ def _raised(sys: Any, what: str, t: float, exc: Exception) -> ParameterError:
                           f"{exc}")
 
 
+def _reals(value: Any) -> np.ndarray:
+    # a result as a float array, or an array of None for anything but real numbers (complex, strings, ragged)
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):
+        return np.asarray(None)
+    return a.astype(float) if a.dtype.kind in "buif" else np.asarray(None)
+
+
 def _column(sys: Any, what: str, value: Any, rows: int) -> np.ndarray:
     # one member's result as a column of ``rows`` reals, or one line naming the block and the function
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        a = np.asarray(None)
+    a = _reals(value)
     if a.dtype.kind != "f" or a.size != rows:
         raise ParameterError(f"block {sys.name!r}: its {what} function returned {_v.shown(value)}; expected "
                              f"{rows} real number(s), one per {'output' if what == 'output' else 'state'}")

@@ -207,3 +207,47 @@ def test_vectorized_refuses_a_block_with_its_own_kernel():
     block = mr.lowpass_block(0.01, 1, 0.002, name="lp")
     with pytest.raises(ParameterError, match=r"^vectorized: block 'lp' has its own mrcontrol kernel"):
         vectorized(block)
+
+
+@pytest.mark.parametrize("value, shown", [
+    (lambda u: np.array([1.0 + 2.0j]) * u, "array"),
+    (lambda u: ["1.5"], r"\['1\.5'\]"),
+    (lambda u: None, "None"),
+])
+def test_a_function_returning_anything_but_real_numbers_is_refused(value, shown):
+    block = control.nlsys(None, lambda t, x, u, p: value(u), inputs="u", outputs="y", name="odd", dt=DT)
+    src = control.nlsys(None, lambda t, x, u, p: np.ones(1), inputs=0, outputs="u", name="src", dt=DT)
+    hold = control.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], dt=DT, name="hold", inputs="y", outputs="z")
+    loop = control.interconnect([src, block, hold], inplist=[], outlist=["z"], outputs=["z"])
+    with pytest.raises(ParameterError, match=r"^block 'odd': its output function returned " + shown):
+        mr.batch_response(loop, T[:3], np.zeros(1))
+
+
+def test_a_vectorised_function_that_changes_shape_later_is_refused_naming_the_block():
+    f = lambda t, x, u, p: p["a"] * x + 3.0 * u if t < 0.05 else np.zeros(5)      # noqa: E731
+    loop = _loop(f)
+    vectorized(loop.syslist[3])
+    # (the sampled plant's RK4 refuses it first: its derivative must have the state's shape)
+    with pytest.raises(ParameterError, match=r"^block 'plant': its update function raised ValueError at t = 0\.04 s: "
+                                             r"cannot reshape array of size 5 into shape \(1,2\)$"):
+        mr.batch_response(loop, T, np.zeros((2, 2)))
+
+
+def test_a_declared_static_block_that_changes_shape_later_is_refused_naming_the_block():
+    odd = vectorized(control.nlsys(None, lambda t, x, u, p: u if t < 0.02 else np.zeros(3), inputs="u",
+                                   outputs="y", name="odd", dt=DT))
+    src = control.nlsys(None, lambda t, x, u, p: np.ones(1), inputs=0, outputs="u", name="src", dt=DT)
+    hold = control.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], dt=DT, name="hold", inputs="y", outputs="z")
+    loop = control.interconnect([src, odd, hold], inplist=[], outlist=["z"], outputs=["z"])
+    with pytest.raises(ParameterError, match=r"^block 'odd': its output function returned float64 of shape \(3,\) "
+                                             r"on 2 members at once at t = 0\.02 s; expected real numbers of shape "
+                                             r"\(1, 2\) \(or declare mrcontrol\.vectorized\(odd, False\)\)$"):
+        mr.batch_response(loop, T[:4], np.zeros((1, 2)))
+
+
+def test_an_output_that_refuses_every_probe_point_is_read_as_direct():
+    import math
+    picky = control.nlsys(None, lambda t, x, u, p: [math.sqrt(u[0] - 10.0)], inputs="u", outputs="y", name="picky")
+    assert nlsys_kernel(picky).direct == ("u",)
+    clipped = control.nlsys(None, lambda t, x, u, p: [math.sqrt(max(u[0], 0.0))], inputs="u", outputs="y")
+    assert nlsys_kernel(clipped).direct == ("u",)
