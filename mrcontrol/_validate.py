@@ -50,9 +50,10 @@ def shown(value: object) -> str:
         digits = int(abs(value).bit_length() * math.log10(2)) + 1
         return f"{'a negative' if value < 0 else 'an'} integer of about {digits} digits"
     try:
-        return repr(value)
+        text = repr(value)
     except ValueError:                             # a list holding an int past 4300 digits
         return f"a {type(value).__name__} holding an integer too long to print"
+    return " ".join(text.split()) if "\n" in text else text       # an array's repr: one line
 
 
 def real_or_vector(name: str, value: Any, **bounds: Any) -> Any:

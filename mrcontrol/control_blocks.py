@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from . import _validate as _v
 from .blocks.kernel import Kernel, base_name
 from .errors import ParameterError
+from .members import short_repr
 
 __all__ = ["lti_kernel", "nlsys_kernel", "vectorized", "member_by_member_reason", "runs_member_by_member"]
 
@@ -263,7 +263,7 @@ def _column(sys: Any, what: str, value: Any, rows: int) -> np.ndarray:
     # one member's result as a column of ``rows`` reals, or one line naming the block and the function
     a = _reals(value)
     if a.dtype.kind != "f" or a.size != rows:
-        raise ParameterError(f"block {sys.name!r}: its {what} function returned {_v.shown(value)}; expected "
+        raise ParameterError(f"block {sys.name!r}: its {what} function returned {short_repr(value)}; expected "
                              f"{rows} real number(s), one per {'output' if what == 'output' else 'state'}")
     return a.reshape(rows)
 

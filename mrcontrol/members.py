@@ -195,6 +195,7 @@ def short_repr(value: object) -> str:
     '[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16...'
     """
     text = repr(value)
+    text = " ".join(text.split()) if "\n" in text else text       # an array's repr: one line
     return text if len(text) <= 60 else text[:57] + "..."
 
 
