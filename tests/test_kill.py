@@ -90,11 +90,17 @@ def stages(root):
     return {p for p in tree(root) if ".tmp-" in p}
 
 
+def _as_from_a_terminal():
+    # Ctrl-C reaches the command as it does from a terminal: a shell's background job (a CI runner
+    # started with '&', say) inherits SIGINT ignored, and Python then leaves it ignored
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(tmp_path, *args):
     env = {**os.environ, "MPLBACKEND": "Agg"}
     return subprocess.Popen([sys.executable, "-m", "mrcontrol", *args], cwd=tmp_path, env=env,
                             start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=_as_from_a_terminal)
 
 
 def stop(proc):
