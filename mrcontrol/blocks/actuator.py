@@ -126,7 +126,12 @@ def _saturate(u, u_max, norm):
             # vector has no length, so no axis may pass unlimited.
             scale = np.where(size <= u_max, 1.0, u_max / size)
             return u * scale
-    return np.minimum(np.maximum(u, -u_max), u_max)      # np.clip's values, without its wrapper's cost
+    return _clip(u, u_max)
+
+
+def _clip(u, u_max):
+    # np.clip's values, without its wrapper's cost
+    return np.minimum(np.maximum(u, -u_max), u_max)
 
 
 def _saturate_scaled_norm(u, u_max):
@@ -167,10 +172,14 @@ def saturation_kernel(actuator: Actuator, n_axes: int) -> Kernel:
         return section_from_params(Actuator, "actuator", values, _PARAMS, limit=mode).limit_value
 
     def output(t, x, u, p=actuator.limit_value):
-        return _saturate(u, p, norm)
+        return _saturate(u, p, True)
+
+    def clip_output(t, x, u, p=actuator.limit_value):
+        return _clip(u, p)                             # _saturate's per-axis values, in numba's subset too
 
     return Kernel(inputs=tuple(vector_labels("u", n_axes)), outputs=tuple(vector_labels("u_sat", n_axes)),
-                  output=output, params=section_params("actuator", actuator, _PARAMS), prepare=prepare)
+                  output=output if norm else clip_output, params=section_params("actuator", actuator, _PARAMS),
+                  prepare=prepare)
 
 
 def saturation_block(actuator: Actuator, n_axes: int, *, name: str = "sat") -> control.NonlinearIOSystem:

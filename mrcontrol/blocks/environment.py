@@ -188,7 +188,8 @@ def disturbance_force(t: float | np.ndarray, force: float | np.ndarray,
     >>> disturbance_force(np.array([0.5, 1.0]), -2.5e-6, 1.0).tolist()
     [0.0, -2.5e-06]
     """
-    if type(t) is float and type(force) is float and type(start) is float:     # one time, one member
+    # one time, one member (isinstance rather than type(): a compiled kernel's floats take this path too)
+    if isinstance(t, float) and isinstance(force, float) and isinstance(start, float):
         return force if t >= start - _TIME_EPS else 0.0
     return np.where(t >= np.asarray(start) - _TIME_EPS, force, 0.0)
 
@@ -245,8 +246,8 @@ def flow_kernel(profile: FlowProfile | Callable[..., Any], direction: ArrayLike,
     prepare(section_params("blood.flow", profile, FLOW_PARAMS))
 
     def output(t, x, u, p=(profile.mean, profile.amplitude, profile.frequency)):
-        speed = flow_speed(t, *p)                      # a number, or one per member
-        return unit * (speed[None, :] if np.ndim(speed) else speed)
+        # a number, or one per member: (n, 1) times (B,) broadcasts to (n, B), the products of speed[None, :]
+        return unit * flow_speed(t, p[0], p[1], p[2])
 
     def timeline(times, p):
         return unit * flow_speed(np.asarray(times, dtype=float), *p)[None, :]
@@ -283,8 +284,8 @@ def disturbance_kernel(disturbance: Disturbance, up: ArrayLike) -> Kernel:
         return d.force, d.start
 
     def output(t, x, u, p=(disturbance.force, disturbance.start)):
-        d = disturbance_force(t, *p)                  # a number, or one per member
-        return up * (d[None, :] if np.ndim(d) else d)
+        # a number, or one per member: (n, 1) times (B,) broadcasts to (n, B), the products of d[None, :]
+        return up * disturbance_force(t, p[0], p[1])
 
     def timeline(times, p):
         return up * disturbance_force(np.asarray(times, dtype=float), *p)[None, :]
