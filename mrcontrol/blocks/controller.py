@@ -274,7 +274,8 @@ def previous_command(u1: float | np.ndarray, us1: float | np.ndarray, g: Control
     0.008
     """
     aw = g.tdc_antiwindup
-    if type(aw) is float and aw in (0.0, 1.0):      # one of them exactly (also when the other is not finite)
+    # one of them exactly (also when the other is not finite); isinstance: a compiled kernel's too
+    if isinstance(aw, float) and (aw == 0.0 or aw == 1.0):
         return us1 if aw else u1
     return aw * us1 + (1.0 - aw) * u1
 
@@ -310,7 +311,7 @@ def integral_update(integral: float | np.ndarray, e: float | np.ndarray, u1: flo
     >>> round(float(integral_update(6.76e-5, 2e-4, 0.01, 0.008, g, 0.002)), 12)
     6e-05
     """
-    if type(g.Kaw) is float and g.Kaw == 0.0:      # no anti-windup term, exactly
+    if isinstance(g.Kaw, float) and g.Kaw == 0.0:      # no anti-windup term, exactly (Kaw is a float or an array)
         return integral + dt * e
     return integral + dt * (e + g.Kaw * (us1 - u1))
 
@@ -447,29 +448,71 @@ def _command(e, e_dot, acc, integral, a_d, state, g):
     return previous_command(state.u1, state.us1, g) + g.Gbar * bracket
 
 
+# The estimates of each mode are functions of their own, all with the same arguments, so that a kernel
+# picks its mode's once when it is made (a compiled kernel then types only its mode's; numba's subset).
+
+def _rate_difference(y, state, dt, time_constant, v_hat):
+    # v̂ by the backward difference, and the velocity filter's state unchanged (reading 6)
+    return (y - state.y1) / dt, state.zv
+
+
+def _rate_filtered(y, state, dt, time_constant, v_hat):
+    # v̂ by the filtered differentiator and its new state (reading 22)
+    return filtered_derivative(y, state.zv, time_constant, dt)
+
+
+def _rate_external(y, state, dt, time_constant, v_hat):
+    # the estimator's v̂
+    return v_hat, state.zv
+
+
+def _acceleration_difference(y, state, dt, time_constant, a_hat):
+    # the current acceleration by the central difference, the acceleration filter's state unchanged (reading 7)
+    return (y - 2.0 * state.y1 + state.y2) / dt**2, state.za
+
+
+def _acceleration_filtered(y, state, dt, time_constant, a_hat):
+    # the current acceleration by the filtered differentiator of the rate, and its new state (reading 22)
+    return filtered_derivative((y - state.y1) / dt, state.za, time_constant, dt)
+
+
+def _acceleration_external(y, state, dt, time_constant, a_hat):
+    # the estimator's acceleration
+    return a_hat, state.za
+
+
+def _delayed_difference(state, dt):
+    # p̈_{t-L} by the backward difference one period back (reading 23)
+    return (state.y1 - 2.0 * state.y2 + state.y3) / dt**2
+
+
+def _delayed_stored(state, dt):
+    # p̈_{t-L} stored at the last sample (reading 23)
+    return state.a1
+
+
+#: Per estimation mode: the rate, the current acceleration and the delayed acceleration estimates.
+_ESTIMATORS = {
+    "difference": (_rate_difference, _acceleration_difference, _delayed_difference),
+    "velocity": (_rate_filtered, _acceleration_difference, _delayed_difference),
+    "acceleration": (_rate_difference, _acceleration_filtered, _delayed_stored),
+    "external": (_rate_external, _acceleration_external, _delayed_stored),
+}
+
+
 def _rate(y, state, dt, mode, time_constant, v_hat):
     # v̂ and the velocity filter's new state (readings 6, 22)
-    if mode == "external":
-        return v_hat, state.zv
-    if mode == "velocity":
-        return filtered_derivative(y, state.zv, time_constant, dt)
-    return (y - state.y1) / dt, state.zv
+    return _ESTIMATORS[mode][0](y, state, dt, time_constant, v_hat)
 
 
 def _acceleration_now(y, state, dt, mode, time_constant, a_hat):
     # the current acceleration estimate and the acceleration filter's new state (readings 7, 22)
-    if mode == "external":
-        return a_hat, state.za
-    if mode == "acceleration":
-        return filtered_derivative((y - state.y1) / dt, state.za, time_constant, dt)
-    return (y - 2.0 * state.y1 + state.y2) / dt**2, state.za
+    return _ESTIMATORS[mode][1](y, state, dt, time_constant, a_hat)
 
 
 def _delayed_acceleration(state, dt, mode):
     # p̈_{t-L} of the delayed estimate: the stored one, or the backward difference one period back (reading 23)
-    if mode in ("acceleration", "external"):
-        return state.a1
-    return (state.y1 - 2.0 * state.y2 + state.y3) / dt**2
+    return _ESTIMATORS[mode][2](state, dt)
 
 
 def controller_estimates(y: float | np.ndarray, reference: Reference, state: ControllerState, g: ControlGains,
@@ -556,6 +599,13 @@ def controller_initial_state(p0: ArrayLike) -> np.ndarray:
     return np.concatenate(ControllerState(y1=p0, y2=p0, y3=p0, u1=z, us1=z, integral=z, zv=p0, za=z, a1=z))
 
 
+def _split(x, u, n_inputs, n_axes):
+    # the state rows as a ControllerState (each (n_axes, B), field by field as ControllerState(*rows) would
+    # make it) and the inputs as (n_inputs, n_axes, B): views
+    r = x.reshape(len(CONTROLLER_STATES), n_axes, -1)
+    return ControllerState(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8]), u.reshape(n_inputs, n_axes, -1)
+
+
 def _time_constant(mode, time_constant):
     # T_c of the filtered differentiator, checked; None when the mode has none.
     if mode not in ("velocity", "acceleration"):
@@ -613,34 +663,34 @@ def controller_kernel(controller: Controller, n_axes: int, dt: float, mode: str 
         return control_gains(c), _time_constant(mode, values.get("filter.time_constant"))
 
     names = CONTROLLER_INPUTS + (ESTIMATE_INPUTS if mode == "external" else ())
-    n_in, n_x = len(names), len(CONTROLLER_STATES)
+    n_in = len(names)
     at = {s: i for i, s in enumerate(names)}
     i_y, i_pd, i_vd, i_ad, i_us, i_uc = (at[s] for s in ("y", "p_d", "v_d", "a_d", "u_sat", "u_cmd"))
     i_vh, i_ah = at.get("v_hat"), at.get("a_hat")
 
-    def split(x, u):
-        return ControllerState(*x.reshape(n_x, n, -1)), u.reshape(n_in, n, -1)
-
+    # without estimator inputs, the rows handed to the estimates that ignore them are y's (any rows will do)
+    i_vh, i_ah = (i_y, i_y) if i_vh is None else (i_vh, i_ah)
+    rate, acceleration_now, delayed = _ESTIMATORS[mode]
+    filtered_rate = mode == "velocity"
     p0 = (control_gains(controller), tc)
 
     def output(t, x, u, p=p0):
         # controller_law's command, computing only what the command needs (no stored estimates)
-        (g, tc), (state, us) = p, split(x, u)
+        (g, tc), (state, us) = p, _split(x, u, n_in, n)
         y = us[i_y]
         e = us[i_pd] - y
-        acc = (_acceleration_now(y, state, dt, mode, tc, i_ah is not None and us[i_ah])[0] if g.central
-               else _delayed_acceleration(state, dt, mode))
-        e_dot = us[i_vd] - _rate(y, state, dt, mode, tc, i_vh is not None and us[i_vh])[0]
+        acc = acceleration_now(y, state, dt, tc, us[i_ah])[0] if g.central else delayed(state, dt)
+        e_dot = us[i_vd] - rate(y, state, dt, tc, us[i_vh])[0]
         integral = integral_update(state.integral, e, state.u1, state.us1, g, dt)
         return _command(e, e_dot, acc, integral, us[i_ad], state, g)
 
     def update(t, x, u, p=p0):
         # controller_estimates' states, computing only what the update stores (no command, no rate)
-        (g, tc), (state, us) = p, split(x, u)
+        (g, tc), (state, us) = p, _split(x, u, n_in, n)
         y = us[i_y]
         integral = integral_update(state.integral, us[i_pd] - y, state.u1, state.us1, g, dt)
-        zv = _rate(y, state, dt, mode, tc, None)[1] if mode == "velocity" else state.zv
-        a_now, za = _acceleration_now(y, state, dt, mode, tc, i_ah is not None and us[i_ah])   # y's shape
+        zv = rate(y, state, dt, tc, us[i_vh])[1] if filtered_rate else state.zv
+        a_now, za = acceleration_now(y, state, dt, tc, us[i_ah])   # y's shape
         return np.concatenate((y, state.y1, state.y2, us[i_uc], us[i_us], integral, zv, za, a_now))
 
     return Kernel(inputs=tuple(lab for s in names for lab in vector_labels(s, n)),
