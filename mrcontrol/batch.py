@@ -26,7 +26,7 @@ from . import _io
 from ._format import num
 from .closed_loop import build_loop, initial_state, scenario_params
 from .control_blocks import member_by_member_reason
-from .engine import Plan, loop_response, plan, run_kernels
+from .engine import Plan, loop_response, plan, recorded, run_kernels, run_plan
 from .errors import ParameterError
 from .limits import MAX_MEMBERS
 from .members import (
@@ -62,6 +62,8 @@ class BatchResult(NamedTuple):
     #: block name → why its functions ran one member at a time (a python-control ``nlsys`` whose functions
     #: do not broadcast over a trailing member axis: :func:`~mrcontrol.control_blocks.nlsys_kernel`)
     member_by_member: dict = {}
+    #: the engine that ran: "numpy", "compiled", or why the compiled engine fell back to numpy
+    engine: str = "numpy"
 
     @property
     def n_members(self) -> int:
@@ -131,6 +133,7 @@ class BatchResult(NamedTuple):
         span = f"{num(t[0])}–{num(t[-1])} s"            # both runners refuse an empty time list
         vary = ", ".join(self.varying()) or "none"
         slow = f"; member by member: {', '.join(self.member_by_member)}" if self.member_by_member else ""
+        slow += f"; engine {self.engine}" if self.engine != "numpy" else ""
         return (f"<BatchResult {self.n_members} members × {len(t)} samples ({span}); signals "
                 f"{', '.join(self.signals)}; {len(self.metrics)} metrics; varying: {vary}{slow}>")
 
@@ -167,7 +170,7 @@ def _scalar(v):
 def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initial_state: ArrayLike,
                    params: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
                    record: Sequence[str] | None = None, inputs: ArrayLike | None = None, *,
-                   U: ArrayLike | None = None) -> BatchResult:
+                   U: ArrayLike | None = None, engine: str = "numpy") -> BatchResult:
     """The batched ``control.input_output_response`` of a diagram, one column per member.
 
     Each member equals ``control.input_output_response(loop, timepts, u, x0, params=member_params)``
@@ -194,6 +197,10 @@ def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initi
         The loop's external inputs (``U`` is python-control's other name for them), as
         ``control.input_output_response`` takes them and shared by every member: a number, a list per
         input, an array (n_inputs, n_t); or one series per member, (n_inputs, B, n_t). Default: zeros.
+    engine : {"numpy", "compiled"}
+        "compiled" compiles the schedule and the kernels with numba (``pip install 'mrcontrol[compiled]'``,
+        :mod:`mrcontrol.compiled`); a block numba does not compile makes the run fall back to numpy, and
+        :attr:`BatchResult.engine` says which block and why.
 
     Returns
     -------
@@ -234,8 +241,8 @@ def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initi
         raise ParameterError(f"inputs: {u.shape[1]} members, but initial_state has {cols} columns")
     members, B = member_params(params, cols or (u.shape[1] if u.shape[1] > 1 else 0), plan_.params)
     x0 = np.broadcast_to(x0[:, None] if x0.ndim == 1 else x0, (plan_.n_states, B))
-    signals = run_kernels(plan_, x0, t, record, members, inputs=u)
-    return BatchResult(t, signals, {}, None, members, _slow_blocks(plan_))
+    run = run_plan(plan_, np.ascontiguousarray(x0), t, *recorded(plan_, record), members, u, engine)
+    return BatchResult(t, run.signals, {}, None, members, _slow_blocks(plan_), run.engine)
 
 
 def structure_key(sc: Scenario) -> tuple[Any, ...]:
@@ -316,7 +323,7 @@ def check_scenarios(scenarios: Scenario | Iterable[Scenario]) -> list[Scenario]:
 
 
 def simulate_batch(scenarios: Scenario | Iterable[Scenario],
-                   record: Iterable[str] = ("p", "p_d", "u_sat")) -> BatchResult:
+                   record: Iterable[str] = ("p", "p_d", "u_sat"), engine: str = "numpy") -> BatchResult:
     """Simulate structurally equal scenarios at once; each member equals :func:`mrcontrol.simulate`.
 
     The loop is built once, from the first scenario; each member's parameter values are its scenario's
@@ -329,6 +336,8 @@ def simulate_batch(scenarios: Scenario | Iterable[Scenario],
         settings), not in structure.
     record : sequence of str
         Loop outputs to keep (``p``, ``p_d`` and ``u_sat`` are always kept for the metrics).
+    engine : {"numpy", "compiled"}
+        As :func:`batch_response`; :attr:`BatchResult.engine` says which ran.
 
     Returns
     -------
@@ -348,11 +357,12 @@ def simulate_batch(scenarios: Scenario | Iterable[Scenario],
     x0 = np.stack([initial_state(s, loop) for s in scenarios], axis=1)
     keep = list(dict.fromkeys(list(record) + ["p", "p_d", "u_sat"]))
     t = sc0.simulation.times
-    sig, n_finite = run_kernels(plan_, x0, t, keep, members, finite=True)
+    run = run_plan(plan_, x0, t, *recorded(plan_, keep), members, None, engine)
+    sig, n_finite = run.signals, run.finite
     cut = n_finite < len(t)               # simulate cuts a run at its first non-finite output (keeping one sample)
     p = sig["p"] if not cut.any() else np.where(np.arange(len(t)) < np.maximum(n_finite, 1)[:, None], sig["p"], np.nan)
     with np.errstate(all="ignore"):
         metrics = scenario_metrics(scenarios, t, sig["p_d"], p, sig["u_sat"])
     metrics["diverged"], metrics["wall_contact"] = metrics["diverged"] | cut, metrics["wall_contact"] | cut
-    return BatchResult(t, sig, metrics, scenarios, members)
+    return BatchResult(t, sig, metrics, scenarios, members, {}, run.engine)
 

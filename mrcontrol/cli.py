@@ -316,7 +316,8 @@ def _add_simulate(sub):
     s.add_argument("scenario", help="scenario TOML file (SI units)")
     s.add_argument("--out", default="mrcontrol-out", help="output directory (default: %(default)s)")
     s.add_argument("--engine", choices=ENGINES, default=ENGINES[0],
-                   help="the batched kernels, or control.input_output_response; the same bits (default: %(default)s)")
+                   help="the batched kernels or control.input_output_response (the same bits), or the kernels "
+                        "compiled by numba (within 1e-12; pip install 'mrcontrol[compiled]') (default: %(default)s)")
     s.set_defaults(func=_cmd_simulate)
 
 

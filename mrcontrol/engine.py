@@ -24,6 +24,7 @@ The scenario front end (:func:`~mrcontrol.batch.simulate_batch`, :func:`~mrcontr
 from __future__ import annotations
 
 import operator
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple, overload
 
@@ -31,6 +32,7 @@ import control
 import numpy as np
 
 from .blocks.kernel import Kernel, check_result, stack_members
+from .compiled import CompiledFallbackWarning, NotCompiled, run_compiled
 from .control_blocks import lti_kernel, nlsys_kernel
 from .errors import ParameterError
 from .members import check_bytes, check_initial, check_inputs, check_record, check_times, member_params, short_repr
@@ -41,7 +43,8 @@ from .wiring import check_interconnection
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-__all__ = ["EXTERNAL", "Plan", "plan", "run_kernels", "loop_response", "response_data", "time_response"]
+__all__ = ["EXTERNAL", "KERNEL_ENGINES", "Plan", "Run", "plan", "program", "recorded", "run_plan", "run_kernels",
+           "loop_response", "response_data", "time_response"]
 
 class _Block(NamedTuple):
     name: str
@@ -190,19 +193,22 @@ def _prepared(rec, members):
 @overload
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ...,
-                finite: Literal[False] = ..., inputs: ArrayLike | None = ...) -> dict[str, np.ndarray]: ...
+                finite: Literal[False] = ..., inputs: ArrayLike | None = ...,
+                engine: str = ...) -> dict[str, np.ndarray]: ...
 @overload
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ..., *,
-                finite: Literal[True], inputs: ArrayLike | None = ...) -> tuple[dict[str, np.ndarray], np.ndarray]: ...
+                finite: Literal[True], inputs: ArrayLike | None = ...,
+                engine: str = ...) -> tuple[dict[str, np.ndarray], np.ndarray]: ...
 @overload
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ...,
-                finite: bool = ..., inputs: ArrayLike | None = ...
+                finite: bool = ..., inputs: ArrayLike | None = ..., engine: str = ...
                 ) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]: ...
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = None,
                 params: Sequence[Mapping[str, Any]] | None = None, finite: bool = False,
-                inputs: ArrayLike | None = None) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]:
+                inputs: ArrayLike | None = None,
+                engine: str = "numpy") -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]:
     """Step a :class:`Plan` over ``times`` for every member.
 
     Parameters
@@ -222,6 +228,9 @@ def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[s
     inputs : array_like, optional
         The loop's external inputs, as :func:`~mrcontrol.members.check_inputs` reads them: shared, or
         (n_inputs, B, n_t) one series per member. Default: zeros.
+    engine : {"numpy", "compiled"}
+        The engine (:func:`run_plan`): "compiled" needs numba and falls back to numpy for a block
+        numba does not compile.
 
     Returns
     -------
@@ -238,17 +247,89 @@ def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[s
     if params is not None and (isinstance(params, (str, bytes, Mapping)) or not hasattr(params, "__len__")
                                or not all(isinstance(m, Mapping) for m in params)):
         raise ParameterError(f"params = {short_repr(params)}: must be a list of dicts, one per member")
+    u = None if inputs is None else check_inputs(inputs, plan_.input_labels, len(times))
+    run = run_plan(plan_, x0, times, *recorded(plan_, record), params, u, engine)
+    return (run.signals, run.finite) if finite else run.signals
+
+
+def recorded(plan_: Plan, record: Sequence[str] | None) -> tuple[list[str], list[int], list[int]]:
+    """The recorded signals: their base names, their rows of the output map in order, each one's row count.
+
+    Parameters
+    ----------
+    plan_ : Plan
+    record : sequence of str or None
+        Base names of loop outputs to keep (None: all, sorted).
+
+    Raises
+    ------
+    ParameterError
+        For an empty ``record`` or a name that is not a loop output.
+    """
     bases = [lab.split("[")[0] for lab in plan_.output_labels]
     keep = sorted(set(bases)) if record is None else check_record(record, empty=False)
     rows = {b: [i for i, lab in enumerate(bases) if lab == b] for b in keep}
     for b, r in rows.items():
         if not r:
             raise ParameterError(f"record: {b!r} is not an output of the loop")
-    u = None if inputs is None else check_inputs(inputs, plan_.input_labels, len(times))
-    take, _ = _step(plan_, x0, times, [i for b in keep for i in rows[b]], params,
-                    groups=[len(rows[b]) for b in keep], inputs=u)
-    signals = {b: take(g) for g, b in enumerate(keep)}
-    return (signals, take.__self__.finite) if finite else signals      # take is its Records' method
+    return keep, [i for b in keep for i in rows[b]], [len(rows[b]) for b in keep]
+
+
+class Run(NamedTuple):
+    """What :func:`run_plan` returns."""
+
+    signals: dict             #: recorded base name → (rows, B, n_t)
+    finite: np.ndarray        #: per member, the samples before its first non-finite loop output
+    states: np.ndarray | None  #: (n_states, B, n_t) before each update, when asked for
+    engine: str               #: "numpy", "compiled", or why the compiled engine fell back to numpy
+
+
+def run_plan(plan_: Plan, x0: np.ndarray, times: np.ndarray, names: Sequence[str], sel: Sequence[int],
+             groups: Sequence[int], params: Sequence[Mapping[str, Any]] | None = None,
+             inputs: np.ndarray | None = None, engine: str = "numpy", states: bool = False) -> Run:
+    """Step a plan with the numpy engine, or compiled (:mod:`mrcontrol.compiled`) where asked and able.
+
+    Parameters
+    ----------
+    plan_ : Plan
+    x0 : ndarray, shape (n_states, B)
+    times : ndarray, shape (n_t,)
+    names : sequence of str
+        The recorded signals' base names, one per group.
+    sel : sequence of int
+        The loop outputs recorded (rows of the output map), in order.
+    groups : sequence of int
+        Each recorded signal's row count.
+    params : list of dict, optional
+        One dict of parameter values per member.
+    inputs : ndarray, shape (n_inputs, B or 1, n_t), optional
+        The loop's external inputs (default zeros).
+    engine : {"numpy", "compiled"}
+        "compiled" falls back to numpy, saying why in :attr:`Run.engine`, for a block numba does not compile.
+    states : bool
+        Also keep the states.
+
+    Returns
+    -------
+    Run
+    """
+    if engine not in KERNEL_ENGINES:
+        raise ParameterError(f"engine = {engine!r}: must be one of {', '.join(map(repr, KERNEL_ENGINES))}")
+    used = "numpy"
+    if engine == "compiled":
+        try:
+            blocks, tables = program(plan_, sel, params, times, x0.shape[1], inputs)
+            signals, finite, xs = run_compiled(plan_, blocks, tables, x0, times, sel, groups, states)
+            return Run(dict(zip(names, signals)), finite, xs, "compiled")
+        except NotCompiled as exc:
+            used = f"numpy (the compiled engine fell back: {exc})"
+            warnings.warn(f"mrcontrol: ran {used}", CompiledFallbackWarning, stacklevel=3)
+    take, xs = _step(plan_, x0, times, sel, params, states=states, groups=groups, inputs=inputs)
+    return Run({b: take(g) for g, b in enumerate(names)}, take.__self__.finite, xs, used)
+
+
+#: The engines :func:`run_plan` steps a plan with: numpy (the default) or compiled by numba.
+KERNEL_ENGINES = ("numpy", "compiled")
 
 
 def _live(plan_, sel):
@@ -309,6 +390,32 @@ def _program(plan_, sel, params, times, B):
         elif on:
             blocks.append((rec, p, signal_reader(rec.gather, plan_.connect_map[rec.inp], plan_.columns)))
     return blocks, shared, _merged(tables)
+
+
+def program(plan_: Plan, sel: Sequence[int], params: Sequence[Mapping[str, Any]] | None, times: np.ndarray,
+            B: int, inputs: np.ndarray | None = None) -> tuple[list[tuple[Any, Any]], list[tuple[slice, np.ndarray]]]:
+    """What a run of ``plan_`` steps: the blocks that run, in feedthrough order, each with its prepared
+    parameters; and the rows given by tables (the shared sources' tabulated outputs, the loop's inputs).
+
+    Parameters
+    ----------
+    plan_ : Plan
+    sel : sequence of int
+        The loop outputs recorded (rows of the output map).
+    params : list of dict, optional
+        One dict of parameter values per member.
+    times : ndarray, shape (n_t,)
+    B : int
+        Members.
+    inputs : ndarray, shape (n_inputs, B or 1, n_t), optional
+        The loop's external inputs (default zeros).
+
+    Returns
+    -------
+    (list of (block record, p), list of (rows, table of shape (n_t, rows, 1 or B)))
+    """
+    blocks, _, tables = _program(plan_, sel, params, times, B)
+    return [(rec, p) for rec, p, _ in blocks], tables + _external_rows(plan_, inputs, len(times), B)
 
 
 def _merged(tables):
@@ -433,8 +540,8 @@ def _state(x, rows, B, Y):
 
 
 def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initial_state: ArrayLike,
-                  params: Mapping[str, Any] | None = None,
-                  inputs: ArrayLike | None = None) -> control.TimeResponseData:
+                  params: Mapping[str, Any] | None = None, inputs: ArrayLike | None = None,
+                  engine: str = "numpy") -> control.TimeResponseData:
     """``control.input_output_response(loop, timepts, inputs, initial_state, params=params)``, by the batched
     runner with one member: the same ``control.TimeResponseData``, bit for bit, and faster (0.28 s
     against 0.47 s for the 5 s thesis run, ``benchmarks/bench_single_run.py``).
@@ -450,6 +557,8 @@ def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initia
         Parameter values (names in ``loop.params``).
     inputs : array_like, optional
         The loop's external inputs, as ``control.input_output_response`` takes them. Default: zeros.
+    engine : {"numpy", "compiled"}
+        As :func:`run_plan` (the compiled engine to within 1e-12 relative, not bit for bit).
 
     Returns
     -------
@@ -470,8 +579,9 @@ def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initia
     if u.shape[1] != 1:
         raise ParameterError(f"inputs of shape {u.shape}: one run takes ({u.shape[0]}, {len(t)}); "
                              "mrcontrol.batch_response takes one series per member")
-    take, x = _step(plan_, x0[:, None], t, list(range(n_y)), members, states=True, inputs=u)
-    return response_data(loop, t, np.array(take(0)[:, 0]), x[:, 0], u[:, 0], params=params)
+    run = run_plan(plan_, x0[:, None], t, ["y"], list(range(n_y)), [n_y], members, u, engine, states=True)
+    xs: Any = run.states
+    return response_data(loop, t, np.array(run.signals["y"][:, 0]), xs[:, 0], u[:, 0], params=params)
 
 
 

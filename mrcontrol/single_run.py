@@ -142,8 +142,9 @@ def scenario_metrics(scenarios: Any, t: ArrayLike, p_d: ArrayLike, p: ArrayLike,
                            norm_limit=sc0.actuator.limit == "norm", clearance=clearance)
 
 
-#: The engines of :func:`simulate`: the batched kernels with one member, or python-control itself.
-ENGINES = ("batched", "python-control")
+#: The engines of :func:`simulate`: the batched kernels with one member, python-control itself, or the
+#: batched kernels compiled by numba (:mod:`mrcontrol.compiled`, ``pip install 'mrcontrol[compiled]'``).
+ENGINES = ("batched", "python-control", "compiled")
 
 
 def simulate(scenario: Scenario | None = None, engine: str = "batched") -> SimulationResult:
@@ -164,8 +165,10 @@ def simulate(scenario: Scenario | None = None, engine: str = "batched") -> Simul
     ----------
     scenario : Scenario, optional
         Default ``Scenario()``.
-    engine : {"batched", "python-control"}
-        Which engine steps the loop.
+    engine : {"batched", "python-control", "compiled"}
+        Which engine steps the loop. "compiled" needs numba, gives the batched engine's numbers to within
+        1e-12 relative, and falls back to it (with a :class:`~mrcontrol.compiled.CompiledFallbackWarning`
+        naming the block) where a block does not compile.
 
     Returns
     -------
@@ -195,8 +198,8 @@ def simulate(scenario: Scenario | None = None, engine: str = "batched") -> Simul
     t = scenario.simulation.times
     x0 = initial_state(scenario, loop)
     with np.errstate(all="ignore"):
-        if engine == "batched":
-            resp = loop_response(loop, t, x0)
+        if engine in ("batched", "compiled"):
+            resp = loop_response(loop, t, x0, engine="numpy" if engine == "batched" else "compiled")
         else:
             resp = control.input_output_response(loop, t, 0, x0)
         resp, finite = finite_part(resp)
