@@ -26,8 +26,9 @@ arrays goes, on a processor with AVX-512, through the SVML routine ``__svml_pow8
 which differs from the C library's ``pow`` (numba's ``**``) in the last bit for about 5 % of arguments.
 When numpy does so here, the floor calls that same routine (the symbol exported by numpy's
 ``_multiarray_umath``) through a numba intrinsic, one 8-lane call per scalar; elsewhere it uses ``**``.
-``--pow libm`` forces the C library's ``pow``: then some 60 % of the samples differ in their last bits,
-by at most about 1e-14 relative to the signal (``--quick``).
+``--pow libm`` forces the C library's ``pow``: then most samples differ in their last bits, by at most
+1e-14 relative to the signal over 0.5 s (``--quick``) and 3e-13 over the 5 s runs (the error e of the
+per-member Gbar and K_tsm check), still within the tolerance.
 
 What the floor is a floor of: one member per scalar time loop, as the compiled engine of issue 25 is
 planned. Such a loop is latency-bound (each RK4 stage waits for the last one's square root and division:
