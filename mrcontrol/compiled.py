@@ -290,9 +290,21 @@ def _warm(numba: Any, blocks: Sequence[tuple[Any, Any]], xs: Sequence[np.ndarray
                 with np.errstate(all="ignore"):
                     _jitted(numba, f)(t0, x, u, p)
             except Exception as exc:             # noqa: BLE001 - numba's typing errors, and what it cannot lower
-                reason = next((line.strip() for line in str(exc).splitlines()
-                               if line.strip() and not line.startswith("Failed in")), type(exc).__name__)
-                raise NotCompiled(f"block {rec.name!r}: its {what} does not compile ({reason[:160]})") from None
+                raise NotCompiled(f"block {rec.name!r}: its {what} does not compile ({_cause(exc)})") from None
+
+
+#: What the deepest line of a numba error says when it names the cause.
+_CAUSES = ("Untyped global name", "Use of unsupported", "Cannot determine Numba type", "non-precise type",
+           "Unknown attribute", "Invalid use of", "Cannot unify", "Rejected as the implementation raised")
+
+
+def _cause(exc: Exception) -> str:
+    # the one line of a numba error that names the cause (its deepest such line), cut to 160 characters
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    named = [line for line in lines if line.startswith(_CAUSES)]
+    reason = named[-1] if named else next((line for line in lines if not line.startswith("Failed in")),
+                                          type(exc).__name__)
+    return reason[:160]
 
 
 def run_compiled(plan_: Any, blocks: Sequence[tuple[Any, Any]], tables: Sequence[tuple[slice, np.ndarray]],
