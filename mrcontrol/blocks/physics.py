@@ -338,14 +338,15 @@ def drag_from_coefficients(dv: np.ndarray, c: DragCoefficients, out: np.ndarray 
     >>> round(float(drag_from_coefficients(np.array([0.1]), c)[0]) * 1e6, 4)
     5.3958
     """
-    speed = np.abs(dv) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0, keepdims=True))
+    # the norm over the axes, shape (1, *batch): the sum's own values reshaped (keepdims=True's, in numba's subset)
+    speed = np.abs(dv) if dv.shape[0] == 1 else np.sqrt(np.sum(dv * dv, axis=0)).reshape((1,) + dv.shape[1:])
     if out is None:
         return dv * (c.stokes + speed * (c.form_per_root / (c.inverse_root + np.sqrt(speed)) + c.newton))
     # the same, operation for operation, in out (numpy's in-place operations pay off for large arrays
     # only: the plant's RK4 passes out from plant.IN_PLACE_MEMBERS members on)
-    np.sqrt(speed, out=out)
+    np.sqrt(speed, out)                          # out positional: numba's ufuncs take it so
     out += c.inverse_root
-    np.divide(c.form_per_root, out, out=out)
+    np.divide(c.form_per_root, out, out)
     out += c.newton
     out *= speed
     out += c.stokes
@@ -459,7 +460,7 @@ def unchecked_magnetic_force(u: ArrayLike, volume: float | np.ndarray, magnetiza
     >>> float(unchecked_magnetic_force(0.05, 1.0e-10, 1.95e6))
     9.75e-06
     """
-    return volume * magnetization * np.asarray(u, dtype=float)
+    return volume * magnetization * np.asarray(u, dtype=np.float64)   # np.float64: numba types it, float it does not
 
 
 def _radius(f, radius):

@@ -197,7 +197,7 @@ def rk4_hold_step(p: ArrayLike, v: ArrayLike, u: ArrayLike, v_f: ArrayLike, d: A
     >>> round(float(p[0, 0]), 15), round(float(v[0, 0]), 15)
     (0.0, 0.0)
     """
-    x = _rk4(p, v, u, v_f, d, _parameters(k), dt, n_substeps)
+    x = _rk4(p, v, u, v_f, d, _parameters(k), rk4_steps(dt, n_substeps), n_substeps)
     n = len(x) // 2
     return x[:n], x[n:]
 
@@ -209,18 +209,23 @@ def rk4_hold_step(p: ArrayLike, v: ArrayLike, u: ArrayLike, v_f: ArrayLike, d: A
 IN_PLACE_MEMBERS = 256
 
 
-def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
+def _rk4(p, v, u, v_f, d, params, steps, n_substeps):
     # mrcontrol.sampling.rk4_hold on x = (p, v), dx/dt = (v, a), specialised to eq. 3-1: the same stages,
     # stage sums (k1 + k4) + 2 (k2 + k3) and step constants (rk4_steps), so the same bits
     # (tests/blocks/test_plant_rk4.py); the position stages, which the acceleration never reads, are
     # skipped, and the held part of the acceleration is computed once per period (eq. 3-1 as
-    # _acceleration writes it, inlined). Returns the next state stacked, (2 n_axes, B).
+    # _acceleration writes it, inlined). ``steps`` is rk4_steps(dt, n_substeps). Returns the next state
+    # stacked, (2 n_axes, B). (In numba's numpy subset too: no star arguments, no keyword ``out``.)
     k = params.constants
     held = _held_acceleration(u, d, k.force_gain, k.weight, params.inv_mass)
     c = params.drag_per_mass
-    shape = np.broadcast(p, v, v_f, held, *c).shape
-    steps = rk4_steps(dt, n_substeps)
-    if shape[1:] and int(np.prod(shape[1:])) >= IN_PLACE_MEMBERS:
+    shape = np.broadcast_shapes(np.shape(p), np.shape(v), np.shape(v_f), np.shape(held), np.shape(c.stokes),
+                                np.shape(c.form), np.shape(c.newton), np.shape(c.reynolds_root),
+                                np.shape(c.form_per_root), np.shape(c.inverse_root))
+    members = 1
+    for size in shape[1:]:
+        members *= size
+    if len(shape) > 1 and members >= IN_PLACE_MEMBERS:
         return _rk4_in_place(p, v, v_f, held, c, shape, steps, n_substeps)
     drag, (h, half, sixth, two) = drag_from_coefficients, steps
     for _ in range(n_substeps):
@@ -233,27 +238,32 @@ def _rk4(p, v, u, v_f, d, params, dt, n_substeps):
         a4 = held - drag(v4 - v_f, c)
         p = p + sixth * ((v + v4) + two * (v2 + v3))
         v = v + sixth * ((a1 + a4) + two * (a2 + a3))
-    return np.concatenate((p, v) if p.shape == v.shape else np.broadcast_arrays(p, v))   # p alone may be wider
+    return _stacked(p, v)
+
+
+def _stacked(p, v):
+    # (p, v) stacked, (2 n_axes, B); p alone may be wider
+    if p.shape == v.shape:
+        return np.concatenate((p, v))
+    shape = np.broadcast_shapes(p.shape, v.shape)
+    return np.concatenate((np.broadcast_to(p, shape), np.broadcast_to(v, shape)))
 
 
 def _rk4_in_place(p, v, v_f, held, c, shape, steps, n_substeps):
     # _rk4's substeps, operation for operation, with the stages written in place in one workspace
-    dv, a1, a2, a3, a4, v2, v3, v4 = np.empty((8,) + shape)
+    # (the outputs of numpy's functions given positionally, as numba's subset takes them)
+    work = np.empty((8,) + shape)
+    dv, a1, a2, a3, a4, v2, v3, v4 = work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7]
     x = np.empty((2 * shape[0],) + shape[1:])
     h, half, sixth, two = steps
-
-    def acceleration(vel, out):                      # held - drag(vel - v_f), in out
-        drag_from_coefficients(np.subtract(vel, v_f, out=dv), c, out=out)
-        return np.subtract(held, out, out=out)
-
     for i in range(n_substeps):
-        acceleration(v, a1)
-        np.multiply(half, a1, out=v2)
-        acceleration(np.add(v2, v, out=v2), a2)
-        np.multiply(half, a2, out=v3)
-        acceleration(np.add(v3, v, out=v3), a3)
-        np.multiply(h, a3, out=v4)
-        acceleration(np.add(v4, v, out=v4), a4)
+        _acceleration_in(v, a1, dv, v_f, held, c)
+        np.multiply(half, a1, v2)
+        _acceleration_in(np.add(v2, v, v2), a2, dv, v_f, held, c)
+        np.multiply(half, a2, v3)
+        _acceleration_in(np.add(v3, v, v3), a3, dv, v_f, held, c)
+        np.multiply(h, a3, v4)
+        _acceleration_in(np.add(v4, v, v4), a4, dv, v_f, held, c)
         v4 += v
         v2 += v3
         v2 *= two
@@ -264,10 +274,19 @@ def _rk4_in_place(p, v, v_f, held, c, shape, steps, n_substeps):
         a2 *= two
         a4 += a2
         a4 *= sixth                                  # sixth ((a1 + a4) + 2 (a2 + a3))
-        last = i == n_substeps - 1
-        p = np.add(p, v4, out=x[:shape[0]] if last else None)
-        v = np.add(v, a4, out=x[shape[0]:] if last else None)
+        if i == n_substeps - 1:                      # the last sums into the result
+            p = np.add(p, v4, x[:shape[0]])
+            v = np.add(v, a4, x[shape[0]:])
+        else:
+            p = np.add(p, v4)
+            v = np.add(v, a4)
     return x
+
+
+def _acceleration_in(vel, out, dv, v_f, held, c):
+    # held - drag(vel - v_f), in out, with dv as the workspace of vel - v_f
+    drag_from_coefficients(np.subtract(vel, v_f, dv), c, out)
+    return np.subtract(held, out, out)
 
 
 class PlantParameters(NamedTuple):
@@ -354,20 +373,19 @@ def plant_kernel(bead: Bead, blood: Blood, up: ArrayLike, n_axes: int, dt: float
         return plant_parameters(plant_constants(section_from_params(Bead, "bead", values, BEAD_PARAMS),
                                                 section_from_params(Blood, "blood", values, BLOOD_PARAMS), up))
 
-    def split(x, u):
-        return x[:n], x[n:], u[:n], u[n:2 * n], u[2 * n:]
-
     params = {**section_params("bead", bead, BEAD_PARAMS), **section_params("blood", blood, BLOOD_PARAMS)}
     p0 = prepare(params)
     if dt is None:
         def update(t, x, u, p=p0):
-            pos, v, uu, vf, d = split(x, u)
+            pos, v, uu, vf, d = _split(x, u, n)
             held = _held_acceleration(uu, d, p.constants.force_gain, p.constants.weight, p.inv_mass)
             return np.concatenate([v, _acceleration(v, held, vf, p.drag_per_mass)])
     else:
+        steps = rk4_steps(dt, n_substeps)            # the step constants, once
+
         def update(t, x, u, p=p0):
-            pos, v, uu, vf, d = split(x, u)
-            return _rk4(pos, v, uu, vf, d, p, dt, n_substeps)
+            pos, v, uu, vf, d = _split(x, u, n)
+            return _rk4(pos, v, uu, vf, d, p, steps, n_substeps)
 
     def output(t, x, u, p=None):
         return x
@@ -458,6 +476,11 @@ def sampled_plant(bead: Bead, blood: Blood, up: ArrayLike, n_axes: int, dt: floa
     (0.002, ['p[0]', 'v[0]'])
     """
     return io_block(plant_kernel(bead, blood, up, n_axes, dt, n_substeps), name=name, dt=dt)
+
+
+def _split(x, u, n):
+    # the plant kernel's states (p, v) and inputs (u, v_f, d), each (n_axes, B): views
+    return x[:n], x[n:], u[:n], u[n:2 * n], u[2 * n:]
 
 
 def _column(constants):
