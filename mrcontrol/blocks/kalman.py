@@ -42,6 +42,8 @@ __all__ = [
     "measurement_variance",
     "kalman_design",
     "kalman_step",
+    "kalman_model",
+    "kalman_update",
     "kalman_initial_state",
     "kalman_noise",
     "kalman_settings",
@@ -160,18 +162,90 @@ def kalman_step(x: np.ndarray, P: np.ndarray, y: float | np.ndarray, F: ArrayLik
     >>> round(float(x[0]), 10)
     5.30075e-05
     """
+    x, Qe = np.asarray(x), _expand(Q, P.ndim)
+    return kalman_update(x, P, y, _model(F, x.ndim, P.ndim, Qe.ndim), Qe, R, drive)
+
+
+def kalman_model(F: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constants of :func:`kalman_update` for the estimator kernels' arrays: F, F, I and H = [1, 0, 0].
+
+    Each with two trailing unit axes, so that they broadcast against a state of shape (3, n_axes, B) and a
+    covariance of shape (3, 3, n_axes, B).
+
+    Parameters
+    ----------
+    F : array_like, shape (3, 3)
+        The transition (:func:`kalman_design`'s).
+
+    Returns
+    -------
+    tuple of four ndarray
+        F for the state and F for the covariance, shape (3, 3, 1, 1); I, (3, 3, 1, 1); H, (1, 3, 1, 1).
+
+    Examples
+    --------
+    >>> F, _, eye, h = kalman_model(kalman_design(0.002, 1.0, 1.0).F)
+    >>> F[:, :, 0, 0][0].tolist(), eye.shape, h.shape
+    ([1.0, 0.002, 2e-06], (3, 3, 1, 1), (1, 3, 1, 1))
+    """
+    return _model(F, 3, 4, 4)
+
+
+def _model(F, ndim_x, ndim_P, ndim_Q):
+    # F shaped for a state of ndim_x axes and for a covariance of ndim_P axes; I and H for the predicted
+    # covariance (a batched Q may add axes to an unbatched P)
     F = np.asarray(F, dtype=float)
-    x = _product(_expand(F, np.ndim(x) + 1), np.asarray(x)[:, None])[:, 0]
+    ndim = max(ndim_P, ndim_Q)
+    return (_expand(F, ndim_x + 1), _expand(F, ndim_P), np.eye(3).reshape((3, 3) + (1,) * (ndim - 2)),
+            np.array([1.0, 0.0, 0.0]).reshape((1, 3) + (1,) * (ndim - 2)))
+
+
+def kalman_update(x: np.ndarray, P: np.ndarray, y: float | np.ndarray, model: tuple[np.ndarray, ...],
+                  Q: np.ndarray, R: float | np.ndarray,
+                  drive: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`kalman_step` with its constants shaped beforehand (numba's numpy subset too).
+
+    Parameters
+    ----------
+    x : ndarray, shape (3, *batch)
+        Posterior state at k-1.
+    P : ndarray, shape (3, 3, *batch)
+        Posterior covariance at k-1.
+    y : ndarray, shape batch
+        Measurement at k, m.
+    model : tuple of four ndarray
+        F shaped against ``x[:, None]``, F, I and H = [1, 0, 0] shaped against ``P``
+        (:func:`kalman_model` for the kernels' shapes).
+    Q : ndarray
+        Process-noise covariance, shaped against ``P``.
+    R : float or ndarray, shape batch
+        Measurement variance, m².
+    drive : ndarray, shape (3, *batch), optional
+        A known input term added to the prediction.
+
+    Returns
+    -------
+    x, P : ndarray
+        Posterior at k, the very numbers of :func:`kalman_step`.
+
+    Examples
+    --------
+    >>> kf = kalman_design(0.002, 1e-8, 3e5)
+    >>> x, P = kalman_update(np.zeros((3, 1, 1)), kf.P[:, :, None, None], np.full((1, 1), 1e-4),
+    ...                      kalman_model(kf.F), kf.Q[:, :, None, None], 1e-8)
+    >>> round(float(x[0, 0, 0]), 10)
+    5.30075e-05
+    """
+    F_x, F, eye, h = model
+    x = _product(F_x, x[:, None])[:, 0]
     if drive is not None:
         x = x + drive
-    Fe = _expand(F, P.ndim)
-    P = _product(_product(Fe, P), Fe.swapaxes(0, 1)) + _expand(Q, P.ndim)
+    P = _product(_product(F, P), np.swapaxes(F, 0, 1)) + Q
     S = P[0, 0] + R
     K = P[:, 0] / S
     x = x + K * (y - x[0])
-    eye = np.eye(3).reshape((3, 3) + (1,) * (P.ndim - 2))
-    ikh = eye - K[:, None] * np.array([1.0, 0.0, 0.0]).reshape((1, 3) + (1,) * (P.ndim - 2))
-    P = _product(_product(ikh, P), ikh.swapaxes(0, 1)) + K[:, None] * K[None, :] * R
+    ikh = eye - K[:, None] * h
+    P = _product(_product(ikh, P), np.swapaxes(ikh, 0, 1)) + K[:, None] * K[None, :] * R
     return x, P
 
 
@@ -302,12 +376,14 @@ def estimator_kernel(n_axes: int, dt: float, step: Callable[..., tuple[np.ndarra
     dt : float
         Period L, s: the transition F is :func:`kalman_design`'s.
     step : callable
-        ``step(x, P, y, memory, F, Q, p) -> (x, P)``, the predict and update (e.g. :func:`kalman_step`):
+        ``step(x, P, y, memory, model, Q, p) -> (x, P)``, the predict and update (e.g. :func:`kalman_update`,
+        a function defined at module level for a kernel that compiles; ``model`` is :func:`kalman_model` of F):
         ``x`` of shape (3, n_axes, B), ``P`` (3, 3, n_axes, B), ``y`` (n_axes, B), ``memory`` the memory
         rows (len(memory) n_axes, B), ``Q`` = ``p[0]`` of shape (3, 3, 1, B), ``p`` what ``prepare``
         returns.
     estimates : callable
-        ``estimates(x, memory, p)``: the outputs, shape (len(outputs) n_axes, B), from the posterior x̂.
+        ``estimates(x, memory, p)`` (module level too, for a kernel that compiles): the outputs, shape
+        (len(outputs) n_axes, B), from the posterior x̂.
     inputs, outputs, states, covariance, memory : tuple of str
         Base names (each a vector over the axes): of the inputs (``y`` first), the outputs, the 3
         estimate states, the 9 covariance states (row by row) and the memory states (one per input
@@ -328,7 +404,7 @@ def estimator_kernel(n_axes: int, dt: float, step: Callable[..., tuple[np.ndarra
     --------
     A Kalman filter whose output is its velocity estimate alone:
 
-    >>> k = estimator_kernel(1, 0.002, lambda x, P, y, m, F, Q, p: kalman_step(x, P, y, F, Q, p[1]),
+    >>> k = estimator_kernel(1, 0.002, lambda x, P, y, m, model, Q, p: kalman_update(x, P, y, model, Q, p[1]),
     ...                      lambda x, m, p: x[1], inputs=("y",), outputs=("v_hat",), states=KALMAN_STATES,
     ...                      covariance=KALMAN_COVARIANCE, params={},
     ...                      prepare=lambda values: (kalman_noise(0.002, 3e5)[:, :, None], 1e-8))
@@ -336,30 +412,33 @@ def estimator_kernel(n_axes: int, dt: float, step: Callable[..., tuple[np.ndarra
     (('v_hat[0]',), 12)
     """
     n, m = n_axes, len(memory)
-    F = kalman_design(dt, 1.0, 1.0).F
-
-    def advance(x, u, p):
-        xs = x[:3 * n].reshape(3, n, -1)
-        mem = x[3 * n:(3 + m) * n]
-        P = x[(3 + m) * n:].reshape(3, 3, n, -1)
-        xs, P = step(xs, P, u[:n].reshape(n, -1), mem, F, p[0][:, :, None, :], p)
-        return xs, P, mem
-
+    model = kalman_model(kalman_design(dt, 1.0, 1.0).F)      # the step's constants, shaped once
     p0 = prepare(params)
 
     def output(t, x, u, p=p0):
-        xs, _, mem = advance(x, u, p)
+        xs, _, mem = _advance(x, u, p, n, m, model, step)
         return estimates(xs, mem, p)
 
     def update(t, x, u, p=p0):
-        xs, P, _ = advance(x, u, p)
-        return np.concatenate([xs.reshape(3 * n, -1)] + ([u[n:]] if m else []) + [P.reshape(9 * n, -1)])
+        xs, P, _ = _advance(x, u, p, n, m, model, step)
+        if m:
+            return np.concatenate((xs.reshape(3 * n, -1), u[n:], P.reshape(9 * n, -1)))
+        return np.concatenate((xs.reshape(3 * n, -1), P.reshape(9 * n, -1)))
 
     def labels(names):
         return tuple(lab for s in names for lab in vector_labels(s, n))
 
     return Kernel(inputs=labels(inputs), outputs=labels(outputs), states=labels(states + memory + covariance),
                   output=output, update=update, direct=direct, params=params, prepare=prepare)
+
+
+def _advance(x, u, p, n, m, model, step):
+    # an estimator kernel's step: its estimate (3, n, B), memory (m n, B) and covariance (3, 3, n, B) rows
+    xs = x[:3 * n].reshape(3, n, -1)
+    mem = x[3 * n:(3 + m) * n]
+    P = x[(3 + m) * n:].reshape(3, 3, n, -1)
+    xs, P = step(xs, P, u[:n].reshape(n, -1), mem, model, p[0][:, :, None, :], p)
+    return xs, P, mem
 
 
 def kalman_kernel(n_axes: int, dt: float, R: float | None, q: float, sensor: Sensor | None = None) -> Kernel:
@@ -403,14 +482,18 @@ def kalman_kernel(n_axes: int, dt: float, R: float | None, q: float, sensor: Sen
         _, Q, R = kalman_settings(values, dt, sensor)
         return Q, R
 
-    def step(x, P, y, memory, F, Q, p):
-        return kalman_step(x, P, y, F, Q, p[1])
-
-    def estimates(x, memory, p):
-        return x.reshape(3 * n_axes, -1)
-
-    return estimator_kernel(n_axes, dt, step, estimates, inputs=("y",), outputs=KALMAN_STATES,
+    return estimator_kernel(n_axes, dt, _kalman_estimator_step, _kalman_estimates, inputs=("y",), outputs=KALMAN_STATES,
                             states=KALMAN_STATES, covariance=KALMAN_COVARIANCE, params=params, prepare=prepare)
+
+
+def _kalman_estimator_step(x, P, y, memory, model, Q, p):
+    # the Kalman kernel's step: kalman_step's numbers
+    return kalman_update(x, P, y, model, Q, p[1])
+
+
+def _kalman_estimates(x, memory, p):
+    # the Kalman kernel's outputs: the posterior, (3 n_axes, B)
+    return x.reshape(3 * x.shape[1], -1)
 
 
 def kalman_block(n_axes: int, dt: float, R: float | None, q: float, *, sensor: Sensor | None = None,

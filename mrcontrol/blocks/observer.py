@@ -36,7 +36,7 @@ import numpy as np
 from .. import _validate as _v
 from ..errors import ParameterError
 from .filter_section import PRIORS
-from .kalman import estimator_kernel, kalman_settings, kalman_step
+from .kalman import estimator_kernel, kalman_settings, kalman_step, kalman_update
 from .kernel import io_block, section_params
 from .sensor import SENSOR_PARAMS
 
@@ -135,9 +135,13 @@ def observer_step(x: np.ndarray, P: np.ndarray, y: float | np.ndarray, u_prev: f
     >>> np.round(x1, 12).tolist()
     [0.0, 0.0, -8.0]
     """
+    return kalman_step(x, P, y, F, Q, R, _drive(b, u_prev, dt))
+
+
+def _drive(b, u_prev, dt):
+    # the prediction's input term B b̄ u* of observer_step
     bu = b * u_prev
-    drive = np.stack([0.5 * dt * dt * bu, dt * bu, np.zeros_like(bu)])
-    return kalman_step(x, P, y, F, Q, R, drive)
+    return np.stack((0.5 * dt * dt * bu, dt * bu, np.zeros_like(bu)))
 
 
 def observer_kernel(n_axes: int, dt: float, filt: Filter, sensor: Sensor | None = None,
@@ -164,7 +168,7 @@ def observer_kernel(n_axes: int, dt: float, filt: Filter, sensor: Sensor | None 
     Returns
     -------
     Kernel
-        Inputs ``y[i]`` and ``u_sat[i]`` (only ``y`` feeds through); ``p`` is ``(Q, R, b̄)``.
+        Inputs ``y[i]`` and ``u_sat[i]`` (only ``y`` feeds through); ``p`` is ``(Q, R, b̄, L)``.
 
     Examples
     --------
@@ -188,18 +192,23 @@ def observer_kernel(n_axes: int, dt: float, filt: Filter, sensor: Sensor | None 
 
     def prepare(values):
         f, Q, R = kalman_settings(values, dt, sensor, ("measurement_variance", "process_noise", "input_gain"))
-        return Q, R, observer_input_gain(f.input_gain, values.get("controller.Gbar", Gbar))
+        return Q, R, observer_input_gain(f.input_gain, values.get("controller.Gbar", Gbar)), dt
 
-    def step(x, P, y, u_prev, F, Q, p):
-        return observer_step(x, P, y, u_prev, F, Q, p[1], p[2], dt)
-
-    def estimates(x, u_prev, p):
-        b_u = np.broadcast_to(p[2] * u_prev, x[2].shape)
-        return np.concatenate([x[0], x[1], b_u + x[2], x[2]])
-
-    return estimator_kernel(n_axes, dt, step, estimates, inputs=("y", "u_sat"), outputs=OBSERVER_OUTPUTS,
+    return estimator_kernel(n_axes, dt, _observer_estimator_step, _observer_estimates, inputs=("y", "u_sat"),
+                            outputs=OBSERVER_OUTPUTS,
                             states=OBSERVER_STATES[:3], memory=OBSERVER_STATES[3:], covariance=OBSERVER_COVARIANCE,
                             direct=("y",), params=params, prepare=prepare)
+
+
+def _observer_estimator_step(x, P, y, u_prev, model, Q, p):
+    # the observer kernel's step: observer_step's numbers (p is (Q, R, b̄, L))
+    return kalman_update(x, P, y, model, Q, p[1], _drive(p[2], u_prev, p[3]))
+
+
+def _observer_estimates(x, u_prev, p):
+    # the observer kernel's outputs: p̂, v̂, the acceleration b̄ u* + d̂, and d̂, each (n_axes, B)
+    b_u = np.broadcast_to(p[2] * u_prev, x[2].shape)
+    return np.concatenate((x[0], x[1], b_u + x[2], x[2]))
 
 
 def observer_block(n_axes: int, dt: float, filt: Filter, *, sensor: Sensor | None = None,
