@@ -86,6 +86,7 @@ def timed_paths(sc, repeat):
         "plain_io": ("  input_output_response, prebuilt plain loop", lambda: run_io(plain, t, noise, px0)),
         "stock_io": ("input_output_response, stock sweep (context)", lambda: run_io(stock, t, 0, x0)),
     }
+    paths.update(compiled_paths(sc))
     times = {k: [] for k in paths}
     resp = {}
     for _ in range(repeat):
@@ -95,6 +96,26 @@ def timed_paths(sc, repeat):
             times[key].append(time.perf_counter() - t0)
     labels = {k: label for k, (label, _) in paths.items()}
     return labels, times, resp, (loop, x0, stock, plain, px0, noise)
+
+
+def compiled_paths(sc):
+    """With numba installed: the compiled engine (``mr.simulate(sc, engine="compiled")``, compiled once
+    first, the compile time printed) and the hand-written numba loop of benchmarks/floor_numba.py, the
+    floor (a 1-D scenario without noise or with the thesis's uniform noise)."""
+    if mr.compiled.numba_version() is None:
+        print("numba is not installed: no compiled-engine or floor rows (pip install 'mrcontrol[compiled]')")
+        return {}
+    import floor_numba
+    t0, c0 = time.perf_counter(), time.process_time()
+    mr.simulate(sc, engine="compiled")
+    print(f"compiled engine: first run (compiles) {g4(time.perf_counter() - t0)} s wall, "
+          f"{g4(time.process_time() - c0)} s CPU")
+    inputs = floor_numba.floor_inputs([sc])
+    t0 = time.perf_counter()
+    floor_numba.floor_run(inputs)
+    print(f"floor: first call (compiles) {g4(time.perf_counter() - t0)} s")
+    return {"compiled": ('mr.simulate(sc, engine="compiled")', lambda: mr.simulate(sc, engine="compiled").response),
+            "floor": ("floor_numba.floor_run  [hand-written numba loop]", lambda: floor_numba.floor_run(inputs))}
 
 
 def max_dp(a, b):
@@ -269,12 +290,20 @@ def main(argv=None):
     ratio("fast / plain: simulate / run_plain", "fast", "plain")
     ratio("  prebuilt: loop_response / plain input_output_response", "fast_io", "plain_io")
     ratio("stock sweep / OrderedLoop (input_output_response)", "stock_io", "pc_io")
+    if "compiled" in best:
+        ratio("default engine / compiled: simulate / simulate(compiled)", "fast", "compiled", "   (goal >= 30)")
+        ratio("compiled / floor: simulate(compiled) / floor_run", "compiled", "floor")
     print()
 
     measured = {k: best[k] / n * 1e6 for k in ("pc_io", "stock_io", "plain_io")}
     block_table(loop, stock, resp["pc_io"], plain, resp["plain_io"], t, x0, px0, noise, measured)
     print()
     check_agreement(resp)
+    if "compiled" in resp:
+        fast, comp = mr.signal(resp["fast"], "p"), mr.signal(resp["compiled"], "p")
+        floor = resp["floor"]["p"][0]
+        print(f"  max |Δp| / max |p|: compiled vs fast {g4(float(np.max(np.abs(comp - fast)) / np.max(np.abs(fast))))}"
+              f" (tolerance 1e-12); floor vs fast {g4(float(np.max(np.abs(floor - fast[0])) / np.max(np.abs(fast))))}")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -61,12 +62,20 @@ def timeseries_csv(result: SimulationResult) -> str:
 
 
 def _cmd_simulate(args):
+    from .compiled import CompiledFallbackWarning
     from .plotting import plot_run, save_figure
     from .scenario import load_scenario
     from .single_run import simulate
 
     scenario = load_scenario(args.scenario)
-    result = simulate(scenario, engine=args.engine)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CompiledFallbackWarning)
+        result = simulate(scenario, engine=args.engine)
+    for w in caught:                      # the compiled engine fell back: one line, not a warning's two
+        if issubclass(w.category, CompiledFallbackWarning):
+            print(_oneline(w.message), file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     csv = timeseries_csv(result)
     fig = plot_run(result, title=_io.printable_name(os.path.basename(args.scenario)))
     save_figure(fig, os.path.join(args.out, "plot.png"))

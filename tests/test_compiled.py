@@ -64,3 +64,13 @@ def test_jitable_returns_the_function_itself():
     def f(x):
         return 2 * x
     assert mr.compiled.jitable(f) is f and f(3) == 6
+
+
+def test_the_cli_without_numba_refuses_the_compiled_engine_in_one_line(monkeypatch, tmp_path, capsys):
+    from mrcontrol.cli import main
+    monkeypatch.setitem(sys.modules, "numba", None)
+    (tmp_path / "s.toml").write_text("[simulation]\nduration = 0.01\n")
+    assert main(["simulate", str(tmp_path / "s.toml"), "--engine", "compiled", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err == "mrcontrol: error: engine='compiled' needs numba: pip install 'mrcontrol[compiled]'\n"
+    assert not (tmp_path / "o").exists()
