@@ -301,9 +301,11 @@ _CAUSES = ("Untyped global name", "Use of unsupported", "Cannot determine Numba 
 def _cause(exc: Exception) -> str:
     # the one line of a numba error that names the cause (its deepest such line), cut to 160 characters
     lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-    named = [line for line in lines if line.startswith(_CAUSES)]
-    reason = named[-1] if named else next((line for line in lines if not line.startswith("Failed in")),
-                                          type(exc).__name__)
+    named = [i for i, line in enumerate(lines) if line.startswith(_CAUSES)]
+    if not named:
+        return next((line for line in lines if not line.startswith("Failed in")), type(exc).__name__)[:160]
+    i = named[-1]
+    reason = lines[i] if not lines[i].endswith(":") or i + 1 == len(lines) else f"{lines[i]} {lines[i + 1]}"
     return reason[:160]
 
 

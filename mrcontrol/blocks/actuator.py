@@ -120,13 +120,19 @@ def _saturate(u, u_max, norm):
     # eq. 2-31, unchecked: the kernel's per-step path
     u = np.asarray(u, dtype=float)
     if norm:
-        size = np.sqrt(np.sum(u * u, axis=0))
         with np.errstate(divide="ignore", invalid="ignore"):
-            # A NaN size (one axis NaN) fails ``size <= u_max`` and scales every axis by NaN: the
-            # vector has no length, so no axis may pass unlimited.
-            scale = np.where(size <= u_max, 1.0, u_max / size)
-            return u * scale
+            return _scale_to_norm(u, u_max)
     return _clip(u, u_max)
+
+
+def _scale_to_norm(u, u_max):
+    # eq. 2-31 on the norm, for a float array (the norm kernel's path, in numba's subset too). A NaN size
+    # (one axis NaN) fails ``size <= u_max`` and scales every axis by NaN: the vector has no length, so
+    # no axis may pass unlimited.
+    # (a zero size takes 1.0; dividing by at least 1e-300 keeps it from warning, and changes no value taken)
+    size = np.sqrt(np.sum(u * u, axis=0))
+    scale = np.where(size <= u_max, 1.0, u_max / np.maximum(size, 1e-300))
+    return u * scale
 
 
 def _clip(u, u_max):
@@ -172,7 +178,7 @@ def saturation_kernel(actuator: Actuator, n_axes: int) -> Kernel:
         return section_from_params(Actuator, "actuator", values, _PARAMS, limit=mode).limit_value
 
     def output(t, x, u, p=actuator.limit_value):
-        return _saturate(u, p, True)
+        return _scale_to_norm(u, p)                    # _saturate's norm values (the engine's u is floats)
 
     def clip_output(t, x, u, p=actuator.limit_value):
         return _clip(u, p)                             # _saturate's per-axis values, in numba's subset too
