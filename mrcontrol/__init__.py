@@ -58,6 +58,8 @@ _PUBLIC = {
     "sampling": ("sampled",),
     # a user's nlsys blocks in the batched runner: declared to broadcast over members, or not
     "control_blocks": ("vectorized",),
+    # the optional compiled engine (engine="compiled"): its fallback warning, a user's compilable helper
+    "compiled": ("CompiledFallbackWarning", "jitable"),
     "scheduling": ("OrderedLoop", "ordered"),
     # drawing a diagram: the connection listing, DOT, Mermaid and a picture of any interconnection
     "drawing": ("Connection", "Connections", "Diagram", "connections", "diagram", "diagram_dot", "diagram_mermaid",
@@ -266,6 +268,8 @@ __all__ = [
     "initial_state", "scenario_params", "signal", "simulate", "ENGINES", "OrderedLoop", "ordered",
     # sampled-data blocks; python-control's own blocks in the batched runner
     "sampled", "vectorized",
+    # the compiled engine
+    "CompiledFallbackWarning", "jitable",
     # composing: blocks of one's own in the thesis diagram
     "insert_block", "replace_block",
     # drawing
