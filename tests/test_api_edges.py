@@ -334,7 +334,7 @@ CASES = [
     ("simulate-batch-record-none", lambda: mr.simulate_batch([_sc()], record=None), ParameterError,
      r"^record = None: must be a list of signal names, e\.g\. \['p'\]$"),
     ("simulate-engine", lambda: mr.simulate(_sc(), engine="fast"), ParameterError,
-     r"^simulate\(engine='fast'\): must be one of 'batched', 'python-control'$"),
+     r"^simulate\(engine='fast'\): must be one of 'batched', 'python-control', 'compiled'$"),
     ("simulate-engine-list", lambda: mr.simulate(_sc(), engine=["batched"]), ParameterError, r"^simulate\(engine="),
     ("simulate-bool", lambda: mr.simulate(True), ParameterError, r"^simulate\(scenario=True\): must be a Scenario"),
     # the runner's own functions
