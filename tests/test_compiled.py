@@ -43,7 +43,9 @@ def test_a_block_numba_does_not_compile_falls_back_to_numpy_naming_it():
     ref = control.nlsys(None, lambda t, x, u, p: [1.0], inputs=0, outputs="r", name="ref", dt=DT)
     hold = control.ss([[1.0]], [[DT]], [[1.0]], [[0.0]], dt=DT, name="hold", inputs="r", outputs="y")
     loop = control.interconnect([ref, hold], inplist=[], outlist=["y"], outputs=["y"])
-    res = mr.batch_response(loop, T, np.zeros(1), engine="compiled")
+    with pytest.warns(mr.CompiledFallbackWarning, match=r"^mrcontrol: ran numpy \(the compiled engine fell back: "
+                                                         r"block 'ref': its output is a method"):
+        res = mr.batch_response(loop, T, np.zeros(1), engine="compiled")
     assert res.engine.startswith("numpy (the compiled engine fell back: block 'ref': its output is a method")
     np.testing.assert_array_equal(res.signals["y"], mr.batch_response(loop, T, np.zeros(1)).signals["y"])
 
