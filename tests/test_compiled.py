@@ -76,3 +76,15 @@ def test_the_cli_without_numba_refuses_the_compiled_engine_in_one_line(monkeypat
     err = capsys.readouterr().err
     assert err == "mrcontrol: error: engine='compiled' needs numba: pip install 'mrcontrol[compiled]'\n"
     assert not (tmp_path / "o").exists()
+
+
+def test_a_recorded_input_without_a_source_is_a_scalar_zero_in_the_member_loop():
+    # the record lines run inside ``for m in range(B)``: every term is one member's number, and an input
+    # nothing drives reads 0.0 (an array there would not compile)
+    from types import SimpleNamespace
+
+    from mrcontrol.compiled import _record_lines
+    plan_ = SimpleNamespace(output_map=np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 2.0]]),
+                            connect_map=np.array([[0.0, 1.0], [0.0, 0.0]]), n_outputs=2)
+    assert _record_lines(plan_, [0, 1]) == ["for m in range(B):", "    R[k, 0, m] = Y[0, m]",
+                                            "    R[k, 1, m] = (0.0) * 2.0"]
