@@ -146,7 +146,9 @@ def _playback(table, dt, params, prepare, prepare_batch=None):
         return p[:, min(max(int(round(t / dt)), 0), n_samples - 1)]
 
     def timeline(times, p):
-        return np.stack([output(t, None, None, p)[:, 0] for t in np.asarray(times, dtype=float).tolist()], axis=1)
+        # output's sample index at every time at once: np.rint rounds half to even, as round does
+        index = np.clip(np.rint(np.asarray(times, dtype=float) / dt), 0, n_samples - 1).astype(np.intp)
+        return p[:, index, 0]
 
     return Kernel(inputs=(), outputs=tuple(vector_labels("n", n_axes)), output=output, timeline=timeline,
                   params=params, prepare=prepare, prepare_batch=prepare_batch)

@@ -50,3 +50,14 @@ def test_the_batched_runner_uses_the_timeline_of_a_shared_source():
     res = mr.batch_response(loop, sc.simulation.times, mr.initial_state(sc, loop), record=["p_d"])
     assert calls == [len(sc.simulation.times)]                 # tabulated once, not called per step
     assert not res.signals["p_d"].any()                         # and what it tabulated is what ran
+
+
+def test_the_noise_timeline_rounds_as_its_output_between_before_and_beyond_its_samples():
+    # half-way times (round half to even), times before the table and past its end: the table's index is
+    # clipped, as the output's is
+    k = mr.sensor_noise_kernel(Sensor("uniform", 1e-4), 7, 2, 0.002, seed=9)
+    p = k.prepared()
+    times = np.concatenate([(np.arange(-2, 10) + 0.5) * 0.002, np.arange(-3, 12) * 0.002, [1e-9, 0.0139999]])
+    each = np.concatenate([np.asarray(k.output(t, None, None, p)) for t in times.tolist()], axis=1)
+    np.testing.assert_array_equal(k.timeline(times, p), each)
+    assert len({tuple(c) for c in each.T}) == 7                 # every sample of the table is met
