@@ -19,7 +19,9 @@ numba is an optional dependency: ``pip install 'mrcontrol[compiled]'``.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import os
 import pkgutil
 import types
 from collections.abc import Callable, Mapping, Sequence
@@ -27,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from .compiled_cache import cached_njit, note_jitable, schedule_file
 from .errors import MrcontrolError, ParameterError
 
 __all__ = ["CompiledFallbackWarning", "NotCompiled", "jitable", "numba_version", "compile_plan", "run_compiled"]
@@ -36,6 +39,8 @@ _JITABLE: list[Callable[..., Any]] = []
 #: Modules whose module-level functions compiled kernels may call (registered at the first compile).
 _MODULES = ("mrcontrol.blocks", "mrcontrol.sampling")
 _REGISTERED: set[int] = set()
+#: Holds "modules" once the functions of :data:`_MODULES` are registered.
+_REGISTERED_MODULES: set[str] = set()
 #: Compiled functions by what they compile (a kernel closure's code and frozen values; a schedule's source).
 _CACHE: dict[Any, Any] = {}
 
@@ -73,6 +78,7 @@ def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
     6.0
     """
     _JITABLE.append(fn)
+    note_jitable(fn)
     return fn
 
 
@@ -98,6 +104,39 @@ def _numba() -> Any:
     except ImportError:
         raise ParameterError("engine='compiled' needs numba: pip install 'mrcontrol[compiled]'") from None
     functions = list(_JITABLE)
+    if not _REGISTERED_MODULES:                  # the package's own functions, once per process
+        _REGISTERED_MODULES.add("modules")
+        functions += _module_functions()
+    for f in functions:
+        if id(f) not in _REGISTERED:
+            register_jitable(f)
+            _REGISTERED.add(id(f))
+    return numba
+
+
+#: LLVM's optimisation level for the engine's compiles, unless the user sets ``NUMBA_OPT``: on the thesis
+#: loop, level 1 compiles 3.7 times faster than numba's default 3 and runs as fast (docs/performance.md).
+OPT_LEVEL = 1
+
+
+@contextlib.contextmanager
+def _opt_level(numba: Any) -> Any:
+    # numba's pass builders read config.OPT at each compile: OPT_LEVEL for the engine's own compiles only
+    if "NUMBA_OPT" in os.environ:
+        yield
+        return
+    config = numba.core.config
+    saved = config.OPT
+    config.OPT = type(saved)(OPT_LEVEL)
+    try:
+        yield
+    finally:
+        config.OPT = saved
+
+
+def _module_functions() -> list[Callable[..., Any]]:
+    # every function defined at module level in the modules of _MODULES and their submodules
+    functions: list[Callable[..., Any]] = []
     for root in _MODULES:
         package = importlib.import_module(root)
         names = [root] + [f"{root}.{m.name}" for m in pkgutil.iter_modules(getattr(package, "__path__", []))]
@@ -105,11 +144,7 @@ def _numba() -> Any:
             module = importlib.import_module(name)
             functions += [f for f in vars(module).values()
                           if isinstance(f, types.FunctionType) and f.__module__ == name]
-    for f in functions:
-        if id(f) not in _REGISTERED:
-            register_jitable(f)
-            _REGISTERED.add(id(f))
-    return numba
+    return functions
 
 
 def _full(y: np.ndarray, B: int) -> np.ndarray:
@@ -131,7 +166,7 @@ def _put(Y: np.ndarray, start: int, y: np.ndarray) -> None:
 
 def _helpers(numba: Any) -> dict[str, Any]:
     if "helpers" not in _CACHE:
-        _CACHE["helpers"] = {"full": numba.njit(_full), "put": numba.njit(_put)}
+        _CACHE["helpers"] = {"full": cached_njit(numba, _full), "put": cached_njit(numba, _put)}
     return _CACHE["helpers"]
 
 
@@ -158,7 +193,7 @@ def _function_key(f: Any) -> Any:
 def _jitted(numba: Any, f: Callable[..., Any]) -> Any:
     key = ("kernel", _function_key(f))
     if key not in _CACHE:
-        _CACHE[key] = numba.njit(f)
+        _CACHE[key] = cached_njit(numba, f)
     return _CACHE[key]
 
 
@@ -259,18 +294,20 @@ def compile_plan(plan_: Any, blocks: Sequence[tuple[Any, Any]], tables: Sequence
     """
     numba = _numba()
     source = _source(plan_, blocks, tables, sel, states)
-    namespace: dict[str, Any] = {"np": np, **_helpers(numba)}
-    keys = []
+    # __name__: an importable module, which numba imports when it loads the schedule from the disk cache
+    namespace: dict[str, Any] = {"__name__": __name__, "np": np, **_helpers(numba)}
+    kernels = []
     for j, (rec, _) in enumerate(blocks):
         namespace[f"out{j}"] = _jitted(numba, rec.kernel.output)
-        keys.append(_function_key(rec.kernel.output))
+        kernels.append(rec.kernel.output)
         if rec.kernel.update is not None:
             namespace[f"upd{j}"] = _jitted(numba, rec.kernel.update)
-            keys.append(_function_key(rec.kernel.update))
-    key = ("run", source, tuple(keys))
+            kernels.append(rec.kernel.update)
+    key = ("run", source, tuple(_function_key(f) for f in kernels))
     if key not in _CACHE:
-        exec(compile(source, f"<mrcontrol compiled schedule of {len(blocks)} blocks>", "exec"), namespace)
-        _CACHE[key] = numba.njit(namespace["run"])
+        file = schedule_file(source, kernels)     # None: no disk cache, or a kernel it cannot key
+        exec(compile(source, file or f"<mrcontrol compiled schedule of {len(blocks)} blocks>", "exec"), namespace)
+        _CACHE[key] = cached_njit(numba, namespace["run"]) if file else numba.njit(namespace["run"])
     return _CACHE[key]
 
 
@@ -346,14 +383,15 @@ def run_compiled(plan_: Any, blocks: Sequence[tuple[Any, Any]], tables: Sequence
     B, n_t = x0.shape[1], len(times)
     xs = [np.ascontiguousarray(x0[rec.state]) for rec, _ in blocks]
     ps = [_placeholder(p) for _, p in blocks]
-    _warm(numba, blocks, xs, ps, float(times[0]), B)
-    run = compile_plan(plan_, blocks, tables, sel, states)
+    with _opt_level(numba):
+        _warm(numba, blocks, xs, ps, float(times[0]), B)
+        run = compile_plan(plan_, blocks, tables, sel, states)
     Y = np.zeros((plan_.n_outputs, B))
     R = np.empty((n_t, len(sel), B))
     XS = np.empty((plan_.n_states, B, n_t) if states else (0, 1, 1))
     finite = np.full(B, n_t, dtype=np.int64)
     tabs = [np.ascontiguousarray(np.asarray(table, dtype=float)) for _, table in tables]
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), _opt_level(numba):
         run(np.asarray(times, dtype=float), Y, R, XS, finite, np.zeros((0, B)), *xs, *ps, *tabs)
     edges = np.concatenate([[0], np.cumsum(groups)]).astype(int)
     signals = [R[:, a:b, :].transpose(1, 2, 0) for a, b in zip(edges[:-1], edges[1:])]
