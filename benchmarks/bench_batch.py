@@ -10,7 +10,10 @@ so that all see the same machine load; the minimum (and the median) is printed:
 * the engine, timed whole from the scenarios to the same three recorded signals: ``build_loop``,
   ``scenario_params`` per member, the stacked initial states and ``batch_response(..., record=["p",
   "p_d", "u_sat"])``;
-* ``mrcontrol.simulate_batch(scs)`` (every signal recorded, metrics included), for context.
+* ``mrcontrol.simulate_batch(scs)`` (every signal recorded, metrics included), for context;
+* with numba installed, the same engine call with ``engine="compiled"`` (compiled, or loaded from the disk
+  cache, before the clock) and the floor: ``benchmarks/floor_numba.py``'s hand-written numba loop of the
+  1-D thesis model on all threads, its setup (constants, noise tables) included.
 
 Then the ratio engine / hand-fused (the goal is <= 1.0), the cost per member-step (a step is one sample:
 2501 for 5 s) and max |Δp| between the engine and hand_fused (the script exits if it is above 1e-9).
@@ -53,12 +56,30 @@ def members(n):
                          for s, g in enumerate(gbars)]
 
 
-def engine(scs):
+def engine(scs, kind="numpy"):
     """The batched engine from the scenarios to the recorded p, p_d, u_sat (a BatchResult)."""
     loop = mr.build_loop(scs[0])
     params = [mr.scenario_params(s, loop.params) for s in scs]
     x0 = np.stack([mr.initial_state(s, loop) for s in scs], axis=1)
-    return mr.batch_response(loop, scs[0].simulation.times, x0, params=params, record=RECORD)
+    return mr.batch_response(loop, scs[0].simulation.times, x0, params=params, record=RECORD, engine=kind)
+
+
+def compiled_paths(scs):
+    """With numba installed: the compiled engine (compiled first, the time printed) and the floor, the
+    hand-written numba loop of benchmarks/floor_numba.py on all threads, its setup included."""
+    from mrcontrol.compiled import numba_version
+
+    if numba_version() is None:
+        return {}
+    import floor_numba
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    engine(scs[:2], "compiled")
+    floor_numba.floor_run(floor_numba.floor_inputs(scs[:2]))
+    print(f"  compiled engine and floor: first runs (compile, or load from the disk cache) "
+          f"{g4(time.perf_counter() - t0)} s wall, {g4(time.process_time() - c0)} s CPU")
+    return {"compiled": lambda: engine(scs, "compiled"),
+            "floor": lambda: floor_numba.floor_run(floor_numba.floor_inputs(scs))}
 
 
 def shortened(base, scs, duration):
@@ -71,9 +92,14 @@ def shortened(base, scs, duration):
 
 def timed(scs, repeats, rl):
     """Interleaved wall times (s) of hand_fused, the engine and simulate_batch; max |Δp| engine vs hand."""
-    times = {"hand": [], "engine": [], "simulate_batch": []}
+    extra = compiled_paths(scs)
+    times = {"hand": [], "engine": [], "simulate_batch": [], **{k: [] for k in extra}}
     diff = None
     for _ in range(repeats):
+        for key, fn in extra.items():
+            t0 = time.perf_counter()
+            fn()
+            times[key].append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         hand = rl.hand_fused(scs)
         times["hand"].append(time.perf_counter() - t0)
@@ -160,6 +186,9 @@ def main(argv=None):
         labels = {"hand": "hand-fused numpy (reference_loops.hand_fused)",
                   "engine": "engine: build_loop + batch_response(p, p_d, u_sat)",
                   "simulate_batch": "simulate_batch (all signals, metrics)"}
+        if "compiled" in times:
+            labels.update(compiled='engine="compiled": build_loop + batch_response(p, p_d, u_sat)',
+                          floor="floor: floor_numba (hand-written numba loop, all threads, with setup)")
         w = max(map(len, labels.values())) + 2
         print(f"  {'path':<{w}}{'min (s)':>10}{'median (s)':>12}{'ns/member-step':>16}{'x hand-fused':>14}")
         for key, label in labels.items():
@@ -168,6 +197,9 @@ def main(argv=None):
                   f"{g4(min(v) / member_steps * 1e9):>16}{g4(min(v) / best['hand']):>14}")
         print(f"  ratio engine / hand-fused (min): {g4(best['engine'] / best['hand'])}   (goal <= 1.0); "
               f"median: {g4(statistics.median(times['engine']) / statistics.median(times['hand']))}")
+        if "floor" in times:
+            print(f"  ratio to the floor (min): numpy engine {g4(best['engine'] / best['floor'])}, compiled engine "
+                  f"{g4(best['compiled'] / best['floor'])}   (issue 25's target: within 1.5)")
         print(f"  max |Δp| engine vs hand-fused: {g4(diff)} m   (tolerance {TOL:g})")
         if not diff <= TOL:
             failures.append(f"B = {n}: max |Δp| = {diff!r} m > {TOL:g}")

@@ -170,7 +170,7 @@ def _scalar(v):
 def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initial_state: ArrayLike,
                    params: Mapping[str, Any] | Sequence[Mapping[str, Any]] | None = None,
                    record: Sequence[str] | None = None, inputs: ArrayLike | None = None, *,
-                   U: ArrayLike | None = None, engine: str = "numpy") -> BatchResult:
+                   U: ArrayLike | None = None, engine: str | None = None) -> BatchResult:
     """The batched ``control.input_output_response`` of a diagram, one column per member.
 
     Each member equals ``control.input_output_response(loop, timepts, u, x0, params=member_params)``
@@ -197,10 +197,11 @@ def batch_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initi
         The loop's external inputs (``U`` is python-control's other name for them), as
         ``control.input_output_response`` takes them and shared by every member: a number, a list per
         input, an array (n_inputs, n_t); or one series per member, (n_inputs, B, n_t). Default: zeros.
-    engine : {"numpy", "compiled"}
+    engine : {"numpy", "compiled"}, optional
         "compiled" compiles the schedule and the kernels with numba (``pip install 'mrcontrol[compiled]'``,
         :mod:`mrcontrol.compiled`); a block numba does not compile makes the run fall back to numpy, and
-        :attr:`BatchResult.engine` says which block and why.
+        :attr:`BatchResult.engine` says which block and why. Default: :func:`~mrcontrol.engine.default_engine`
+        (``$MRCONTROL_ENGINE``, else "numpy").
 
     Returns
     -------
@@ -323,7 +324,7 @@ def check_scenarios(scenarios: Scenario | Iterable[Scenario]) -> list[Scenario]:
 
 
 def simulate_batch(scenarios: Scenario | Iterable[Scenario],
-                   record: Iterable[str] = ("p", "p_d", "u_sat"), engine: str = "numpy") -> BatchResult:
+                   record: Iterable[str] = ("p", "p_d", "u_sat"), engine: str | None = None) -> BatchResult:
     """Simulate structurally equal scenarios at once; each member equals :func:`mrcontrol.simulate`.
 
     The loop is built once, from the first scenario; each member's parameter values are its scenario's
@@ -336,7 +337,7 @@ def simulate_batch(scenarios: Scenario | Iterable[Scenario],
         settings), not in structure.
     record : sequence of str
         Loop outputs to keep (``p``, ``p_d`` and ``u_sat`` are always kept for the metrics).
-    engine : {"numpy", "compiled"}
+    engine : {"numpy", "compiled"}, optional
         As :func:`batch_response`; :attr:`BatchResult.engine` says which ran.
 
     Returns

@@ -324,9 +324,10 @@ def _add_simulate(sub):
     s = sub.add_parser("simulate", help="run one scenario TOML file")
     s.add_argument("scenario", help="scenario TOML file (SI units)")
     s.add_argument("--out", default="mrcontrol-out", help="output directory (default: %(default)s)")
-    s.add_argument("--engine", choices=ENGINES, default=ENGINES[0],
+    s.add_argument("--engine", choices=ENGINES, default=None,
                    help="the batched kernels or control.input_output_response (the same bits), or the kernels "
-                        "compiled by numba (within 1e-12; pip install 'mrcontrol[compiled]') (default: %(default)s)")
+                        "compiled by numba (within 1e-12; pip install 'mrcontrol[compiled]') (default: compiled "
+                        "when $MRCONTROL_ENGINE is compiled, else batched)")
     s.set_defaults(func=_cmd_simulate)
 
 
@@ -337,6 +338,7 @@ def _add_reproduce(sub):
     r.add_argument("figures", nargs="*", metavar="FIGURE", help="figure ids or groups, e.g. 3-5b 3-10 (default all)")
     _out_and_quiet(r, "mrcontrol-results")
     r.add_argument("--strict", action="store_true", help="exit with status 1 when a verdict fails")
+    _engine_option(r)
     r.set_defaults(func=_cmd_reproduce)
 
 
@@ -366,6 +368,7 @@ def _add_sweep(sub):
                    help="metric of the picture: a line plot for one --grid key, a heat map for two, heat maps "
                         "for three or more (default: %(default)s)")
     _out_and_quiet(w, "mrcontrol-sweep")
+    _engine_option(w)
     w.set_defaults(func=_cmd_sweep)
 
 
@@ -392,6 +395,7 @@ def _add_tune(sub):
                    help=f"generations of the search, 0 (the first population only) to {MAX_MAXITER} "
                         "(default: %(default)s)")
     _out_and_quiet(t, "mrcontrol-tune")
+    _engine_option(t)
     t.set_defaults(func=_cmd_tune)
 
 
@@ -431,7 +435,53 @@ def _add_compare_filters(sub):
                    help=f"with --frontier: candidate sets per placement and cap "
                    f"(default: {_default(frontier, 'budget')})")
     _out_and_quiet(c, "mrcontrol-compare")
+    _engine_option(c)
     c.set_defaults(func=_cmd_compare_filters)
+
+
+def _engine_option(p):
+    from .engine import ENGINE_ENV, KERNEL_ENGINES
+    p.add_argument("--engine", dest="kernel_engine", choices=KERNEL_ENGINES, default=None,
+                   help=f"the engine of every run: the numpy kernels, or the same kernels compiled by numba "
+                        f"(within 1e-12; pip install 'mrcontrol[compiled]'; each loop structure compiles once, "
+                        f"then loads from the disk cache) (default: ${ENGINE_ENV}, else numpy)")
+
+
+@contextlib.contextmanager
+def _study_engine(args):
+    """The study's engine set for this process and its workers (``$MRCONTROL_ENGINE``, restored after), and
+    after the command, for the compiled engine, one line saying so, with each block it fell back on."""
+    from .compiled import CompiledFallbackWarning, numba_version
+    from .engine import ENGINE_ENV, default_engine
+
+    saved = os.environ.get(ENGINE_ENV)
+    if args.kernel_engine is not None:
+        os.environ[ENGINE_ENV] = args.kernel_engine
+    try:
+        engine = default_engine()                     # a bad $MRCONTROL_ENGINE: refused in one line
+        if engine == "compiled" and numba_version() is None:      # refused before any run, naming the extra
+            raise ParameterError("the compiled engine needs numba: pip install 'mrcontrol[compiled]'")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", CompiledFallbackWarning)
+            yield
+        fell = dict.fromkeys(_oneline(w.message) for w in caught if issubclass(w.category, CompiledFallbackWarning))
+        for w in caught:
+            if not issubclass(w.category, CompiledFallbackWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        if engine == "compiled":                      # the default (numpy) goes without saying
+            print(f"engine: compiled (numba {numba_version()}, disk cache {_cache_shown()})"
+                  + "".join(f"; {line}" for line in fell))
+    finally:
+        if saved is None:
+            os.environ.pop(ENGINE_ENV, None)
+        else:
+            os.environ[ENGINE_ENV] = saved
+
+
+def _cache_shown():
+    from .compiled_cache import cache_dir
+    where = cache_dir()
+    return "off" if where is None else _io.printable_name(str(where))
 
 
 class _Once(argparse._StoreAction):
@@ -464,6 +514,14 @@ def _on_sigterm(signum, frame):
 
 def _run(args):
     # The command, with its outputs staged: they appear in --out whole, or not at all.
+    if hasattr(args, "kernel_engine"):
+        func = args.func
+        del args.func
+
+        def study(args):
+            with _study_engine(args):
+                return func(args)
+        args.func = study
     if getattr(args, "out", None) is None:
         return args.func(args)
     # The report names where the outputs will be, so it is held back until they are there: a run whose

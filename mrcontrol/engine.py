@@ -24,6 +24,7 @@ The scenario front end (:func:`~mrcontrol.batch.simulate_batch`, :func:`~mrcontr
 from __future__ import annotations
 
 import operator
+import os
 import warnings
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple, overload
@@ -43,8 +44,8 @@ from .wiring import check_interconnection
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-__all__ = ["EXTERNAL", "KERNEL_ENGINES", "Plan", "Run", "plan", "program", "recorded", "run_plan", "run_kernels",
-           "loop_response", "response_data", "time_response"]
+__all__ = ["ENGINE_ENV", "EXTERNAL", "KERNEL_ENGINES", "default_engine", "Plan", "Run", "plan", "program",
+           "recorded", "run_plan", "run_kernels", "loop_response", "response_data", "time_response"]
 
 class _Block(NamedTuple):
     name: str
@@ -194,21 +195,21 @@ def _prepared(rec, members):
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ...,
                 finite: Literal[False] = ..., inputs: ArrayLike | None = ...,
-                engine: str = ...) -> dict[str, np.ndarray]: ...
+                engine: str | None = ...) -> dict[str, np.ndarray]: ...
 @overload
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ..., *,
                 finite: Literal[True], inputs: ArrayLike | None = ...,
-                engine: str = ...) -> tuple[dict[str, np.ndarray], np.ndarray]: ...
+                engine: str | None = ...) -> tuple[dict[str, np.ndarray], np.ndarray]: ...
 @overload
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = ...,
                 params: Sequence[Mapping[str, Any]] | None = ...,
-                finite: bool = ..., inputs: ArrayLike | None = ..., engine: str = ...
+                finite: bool = ..., inputs: ArrayLike | None = ..., engine: str | None = ...
                 ) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]: ...
 def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[str] | None = None,
                 params: Sequence[Mapping[str, Any]] | None = None, finite: bool = False,
                 inputs: ArrayLike | None = None,
-                engine: str = "numpy") -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]:
+                engine: str | None = None) -> dict[str, np.ndarray] | tuple[dict[str, np.ndarray], np.ndarray]:
     """Step a :class:`Plan` over ``times`` for every member.
 
     Parameters
@@ -228,7 +229,7 @@ def run_kernels(plan_: Plan, x0: ArrayLike, times: ArrayLike, record: Sequence[s
     inputs : array_like, optional
         The loop's external inputs, as :func:`~mrcontrol.members.check_inputs` reads them: shared, or
         (n_inputs, B, n_t) one series per member. Default: zeros.
-    engine : {"numpy", "compiled"}
+    engine : {"numpy", "compiled"}, optional
         The engine (:func:`run_plan`): "compiled" needs numba and falls back to numpy for a block
         numba does not compile.
 
@@ -286,7 +287,7 @@ class Run(NamedTuple):
 
 def run_plan(plan_: Plan, x0: np.ndarray, times: np.ndarray, names: Sequence[str], sel: Sequence[int],
              groups: Sequence[int], params: Sequence[Mapping[str, Any]] | None = None,
-             inputs: np.ndarray | None = None, engine: str = "numpy", states: bool = False) -> Run:
+             inputs: np.ndarray | None = None, engine: str | None = None, states: bool = False) -> Run:
     """Step a plan with the numpy engine, or compiled (:mod:`mrcontrol.compiled`) where asked and able.
 
     Parameters
@@ -304,8 +305,9 @@ def run_plan(plan_: Plan, x0: np.ndarray, times: np.ndarray, names: Sequence[str
         One dict of parameter values per member.
     inputs : ndarray, shape (n_inputs, B or 1, n_t), optional
         The loop's external inputs (default zeros).
-    engine : {"numpy", "compiled"}
+    engine : {"numpy", "compiled"}, optional
         "compiled" falls back to numpy, saying why in :attr:`Run.engine`, for a block numba does not compile.
+        Default: :func:`default_engine`.
     states : bool
         Also keep the states.
 
@@ -313,6 +315,7 @@ def run_plan(plan_: Plan, x0: np.ndarray, times: np.ndarray, names: Sequence[str
     -------
     Run
     """
+    engine = default_engine() if engine is None else engine
     if engine not in KERNEL_ENGINES:
         raise ParameterError(f"engine = {engine!r}: must be one of {', '.join(map(repr, KERNEL_ENGINES))}")
     used = "numpy"
@@ -330,6 +333,36 @@ def run_plan(plan_: Plan, x0: np.ndarray, times: np.ndarray, names: Sequence[str
 
 #: The engines :func:`run_plan` steps a plan with: numpy (the default) or compiled by numba.
 KERNEL_ENGINES = ("numpy", "compiled")
+#: The environment variable that chooses the engine of every run not given ``engine=`` (the studies', the
+#: CLI's ``--engine``, and a worker process's, which inherits it).
+ENGINE_ENV = "MRCONTROL_ENGINE"
+
+
+def default_engine() -> str:
+    """The engine of a run not given ``engine=``: ``$MRCONTROL_ENGINE``, else "numpy".
+
+    Returns
+    -------
+    str
+        One of :data:`KERNEL_ENGINES`.
+
+    Raises
+    ------
+    ParameterError
+        If ``MRCONTROL_ENGINE`` is set to something else (an empty value means unset).
+
+    Examples
+    --------
+    >>> import os
+    >>> os.environ.pop(ENGINE_ENV, None) and None
+    >>> default_engine()
+    'numpy'
+    """
+    value = os.environ.get(ENGINE_ENV, "") or "numpy"
+    if value not in KERNEL_ENGINES:
+        raise ParameterError(f"{ENGINE_ENV} = {short_repr(value)}: must be one of "
+                             f"{', '.join(map(repr, KERNEL_ENGINES))} (or unset: numpy)")
+    return value
 
 
 def _live(plan_, sel):
@@ -541,7 +574,7 @@ def _state(x, rows, B, Y):
 
 def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initial_state: ArrayLike,
                   params: Mapping[str, Any] | None = None, inputs: ArrayLike | None = None,
-                  engine: str = "numpy") -> control.TimeResponseData:
+                  engine: str | None = None) -> control.TimeResponseData:
     """``control.input_output_response(loop, timepts, inputs, initial_state, params=params)``, by the batched
     runner with one member: the same ``control.TimeResponseData``, bit for bit, and faster (0.28 s
     against 0.47 s for the 5 s thesis run, ``benchmarks/bench_single_run.py``).
@@ -557,7 +590,7 @@ def loop_response(loop: control.InterconnectedSystem, timepts: ArrayLike, initia
         Parameter values (names in ``loop.params``).
     inputs : array_like, optional
         The loop's external inputs, as ``control.input_output_response`` takes them. Default: zeros.
-    engine : {"numpy", "compiled"}
+    engine : {"numpy", "compiled"}, optional
         As :func:`run_plan` (the compiled engine to within 1e-12 relative, not bit for bit).
 
     Returns

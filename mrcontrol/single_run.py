@@ -18,7 +18,7 @@ import numpy as np
 
 from ._format import num
 from .closed_loop import build_loop, initial_state
-from .engine import loop_response, response_data, time_response
+from .engine import default_engine, loop_response, response_data, time_response
 from .errors import ParameterError, UnknownKeyError
 from .metrics import compute_metrics
 from .scenario import Scenario
@@ -147,7 +147,7 @@ def scenario_metrics(scenarios: Any, t: ArrayLike, p_d: ArrayLike, p: ArrayLike,
 ENGINES = ("batched", "python-control", "compiled")
 
 
-def simulate(scenario: Scenario | None = None, engine: str = "batched") -> SimulationResult:
+def simulate(scenario: Scenario | None = None, engine: str | None = None) -> SimulationResult:
     """Run the closed loop of a scenario and compute its metrics.
 
     Both engines run the loop of :func:`~mrcontrol.closed_loop.build_loop` and give the same
@@ -165,10 +165,11 @@ def simulate(scenario: Scenario | None = None, engine: str = "batched") -> Simul
     ----------
     scenario : Scenario, optional
         Default ``Scenario()``.
-    engine : {"batched", "python-control", "compiled"}
+    engine : {"batched", "python-control", "compiled"}, optional
         Which engine steps the loop. "compiled" needs numba, gives the batched engine's numbers to within
         1e-12 relative, and falls back to it (with a :class:`~mrcontrol.compiled.CompiledFallbackWarning`
-        naming the block) where a block does not compile.
+        naming the block) where a block does not compile. Default: "compiled" when
+        ``$MRCONTROL_ENGINE`` is "compiled" (:func:`~mrcontrol.engine.default_engine`), else "batched".
 
     Returns
     -------
@@ -192,6 +193,8 @@ def simulate(scenario: Scenario | None = None, engine: str = "batched") -> Simul
     if not isinstance(scenario, Scenario):
         raise ParameterError(f"simulate(scenario={scenario!r}): must be a Scenario (read a TOML file with "
                              "mrcontrol.load_scenario first)")
+    if engine is None:
+        engine = "compiled" if default_engine() == "compiled" else "batched"
     if engine not in ENGINES:
         raise ParameterError(f"simulate(engine={engine!r}): must be one of {', '.join(map(repr, ENGINES))}")
     loop = build_loop(scenario)
