@@ -66,6 +66,7 @@ def coil_lag_factor(tau, dt):
     return np.exp(-dt / np.asarray(tau, dtype=float))
 
 
+@mr.jitable                  # the compiled engine may call it from the kernel (docs/compiled-engine.md)
 def coil_lag_step(u_c, u, a):
     """One period of the lag: ``u_c[k+1] = a u_c[k] + (1 - a) u*[k]``.
 
