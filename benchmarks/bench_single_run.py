@@ -108,7 +108,7 @@ def compiled_paths(sc):
     import floor_numba
     t0, c0 = time.perf_counter(), time.process_time()
     mr.simulate(sc, engine="compiled")
-    print(f"compiled engine: first run (compiles) {g4(time.perf_counter() - t0)} s wall, "
+    print(f"compiled engine: first run (compiles, or loads from the disk cache) {g4(time.perf_counter() - t0)} s wall, "
           f"{g4(time.process_time() - c0)} s CPU")
     inputs = floor_numba.floor_inputs([sc])
     t0 = time.perf_counter()
