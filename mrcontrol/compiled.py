@@ -115,7 +115,7 @@ def _numba() -> Any:
 
 
 #: LLVM's optimisation level for the engine's compiles, unless the user sets ``NUMBA_OPT``: on the thesis
-#: loop, level 1 compiles 3.7 times faster than numba's default 3 and runs as fast (docs/performance.md).
+#: loop, level 1 compiles 2.7 times faster than numba's default 3 and runs as fast (docs/performance.md).
 OPT_LEVEL = 1
 
 

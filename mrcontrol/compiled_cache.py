@@ -1,6 +1,6 @@
 """The compiled engine's disk cache: each kernel and schedule numba compiles, kept for the next process.
 
-numba compiles a loop structure's kernels and schedule once per process (about 25 s for the thesis
+numba compiles a loop structure's kernels and schedule once per process (about 20 s for the thesis
 loop); with this cache a later process loads them in a fraction of that. It is numba's own cache
 (``cache=True``: the object code, keyed by the function's bytecode, its closure's values and the
 argument types) with two changes:
