@@ -13,6 +13,10 @@ argument types) with two changes:
   installed mrcontrol, of the function's own file and of each :func:`~mrcontrol.compiled.jitable`
   function's file, and with numba's version: a change in any of them compiles anew.
 
+* **Processes at once:** a sweep's workers may compile and save at the same time. numba numbers its data
+  files from the index it read; here each entry's data file is named by its key's digest and written
+  before the index, so an index entry never points at another entry's code.
+
 A cache that cannot be read or written (a read-only home, a damaged or truncated file) is passed over:
 the run compiles as if there were none. Entries are pickles, as numba's are: keep the directory private.
 """
@@ -24,6 +28,7 @@ import hashlib
 import inspect
 import marshal
 import os
+import pickle
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -105,7 +110,20 @@ def _classes() -> dict[str, Any]:
     # numba's cache classes, with mrcontrol's locator (made at the first use: numba is imported only then)
     if _CLASSES:
         return _CLASSES
-    from numba.core.caching import CompileResultCacheImpl, FunctionCache, _CacheLocator
+    from numba.core.caching import CompileResultCacheImpl, FunctionCache, IndexDataCacheFile, _CacheLocator
+
+    class Files(IndexDataCacheFile):
+        def save(self, key: Any, data: Any) -> None:
+            # numba numbers its data files 1, 2, ... from the index it read, and writes the index before the
+            # data: two processes saving two keys at once could leave the index pointing one key at the
+            # other's code. Here each key's data file is named by the key's own digest and written before
+            # the index, so an index entry always points at its own key's code (a lost entry, when two
+            # processes rewrite the index at once, only means compiling it again)
+            name = f"{self._index_name[:-4]}.{hashlib.sha256(pickle.dumps(key)).hexdigest()[:24]}.nbc"
+            self._save_data(name, data)
+            overloads = self._load_index()
+            overloads[key] = name
+            self._save_index(overloads)
 
     class Locator(_CacheLocator):
         def __init__(self, py_func: Any, py_file: str) -> None:
@@ -132,6 +150,11 @@ def _classes() -> dict[str, Any]:
     class Cache(FunctionCache):
         _impl_class = Impl
 
+        def __init__(self, py_func: Any) -> None:
+            super().__init__(py_func)
+            self._cache_file = Files(cache_path=self._cache_path, filename_base=self._impl.filename_base,
+                                     source_stamp=self._impl.locator.get_source_stamp())
+
         def load_overload(self, sig: Any, target_context: Any) -> Any:
             try:
                 return super().load_overload(sig, target_context)
@@ -144,7 +167,7 @@ def _classes() -> dict[str, Any]:
             except Exception:                    # noqa: BLE001 - an unwritable cache: the compile stands
                 pass
 
-    _CLASSES["cache"] = Cache
+    _CLASSES["cache"], _CLASSES["files"] = Cache, Files
     return _CLASSES
 
 

@@ -128,3 +128,21 @@ def test_a_schedule_that_reads_alike_but_calls_other_kernels_gets_another_entry(
     assert cc.closure_bytes(unkeyable) is None and cc.schedule_file(src, [unkeyable]) is None
     monkeypatch.setenv(cc.CACHE_ENV, "")
     assert cc.schedule_file(src, [_kernel(2.0)]) is None
+
+
+def test_two_processes_saving_two_keys_at_once_never_point_one_at_the_others_code(tmp_path, monkeypatch):
+    # process B read the index before process A wrote it, and writes it after: A's entry is lost (it only
+    # compiles again), and B's entry points at B's code, never at A's
+    pytest.importorskip("numba")
+    files = cc._classes()["files"]
+    a, b = (files(cache_path=str(tmp_path), filename_base="kernel-1.py311", source_stamp="stamp") for _ in "ab")
+    monkeypatch.setattr(b, "_load_index", lambda: {})                 # B's stale read
+    a.save("key A", "code of A")
+    b.save("key B", "code of B")
+    fresh = files(cache_path=str(tmp_path), filename_base="kernel-1.py311", source_stamp="stamp")
+    assert fresh.load("key B") == "code of B" and fresh.load("key A") is None
+    assert len(list(tmp_path.glob("kernel-1.py311.*.nbc"))) == 2       # one data file per key
+    fresh.save("key A", "code of A")                                   # compiled again: both entries now
+    assert (fresh.load("key A"), fresh.load("key B")) == ("code of A", "code of B")
+    stale = files(cache_path=str(tmp_path), filename_base="kernel-1.py311", source_stamp="another")
+    assert stale.load("key A") is None                                 # another stamp: nothing is fresh
