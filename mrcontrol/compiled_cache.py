@@ -101,8 +101,10 @@ def _fingerprint(files: tuple[str, ...]) -> str:
 
 
 def _numba_version() -> str:
-    import numba
-
+    try:
+        import numba
+    except ImportError:                          # the stamp of a machine without numba (nothing to cache)
+        return "no numba"
     return str(numba.__version__)
 
 
