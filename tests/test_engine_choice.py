@@ -11,7 +11,7 @@ import mrcontrol as mr
 from mrcontrol import engine as eng
 from mrcontrol.cli import main
 from mrcontrol.compiled import numba_version
-from mrcontrol.compiled_cache import cache_dir
+from mrcontrol.compiled_cache import CACHE_ENV, cache_dir
 from mrcontrol.errors import ParameterError
 
 
@@ -115,3 +115,34 @@ def test_a_sweep_on_the_compiled_engine_gives_the_numpy_sweeps_numbers(tmp_path,
     assert a.dtype.names == b.dtype.names and len(a) == 4
     for name in a.dtype.names:
         np.testing.assert_allclose(b[name], a[name], rtol=1e-10, atol=1e-15, err_msg=name)
+
+
+@pytest.mark.slow
+def test_two_workers_compiling_two_structures_at_once_into_one_cache_give_the_numpy_sweep(tmp_path):
+    # two RK4 sub-step counts: two structures, two chunks, one per worker, each compiling closures of the
+    # same kernel code with other constants into the same empty cache at the same time; then once more,
+    # loading from that cache
+    pytest.importorskip("numba")
+    import os
+    import subprocess
+
+    f = tmp_path / "s.toml"
+    f.write_text('[simulation]\nduration = 0.2\n[sensor]\nnoise = "uniform"\n')
+    cache = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items() if k != eng.ENGINE_ENV}
+    env[CACHE_ENV] = str(cache)
+    tables = []
+    for engine in ("numpy", "compiled", "compiled"):
+        out = tmp_path / f"out{len(tables)}"
+        cmd = [sys.executable, "-m", "mrcontrol", "sweep", str(f), "--grid", "simulation.substeps=3,4",
+               "--grid", "controller.Gbar=0.0002,0.0004", "--out", str(out), "--quiet", "--engine", engine,
+               "--workers", "2"]
+        done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+        assert ("engine: compiled" in done.stdout) == (engine == "compiled")
+        tables.append(np.genfromtxt(out / "sweep.csv", delimiter=",", names=True))
+    for t in tables[1:]:
+        for name in tables[0].dtype.names:
+            np.testing.assert_allclose(t[name], tables[0][name], rtol=1e-10, atol=1e-15, err_msg=name)
+    updates = list(cache.glob("plant.plant_kernel.locals.update-*.nbc"))
+    assert len(updates) >= 2                   # one entry per sub-step count, neither pointing at the other's
