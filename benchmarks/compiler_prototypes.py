@@ -138,23 +138,6 @@ def closure_cell(f, name):
 
 
 # What had to change. Each replaces one existing function; the comment says what the compiler refused.
-def rk4_core(p, v, v_f, held, c, steps, n_substeps):
-    # plant._rk4's substep loop verbatim; its header needs np.broadcast, rk4_steps, np.concatenate of a
-    # conditional tuple/list, and from 256 members _rk4_in_place (out=). Works on arrays and on scalars.
-    drag, (h, half, sixth, two) = drag_from_coefficients, steps
-    for _ in range(n_substeps):
-        a1 = held - drag(v - v_f, c)
-        v2 = v + half * a1
-        a2 = held - drag(v2 - v_f, c)
-        v3 = v + half * a2
-        a3 = held - drag(v3 - v_f, c)
-        v4 = v + h * a3
-        a4 = held - drag(v4 - v_f, c)
-        p = p + sixth * ((v + v4) + two * (v2 + v3))
-        v = v + sixth * ((a1 + a4) + two * (a2 + a3))
-    return p, v
-
-
 def rk4_fixed(p, v, u, v_f, d, params, dt, n_substeps):
     # plant._rk4 (commit 31c5096) without np.broadcast / the in-place branch; the step constants as floats
     # (numba cannot call the lru_cache'd rk4_steps; they are the same values)
@@ -166,7 +149,7 @@ def rk4_fixed_steps(p, v, u, v_f, d, params, steps, n_substeps):
     # the same for a later plant._rk4 that takes the step constants (JAX: still no np.broadcast, no out=)
     k = params.constants
     held = _held_acceleration(u, d, k.force_gain, k.weight, params.inv_mass)
-    p, v = rk4_core(p, v, v_f, held, params.drag_per_mass, steps, n_substeps)
+    p, v = P.rk4_substeps(p, v, v_f, held, params.drag_per_mass, steps, n_substeps)
     return np.concatenate((p, v))
 
 
@@ -269,13 +252,13 @@ def numba_array_loop(s):
 def numba_member_loop(s, parallel=True):
     """Per-member scalar loops, prange over members: the kernels' elementwise functions compiled as they
     are on scalars (the controller's estimates, integral, TDC and TSM terms, previous command), the
-    plant's substeps by :func:`rk4_core` and its drag by :func:`drag_fixed`."""
+    plant's substeps by ``plant.rk4_substeps`` (its drag overridden by :func:`drag_fixed`)."""
     ov = overrides_numba(s, scalars=True)
     memo = {}
     command, integral_update = (rebind(f, np, numba.njit, ov, memo) for f in (C._command, C.integral_update))
     rate, acc_now, acc_delayed = (rebind(f, np, numba.njit, ov, memo)
                                   for f in (C._rate, C._acceleration_now, C._delayed_acceleration))
-    held_acc, core = (rebind(f, np, numba.njit, ov, memo) for f in (P._held_acceleration, rk4_core))
+    held_acc, core = (rebind(f, np, numba.njit, ov, memo) for f in (P._held_acceleration, P.rk4_substeps))
     State = C.ControllerState
     k, g = s.pp.constants, s.pc[0]
     plant = (float(k.force_gain), float(k.weight[0, 0]), float(s.pp.inv_mass))

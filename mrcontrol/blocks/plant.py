@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
 __all__ = [
+    "rk4_substeps",
     "DEFAULT_SUBSTEPS",
     "PLANT_NAME",
     "PLANT_STATES",
@@ -227,6 +228,46 @@ def _rk4(p, v, u, v_f, d, params, steps, n_substeps):
         members *= size
     if len(shape) > 1 and members >= IN_PLACE_MEMBERS:
         return _rk4_in_place(p, v, v_f, held, c, shape, steps, n_substeps)
+    p, v = rk4_substeps(p, v, v_f, held, c, steps, n_substeps)
+    return _stacked(p, v)
+
+
+def rk4_substeps(p: np.ndarray, v: np.ndarray, v_f: Any, held: Any, c: DragCoefficients,
+                 steps: tuple[Any, Any, Any, Any], n_substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The RK4 sub-steps of one period on eq. 3-1, new arrays at every operation (the plant's few-member path).
+
+    Parameters
+    ----------
+    p, v : ndarray, shape (n_axes, *batch)
+        Position (m) and velocity (m/s) at the start of the period.
+    v_f : ndarray, shape (n_axes, *batch)
+        Flow velocity held over the period, m/s.
+    held : ndarray, shape (n_axes, *batch)
+        The part of the acceleration that does not depend on the velocity, m/s² (``(V M u - W_a + d) / m``).
+    c : DragCoefficients
+        The drag coefficients divided by the mass (:class:`PlantParameters` ``drag_per_mass``).
+    steps : tuple
+        ``rk4_steps(dt, n_substeps)``: h, h/2, h/6 and 2 (s, s, s, 1).
+    n_substeps : int
+
+    Returns
+    -------
+    p, v : ndarray
+        At the end of the period; the stages summed ``(k1 + k4) + 2 (k2 + k3)``, as
+        :func:`mrcontrol.sampling.rk4_hold` sums them.
+
+    Examples
+    --------
+    A bead at rest in still blood with its weight balanced (``held`` = 0) stays at rest:
+
+    >>> from mrcontrol.blocks.physics import Bead, Blood
+    >>> from mrcontrol.sampling import rk4_steps
+    >>> c = plant_parameters(plant_constants(Bead(), Blood(), [1.0])).drag_per_mass
+    >>> zero = np.zeros((1, 1))
+    >>> p, v = rk4_substeps(zero + 1e-4, zero, zero, zero, c, rk4_steps(0.002, 3), 3)
+    >>> float(p[0, 0]), float(v[0, 0])
+    (0.0001, 0.0)
+    """
     drag, (h, half, sixth, two) = drag_from_coefficients, steps
     for _ in range(n_substeps):
         a1 = held - drag(v - v_f, c)
@@ -238,7 +279,7 @@ def _rk4(p, v, u, v_f, d, params, steps, n_substeps):
         a4 = held - drag(v4 - v_f, c)
         p = p + sixth * ((v + v4) + two * (v2 + v3))
         v = v + sixth * ((a1 + a4) + two * (a2 + a3))
-    return _stacked(p, v)
+    return p, v
 
 
 def _stacked(p, v):
