@@ -62,20 +62,15 @@ def timeseries_csv(result: SimulationResult) -> str:
 
 
 def _cmd_simulate(args):
-    from .compiled import CompiledFallbackWarning
     from .plotting import plot_run, save_figure
     from .scenario import load_scenario
     from .single_run import simulate
 
     scenario = load_scenario(args.scenario)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", CompiledFallbackWarning)
+    with _fallbacks() as fell:
         result = simulate(scenario, engine=args.engine)
-    for w in caught:                      # the compiled engine fell back: one line, not a warning's two
-        if issubclass(w.category, CompiledFallbackWarning):
-            print(_oneline(w.message), file=sys.stderr)
-        else:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    for line in fell:                     # the compiled engine fell back: one line, not a warning's two
+        print(line, file=sys.stderr)
     csv = timeseries_csv(result)
     fig = plot_run(result, title=_io.printable_name(os.path.basename(args.scenario)))
     save_figure(fig, os.path.join(args.out, "plot.png"))
@@ -451,7 +446,7 @@ def _engine_option(p):
 def _study_engine(args):
     """The study's engine set for this process and its workers (``$MRCONTROL_ENGINE``, restored after), and
     after the command, for the compiled engine, one line saying so, with each block it fell back on."""
-    from .compiled import CompiledFallbackWarning, numba_version
+    from .compiled import numba_version
     from .engine import ENGINE_ENV, default_engine
 
     saved = os.environ.get(ENGINE_ENV)
@@ -461,21 +456,32 @@ def _study_engine(args):
         engine = default_engine()                     # a bad $MRCONTROL_ENGINE: refused in one line
         if engine == "compiled" and numba_version() is None:      # refused before any run, naming the extra
             raise ParameterError("the compiled engine needs numba: pip install 'mrcontrol[compiled]'")
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", CompiledFallbackWarning)
+        with _fallbacks() as fell:
             yield
-        fell = dict.fromkeys(_oneline(w.message) for w in caught if issubclass(w.category, CompiledFallbackWarning))
-        for w in caught:
-            if not issubclass(w.category, CompiledFallbackWarning):
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         if engine == "compiled":                      # the default (numpy) goes without saying
             print(f"engine: compiled (numba {numba_version()}, disk cache {_cache_shown()})"
-                  + "".join(f"; {line}" for line in fell))
+                  + "".join(f"; {line}" for line in dict.fromkeys(fell)))
     finally:
         if saved is None:
             os.environ.pop(ENGINE_ENV, None)
         else:
             os.environ[ENGINE_ENV] = saved
+
+
+@contextlib.contextmanager
+def _fallbacks():
+    """The compiled engine's fallback warnings inside the block, caught as one line each (the list given),
+    every other warning passed on as it was."""
+    from .compiled import CompiledFallbackWarning
+
+    fell: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CompiledFallbackWarning)
+        yield fell
+        fell += [_oneline(w.message) for w in caught if issubclass(w.category, CompiledFallbackWarning)]
+    for w in caught:
+        if not issubclass(w.category, CompiledFallbackWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _cache_shown():

@@ -146,3 +146,33 @@ def test_two_workers_compiling_two_structures_at_once_into_one_cache_give_the_nu
             np.testing.assert_allclose(t[name], tables[0][name], rtol=1e-10, atol=1e-15, err_msg=name)
     updates = list(cache.glob("plant.plant_kernel.locals.update-*.nbc"))
     assert len(updates) >= 2                   # one entry per sub-step count, neither pointing at the other's
+
+
+def _refusing(*args, **kwargs):
+    from mrcontrol.compiled import NotCompiled
+    raise NotCompiled("block 'ctrl': its output does not compile (a reason)")
+
+
+def test_simulate_prints_the_fallback_in_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(eng, "run_compiled", _refusing)
+    f = tmp_path / "s.toml"
+    f.write_text('[simulation]\nduration = 0.02\n')
+    assert main(["simulate", str(f), "--out", str(tmp_path / "o"), "--engine", "compiled"]) == 0
+    assert capsys.readouterr().err == ("mrcontrol: ran numpy (the compiled engine fell back: block 'ctrl': its "
+                                       "output does not compile (a reason))\n")
+
+
+def test_a_study_names_each_fallback_once_on_its_engine_line(tmp_path, capsys, monkeypatch):
+    import mrcontrol.compiled as compiled
+    monkeypatch.setattr(eng, "run_compiled", _refusing)
+    monkeypatch.setattr(compiled, "numba_version", lambda: "0.0")
+    monkeypatch.delenv(eng.ENGINE_ENV, raising=False)
+    f = tmp_path / "s.toml"
+    f.write_text('[simulation]\nduration = 0.05\n')
+    assert main(["sweep", str(f), "--grid", "controller.Kd=10,20,30", "--out", str(tmp_path / "o"), "--quiet",
+                 "--engine", "compiled", "--workers", "1"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.splitlines()[-1] == (
+        f"engine: compiled (numba 0.0, disk cache {cache_dir()}); mrcontrol: ran numpy (the compiled engine fell "
+        "back: block 'ctrl': its output does not compile (a reason))")
+    assert captured.err == ""
