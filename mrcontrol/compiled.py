@@ -20,6 +20,7 @@ numba is an optional dependency: ``pip install 'mrcontrol[compiled]'``.
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
 import os
 import pkgutil
@@ -39,8 +40,6 @@ _JITABLE: list[Callable[..., Any]] = []
 #: Modules whose module-level functions compiled kernels may call (registered at the first compile).
 _MODULES = ("mrcontrol.blocks", "mrcontrol.sampling")
 _REGISTERED: set[int] = set()
-#: Holds "modules" once the functions of :data:`_MODULES` are registered.
-_REGISTERED_MODULES: set[str] = set()
 #: Compiled functions by what they compile (a kernel closure's code and frozen values; a schedule's source).
 _CACHE: dict[Any, Any] = {}
 
@@ -103,11 +102,7 @@ def _numba() -> Any:
         from numba.extending import register_jitable
     except ImportError:
         raise ParameterError("engine='compiled' needs numba: pip install 'mrcontrol[compiled]'") from None
-    functions = list(_JITABLE)
-    if not _REGISTERED_MODULES:                  # the package's own functions, once per process
-        _REGISTERED_MODULES.add("modules")
-        functions += _module_functions()
-    for f in functions:
+    for f in _JITABLE + _module_functions():
         if id(f) not in _REGISTERED:
             register_jitable(f)
             _REGISTERED.add(id(f))
@@ -134,8 +129,10 @@ def _opt_level(numba: Any) -> Any:
         config.OPT = saved
 
 
+@functools.lru_cache(maxsize=1)
 def _module_functions() -> list[Callable[..., Any]]:
-    # every function defined at module level in the modules of _MODULES and their submodules
+    # every function defined at module level in the modules of _MODULES and their submodules (looked up
+    # once per process)
     functions: list[Callable[..., Any]] = []
     for root in _MODULES:
         package = importlib.import_module(root)
